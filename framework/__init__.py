@@ -1,0 +1,84 @@
+"""covplan: SLAM-assisted coverage path planning.
+
+Plugins import what they need from here: the hook marker, the interfaces and the value types.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+import pluggy
+
+try:
+    __version__ = version("covplan")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0"
+
+#: decorator marking covplan hook implementations
+hookimpl = pluggy.HookimplMarker("covplan")
+
+from covplan.errors import (  # noqa: E402
+    CovplanError,
+    GeometryError,
+    MissionError,
+    PlanningError,
+    PluginError,
+    RobotFault,
+)
+from covplan.interfaces import (  # noqa: E402
+    Controller,
+    Decomposer,
+    Options,
+    PatternPlanner,
+    PlanContext,
+    Robot,
+    Slam,
+    Stitcher,
+    TransitPlanner,
+)
+from covplan.types import CellPattern, Health, Odometry, Plan, Pose2D, Scan, Segment, Visit  # noqa: E402
+
+
+def load_mission(source, registry=None):
+    """Load and validate a mission (a YAML path or a dict); see :func:`covplan.mission.load_mission`."""
+    from covplan.mission import load_mission as _load
+
+    return _load(source, registry)
+
+
+def plan(mission, registry=None):
+    """The offline plan of a mission (a :class:`Mission`, a path or a dict)."""
+    from covplan.planner import plan_mission
+
+    return plan_mission(mission, registry)
+
+
+__all__ = [
+    "CellPattern",
+    "Controller",
+    "CovplanError",
+    "Decomposer",
+    "GeometryError",
+    "Health",
+    "MissionError",
+    "Odometry",
+    "Options",
+    "PatternPlanner",
+    "Plan",
+    "PlanContext",
+    "PlanningError",
+    "PluginError",
+    "Pose2D",
+    "Robot",
+    "RobotFault",
+    "Scan",
+    "Segment",
+    "Slam",
+    "Stitcher",
+    "TransitPlanner",
+    "Visit",
+    "__version__",
+    "hookimpl",
+    "load_mission",
+    "plan",
+]

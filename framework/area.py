@@ -1,0 +1,333 @@
+"""Area preparation: load (inline, GeoJSON, WKT, ROS map), validate, orient, simplify.
+
+The result of :func:`prepare_area` is a valid shapely ``Polygon`` with its outer ring CCW and its
+holes CW, simplified by a topology-preserving Douglas-Peucker.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
+from shapely.geometry.polygon import orient
+from shapely.validation import explain_validity, make_valid
+
+from covplan.errors import GeometryError, MissionError
+
+
+@dataclass
+class PreparedArea:
+    """The area to plan over and what was done to get it."""
+
+    polygon: Polygon
+    raw: Polygon
+    notes: list[str] = field(default_factory=list)
+    source: str = "inline"
+
+
+def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> tuple[Polygon, str]:
+    """The raw polygon of an :class:`covplan.mission.AreaSpec` (not yet validated)."""
+    if spec.polygon is not None:
+        return _polygon_from_rings(spec.polygon, spec.holes), "inline"
+    path = Path(spec.file).expanduser()
+    if not path.is_absolute():
+        path = base_dir / path
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
+        return polygon_from_map(path, spec, start), f"map:{path}"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MissionError(f"cannot read the area file {path}: {exc.strerror or exc}", field="area.file") from None
+    if suffix in (".geojson", ".json"):
+        return polygon_from_geojson(text, spec.feature, path), f"geojson:{path}"
+    if suffix == ".wkt":
+        try:
+            geom = shapely.from_wkt(text.strip())
+        except shapely.errors.GEOSException as exc:
+            raise MissionError(f"not valid WKT: {exc}", file=path, field="area.file") from None
+        return _single_polygon(geom, path), f"wkt:{path}"
+    raise MissionError(
+        f"unknown area file type '{suffix}' (use .geojson, .json, .wkt or a map_server .yaml)",
+        field="area.file",
+    )
+
+
+def _polygon_from_rings(outer, holes) -> Polygon:
+    if len(outer) < 3:
+        raise GeometryError(f"the boundary has {len(outer)} vertices; a polygon needs at least 3")
+    for i, h in enumerate(holes):
+        if len(h) < 3:
+            raise GeometryError(f"hole {i} has {len(h)} vertices; a hole needs at least 3")
+    return Polygon(outer, holes)
+
+
+def geojson_features(text: str, path: Path | None = None) -> list[tuple[str, Polygon]]:
+    """Every (id, polygon) of a GeoJSON document (FeatureCollection, Feature or geometry)."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionError(f"not valid JSON: {exc.msg}", file=path, line=exc.lineno) from None
+    feats = doc.get("features") if doc.get("type") == "FeatureCollection" else [doc]
+    out = []
+    for i, f in enumerate(feats or []):
+        geom = f.get("geometry") if f.get("type") == "Feature" else f
+        props = (f.get("properties") or {}) if f.get("type") == "Feature" else {}
+        if not geom or geom.get("type") not in ("Polygon", "MultiPolygon"):
+            continue
+        fid = str(props.get("id", props.get("name", i)))
+        out.append((fid, _single_polygon(shape(geom), path)))
+    if not out:
+        raise MissionError("the GeoJSON holds no Polygon or MultiPolygon", file=path)
+    return out
+
+
+def polygon_from_geojson(text: str, feature: str | int | None, path: Path | None = None) -> Polygon:
+    feats = geojson_features(text, path)
+    if feature is None:
+        return feats[0][1]
+    for i, (fid, poly) in enumerate(feats):
+        if fid == str(feature) or (isinstance(feature, int) and i == feature):
+            return poly
+    raise MissionError(
+        f"no feature '{feature}' in the GeoJSON (ids: {', '.join(f for f, _ in feats[:20])})",
+        file=path,
+        field="area.feature",
+    )
+
+
+def _single_polygon(geom, path: Path | None) -> Polygon:
+    if isinstance(geom, Polygon):
+        return geom
+    if isinstance(geom, MultiPolygon):
+        parts = sorted(geom.geoms, key=lambda g: g.area, reverse=True)
+        return parts[0]
+    raise MissionError(f"expected a Polygon or MultiPolygon, got {geom.geom_type}", file=path)
+
+
+# ----- validation -------------------------------------------------------------------------
+
+
+def _nearest_vertex(poly: Polygon, where: Point) -> str:
+    best = (math.inf, "")
+    rings = [("boundary", poly.exterior)] + [(f"hole {i}", r) for i, r in enumerate(poly.interiors)]
+    for ring_name, ring in rings:
+        coords = np.asarray(ring.coords)[:-1]
+        d = np.hypot(coords[:, 0] - where.x, coords[:, 1] - where.y)
+        k = int(np.argmin(d))
+        if d[k] < best[0]:
+            best = (float(d[k]), f"{ring_name} vertex {k} ({coords[k, 0]:g}, {coords[k, 1]:g})")
+    return best[1]
+
+
+def _offending_edges(ring: np.ndarray, where: Point) -> str:
+    """Name the edges of a ring passing through (near) a reported problem point."""
+    names = []
+    n = len(ring)
+    for j in range(n):
+        a, b = ring[j], ring[(j + 1) % n]
+        ab = b - a
+        t = np.clip(np.dot([where.x - a[0], where.y - a[1]], ab) / max(np.dot(ab, ab), 1e-300), 0, 1)
+        p = a + t * ab
+        if math.hypot(p[0] - where.x, p[1] - where.y) < 1e-6 * max(1.0, np.abs(ring).max()):
+            names.append(f"edge {j}-{(j + 1) % n}")
+    return " and ".join(names[:3])
+
+
+def validate_polygon(poly: Polygon) -> None:
+    """Raise GeometryError saying what is wrong with ``poly`` and where."""
+    if poly.is_empty or poly.area <= 0:
+        raise GeometryError("the area has zero area (collinear or repeated vertices)")
+    if poly.is_valid:
+        return
+    reason = explain_validity(poly)
+    outer = Polygon(poly.exterior)
+    if not outer.is_valid:
+        loc = _problem_point(reason)
+        ring = np.asarray(poly.exterior.coords)[:-1]
+        edges = _offending_edges(ring, loc) if loc else ""
+        raise GeometryError(
+            f"the boundary is not a simple polygon: {reason}"
+            + (f" ({edges} cross)" if edges else "")
+            + (f"; nearest vertex: {_nearest_vertex(poly, loc)}" if loc else "")
+            + "; fix the vertices or set area.repair: true"
+        )
+    holes = [Polygon(r) for r in poly.interiors]
+    for i, h in enumerate(holes):
+        if not h.is_valid:
+            raise GeometryError(f"hole {i} is not a simple polygon: {explain_validity(h)}")
+        if h.area <= 0:
+            raise GeometryError(f"hole {i} has zero area")
+        if not outer.contains(h):
+            kind = "outside" if not outer.intersects(h) else "not entirely inside"
+            raise GeometryError(f"hole {i} is {kind} the boundary; set area.repair: true to clip it")
+    for i in range(len(holes)):
+        for j in range(i + 1, len(holes)):
+            if holes[i].intersection(holes[j]).area > 0 or holes[i].crosses(holes[j]):
+                raise GeometryError(f"holes {i} and {j} overlap; merge them or set area.repair: true")
+    raise GeometryError(f"the area is not a valid polygon: {reason}; set area.repair: true to fix it")
+
+
+def _problem_point(reason: str) -> Point | None:
+    import re
+
+    m = re.search(r"\[\s*([-0-9.eE+]+)\s+([-0-9.eE+]+)", reason)
+    return Point(float(m.group(1)), float(m.group(2))) if m else None
+
+
+def repair_polygon(poly: Polygon) -> tuple[Polygon, list[str]]:
+    """``make_valid`` and keep the largest polygon; returns it and what changed."""
+    notes = []
+    outer = Polygon(poly.exterior)
+    if not outer.is_valid:
+        outer = _largest(make_valid(outer))
+    holes = [_largest(make_valid(Polygon(r))) for r in poly.interiors]
+    holes = [h for h in holes if h.area > 0]
+    fixed = outer
+    if holes:
+        fixed = outer.difference(shapely.union_all(holes))
+    fixed = _largest(fixed)
+    before, after = poly.area if poly.is_valid else Polygon(poly.exterior).buffer(0).area, fixed.area
+    notes.append(
+        f"repaired: {explain_validity(poly)}; area {before:.3f} -> {after:.3f} m^2, "
+        f"{len(poly.exterior.coords) - 1} -> {len(fixed.exterior.coords) - 1} boundary vertices, "
+        f"{len(poly.interiors)} -> {len(fixed.interiors)} holes"
+    )
+    return fixed, notes
+
+
+def _largest(geom) -> Polygon:
+    polys = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon)]
+    polys += [p for g in getattr(geom, "geoms", []) if isinstance(g, MultiPolygon) for p in g.geoms]
+    if not polys:
+        raise GeometryError("nothing of the area is left after repair")
+    return max(polys, key=lambda p: p.area)
+
+
+def normalise(poly: Polygon) -> Polygon:
+    """Outer ring CCW, holes CW, no repeated vertices."""
+    return orient(shapely.remove_repeated_points(poly, 1e-12), sign=1.0)
+
+
+def simplify(poly: Polygon, tolerance: float) -> Polygon:
+    """Topology-preserving Douglas-Peucker; collinear vertices always go."""
+    out = shapely.simplify(poly, max(tolerance, 1e-9), preserve_topology=True)
+    out = _largest(out) if not isinstance(out, Polygon) else out
+    if not out.is_valid:
+        out = _largest(make_valid(out))
+    return normalise(out)
+
+
+def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> PreparedArea:
+    """Load, validate (or repair), orient and simplify the mission's area."""
+    raw, source = load_area(spec, base_dir, start)
+    notes: list[str] = []
+    poly = raw
+    if spec.repair and (not poly.is_valid or poly.area <= 0):
+        poly, notes = repair_polygon(poly)
+    validate_polygon(poly)
+    poly = normalise(poly)
+    n_before = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
+    poly = simplify(poly, spec.simplify_tolerance)
+    n_after = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
+    if n_after != n_before:
+        notes.append(f"Douglas-Peucker ({spec.simplify_tolerance} m): {n_before} -> {n_after} vertices")
+    return PreparedArea(poly, raw, notes, source)
+
+
+# ----- occupancy-grid maps ----------------------------------------------------------------
+
+
+def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Polygon:
+    """The free space of a map_server map that is connected to ``start``, as a polygon with holes.
+
+    Steps: free mask (unknown as obstacle unless told otherwise) -> morphological opening by
+    ``clean_radius`` -> the 8-connected component holding the start (the largest one when the
+    start is not on free space) -> its contours (OpenCV, boundary and holes) -> holes smaller
+    than ``min_hole_area`` dropped -> optional erosion.
+    """
+    import cv2
+    from scipy import ndimage
+
+    from covplan.grid import FREE, UNKNOWN, OccupancyGrid
+
+    grid = OccupancyGrid.load_ros(path)
+    st = grid.states()
+    free = st == FREE if spec.unknown_as_obstacle else st <= UNKNOWN
+    res = grid.resolution
+    mask = free.astype(np.uint8)
+    r = int(round(spec.clean_radius / res))
+    if r > 0:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3)))
+    if n == 0:
+        raise GeometryError(f"the map {path.name} has no free space left after cleaning")
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    chosen = int(np.argmax(sizes))
+    if start is not None:
+        ix, iy = grid.world_to_cell(np.array(start))[0]
+        if 0 <= iy < labels.shape[0] and 0 <= ix < labels.shape[1] and labels[iy, ix] > 0:
+            chosen = int(labels[iy, ix])
+    comp = (labels == chosen).astype(np.uint8)
+    # fill holes smaller than min_hole_area before tracing (cheaper than dropping rings later)
+    holes_lab, nh = ndimage.label(1 - comp)
+    if nh:
+        hsizes = np.bincount(holes_lab.ravel()) * res * res
+        border = np.unique(np.concatenate([holes_lab[0], holes_lab[-1], holes_lab[:, 0], holes_lab[:, -1]]))
+        small = hsizes < spec.min_hole_area
+        small[border] = False
+        small[0] = False
+        comp[small[holes_lab]] = 1
+    padded = np.pad(comp, 1)
+    contours, hierarchy = cv2.findContours(padded, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if hierarchy is None:
+        raise GeometryError(f"no free-space contour in the map {path.name}")
+    hierarchy = hierarchy[0]
+
+    def to_world(c: np.ndarray) -> np.ndarray:
+        px = c.reshape(-1, 2).astype(float) - 1.0  # undo the padding
+        return np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
+
+    shells = []
+    for i, c in enumerate(contours):
+        if hierarchy[i][3] != -1 or len(c) < 3:
+            continue
+        shell = Polygon(to_world(c)).buffer(0)
+        holes = []
+        child = hierarchy[i][2]
+        while child != -1:
+            if len(contours[child]) >= 3:
+                h = Polygon(to_world(contours[child])).buffer(0)
+                if h.area >= spec.min_hole_area:
+                    holes.append(h)
+            child = hierarchy[child][0]
+        if holes:
+            shell = shell.difference(shapely.union_all(holes))
+        shells.append(shell)
+    geom = shapely.union_all(shells).buffer(res / 2, join_style="mitre", mitre_limit=2.0)
+    if spec.erode > 0:
+        geom = geom.buffer(-spec.erode)
+    polys = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 0]
+    polys = [p for p in polys if p.area >= spec.min_component_area] or polys
+    if not polys:
+        raise GeometryError(f"the free space of {path.name} vanished after cleaning/erosion")
+    poly = max(polys, key=lambda p: p.area)
+    if start is not None:
+        for p in polys:
+            if p.covers(Point(start)):
+                poly = p
+                break
+    if not poly.is_valid:
+        poly = _largest(make_valid(poly))
+    return poly
+
+
+def to_geojson_geometry(poly: Polygon) -> dict:
+    return mapping(poly)

@@ -1,0 +1,102 @@
+"""Pure geometry helpers used by the core and offered to plugins."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Polygon
+
+
+def ring_coords(poly: Polygon) -> np.ndarray:
+    """The outer ring's vertices (n, 2), without the closing repeat."""
+    return np.asarray(poly.exterior.coords, dtype=float)[:-1]
+
+
+def is_convex(poly: Polygon, tol: float = 1e-9) -> bool:
+    """True for a hole-free polygon with no reflex vertex (collinear vertices allowed)."""
+    if poly.interiors:
+        return False
+    p = ring_coords(poly)
+    if len(p) < 3:
+        return False
+    d1 = np.roll(p, -1, axis=0) - p
+    d2 = np.roll(d1, -1, axis=0)
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    scale = np.abs(d1).max() ** 2
+    s = 1.0 if poly.exterior.is_ccw else -1.0
+    return bool(np.all(s * cross >= -tol * scale))
+
+
+def msa_direction(poly: Polygon) -> tuple[float, float]:
+    """(width, angle) of the Minimum-Sum-of-Altitudes sweep direction (paper Eq. 3).
+
+    For each edge of the convex hull, the span is the largest distance of any vertex from the
+    edge's line; the MSA direction is the edge with the smallest span. Rotating calipers make
+    this O(n) over the hull. ``angle`` is the edge's direction in radians (sweep lines run
+    parallel to it), ``width`` the span across it.
+    """
+    hull = poly.convex_hull
+    if not isinstance(hull, Polygon) or hull.area == 0:
+        coords = np.asarray(hull.coords if hasattr(hull, "coords") else [(0, 0)])
+        if len(coords) >= 2:
+            d = coords[-1] - coords[0]
+            return 0.0, math.atan2(d[1], d[0])
+        return 0.0, 0.0
+    p = ring_coords(shapely.geometry.polygon.orient(hull, 1.0))
+    n = len(p)
+    best_w, best_a = math.inf, 0.0
+    j = 1
+    for i in range(n):
+        a, b = p[i], p[(i + 1) % n]
+        e = b - a
+        le = math.hypot(e[0], e[1])
+        if le == 0:
+            continue
+
+        def dist(k: int) -> float:
+            q = p[k % n] - a
+            return (e[0] * q[1] - e[1] * q[0]) / le
+
+        while dist(j + 1) >= dist(j) - 1e-15 * le and (j + 1) % n != i:
+            j += 1
+            if j - i > 2 * n:
+                break
+        w = dist(j)
+        if w < best_w - 1e-12:
+            best_w, best_a = w, math.atan2(e[1], e[0])
+    return float(best_w), float(best_a)
+
+
+def rotate_points(p: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return p @ np.array([[c, s], [-s, c]])
+
+
+def polyline_length(p: np.ndarray) -> float:
+    p = np.asarray(p, dtype=float)
+    if len(p) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def segment_inside(area, a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> bool:
+    """True when the segment a-b lies in ``area`` (a prepared geometry helps)."""
+    if np.allclose(a, b):
+        return bool(area.buffer(tol).covers(shapely.Point(a))) if tol else bool(area.covers(shapely.Point(a)))
+    return bool(area.covers(LineString([a, b])))
+
+
+def heading_changes(p: np.ndarray, threshold_deg: float = 10.0) -> int:
+    """How many vertices of a polyline turn by more than ``threshold_deg``."""
+    p = np.asarray(p, dtype=float)
+    if len(p) < 3:
+        return 0
+    d = np.diff(p, axis=0)
+    d = d[np.linalg.norm(d, axis=1) > 1e-9]
+    if len(d) < 2:
+        return 0
+    h = np.arctan2(d[:, 1], d[:, 0])
+    dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+    return int(np.sum(dh > math.radians(threshold_deg)))

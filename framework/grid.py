@@ -1,0 +1,135 @@
+"""Occupancy grids: log-odds cells, ROS map_server import/export (PGM/PNG + YAML)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from covplan.errors import MissionError
+
+FREE, UNKNOWN, OCCUPIED = 0, 1, 2
+_LOGODDS_MAX = 10.0
+
+
+@dataclass
+class OccupancyGrid:
+    """A 2D occupancy grid.
+
+    ``log_odds[iy, ix]`` is the log-odds of cell (ix, iy); row 0 is the lowest y (unlike the ROS
+    image, whose first row is the top). ``origin`` is the world position of the lower-left corner
+    of cell (0, 0), ``resolution`` the cell side in metres. A cell never observed has log-odds 0.
+    """
+
+    log_odds: np.ndarray
+    resolution: float
+    origin: tuple[float, float] = (0.0, 0.0)
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.196
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.log_odds.shape  # type: ignore[return-value]
+
+    def probabilities(self) -> np.ndarray:
+        return 1.0 - 1.0 / (1.0 + np.exp(np.clip(self.log_odds, -50, 50)))
+
+    def states(self) -> np.ndarray:
+        """FREE / UNKNOWN / OCCUPIED per cell, by the grid's thresholds (map_server trinary)."""
+        p = self.probabilities()
+        out = np.full(p.shape, UNKNOWN, dtype=np.uint8)
+        out[p > self.occupied_thresh] = OCCUPIED
+        out[p < self.free_thresh] = FREE
+        return out
+
+    def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
+        """Integer (ix, iy) of world points (n, 2); may fall outside the grid."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return np.floor((xy - np.asarray(self.origin)) / self.resolution).astype(np.int64)
+
+    def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
+        """World x (w,) and y (h,) of the cell centres."""
+        h, w = self.shape
+        xs = self.origin[0] + (np.arange(w) + 0.5) * self.resolution
+        ys = self.origin[1] + (np.arange(h) + 0.5) * self.resolution
+        return xs, ys
+
+    def to_image(self) -> np.ndarray:
+        """The ROS image (top row = highest y): 0 occupied, 254 free, 205 unknown."""
+        st = self.states()
+        img = np.full(st.shape, 205, dtype=np.uint8)
+        img[st == FREE] = 254
+        img[st == OCCUPIED] = 0
+        return np.flipud(img)
+
+    def save_ros(self, yaml_path: str | Path) -> Path:
+        """Write ``<stem>.pgm`` and ``<stem>.yaml`` in the map_server format; returns the YAML path."""
+        yaml_path = Path(yaml_path).with_suffix(".yaml")
+        pgm_path = yaml_path.with_suffix(".pgm")
+        img = self.to_image()
+        header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
+        _atomic_write_bytes(pgm_path, header + img.tobytes())
+        meta = {
+            "image": pgm_path.name,
+            "resolution": float(self.resolution),
+            "origin": [float(self.origin[0]), float(self.origin[1]), 0.0],
+            "negate": 0,
+            "occupied_thresh": float(self.occupied_thresh),
+            "free_thresh": float(self.free_thresh),
+            "mode": "trinary",
+        }
+        _atomic_write_bytes(yaml_path, yaml.safe_dump(meta, sort_keys=False).encode())
+        return yaml_path
+
+    @classmethod
+    def load_ros(cls, yaml_path: str | Path) -> OccupancyGrid:
+        """Read a map_server map the way map_server does (trinary; ``negate`` honoured)."""
+        yaml_path = Path(yaml_path)
+        try:
+            meta = yaml.safe_load(yaml_path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise MissionError(f"cannot read the map YAML: {exc}", file=yaml_path) from None
+        if not isinstance(meta, dict):
+            raise MissionError("a map YAML must be a mapping", file=yaml_path)
+        for key in ("image", "resolution", "origin"):
+            if key not in meta:
+                raise MissionError(f"the map YAML lacks '{key}'", file=yaml_path, field=key)
+        image_path = Path(meta["image"])
+        if not image_path.is_absolute():
+            image_path = yaml_path.parent / image_path
+        try:
+            from PIL import Image
+
+            with Image.open(image_path) as im:
+                arr = np.asarray(im.convert("L") if im.mode not in ("L", "I", "I;16") else im, dtype=float)
+                if im.mode in ("RGB", "RGBA"):
+                    arr = np.asarray(im.convert("RGB"), dtype=float).mean(axis=2)
+        except OSError as exc:
+            raise MissionError(f"cannot read the map image {image_path}: {exc}", file=yaml_path, field="image") from None
+        if arr.max(initial=0) > 255:
+            arr = arr * 255.0 / arr.max()
+        negate = int(meta.get("negate", 0))
+        p = arr / 255.0 if negate else (255.0 - arr) / 255.0
+        occ_t = float(meta.get("occupied_thresh", 0.65))
+        free_t = float(meta.get("free_thresh", 0.196))
+        lo = np.zeros(p.shape)
+        lo[p > occ_t] = _LOGODDS_MAX
+        lo[p < free_t] = -_LOGODDS_MAX
+        origin = meta["origin"]
+        return cls(np.flipud(lo).copy(), float(meta["resolution"]), (float(origin[0]), float(origin[1])), occ_t, free_t)
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,307 @@
+"""Mission files: YAML, loaded safely, validated by pydantic, errors located to file/line/field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+
+from covplan.errors import CovplanError, MissionError
+from covplan.interfaces import Options
+from covplan.registry import Registry
+
+Point = tuple[float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class AreaSpec(_Strict):
+    """Where the area comes from (inline polygon or a file) and how it is prepared."""
+
+    polygon: list[Point] | None = Field(None, description="outer boundary vertices, metres")
+    holes: list[list[Point]] = Field(default_factory=list, description="obstacle rings inside the boundary")
+    file: str | None = Field(
+        None, description="GeoJSON, WKT or ROS map_server YAML, relative to the mission file"
+    )
+    feature: str | int | None = Field(
+        None, description="which feature of a GeoJSON collection: its properties.id/name, or its index"
+    )
+    repair: bool = Field(False, description="repair an invalid polygon (shapely make_valid) and report what changed")
+    simplify_tolerance: float = Field(0.10, ge=0, description="Douglas-Peucker tolerance, metres")
+    # occupancy-grid maps
+    unknown_as_obstacle: bool = Field(True, description="treat unknown map cells as obstacles")
+    min_hole_area: float = Field(0.25, ge=0, description="drop obstacles smaller than this (m^2)")
+    min_component_area: float = Field(1.0, ge=0, description="drop free specks smaller than this (m^2)")
+    clean_radius: float = Field(0.1, ge=0, description="morphological opening of free space, metres")
+    erode: float = Field(0.0, ge=0, description="shrink the free space by this much (e.g. robot radius)")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> AreaSpec:
+        if (self.polygon is None) == (self.file is None):
+            raise ValueError("give exactly one of 'polygon' or 'file'")
+        if self.file is not None and self.holes:
+            raise ValueError("'holes' go with an inline 'polygon', not with 'file'")
+        return self
+
+
+class StageSpec(BaseModel):
+    """A stage: which plugin, plus that plugin's options (validated against its ``Params``)."""
+
+    model_config = ConfigDict(extra="allow")
+    plugin: str
+
+
+class RobotSpec(StageSpec):
+    """The robot: plugin, swath and footprint, plus the plugin's own options."""
+
+    plugin: str = "simulated"
+    coverage_width: float = Field(0.5, gt=0, description="swath width, metres")
+    sweep_spacing: float | None = Field(None, gt=0, description="distance between sweeps; default coverage_width")
+    radius: float = Field(0.17, ge=0, description="footprint radius, metres (Create 2: 0.17)")
+    world: AreaSpec | None = Field(None, description="the true world for simulators; default the area")
+
+    @property
+    def spacing(self) -> float:
+        return self.sweep_spacing if self.sweep_spacing is not None else self.coverage_width
+
+
+class OnlineSpec(_Strict):
+    """Settings of the closed loop (``covplan run``)."""
+
+    dt: float = Field(0.05, gt=0, description="control period, seconds")
+    scan_period: float = Field(0.2, gt=0, description="seconds between SLAM corrections")
+    max_duration: float = Field(3600.0, gt=0, description="simulated-time budget, seconds")
+    max_distance: float | None = Field(None, gt=0, description="driven-distance budget, metres")
+    coverage_target: float = Field(1.0, gt=0, le=1.0, description="stop once this ratio is covered")
+    coverage_resolution: float = Field(0.05, gt=0, description="coverage grid cell, metres")
+    deviation_tolerance: float = Field(0.5, gt=0, description="re-join or re-plan beyond this cross-track error")
+    area_update_interval: float = Field(10.0, gt=0, description="seconds between dynamic area updates")
+    epsilon_th: float | None = Field(None, gt=0, description="area-error threshold m^2; default avg sweep x radius")
+    replan: bool = True
+    coverage_correction: bool = True
+
+
+SINGLE_STAGES = ("decomposition", "pattern", "stitching", "transit", "slam", "controller")
+STAGE_KINDS = {**{k: k for k in SINGLE_STAGES}, "robot": "robot"}
+_ROBOT_CORE_KEYS = set(RobotSpec.model_fields) - {"plugin"}
+
+
+class Mission(_Strict):
+    """A whole mission: area, start, robot and one plugin per stage."""
+
+    name: str = Field(..., pattern=r"^[A-Za-z0-9_.\-]+$")
+    seed: int = 0
+    area: AreaSpec
+    start: Point | None = Field(None, description="start point; default the first boundary vertex")
+    robot: RobotSpec = Field(default_factory=RobotSpec)
+    decomposition: StageSpec = Field(default_factory=lambda: StageSpec(plugin="msa_ear_clip"))
+    pattern: StageSpec = Field(default_factory=lambda: StageSpec(plugin="boustrophedon"))
+    stitching: StageSpec = Field(default_factory=lambda: StageSpec(plugin="modified_tsp"))
+    transit: StageSpec = Field(default_factory=lambda: StageSpec(plugin="visibility"))
+    slam: StageSpec = Field(default_factory=lambda: StageSpec(plugin="odometry"))
+    controller: StageSpec = Field(default_factory=lambda: StageSpec(plugin="pure_pursuit"))
+    online: OnlineSpec = Field(default_factory=OnlineSpec)
+
+    _source: Path | None = PrivateAttr(None)
+    _lines: dict[tuple, int] = PrivateAttr(default_factory=dict)
+    _params: dict[str, Options] = PrivateAttr(default_factory=dict)
+
+    @field_validator("decomposition", "pattern", "stitching", "transit", "slam", "controller", mode="before")
+    @classmethod
+    def _stage_shorthand(cls, v: Any) -> Any:
+        return {"plugin": v} if isinstance(v, str) else v
+
+    @property
+    def source(self) -> Path | None:
+        """The mission file, if it came from one."""
+        return self._source
+
+    @property
+    def base_dir(self) -> Path:
+        return self._source.parent if self._source else Path.cwd()
+
+    def params(self, stage: str) -> Options:
+        """The validated options of the plugin chosen for ``stage``."""
+        return self._params[stage]
+
+    def stage(self, stage: str) -> StageSpec:
+        return getattr(self, stage)
+
+    def resolve_path(self, p: str) -> Path:
+        path = Path(p).expanduser()
+        return path if path.is_absolute() else self.base_dir / path
+
+    def resolved(self, version: str) -> dict[str, Any]:
+        """The mission with every default filled in, as written to ``mission.resolved.yaml``."""
+        data = self.model_dump(mode="json", exclude={"robot"})
+        data["area"] = self.area.model_dump(mode="json")
+        if self.area.file:
+            data["area"]["file"] = str(self.resolve_path(self.area.file))
+        robot = self.robot.model_dump(mode="json", include=_ROBOT_CORE_KEYS)
+        robot["plugin"] = self.robot.plugin
+        if "robot" in self._params:
+            robot.update(self._params["robot"].model_dump(mode="json"))
+        data["robot"] = robot
+        for stage in SINGLE_STAGES:
+            spec = {"plugin": self.stage(stage).plugin}
+            if stage in self._params:
+                spec.update(self._params[stage].model_dump(mode="json"))
+            data[stage] = spec
+        data["covplan_version"] = version
+        return data
+
+    def line_of(self, loc: tuple) -> int | None:
+        """The YAML line of the longest prefix of ``loc`` found in the file (1-based)."""
+        for n in range(len(loc), -1, -1):
+            if loc[:n] in self._lines:
+                return self._lines[loc[:n]]
+        return None
+
+
+def _line_map(text: str) -> dict[tuple, int]:
+    """Map every key path of a YAML document to its 1-based line."""
+    lines: dict[tuple, int] = {}
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return lines
+
+    def walk(node: yaml.Node, path: tuple) -> None:
+        lines.setdefault(path, node.start_mark.line + 1)
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                child = path + (key.value,)
+                lines[child] = key.start_mark.line + 1
+                walk(value, child)
+                lines[child] = key.start_mark.line + 1
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                walk(item, path + (i,))
+
+    if root is not None:
+        walk(root, ())
+    return lines
+
+
+def _field_path(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    """Drop pydantic's union/function tags from an error location."""
+    return tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
+
+
+def read_yaml(path: Path) -> tuple[Any, dict[tuple, int]]:
+    """Read a YAML file safely; returns (data, line map). Raises MissionError with the line."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise MissionError(f"cannot read the file: {exc.strerror or exc}", file=path) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise MissionError(
+            f"not valid YAML: {problem}", file=path, line=mark.line + 1 if mark else None
+        ) from None
+    return data, _line_map(text)
+
+
+def load_mission(
+    source: str | Path | dict[str, Any], registry: Registry | None = None
+) -> Mission:
+    """Load and validate a mission from a YAML file or a dict, including every plugin's options.
+
+    :raises MissionError: naming the file, the YAML line and the field path.
+    """
+    if registry is None:
+        from covplan.plugins import default_registry
+
+        registry = default_registry()
+    path: Path | None = None
+    lines: dict[tuple, int] = {}
+    if isinstance(source, dict):
+        data = source
+    else:
+        path = Path(source)
+        data, lines = read_yaml(path)
+    if not isinstance(data, dict):
+        raise MissionError("a mission file must be a YAML mapping (key: value)", file=path, line=1)
+    try:
+        mission = Mission.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = _clean_loc(tuple(err["loc"]))
+        line = _lookup(lines, loc)
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = f"unknown key '{loc[-1]}'" + _suggest(loc, data)
+        elif err["type"] == "missing":
+            msg = "this required key is missing"
+        more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
+        raise MissionError(msg + more, file=path, line=line, field=_field_path(loc) or None) from None
+    mission._source = path.resolve() if path else None
+    mission._lines = lines
+    _validate_plugins(mission, registry, path)
+    return mission
+
+
+def _lookup(lines: dict[tuple, int], loc: tuple) -> int | None:
+    for n in range(len(loc), -1, -1):
+        if loc[:n] in lines:
+            return lines[loc[:n]]
+    return None
+
+
+def _suggest(loc: tuple, data: dict[str, Any]) -> str:
+    import difflib
+
+    model: type[BaseModel] = Mission
+    for part in loc[:-1]:
+        field = model.model_fields.get(str(part))
+        ann = getattr(field, "annotation", None) if field else None
+        candidates = [a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if not candidates:
+            return ""
+        model = candidates[0]
+    close = difflib.get_close_matches(str(loc[-1]), list(model.model_fields), n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -> None:
+    """Check that each stage's plugin exists and that its options fit the plugin's Params."""
+    for stage, kind in STAGE_KINDS.items():
+        spec: StageSpec = mission.stage(stage)
+        loc = (stage, "plugin")
+        try:
+            entry = registry.get(kind, spec.plugin)
+        except CovplanError as exc:
+            line = mission.line_of(loc) if (stage,) in mission._lines else None
+            msg = str(exc) if line or path is None else f"{exc} (the default for '{stage}')"
+            raise MissionError(msg, file=path, line=line, field=_field_path(loc)) from None
+        options = dict(spec.model_extra or {})
+        try:
+            mission._params[stage] = entry.cls.Params.model_validate(options)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            oloc = (stage,) + _clean_loc(tuple(err["loc"]))
+            if err["type"] == "extra_forbidden":
+                valid = ", ".join(entry.cls.Params.model_fields) or "none"
+                msg = f"plugin '{spec.plugin}' has no option '{oloc[-1]}' (its options: {valid})"
+            else:
+                msg = f"plugin '{spec.plugin}': {err['msg']}"
+            raise MissionError(msg, file=path, line=mission.line_of(oloc), field=_field_path(oloc)) from None
+
+
+def mission_schema() -> dict[str, Any]:
+    """The JSON Schema of mission files (core keys; plugin options are listed by ``covplan plugins``)."""
+    return Mission.model_json_schema()

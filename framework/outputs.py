@@ -1,0 +1,118 @@
+"""Run outputs, a stable contract: mission.resolved.yaml, path.geojson, cells.geojson, metrics.json.
+
+Every file is written atomically (temp file in the same directory, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+from shapely.geometry import mapping
+
+from covplan.types import Plan
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a crash leaves either the old file or the new one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_json(path: Path, data: Any) -> None:
+    atomic_write_text(path, json.dumps(_finite(data), indent=2, sort_keys=True) + "\n")
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
+def default_run_dir(name: str, root: Path = Path("runs")) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    return root / f"{name}-{stamp}"
+
+
+def path_feature_collection(plan: Plan) -> dict[str, Any]:
+    path = plan.path
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"role": "path", "length_m": plan.metrics.get("path_length_m")},
+            "geometry": {"type": "LineString", "coordinates": path.tolist()},
+        },
+        {
+            "type": "Feature",
+            "properties": {"role": "start"},
+            "geometry": {"type": "Point", "coordinates": plan.start.tolist()},
+        },
+    ]
+    for i, seg in enumerate(plan.segments):
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"role": "segment", "kind": seg.kind, "cell": seg.cell, "order": i},
+                "geometry": {"type": "LineString", "coordinates": seg.points.tolist()},
+            }
+        )
+    return {"type": "FeatureCollection", "features": features}
+
+
+def cells_feature_collection(plan: Plan) -> dict[str, Any]:
+    order = {v.cell: pos for pos, v in enumerate(plan.visits)}
+    features = []
+    for i, (cell, pat) in enumerate(zip(plan.cells, plan.patterns, strict=True)):
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {
+                    "cell": order.get(i),
+                    "decomposition_index": i,
+                    "variant": plan.visits[order[i]].variant if i in order else None,
+                    "sweep_angle_deg": math.degrees(pat.angle),
+                    "n_lines": len(pat.lines),
+                    "area_m2": cell.area,
+                },
+                "geometry": mapping(cell),
+            }
+        )
+    features.sort(key=lambda f: (f["properties"]["cell"] is None, f["properties"]["cell"]))
+    return {"type": "FeatureCollection", "features": features}
+
+
+def write_plan_outputs(out_dir: Path, plan: Plan, resolved_mission: dict[str, Any]) -> None:
+    """Write the plan's part of the run-output contract into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / "mission.resolved.yaml", yaml.safe_dump(resolved_mission, sort_keys=False))
+    atomic_write_json(out_dir / "path.geojson", path_feature_collection(plan))
+    atomic_write_json(out_dir / "cells.geojson", cells_feature_collection(plan))
+    write_metrics(out_dir, plan.metrics)
+
+
+def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
+    atomic_write_json(out_dir / "metrics.json", {k: _plain(v) for k, v in metrics.items()})
+
+
+def _plain(v: Any) -> Any:
+    try:
+        return float(v) if not isinstance(v, str | bool | int | type(None) | list | dict) else v
+    except (TypeError, ValueError):
+        return str(v)

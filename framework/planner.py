@@ -1,0 +1,151 @@
+"""The offline pipeline: area -> decomposition -> sweep patterns -> stitching -> route."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+from shapely.ops import nearest_points
+
+from covplan.area import PreparedArea, prepare_area
+from covplan.errors import PlanningError
+from covplan.interfaces import PlanContext, Plugin, TransitPlanner
+from covplan.metrics import plan_metrics
+from covplan.mission import Mission, load_mission
+from covplan.registry import Registry
+from covplan.types import CellPattern, Plan, Segment, Visit
+
+
+def instantiate(mission: Mission, stage: str, registry: Registry) -> Plugin:
+    """The plugin object chosen for ``stage``, built with its validated options."""
+    from covplan.mission import STAGE_KINDS
+
+    entry = registry.get(STAGE_KINDS[stage], mission.stage(stage).plugin)
+    return entry.cls(mission.params(stage))
+
+
+def _as_mission(mission: Mission | str | Path | dict[str, Any], registry: Registry | None) -> tuple[Mission, Registry]:
+    if registry is None:
+        from covplan.plugins import default_registry
+
+        registry = default_registry()
+    if not isinstance(mission, Mission):
+        mission = load_mission(mission, registry)
+    return mission, registry
+
+
+def start_point(mission: Mission, area: Polygon) -> np.ndarray:
+    if mission.start is not None:
+        return np.array(mission.start, dtype=float)
+    return np.asarray(area.exterior.coords[0], dtype=float)
+
+
+def check_partition(area: Polygon, cells: list[Polygon], rel_tol: float = 1e-9) -> None:
+    """Raise PlanningError unless the cells' union is the area and their interiors are disjoint."""
+    total = sum(c.area for c in cells)
+    union = shapely.union_all(cells)
+    a = area.area
+    if abs(union.symmetric_difference(area).area) > max(rel_tol * a, 1e-12) * 10 or abs(total - a) > 1e-6 * a:
+        raise PlanningError(
+            f"the decomposition does not partition the area: cells sum to {total:.6f} m^2, "
+            f"union differs from the area by {union.symmetric_difference(area).area:.3g} m^2 (area {a:.6f})"
+        )
+
+
+def plan_area(
+    area: Polygon,
+    start: np.ndarray,
+    *,
+    decomposer,
+    pattern,
+    stitcher,
+    transit: TransitPlanner,
+    spacing: float,
+    width: float,
+    seed: int = 0,
+    check: bool = True,
+) -> Plan:
+    """Plan over an already prepared polygon; the pure core of :func:`plan_mission`."""
+    t0 = time.perf_counter()
+    context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern)
+    cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
+    if check:
+        check_partition(area, cells)
+    patterns: list[CellPattern] = []
+    kept: list[Polygon] = []
+    for c in cells:
+        pat = pattern.pattern(c, spacing, width, len(kept), area)
+        if pat.lines:
+            patterns.append(pat)
+            kept.append(c)
+    if not patterns:
+        raise PlanningError("no cell is wide enough for a single sweep line")
+    transit.prepare(area, seed)
+    entry = start
+    pre: list[Segment] = []
+    if not area.covers(Point(start)):
+        # outside start: go straight to the nearest boundary point, nudged inside
+        _, p = nearest_points(Point(start), area)
+        inside = np.array([p.x, p.y])
+        probe = area.buffer(-1e-6).exterior if area.buffer(-1e-6).geom_type == "Polygon" else None
+        if probe is not None:
+            q = probe.interpolate(probe.project(Point(inside)))
+            inside = np.array([q.x, q.y])
+        pre.append(Segment("transit", np.array([start, inside])))
+        entry = inside
+    visits = stitcher.stitch(patterns, entry, transit)
+    _check_visits(visits, len(patterns))
+    segments = list(pre)
+    current = entry
+    for v in visits:
+        pat = patterns[v.cell]
+        s, _ = pat.endpoints(v.variant)
+        if not np.allclose(current, s, atol=1e-9):
+            segments.append(Segment("transit", transit.link(current, s)))
+        for kind, pts in pat.variant_segments(v.variant):
+            segments.append(Segment(kind, pts, v.cell))
+        current = pat.endpoints(v.variant)[1]
+    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments)
+    plan.metrics = plan_metrics(plan, spacing, width)
+    plan.metrics["planning_time_s"] = time.perf_counter() - t0
+    return plan
+
+
+def _check_visits(visits: list[Visit], n: int) -> None:
+    seen = sorted(v.cell for v in visits)
+    if seen != list(range(n)):
+        raise PlanningError(f"the stitcher did not visit every cell exactly once (got {seen}, expected 0..{n - 1})")
+    bad = [v for v in visits if v.variant not in (0, 1, 2, 3)]
+    if bad:
+        raise PlanningError(f"the stitcher returned invalid pattern variants: {bad}")
+
+
+def prepare(mission: Mission) -> PreparedArea:
+    start = tuple(mission.start) if mission.start is not None else None
+    return prepare_area(mission.area, mission.base_dir, start)
+
+
+def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Registry | None = None) -> Plan:
+    """The offline plan of a mission: prepare the area, then :func:`plan_area` with its plugins."""
+    t0 = time.perf_counter()
+    mission, registry = _as_mission(mission, registry)
+    prepared = prepare(mission)
+    area = prepared.polygon
+    plan = plan_area(
+        area,
+        start_point(mission, area),
+        decomposer=instantiate(mission, "decomposition", registry),
+        pattern=instantiate(mission, "pattern", registry),
+        stitcher=instantiate(mission, "stitching", registry),
+        transit=instantiate(mission, "transit", registry),  # type: ignore[arg-type]
+        spacing=mission.robot.spacing,
+        width=mission.robot.coverage_width,
+        seed=mission.seed,
+    )
+    plan.metrics["planning_time_s"] = time.perf_counter() - t0
+    plan.notes = prepared.notes
+    return plan

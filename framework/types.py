@@ -1,0 +1,235 @@
+"""Plain value types shared by the core and every plugin.
+
+Coordinates are metres in the area's frame, angles radians, times seconds. Arrays are numpy
+``float64`` with shape ``(n, 2)`` for point sequences.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from shapely.geometry import Polygon
+
+SegmentKind = Literal["sweep", "turn", "transit"]
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """A planar pose: position in metres, heading in radians (CCW from +x)."""
+
+    x: float
+    y: float
+    theta: float
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta], dtype=float)
+
+    def compose(self, delta: Pose2D) -> Pose2D:
+        """This pose followed by ``delta`` expressed in this pose's frame."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return Pose2D(
+            self.x + c * delta.x - s * delta.y,
+            self.y + s * delta.x + c * delta.y,
+            wrap_angle(self.theta + delta.theta),
+        )
+
+    def between(self, other: Pose2D) -> Pose2D:
+        """The relative pose of ``other`` in this pose's frame (``self.compose(r) == other``)."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        dx, dy = other.x - self.x, other.y - self.y
+        return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(other.theta - self.theta))
+
+
+def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
+    """Wrap an angle (or array of angles) to [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class Scan:
+    """One 2D laser scan in the robot frame: beam angles, ranges (``nan`` = no return)."""
+
+    t: float
+    angles: np.ndarray
+    ranges: np.ndarray
+    max_range: float
+
+    def points(self) -> np.ndarray:
+        """Valid returns as (n, 2) points in the robot frame."""
+        ok = np.isfinite(self.ranges) & (self.ranges < self.max_range)
+        r, a = self.ranges[ok], self.angles[ok]
+        return np.column_stack((r * np.cos(a), r * np.sin(a)))
+
+
+@dataclass(frozen=True)
+class Odometry:
+    """An odometry increment since the previous reading, in the previous pose's frame."""
+
+    t: float
+    delta: Pose2D
+
+
+@dataclass(frozen=True)
+class Health:
+    """What a robot reports about itself. ``faults`` is empty while all is well."""
+
+    battery_ratio: float | None = None
+    voltage_v: float | None = None
+    current_a: float | None = None
+    bumper_left: bool = False
+    bumper_right: bool = False
+    wheel_drop: bool = False
+    faults: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not (self.faults or self.bumper_left or self.bumper_right or self.wheel_drop)
+
+
+@dataclass
+class CellPattern:
+    """The boustrophedon pattern of one cell.
+
+    ``lines`` are the sweep lines in sweeping order, each a (2, 2) array traversed from its first
+    to its second point in variant 0. The four variants (``k`` in 0..3) are the classic start/end
+    pairs: bit 0 reverses the order of the lines (start from the other side of the cell), bit 1
+    flips the direction of travel on the first line.
+
+    ``spurs[i, e, side]`` (optional, NaN where absent) is a point the path visits and returns from
+    at end ``e`` of line ``i``, on the side of the previous (``side`` 0) or next (1) line: it sweeps
+    the corner a flat-capped swath would miss where a line ends short of a wall.
+    """
+
+    index: int
+    cell: Polygon
+    angle: float
+    lines: list[np.ndarray]
+    spurs: np.ndarray | None = None
+
+    def _traversal(self, k: int) -> list[tuple[int, bool]]:
+        """(line index, forward?) in the order variant ``k`` sweeps them."""
+        order = range(len(self.lines) - 1, -1, -1) if k & 1 else range(len(self.lines))
+        forward = not (k & 2)
+        out = []
+        for i in order:
+            out.append((i, forward))
+            forward = not forward
+        return out
+
+    def _spur(self, i: int, end: int, side: int) -> np.ndarray | None:
+        if self.spurs is None:
+            return None
+        p = self.spurs[i, end, side]
+        return None if np.isnan(p).any() else p
+
+    def variant(self, k: int) -> np.ndarray:
+        """The pattern polyline for variant ``k``: sweeps joined by turns (and spurs), (n, 2)."""
+        pts: list[np.ndarray] = []
+        for _, p in self.variant_segments(k):
+            pts.extend(p[1:] if pts and np.array_equal(pts[-1], p[0]) else p)
+        return np.asarray(pts, dtype=float).reshape(-1, 2)
+
+    def variant_segments(self, k: int) -> list[tuple[SegmentKind, np.ndarray]]:
+        """Variant ``k`` as ("sweep" | "turn", points) pieces; consecutive pieces share ends."""
+        trav = self._traversal(k)
+        out: list[tuple[SegmentKind, np.ndarray]] = []
+        turn: list[np.ndarray] = []
+        for pos, (i, fwd) in enumerate(trav):
+            e_in, e_out = (0, 1) if fwd else (1, 0)
+            line = self.lines[i]
+            prev_i = trav[pos - 1][0] if pos > 0 else None
+            next_i = trav[pos + 1][0] if pos + 1 < len(trav) else None
+            turn.append(line[e_in])
+            for side in self._spur_sides(i, prev_i, next_i):
+                sp = self._spur(i, e_in, side)
+                if sp is not None:
+                    turn.extend([sp, line[e_in]])
+            if len(turn) > 1:
+                out.append(("turn", np.asarray(turn)))
+            out.append(("sweep", np.asarray([line[e_in], line[e_out]])))
+            turn = [line[e_out]]
+            for side in self._spur_sides(i, next_i, prev_i):
+                sp = self._spur(i, e_out, side)
+                if sp is not None:
+                    turn.extend([sp, line[e_out]])
+        if len(turn) > 1:
+            out.append(("turn", np.asarray(turn)))
+        return out
+
+    def _spur_sides(self, i: int, connected: int | None, other: int | None) -> tuple[int, ...]:
+        """Sides needing a spur at the end of line ``i`` joined to line ``connected`` (or free)."""
+        if connected is not None:
+            return (0,) if connected > i else (1,)
+        if other is not None:  # a free end: the side toward the neighbour
+            return (1,) if other > i else (0,)
+        return (0, 1)
+
+    def endpoints(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(start, end) points of variant ``k``."""
+        trav = self._traversal(k)
+        i0, f0 = trav[0]
+        i1, f1 = trav[-1]
+        start = self.lines[i0][0 if f0 else 1]
+        end = self.lines[i1][1 if f1 else 0]
+        return start.copy(), end.copy()
+
+    @property
+    def sweep_length(self) -> float:
+        return float(sum(np.linalg.norm(line[1] - line[0]) for line in self.lines))
+
+    @property
+    def centroid(self) -> np.ndarray:
+        c = self.cell.centroid
+        return np.array([c.x, c.y])
+
+
+@dataclass
+class Segment:
+    """A piece of the route: a sweep line, a turn between sweeps, or a transit between cells."""
+
+    kind: SegmentKind
+    points: np.ndarray
+    cell: int | None = None
+
+    @property
+    def length(self) -> float:
+        if len(self.points) < 2:
+            return 0.0
+        return float(np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum())
+
+
+@dataclass
+class Visit:
+    """One cell in the route: which pattern (cell index) and which variant."""
+
+    cell: int
+    variant: int
+
+
+@dataclass
+class Plan:
+    """The offline planner's result: cells, their patterns, the visiting order and the route."""
+
+    area: Polygon
+    start: np.ndarray
+    cells: list[Polygon]
+    patterns: list[CellPattern]
+    visits: list[Visit]
+    segments: list[Segment]
+    metrics: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def path(self) -> np.ndarray:
+        """The whole route as one (n, 2) polyline starting at the start point."""
+        pts: list[np.ndarray] = [self.start.reshape(1, 2)]
+        for seg in self.segments:
+            p = seg.points
+            if len(p) and np.allclose(p[0], pts[-1][-1]):
+                p = p[1:]
+            if len(p):
+                pts.append(p)
+        return np.vstack(pts)

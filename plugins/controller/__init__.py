@@ -1,0 +1,8 @@
+"""Built-in controller plugins."""
+
+from covplan import hookimpl
+
+
+@hookimpl
+def covplan_register(registry):
+    pass

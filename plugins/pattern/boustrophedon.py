@@ -1,0 +1,170 @@
+"""Boustrophedon sweep pattern in each cell's Minimum-Sum-of-Altitudes direction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from pydantic import Field
+from shapely.geometry import LineString, Polygon
+
+from covplan.geometry import msa_direction, rotate_points
+from covplan.interfaces import Options, PatternPlanner
+from covplan.types import CellPattern
+
+
+class BoustrophedonParams(Options):
+    angle_deg: float | None = Field(
+        None, description="fixed sweep direction in degrees; default: each cell's MSA direction"
+    )
+    spurs: bool = Field(True, description="sweep the corners at wall-side line ends with short spurs")
+    spur_fraction: float = Field(0.5, ge=0, le=1, description="spur length as a fraction of the spacing")
+
+
+def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """For a convex ring in a frame where lines are horizontal: (len(ys), 2) x-extent at each y.
+
+    Rows where the line misses the ring are NaN. Vectorised over edges and lines.
+    """
+    a = ring
+    b = np.roll(ring, -1, axis=0)
+    y0, y1 = a[:, 1][None, :], b[:, 1][None, :]
+    x0, x1 = a[:, 0][None, :], b[:, 0][None, :]
+    y = ys[:, None]
+    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
+    hit = (y >= lo) & (y <= hi) & (hi > lo)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (y - y0) / (y1 - y0)
+    x = np.where(hit, x0 + t * (x1 - x0), np.nan)
+    # horizontal edges lying on the line contribute both end points
+    flat = (np.abs(y0 - y1) <= 1e-12) & (np.abs(y - y0) <= 1e-12)
+    xa = np.where(flat, np.minimum(x0, x1), np.nan)
+    xb = np.where(flat, np.maximum(x0, x1), np.nan)
+    allx = np.concatenate([x, xa, xb], axis=1)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.column_stack((np.nanmin(allx, axis=1), np.nanmax(allx, axis=1)))
+
+
+def sweep_offsets(lo: float, hi: float, spacing: float, width: float) -> np.ndarray:
+    """Line positions across [lo, hi]: outermost lines half a swath in, at most ``spacing`` apart."""
+    span = hi - lo
+    if span <= width + 1e-12:
+        return np.array([(lo + hi) / 2.0])
+    n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
+    return np.linspace(lo + width / 2.0, hi - width / 2.0, n)
+
+
+class Boustrophedon(PatternPlanner):
+    """Back-and-forth sweeps parallel to the cell's MSA edge (paper Eq. 3), spaced at most the
+    sweep spacing apart, outermost lines inset by half a swath; ends trimmed half a swath short of
+    walls (never of edges shared with other cells) so the swath does not spill outside the area."""
+
+    name = "boustrophedon"
+    description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
+    Params = BoustrophedonParams
+
+    def __init__(self, params: BoustrophedonParams | None = None) -> None:
+        super().__init__(params)
+        self._inner_cache: tuple[int, object] | None = None
+
+    def _angle(self, cell: Polygon) -> float:
+        if self.params.angle_deg is not None:
+            return math.radians(self.params.angle_deg)
+        return msa_direction(cell)[1]
+
+    def _raw_lines(self, cell: Polygon, spacing: float, width: float) -> tuple[float, np.ndarray]:
+        """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull."""
+        angle = self._angle(cell)
+        ring = rotate_points(np.asarray(cell.convex_hull.exterior.coords)[:-1], angle)
+        ys = sweep_offsets(ring[:, 1].min(), ring[:, 1].max(), spacing, width)
+        spans = line_spans(ring, ys)
+        ok = np.isfinite(spans).all(axis=1)
+        ys, spans = ys[ok], spans[ok]
+        local = np.stack(
+            [np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1
+        )
+        world = rotate_points(local.reshape(-1, 2), -angle).reshape(-1, 2, 2)
+        return angle, world
+
+    def cost(self, cell: Polygon, spacing: float, width: float) -> float:
+        """Sweep plus turn length of the pattern over the cell's hull, without spurs: O(n + lines)."""
+        _, lines = self._raw_lines(cell, spacing, width)
+        if len(lines) == 0:
+            return 0.0
+        sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()
+        ends = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[:-1, 1], lines[:-1, 0])
+        starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
+        return float(sweep + np.linalg.norm(starts - ends, axis=1).sum())
+
+    def _inner(self, area: Polygon, width: float):
+        key = (id(area), width)
+        if self._inner_cache is None or self._inner_cache[0] != key:
+            scale = max(1.0, max(abs(c) for c in area.bounds))
+            inner = area.buffer(-width / 2.0 + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
+            shapely.prepare(inner)
+            self._inner_cache = (key, inner)
+        return self._inner_cache[1]
+
+    def pattern(
+        self, cell: Polygon, spacing: float, width: float, index: int = 0, area: Polygon | None = None
+    ) -> CellPattern:
+        angle, raw = self._raw_lines(cell, spacing, width)
+        if not cell.equals(cell.convex_hull):
+            raw = self._clip_to(raw, cell)
+        lines = raw
+        trimmed = np.zeros((len(lines), 2), dtype=bool)
+        if area is not None and len(lines):
+            inner = self._inner(area, width)
+            lines = self._clip_to(raw, inner, keep_when_empty=True)
+            trimmed = np.linalg.norm(lines - raw, axis=2) > 1e-7
+        spurs = None
+        if self.params.spurs and trimmed.any() and area is not None:
+            spurs = self._spurs(lines, trimmed, angle, spacing, self._inner(area, width))
+        return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
+
+    @staticmethod
+    def _clip_to(lines: np.ndarray, region, keep_when_empty: bool = False) -> np.ndarray:
+        """Each line clipped to ``region``; the longest piece kept (lines are convex-cell chords)."""
+        geoms = shapely.linestrings(lines)
+        clipped = shapely.intersection(geoms, region)
+        out = lines.copy()
+        for i, g in enumerate(clipped):
+            pieces = [p for p in getattr(g, "geoms", [g]) if isinstance(p, LineString) and not p.is_empty]
+            if not pieces:
+                if not keep_when_empty:
+                    out[i] = np.nan
+                continue
+            best = max(pieces, key=lambda p: p.length)
+            c = np.asarray(best.coords)[[0, -1]]
+            if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) < 0:
+                c = c[::-1]
+            out[i] = c
+        return out[np.isfinite(out).all(axis=(1, 2))]
+
+    def _spurs(self, lines: np.ndarray, trimmed: np.ndarray, angle: float, spacing: float, inner) -> np.ndarray:
+        """Spur tips at trimmed ends, perpendicular to the lines, clipped to the inner area."""
+        n = len(lines)
+        normal = np.array([-math.sin(angle), math.cos(angle)])
+        if n > 1 and np.dot(lines[-1, 0] - lines[0, 0], normal) < 0:
+            normal = -normal
+        length = self.params.spur_fraction * spacing
+        spurs = np.full((n, 2, 2, 2), np.nan)
+        if length <= 0:
+            return spurs
+        idx = np.argwhere(trimmed)
+        if not len(idx):
+            return spurs
+        bases = lines[idx[:, 0], idx[:, 1]]
+        for side, sign in ((0, -1.0), (1, 1.0)):
+            tips = bases + sign * length * normal
+            segs = shapely.linestrings(np.stack([bases, tips], axis=1))
+            inside = shapely.covers(inner, segs)
+            for (i, e), ok, tip in zip(idx, inside, tips, strict=True):
+                if ok:
+                    spurs[i, e, side] = tip
+        return spurs
