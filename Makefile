@@ -19,7 +19,7 @@ demo: $(STAMP)
 	$(BIN)/covplan run missions/demo.yaml --out runs/demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -13,11 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import shapely
+from covplan.errors import GeometryError, MissionError
 from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
 from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
-
-from covplan.errors import GeometryError, MissionError
 
 
 @dataclass
@@ -252,9 +251,8 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Pol
     than ``min_hole_area`` dropped -> optional erosion.
     """
     import cv2
-    from scipy import ndimage
-
     from covplan.grid import FREE, UNKNOWN, OccupancyGrid
+    from scipy import ndimage
 
     grid = OccupancyGrid.load_ros(path)
     st = grid.states()

@@ -9,7 +9,6 @@ import traceback
 from pathlib import Path
 
 import click
-
 from covplan import __version__
 from covplan.errors import CovplanError
 
@@ -187,5 +186,5 @@ def main(argv: list[str] | None = None) -> None:
     cli.main(args=argv, prog_name="covplan")
 
 
-if __name__ == "__main__":  # pragma: no cover
+if __name__ == "__main__":  # pragma: no cover - python -m covplan.cli
     main()

@@ -47,26 +47,26 @@ def msa_direction(poly: Polygon) -> tuple[float, float]:
     p = ring_coords(shapely.geometry.polygon.orient(hull, 1.0))
     n = len(p)
     best_w, best_a = math.inf, 0.0
-    j = 1
+    j = 1  # the antipodal vertex only moves forward: O(n) over all edges
     for i in range(n):
-        a, b = p[i], p[(i + 1) % n]
-        e = b - a
+        a, e = p[i], p[(i + 1) % n] - p[i]
         le = math.hypot(e[0], e[1])
         if le == 0:
             continue
-
-        def dist(k: int) -> float:
-            q = p[k % n] - a
-            return (e[0] * q[1] - e[1] * q[0]) / le
-
-        while dist(j + 1) >= dist(j) - 1e-15 * le and (j + 1) % n != i:
+        steps = 0
+        while steps < n and _span(p, a, e, le, j + 1) >= _span(p, a, e, le, j) - 1e-15 * le:
             j += 1
-            if j - i > 2 * n:
-                break
-        w = dist(j)
+            steps += 1
+        w = _span(p, a, e, le, j)
         if w < best_w - 1e-12:
             best_w, best_a = w, math.atan2(e[1], e[0])
     return float(best_w), float(best_a)
+
+
+def _span(p: np.ndarray, a: np.ndarray, e: np.ndarray, le: float, k: int) -> float:
+    """Distance of vertex ``k`` (mod n) from the line through ``a`` along ``e``."""
+    q = p[k % len(p)] - a
+    return (e[0] * q[1] - e[1] * q[0]) / le
 
 
 def rotate_points(p: np.ndarray, angle: float) -> np.ndarray:

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-
 from covplan.errors import MissionError
 
 FREE, UNKNOWN, OCCUPIED = 0, 1, 2

@@ -13,7 +13,6 @@ import pluggy
 
 if TYPE_CHECKING:
     import click
-
     from covplan.mission import Mission
     from covplan.registry import Registry
     from covplan.types import Plan

@@ -15,10 +15,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
+from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Visit
 from pydantic import BaseModel, ConfigDict
 from shapely.geometry import Polygon
-
-from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Visit
 
 if TYPE_CHECKING:
     from covplan.grid import OccupancyGrid

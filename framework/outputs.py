@@ -14,9 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from shapely.geometry import mapping
-
 from covplan.types import Plan
+from shapely.geometry import mapping
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -8,16 +8,15 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import Point, Polygon
-from shapely.ops import nearest_points
-
 from covplan.area import PreparedArea, prepare_area
-from covplan.errors import PlanningError
+from covplan.errors import GeometryError, MissionError, PlanningError
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
 from covplan.metrics import plan_metrics
 from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
 from covplan.types import CellPattern, Plan, Segment, Visit
+from shapely.geometry import Point, Polygon
+from shapely.ops import nearest_points
 
 
 def instantiate(mission: Mission, stage: str, registry: Registry) -> Plugin:
@@ -125,8 +124,18 @@ def _check_visits(visits: list[Visit], n: int) -> None:
 
 
 def prepare(mission: Mission) -> PreparedArea:
+    """The mission's area, prepared; geometry problems are reported at the area's YAML line."""
     start = tuple(mission.start) if mission.start is not None else None
-    return prepare_area(mission.area, mission.base_dir, start)
+    try:
+        return prepare_area(mission.area, mission.base_dir, start)
+    except (GeometryError, MissionError) as exc:
+        if isinstance(exc, MissionError) and exc.file is not None:
+            raise
+        key = "polygon" if mission.area.polygon is not None else "file"
+        loc = ("area", key)
+        detail = exc.message if isinstance(exc, MissionError) else str(exc)
+        field = exc.field if isinstance(exc, MissionError) and exc.field else f"area.{key}"
+        raise MissionError(detail, file=mission.source, line=mission.line_of(loc), field=field) from None
 
 
 def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Registry | None = None) -> Plan:

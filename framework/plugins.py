@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 
 import pluggy
-
 from covplan import hookspecs
 from covplan.errors import PluginError
 from covplan.registry import Registry

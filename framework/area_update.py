@@ -1,0 +1,220 @@
+"""Dynamic area update (paper Sec. V): the occupancy grid's boundary against the mission map.
+
+1. extract the polygonal boundary of the current SLAM grid's free space around the robot
+   (contours, then Douglas-Peucker);
+2. register its *observed-wall* vertices to the mission map's boundary with ICP (2D rigid,
+   trimmed point-to-point, SVD);
+3. split inliers / outliers by their residual, and compute
+   ``E_area = |Area(V_c) - Area(V_c,inliers)|`` (outlier vertices dropped from their rings);
+4. the caller re-plans when ``E_area > epsilon_th`` (default: average sweep length x coverage radius).
+
+Frontier vertices (free next to unknown) are not evidence against the map and count as inliers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from covplan.grid import FREE, OCCUPIED, OccupancyGrid
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from shapely.geometry import Point, Polygon
+
+
+@dataclass
+class AreaUpdate:
+    e_area: float
+    n_inliers: int
+    n_outliers: int
+    transform: tuple[float, float, float]
+    rms: float
+    boundary: Polygon | None
+    outliers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    def as_dict(self) -> dict:
+        return {
+            "e_area_m2": self.e_area,
+            "n_inliers": self.n_inliers,
+            "n_outliers": self.n_outliers,
+            "icp_dx_m": self.transform[0],
+            "icp_dy_m": self.transform[1],
+            "icp_dtheta_deg": math.degrees(self.transform[2]),
+            "icp_rms_m": self.rms,
+        }
+
+
+def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) -> Polygon | None:
+    """The free-space component of ``grid`` containing (or nearest to) ``near``, simplified."""
+    import cv2
+
+    free = grid.states() == FREE
+    labels, n = ndimage.label(free)
+    if n == 0:
+        return None
+    ix, iy = grid.world_to_cell(near)[0]
+    h, w = free.shape
+    lab = labels[iy, ix] if 0 <= iy < h and 0 <= ix < w else 0
+    if lab == 0:
+        sizes = np.bincount(labels.ravel())
+        sizes[0] = 0
+        lab = int(np.argmax(sizes))
+    comp = np.pad((labels == lab).astype(np.uint8), 1)
+    contours, hierarchy = cv2.findContours(comp, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if hierarchy is None:
+        return None
+    res = grid.resolution
+
+    def world(c: np.ndarray) -> np.ndarray:
+        px = c.reshape(-1, 2).astype(float) - 1.0
+        return np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
+
+    hierarchy = hierarchy[0]
+    best = None
+    for i, c in enumerate(contours):
+        if hierarchy[i][3] != -1 or len(c) < 3:
+            continue
+        holes = []
+        ch = hierarchy[i][2]
+        while ch != -1:
+            if len(contours[ch]) >= 3:
+                holes.append(world(contours[ch]))
+            ch = hierarchy[ch][0]
+        poly = Polygon(world(c), holes)
+        if not poly.is_valid:
+            poly = poly.buffer(0)
+            if poly.geom_type != "Polygon":
+                poly = max(poly.geoms, key=lambda g: g.area)
+        if best is None or poly.area > best.area:
+            best = poly
+    if best is None:
+        return None
+    out = shapely.simplify(best, tolerance, preserve_topology=True)
+    return out if isinstance(out, Polygon) else best
+
+
+def _boundary_samples(area: Polygon, step: float) -> np.ndarray:
+    pts = []
+    for ring in [area.exterior, *area.interiors]:
+        n = max(4, int(math.ceil(ring.length / step)))
+        d = np.linspace(0, ring.length, n, endpoint=False)
+        pts.append(shapely.get_coordinates(shapely.line_interpolate_point(ring, d)))
+    return np.vstack(pts)
+
+
+def icp_2d(source: np.ndarray, target_tree: cKDTree, target: np.ndarray, iterations: int = 30,
+           max_correspondence: float = 0.5) -> tuple[np.ndarray, float, float, float]:
+    """Rigid 2D ICP (trimmed by ``max_correspondence``): returns (residuals, dx, dy, dtheta)."""
+    R = np.eye(2)
+    t = np.zeros(2)
+    src = source.copy()
+    for _ in range(iterations):
+        d, idx = target_tree.query(src)
+        keep = d < max_correspondence
+        if keep.sum() < 3:
+            break
+        a, b = src[keep], target[idx[keep]]
+        ca, cb = a.mean(axis=0), b.mean(axis=0)
+        H = (a - ca).T @ (b - cb)
+        U, _, Vt = np.linalg.svd(H)
+        dR = Vt.T @ U.T
+        if np.linalg.det(dR) < 0:
+            Vt[1] *= -1
+            dR = Vt.T @ U.T
+        dt = cb - dR @ ca
+        src = src @ dR.T + dt
+        R, t = dR @ R, dR @ t + dt
+        if np.linalg.norm(dt) < 1e-5 and abs(math.atan2(dR[1, 0], dR[0, 0])) < 1e-6:
+            break
+    d, _ = target_tree.query(src)
+    return d, float(t[0]), float(t[1]), math.atan2(R[1, 0], R[0, 0])
+
+
+def area_error(grid: OccupancyGrid, mission_area: Polygon, robot_xy: np.ndarray, *,
+               simplify_tolerance: float = 0.1, inlier_distance: float | None = None) -> AreaUpdate:
+    """Compare the SLAM grid's free-space boundary with the mission map (see module doc)."""
+    poly = free_space_polygon(grid, robot_xy, simplify_tolerance)
+    if poly is None:
+        return AreaUpdate(0.0, 0, 0, (0.0, 0.0, 0.0), 0.0, None)
+    res = grid.resolution
+    inlier_distance = inlier_distance if inlier_distance is not None else max(3 * res, simplify_tolerance + res)
+    occ = grid.states() == OCCUPIED
+    dist_occ = ndimage.distance_transform_edt(~occ) * res if occ.any() else None
+    rings = [np.asarray(poly.exterior.coords)[:-1]] + [np.asarray(r.coords)[:-1] for r in poly.interiors]
+    allv = np.vstack(rings)
+
+    def near_wall(v: np.ndarray) -> np.ndarray:
+        if dist_occ is None:
+            return np.zeros(len(v), dtype=bool)
+        c = grid.world_to_cell(v)
+        h, w = dist_occ.shape
+        ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+        out = np.zeros(len(v), dtype=bool)
+        out[ok] = dist_occ[c[ok, 1], c[ok, 0]] <= 2.5 * res
+        return out
+
+    walls = near_wall(allv)
+    target = _boundary_samples(mission_area, res / 2)
+    tree = cKDTree(target)
+    resid = np.zeros(len(allv))
+    transform = (0.0, 0.0, 0.0)
+    if walls.sum() >= 3:
+        r, dx, dy, dth = icp_2d(allv[walls], tree, target, max_correspondence=max(0.5, 5 * inlier_distance))
+        resid[walls] = r
+        transform = (dx, dy, dth)
+    outlier = walls & (resid > inlier_distance)
+    # area with and without the outlier vertices
+    kept_rings, k = [], 0
+    for ring in rings:
+        mask = ~outlier[k:k + len(ring)]
+        k += len(ring)
+        kept_rings.append(ring[mask] if mask.sum() >= 3 else None)
+    full = poly.area
+    shell = kept_rings[0]
+    if shell is None:
+        inl_area = 0.0
+    else:
+        holes = [r for r in kept_rings[1:] if r is not None]
+        cand = Polygon(shell, holes)
+        inl_area = cand.area if cand.is_valid else cand.buffer(0).area
+    rms = float(np.sqrt(np.mean(resid[walls & ~outlier] ** 2))) if (walls & ~outlier).any() else 0.0
+    return AreaUpdate(abs(full - inl_area), int((~outlier).sum()), int(outlier.sum()), transform, rms, poly,
+                      allv[outlier])
+
+
+def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:
+    """The paper's threshold: average sweep length x coverage radius."""
+    if not sweep_lengths:
+        return coverage_width
+    return float(np.mean(sweep_lengths)) * coverage_width / 2.0
+
+
+def observed_obstacles(grid: OccupancyGrid, inflate: float):
+    """Occupied cells of the grid as polygons, inflated by ``inflate`` metres."""
+    import cv2
+
+    occ = (grid.states() == OCCUPIED).astype(np.uint8)
+    if not occ.any():
+        return shapely.geometry.Polygon()
+    res = grid.resolution
+    contours, _ = cv2.findContours(np.pad(occ, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    polys = []
+    for c in contours:
+        px = c.reshape(-1, 2).astype(float) - 1.0
+        xy = np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
+        polys.append(shapely.geometry.MultiPoint(xy).convex_hull if len(xy) < 3 else Polygon(xy).buffer(0))
+    return shapely.union_all(polys).buffer(inflate + res / 2)
+
+
+def reachable_component(free, xy: np.ndarray) -> Polygon | None:
+    """The polygon of ``free`` (a (multi)polygon) containing xy, or the nearest one."""
+    parts = [g for g in getattr(free, "geoms", [free]) if isinstance(g, Polygon) and not g.is_empty]
+    if not parts:
+        return None
+    p = Point(xy)
+    for g in parts:
+        if g.covers(p):
+            return g
+    return min(parts, key=lambda g: g.distance(p))

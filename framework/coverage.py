@@ -1,0 +1,145 @@
+"""The area coverage function (paper Sec. V): what the robot's swath has covered, and the gain of
+candidate motions (the delta-A maximisation)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+
+@dataclass
+class CoverageGrid:
+    """A boolean grid over the area's bounding box: ``covered`` cells swept by the swath so far.
+
+    ``target`` marks the cells whose centres lie in the target area; ``A_cov`` is the covered
+    target area in m^2, recorded with its time in ``history`` as the robot moves.
+    """
+
+    target: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    width: float
+    covered: np.ndarray = field(init=False)
+    history: list[tuple[float, float]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.covered = np.zeros_like(self.target, dtype=bool)
+        self._cell_area = self.resolution**2
+        self._target_area = float(self.target.sum()) * self._cell_area
+
+    @classmethod
+    def for_area(cls, area: Polygon, width: float, resolution: float = 0.05) -> CoverageGrid:
+        minx, miny, maxx, maxy = area.bounds
+        pad = width
+        origin = (minx - pad, miny - pad)
+        w = int(math.ceil((maxx - minx + 2 * pad) / resolution))
+        h = int(math.ceil((maxy - miny + 2 * pad) / resolution))
+        xs = origin[0] + (np.arange(w) + 0.5) * resolution
+        ys = origin[1] + (np.arange(h) + 0.5) * resolution
+        gx, gy = np.meshgrid(xs, ys)
+        target = shapely.contains_xy(area, gx, gy)
+        return cls(target, resolution, origin, width)
+
+    @property
+    def a_cov(self) -> float:
+        """Covered target area, m^2."""
+        return float((self.covered & self.target).sum()) * self._cell_area
+
+    @property
+    def ratio(self) -> float:
+        return self.a_cov / self._target_area if self._target_area > 0 else 0.0
+
+    def _window(self, p: np.ndarray, q: np.ndarray) -> tuple[slice, slice, np.ndarray, np.ndarray]:
+        r = self.width / 2.0
+        lo = np.minimum(p, q) - r
+        hi = np.maximum(p, q) + r
+        i0 = max(0, int((lo[0] - self.origin[0]) / self.resolution))
+        j0 = max(0, int((lo[1] - self.origin[1]) / self.resolution))
+        i1 = min(self.target.shape[1], int((hi[0] - self.origin[0]) / self.resolution) + 1)
+        j1 = min(self.target.shape[0], int((hi[1] - self.origin[1]) / self.resolution) + 1)
+        xs = self.origin[0] + (np.arange(i0, i1) + 0.5) * self.resolution
+        ys = self.origin[1] + (np.arange(j0, j1) + 0.5) * self.resolution
+        return slice(j0, j1), slice(i0, i1), xs, ys
+
+    def swath_mask(self, p: np.ndarray, q: np.ndarray) -> tuple[tuple[slice, slice], np.ndarray]:
+        """Cells within width/2 of the segment p-q (round ends), in a window of the grid."""
+        sy, sx, xs, ys = self._window(p, q)
+        gx, gy = np.meshgrid(xs, ys)
+        d = q - p
+        L2 = float(d @ d)
+        if L2 == 0:
+            dist2 = (gx - p[0]) ** 2 + (gy - p[1]) ** 2
+        else:
+            t = np.clip(((gx - p[0]) * d[0] + (gy - p[1]) * d[1]) / L2, 0.0, 1.0)
+            dist2 = (gx - p[0] - t * d[0]) ** 2 + (gy - p[1] - t * d[1]) ** 2
+        return (sy, sx), dist2 <= (self.width / 2.0) ** 2
+
+    def sweep(self, p: np.ndarray, q: np.ndarray, t: float | None = None) -> float:
+        """Mark the swath of a motion from p to q; returns the newly covered target area (m^2)."""
+        (sy, sx), mask = self.swath_mask(np.asarray(p, float), np.asarray(q, float))
+        new = mask & ~self.covered[sy, sx] & self.target[sy, sx]
+        self.covered[sy, sx] |= mask
+        gain = float(new.sum()) * self._cell_area
+        if t is not None:
+            self.history.append((t, self.a_cov))
+        return gain
+
+    def gain(self, p: np.ndarray, q: np.ndarray) -> float:
+        """delta-A of a motion from p to q: target area it would newly cover (m^2), without marking."""
+        (sy, sx), mask = self.swath_mask(np.asarray(p, float), np.asarray(q, float))
+        return float((mask & ~self.covered[sy, sx] & self.target[sy, sx]).sum()) * self._cell_area
+
+    def best_offset(self, p: np.ndarray, q: np.ndarray, offsets: np.ndarray,
+                    blocked=None) -> tuple[float, float]:
+        """The lateral offset (m) of segment p-q that maximises delta-A, and that gain.
+
+        Candidates are the segment shifted sideways by each of ``offsets``; ``blocked(p, q)`` may veto
+        a candidate (e.g. it would leave the free space). Ties keep the smallest |offset|.
+        """
+        d = np.asarray(q, float) - np.asarray(p, float)
+        n = np.linalg.norm(d)
+        if n == 0:
+            return 0.0, 0.0
+        normal = np.array([-d[1], d[0]]) / n
+        best = (0.0, -1.0)
+        for off in sorted(offsets, key=abs):
+            a, b = p + off * normal, q + off * normal
+            if blocked is not None and blocked(a, b):
+                continue
+            g = self.gain(a, b)
+            if g > best[1] + 1e-12:
+                best = (float(off), g)
+        return best
+
+    def covered_polygon(self, simplify: float | None = None):
+        """The covered cells as (multi)polygon geometry, for re-planning over what is left."""
+        import cv2
+
+        mask = (self.covered & self.target).astype(np.uint8)
+        contours, hierarchy = cv2.findContours(np.pad(mask, 1), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        if hierarchy is None:
+            return shapely.geometry.Polygon()
+        res = self.resolution
+        polys = []
+        hierarchy = hierarchy[0]
+
+        def world(c):
+            px = c.reshape(-1, 2).astype(float) - 1.0
+            return np.column_stack((self.origin[0] + (px[:, 0] + 0.5) * res, self.origin[1] + (px[:, 1] + 0.5) * res))
+
+        for i, c in enumerate(contours):
+            if hierarchy[i][3] != -1 or len(c) < 3:
+                continue
+            holes = []
+            ch = hierarchy[i][2]
+            while ch != -1:
+                if len(contours[ch]) >= 3:
+                    holes.append(world(contours[ch]))
+                ch = hierarchy[ch][0]
+            polys.append(shapely.geometry.Polygon(world(c), holes).buffer(0))
+        geom = shapely.union_all(polys).buffer(res / 2, join_style="mitre")
+        return geom.simplify(simplify) if simplify else geom

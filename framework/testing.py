@@ -1,0 +1,59 @@
+"""Contract checks for plugin authors: run them from your own plugin's test suite.
+
+Each function raises ``AssertionError`` with a message saying which invariant failed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from covplan.geometry import is_convex
+from covplan.interfaces import Decomposer, PlanContext, Stitcher, TransitPlanner
+from covplan.types import CellPattern, Visit
+from shapely.geometry import LineString, Polygon
+
+
+def check_partition(area: Polygon, cells: Sequence[Polygon], rel_tol: float = 1e-9) -> None:
+    """The cells' union is the area (to ``rel_tol`` of its area) and their interiors are disjoint."""
+    assert cells, "no cells"
+    for i, c in enumerate(cells):
+        assert isinstance(c, Polygon) and c.is_valid and c.area > 0, f"cell {i} is not a valid polygon with area"
+    a = area.area
+    union = shapely.union_all(list(cells))
+    diff = union.symmetric_difference(area).area
+    assert diff <= rel_tol * a * 10 + 1e-12, f"union differs from the area by {diff:.3g} m^2 (area {a:.6g})"
+    total = sum(c.area for c in cells)
+    assert abs(total - a) <= max(rel_tol * a * 10, 1e-9), f"cells sum to {total:.9g} m^2, area is {a:.9g}: overlap"
+
+
+def check_decomposition(decomposer: Decomposer, area: Polygon, context: PlanContext, convex: bool = True) -> list[Polygon]:
+    """Run ``decomposer`` on ``area``; check the partition and (optionally) convexity."""
+    cells = decomposer.decompose(area, context)
+    check_partition(area, cells)
+    if convex:
+        bad = [i for i, c in enumerate(cells) if not is_convex(c, tol=1e-7)]
+        assert not bad, f"cells {bad[:10]} are not convex"
+    return cells
+
+
+def check_stitching(stitcher: Stitcher, patterns: Sequence[CellPattern], start: np.ndarray,
+                    transit: TransitPlanner) -> list[Visit]:
+    """Every cell visited exactly once with a valid variant."""
+    visits = stitcher.stitch(patterns, start, transit)
+    cells = sorted(v.cell for v in visits)
+    assert cells == list(range(len(patterns))), f"cells visited {cells}, expected each of 0..{len(patterns) - 1} once"
+    assert all(v.variant in (0, 1, 2, 3) for v in visits), "variants must be 0..3"
+    return visits
+
+
+def check_transit(transit: TransitPlanner, area: Polygon, pairs: Sequence[tuple[np.ndarray, np.ndarray]],
+                  tol: float = 1e-6) -> None:
+    """Every link starts and ends at its query points and lies in the area (within ``tol``)."""
+    transit.prepare(area, 0)
+    grown = area.buffer(tol)
+    for a, b in pairs:
+        p = transit.link(np.asarray(a, float), np.asarray(b, float))
+        assert np.allclose(p[0], a, atol=tol) and np.allclose(p[-1], b, atol=tol), "link endpoints differ from the query"
+        assert grown.covers(LineString(p)) if len(p) > 1 else True, f"link {a} -> {b} leaves the area"

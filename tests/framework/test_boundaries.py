@@ -1,0 +1,48 @@
+"""The architecture rules: the core imports no plugin; plugins import only covplan's public modules."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "framework").rglob("*.py")), ids=lambda p: p.name)
+def test_core_imports_no_plugin(path: Path) -> None:
+    bad = {n for n in _imports(path) if n.split(".")[0] in ("covplan_plugins", "plugins", "framework")}
+    assert not bad, f"{path.relative_to(REPO)} imports {bad}: the core must find plugins through entry points"
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "plugins").rglob("*.py")), ids=lambda p: str(p.relative_to(REPO)))
+def test_plugins_do_not_import_the_source_tree_names(path: Path) -> None:
+    bad = {n for n in _imports(path) if n.split(".")[0] in ("plugins", "framework")}
+    assert not bad, f"{path.relative_to(REPO)} imports {bad}: use the installed names covplan / covplan_plugins"
+
+
+def test_installed_names_only() -> None:
+    import covplan
+    import covplan_plugins
+
+    assert Path(covplan.__file__).parent == REPO / "framework"
+    assert Path(covplan_plugins.__file__).parent == REPO / "plugins"
+    import subprocess
+    import sys
+
+    # -I: no current directory on sys.path, so only what is installed counts
+    code = "import importlib.util as u; print(u.find_spec('framework'), u.find_spec('plugins'))"
+    out = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert out.stdout.strip() == "None None", f"'framework'/'plugins' are importable when installed: {out.stdout}"
