@@ -218,3 +218,22 @@ def reachable_component(free, xy: np.ndarray) -> Polygon | None:
         if g.covers(p):
             return g
     return min(parts, key=lambda g: g.distance(p))
+
+
+def remaining_area(mission_area: Polygon, grid: OccupancyGrid | None, covered, robot_xy: np.ndarray,
+                   radius: float, width: float) -> list[Polygon]:
+    """What is left to cover and can be reached: the mission area minus the obstacles the SLAM
+    map has seen (inflated by the robot radius), the component holding the robot, minus what is
+    covered; pieces narrower than half a swath are dropped. Largest first."""
+    free = mission_area
+    if grid is not None:
+        obstacles = observed_obstacles(grid, radius)
+        if not obstacles.is_empty:
+            free = free.difference(obstacles)
+    reach = reachable_component(free, robot_xy)
+    if reach is None:
+        return []
+    left = reach.difference(covered.buffer(-width / 4)) if covered is not None and not covered.is_empty else reach
+    left = left.buffer(-width / 4).buffer(width / 4)  # open: drop slivers along covered edges
+    parts = [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
+    return sorted(parts, key=lambda g: -g.area)
