@@ -5,4 +5,6 @@ from covplan import hookimpl
 
 @hookimpl
 def covplan_register(registry):
-    pass
+    from covplan_plugins.controller.pure_pursuit import PurePursuit
+
+    registry.add("controller", PurePursuit)

@@ -1,8 +1,15 @@
-"""Built-in robots plugins."""
+"""Built-in robots: ``simulated`` (differential drive + 2D LiDAR) and ``create2`` (iRobot Create 2)."""
 
 from covplan import hookimpl
 
 
 @hookimpl
 def covplan_register(registry):
-    pass
+    from covplan_plugins.robots.simulated import SimulatedRobot
+
+    registry.add("robot", SimulatedRobot)
+    try:
+        from covplan_plugins.robots.create2.driver import Create2Robot
+    except ImportError:  # pyserial missing: the simulator still works
+        return
+    registry.add("robot", Create2Robot)

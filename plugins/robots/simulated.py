@@ -1,0 +1,362 @@
+"""A simulated differential-drive robot with a 2D LiDAR (defaults: iRobot Create 2 + RPLiDAR A2).
+
+* Kinematics: exact unicycle integration of the commanded (v, omega) at a fixed internal step
+  (``step``, default 5 ms), wheel speeds clamped to the Create 2's +-0.5 m/s (curvature kept).
+* Odometry: the probabilistic odometry motion model of Thrun, Burgard & Fox (Probabilistic
+  Robotics, table 5.6, ``sample_motion_model_odometry``) applied to the true motion of every
+  odometry period (``odom_period``, default 0.05 s, independent of how often
+  :meth:`read_odometry` is called, so the noise does not depend on the caller's loop rate).
+  Each period's true motion is decomposed into (rot1, trans, rot2); the noisy increment uses
+  variances ``alpha1 rot1^2 + alpha2 trans^2`` (rotations) and ``alpha3 trans^2 + alpha4
+  (rot1^2 + rot2^2)`` (translation). The noisy increments are chained into an odometry pose;
+  :meth:`read_odometry` returns the increment of that pose since the previous call.
+  Defaults (a Create 2 on carpet): about 2 % distance and 2 deg heading drift (1 sigma) per metre
+  driven at 0.3 m/s, about 4 deg per full in-place turn.
+* LiDAR: vectorised ray casting of every beam against every edge of the true world (outer ring
+  and holes) at the scan rate, Gaussian range noise, random dropouts (NaN), returns beyond
+  ``max_range`` or under ``min_range`` are NaN. The scan is taken at one instant (no motion
+  skew); beams are in the robot frame, CCW from the heading. Defaults model an RPLiDAR A2 at
+  10 Hz: 360 deg, 400 beams (its 4 kHz sample rate / 10 Hz), 0.15-6 m (6 m as in the paper),
+  1 cm range noise, 1 % dropouts.
+* Collisions: the footprint is a disc of radius ``radius``; a step that would bring the disc's
+  centre closer than ``radius`` to a world edge (and closer than it already is) is refused: the
+  robot stops like a bumped Create 2 (wheel speeds zeroed until the next :meth:`drive`), the
+  bumper on the contact side reads pressed and ``collisions`` counts the contact.
+
+The footprint radius comes from the mission's core ``robot.radius``: the online loop passes it
+as ``configure(..., radius=...)``; the ``radius`` option overrides it when set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from covplan.interfaces import Options, Robot
+from covplan.types import Health, Odometry, Pose2D, Scan, wrap_angle
+from pydantic import Field
+from shapely.geometry import Polygon
+
+CREATE2_RADIUS = 0.17
+
+
+class SimulatedParams(Options):
+    step: float = Field(0.005, gt=0, le=0.1, description="internal integration step, seconds")
+    wheel_base: float = Field(0.235, gt=0, description="distance between the wheels, metres")
+    max_wheel_speed: float = Field(0.5, gt=0, description="wheel speed limit, m/s (Create 2: 0.5)")
+    radius: float | None = Field(
+        None, ge=0, description="footprint radius, metres; default the mission's robot.radius"
+    )
+    odom_period: float = Field(0.05, gt=0, description="period of the odometry noise model, seconds")
+    alpha1: float = Field(0.05, ge=0, description="rotation noise from rotation (rad^2/rad^2)")
+    alpha2: float = Field(0.02, ge=0, description="rotation noise from translation (rad^2/m^2)")
+    alpha3: float = Field(0.05, ge=0, description="translation noise from translation (m^2/m^2)")
+    alpha4: float = Field(0.01, ge=0, description="translation noise from rotation (m^2/rad^2)")
+    beams: int = Field(400, ge=1, description="LiDAR beams per scan")
+    fov_deg: float = Field(360.0, gt=0, le=360.0, description="LiDAR field of view, degrees")
+    min_range: float = Field(0.15, ge=0, description="LiDAR minimum range, metres")
+    max_range: float = Field(6.0, gt=0, description="LiDAR maximum range, metres")
+    range_sigma: float = Field(0.01, ge=0, description="Gaussian range noise, metres")
+    dropout: float = Field(0.01, ge=0, le=1, description="probability that a beam returns nothing")
+    scan_rate: float = Field(10.0, gt=0, description="scans per second")
+    lidar: bool = Field(True, description="simulate the LiDAR at all")
+    battery_life: float = Field(7200.0, gt=0, description="seconds from full to empty")
+
+
+def world_edges(world: Polygon | None) -> np.ndarray:
+    """Every edge of the polygon's rings as an (E, 4) array (ax, ay, bx, by)."""
+    if world is None:
+        return np.zeros((0, 4))
+    rings = [world.exterior, *world.interiors]
+    parts = []
+    for ring in rings:
+        c = np.asarray(ring.coords, dtype=float)[:, :2]
+        parts.append(np.column_stack((c[:-1], c[1:])))
+    edges = np.vstack(parts)
+    keep = np.hypot(edges[:, 2] - edges[:, 0], edges[:, 3] - edges[:, 1]) > 0
+    return edges[keep]
+
+
+def ray_cast_dense(
+    edges: np.ndarray, x: float, y: float, angles: np.ndarray, max_range: float
+) -> np.ndarray:
+    """Exact ranges from (x, y) along world-frame ``angles`` to the nearest edge (inf when none
+    is within ``max_range``): every beam against every edge. The reference for :func:`ray_cast`."""
+    if len(edges) == 0:
+        return np.full(len(angles), np.inf)
+    dx = np.cos(angles)[:, None]
+    dy = np.sin(angles)[:, None]
+    ax = edges[:, 0] - x
+    ay = edges[:, 1] - y
+    ex = edges[:, 2] - edges[:, 0]
+    ey = edges[:, 3] - edges[:, 1]
+    # p + t d = a + u e  =>  t = (a x e) / (d x e),  u = (a x d) / (d x e)
+    denom = dx * ey - dy * ex
+    num_t = ax * ey - ay * ex  # (E,)
+    num_u = ax * dy - ay * dx  # (B, E)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = num_t * inv
+        u = num_u * inv
+    valid = (u >= -1e-12) & (u <= 1.0 + 1e-12) & (t > 0.0)
+    t = np.where(valid, t, np.inf)
+    r = t.min(axis=1)
+    r[r > max_range] = np.inf
+    return r
+
+
+_TWO_PI = 2.0 * math.pi
+
+
+def ray_cast(
+    edges: np.ndarray, x: float, y: float, angles: np.ndarray, max_range: float
+) -> np.ndarray:
+    """Like :func:`ray_cast_dense` but each edge is tested only against the beams inside the
+    angular interval it subtends from (x, y), so the work grows with beams x depth complexity
+    instead of beams x edges. ``angles`` must increase and span less than one turn."""
+    n = len(angles)
+    out = np.full(n, np.inf)
+    if len(edges) == 0 or n == 0:
+        return out
+    a0 = float(angles[0])
+    rel = angles - a0  # increasing, in [0, 2 pi)
+    rel2 = np.concatenate((rel, rel + _TWO_PI))
+    ax = edges[:, 0] - x
+    ay = edges[:, 1] - y
+    bx = edges[:, 2] - x
+    by = edges[:, 3] - y
+    # cull edges whose nearest point is beyond max_range
+    ex, ey = bx - ax, by - ay
+    tt = np.clip(-(ax * ex + ay * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+    near = (ax + tt * ex) ** 2 + (ay + tt * ey) ** 2 <= max_range * max_range
+    if not near.any():
+        return out
+    ax, ay, bx, by, ex, ey = ax[near], ay[near], bx[near], by[near], ex[near], ey[near]
+    pa = np.arctan2(ay, ax)
+    span = (np.arctan2(by, bx) - pa + math.pi) % _TWO_PI - math.pi
+    start = np.where(span >= 0, pa, pa + span)
+    s = (start - a0) % _TWO_PI
+    eps = 1e-12
+    lo = np.searchsorted(rel2, s - eps, side="left")
+    hi = np.searchsorted(rel2, s + np.abs(span) + eps, side="right")
+    counts = np.minimum(hi - lo, n)
+    total = int(counts.sum())
+    if total == 0:
+        return out
+    edge_of = np.repeat(np.arange(len(counts)), counts)
+    first = np.cumsum(counts) - counts
+    beam = (lo[edge_of] + np.arange(total) - first[edge_of]) % n
+    th = angles[beam]
+    dx, dy = np.cos(th), np.sin(th)
+    exs, eys, axs, ays = ex[edge_of], ey[edge_of], ax[edge_of], ay[edge_of]
+    denom = dx * eys - dy * exs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (axs * eys - ays * exs) / denom
+        u = (axs * dy - ays * dx) / denom
+    ok = (u >= -1e-9) & (u <= 1.0 + 1e-9) & (t > 0.0) & (t <= max_range)
+    np.minimum.at(out, beam[ok], t[ok])
+    return out
+
+
+def distance_to_edges(edges: np.ndarray, x: float, y: float) -> float:
+    """The distance from (x, y) to the nearest edge (inf without edges)."""
+    if len(edges) == 0:
+        return math.inf
+    ax, ay = edges[:, 0], edges[:, 1]
+    ex, ey = edges[:, 2] - ax, edges[:, 3] - ay
+    px, py = x - ax, y - ay
+    t = np.clip((px * ex + py * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+    return float(np.sqrt(((px - t * ex) ** 2 + (py - t * ey) ** 2).min()))
+
+
+def nearest_edge_point(edges: np.ndarray, x: float, y: float) -> np.ndarray:
+    ax, ay = edges[:, 0], edges[:, 1]
+    ex, ey = edges[:, 2] - ax, edges[:, 3] - ay
+    t = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+    qx, qy = ax + t * ex, ay + t * ey
+    i = int(np.argmin((x - qx) ** 2 + (y - qy) ** 2))
+    return np.array([qx[i], qy[i]])
+
+
+def sample_odometry_motion(
+    rng: np.random.Generator, delta: Pose2D, alphas: tuple[float, float, float, float]
+) -> Pose2D:
+    """A noisy version of the relative motion ``delta`` (Thrun et al., table 5.6)."""
+    a1, a2, a3, a4 = alphas
+    trans = math.hypot(delta.x, delta.y)
+    if trans < 1e-9:
+        rot1, rot2, sign = 0.0, delta.theta, 1.0
+    else:
+        rot1 = math.atan2(delta.y, delta.x)
+        sign = 1.0
+        if abs(rot1) > math.pi / 2:  # driving backwards: decompose as a reversed translation
+            rot1 = float(wrap_angle(rot1 + math.pi))
+            sign = -1.0
+        rot2 = float(wrap_angle(delta.theta - rot1))
+    n = rng.standard_normal(3)
+    r1 = rot1 - n[0] * math.sqrt(a1 * rot1 * rot1 + a2 * trans * trans)
+    tr = trans - n[1] * math.sqrt(a3 * trans * trans + a4 * (rot1 * rot1 + rot2 * rot2))
+    r2 = rot2 - n[2] * math.sqrt(a1 * rot2 * rot2 + a2 * trans * trans)
+    tr *= sign
+    return Pose2D(tr * math.cos(r1), tr * math.sin(r1), float(wrap_angle(r1 + r2)))
+
+
+class SimulatedRobot(Robot):
+    """A differential-drive robot with a 2D LiDAR, simulated against a true world polygon."""
+
+    name = "simulated"
+    description = "simulated differential-drive robot + 2D LiDAR (Create 2 + RPLiDAR A2 defaults)"
+    Params = SimulatedParams
+
+    def __init__(self, params: SimulatedParams | None = None) -> None:
+        super().__init__(params)
+        self.world: Polygon | None = None
+        self.start_pose = Pose2D(0.0, 0.0, 0.0)
+        self.seed = 0
+        self.radius = CREATE2_RADIUS
+        self._configured = False
+
+    # ----- lifecycle ---------------------------------------------------------------------
+
+    def configure(
+        self, world: Polygon | None, start: Pose2D, seed: int, *, radius: float | None = None
+    ) -> None:
+        """Set the true world, the start pose, the seed and (optionally) the footprint radius."""
+        super().configure(world, start, seed)
+        p = self.params
+        self.radius = p.radius if p.radius is not None else (radius if radius is not None else CREATE2_RADIUS)
+        self._edges = world_edges(world)
+        ss = np.random.SeedSequence(int(seed))
+        odo_ss, lidar_ss = ss.spawn(2)
+        self._odo_rng = np.random.default_rng(odo_ss)
+        self._lidar_rng = np.random.default_rng(lidar_ss)
+        half = math.radians(p.fov_deg) / 2.0
+        if p.fov_deg >= 360.0:
+            self.beam_angles = -math.pi + np.arange(p.beams) * (2 * math.pi / p.beams)
+        else:
+            self.beam_angles = np.linspace(-half, half, p.beams)
+        self._pose = np.array([start.x, start.y, start.theta], dtype=float)
+        self._t = 0.0
+        self._steps = 0
+        self._vl = self._vr = 0.0
+        self.collisions = 0
+        self._in_contact = False
+        self._bump_side = (False, False)
+        # odometry model state
+        self._odo_steps = max(1, round(p.odom_period / p.step))
+        self._odo_ref_true = Pose2D(start.x, start.y, start.theta)
+        self._odo_pose = Pose2D(start.x, start.y, start.theta)
+        self._odo_read = self._odo_pose
+        # lidar state
+        self._scan_steps = max(1, round(1.0 / (p.scan_rate * p.step)))
+        self._scan_pose: tuple[float, np.ndarray] | None = None
+        self._configured = True
+
+    def connect(self) -> None:
+        if not self._configured:
+            self.configure(None, Pose2D(0.0, 0.0, 0.0), 0)
+
+    # ----- commands ----------------------------------------------------------------------
+
+    def drive(self, v: float, omega: float) -> None:
+        half = self.params.wheel_base / 2.0
+        vl, vr = v - omega * half, v + omega * half
+        m = max(abs(vl), abs(vr))
+        lim = self.params.max_wheel_speed
+        if m > lim:
+            vl, vr = vl * lim / m, vr * lim / m
+        self._vl, self._vr = float(vl), float(vr)
+
+    def stop(self) -> None:
+        self._vl = self._vr = 0.0
+
+    def wait(self, dt: float) -> None:
+        n = max(0, round(dt / self.params.step))
+        for _ in range(n):
+            self._step()
+
+    def now(self) -> float:
+        return self._t
+
+    # ----- simulation --------------------------------------------------------------------
+
+    def _step(self) -> None:
+        p = self.params
+        h = p.step
+        v = (self._vl + self._vr) / 2.0
+        w = (self._vr - self._vl) / p.wheel_base
+        x, y, th = self._pose
+        if v != 0.0 or w != 0.0:
+            if abs(w) < 1e-9:
+                nx, ny = x + v * h * math.cos(th), y + v * h * math.sin(th)
+            else:
+                nx = x + v / w * (math.sin(th + w * h) - math.sin(th))
+                ny = y - v / w * (math.cos(th + w * h) - math.cos(th))
+            nth = float(wrap_angle(th + w * h))
+            if (nx, ny) != (x, y) and len(self._edges):
+                d_new = distance_to_edges(self._edges, nx, ny)
+                if d_new < self.radius and d_new < distance_to_edges(self._edges, x, y):
+                    self._collide(x, y, th)
+                    nx, ny, nth = x, y, th  # blocked: stays put, wheels stopped
+                elif d_new > self.radius + 1e-3:
+                    self._in_contact = False
+                    self._bump_side = (False, False)
+            self._pose[:] = (nx, ny, nth)
+        self._t = (self._steps + 1) * h
+        self._steps += 1
+        if self._steps % self._odo_steps == 0:
+            self._odometry_tick()
+        if p.lidar and self._steps % self._scan_steps == 0:
+            self._scan_pose = (self._t, self._pose.copy())
+
+    def _collide(self, x: float, y: float, th: float) -> None:
+        self._vl = self._vr = 0.0
+        if not self._in_contact:
+            self.collisions += 1
+        self._in_contact = True
+        q = nearest_edge_point(self._edges, x, y)
+        rel = float(wrap_angle(math.atan2(q[1] - y, q[0] - x) - th))
+        self._bump_side = (rel >= -0.2, rel <= 0.2)  # (left, right); both near the front
+
+    def _odometry_tick(self) -> None:
+        true_now = Pose2D(*self._pose.tolist())
+        delta = self._odo_ref_true.between(true_now)
+        p = self.params
+        noisy = sample_odometry_motion(self._odo_rng, delta, (p.alpha1, p.alpha2, p.alpha3, p.alpha4))
+        self._odo_pose = self._odo_pose.compose(noisy)
+        self._odo_ref_true = true_now
+
+    # ----- sensors -----------------------------------------------------------------------
+
+    def read_odometry(self) -> Odometry:
+        delta = self._odo_read.between(self._odo_pose)
+        self._odo_read = self._odo_pose
+        return Odometry(self._t, delta)
+
+    def read_scan(self) -> Scan | None:
+        if self._scan_pose is None:
+            return None
+        t, pose = self._scan_pose
+        self._scan_pose = None
+        return self.scan_at(pose, t)
+
+    def scan_at(self, pose: np.ndarray, t: float = 0.0) -> Scan:
+        """The (noisy) scan seen from ``pose`` = (x, y, theta) in the world."""
+        p = self.params
+        r = ray_cast(self._edges, float(pose[0]), float(pose[1]), self.beam_angles + pose[2], p.max_range)
+        rng = self._lidar_rng
+        if p.range_sigma > 0:
+            r = r + rng.normal(0.0, p.range_sigma, r.shape)
+        if p.dropout > 0:
+            r[rng.random(r.shape) < p.dropout] = np.inf
+        r[(r > p.max_range) | (r < p.min_range)] = np.nan
+        return Scan(t, self.beam_angles.copy(), r, p.max_range)
+
+    def health(self) -> Health:
+        left, right = self._bump_side if self._in_contact else (False, False)
+        ratio = max(0.0, 1.0 - self._t / self.params.battery_life)
+        return Health(battery_ratio=ratio, voltage_v=12.8 + 3.0 * ratio, current_a=-0.6,
+                      bumper_left=left, bumper_right=right)
+
+    def true_pose(self) -> Pose2D:
+        return Pose2D(*self._pose.tolist())
