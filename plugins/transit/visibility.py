@@ -1,0 +1,219 @@
+"""Exact shortest transit links for a point robot: a visibility graph over the area's reflex vertices.
+
+Why this is the default transit (see ``../shared/notes/OMPL_NOTES.md``, measured on this machine
+with OMPL 2.0.1, 100 queries in a 20 x 20 m room with three 2 x 12 m holes): the visibility graph
+answered a query in 0.4-0.7 ms with the optimal length and 100/100 links exactly collision-free,
+while RRTConnect + simplification took 1.3-2.6 ms, was 1.18x longer on average (3.4x at worst,
+since shortcutting cannot change homotopy) and cut hole corners on 52/100 links; with an exact
+segment motion validator it was collision-free but 8-10x slower and still 1.11x longer, and the
+asymptotically optimal planners (RRT*, BIT*) cost ~400x the time. For a holonomic/point robot in
+polygonal free space the shortest path is a polyline bending only at reflex vertices, so the
+graph is both exact and cheaper: use ``ompl`` only for car-like (Dubins / Reeds-Shepp) robots.
+
+Construction (once per area in :meth:`Visibility.prepare`): the graph vertices are the reflex
+vertices of free space (outer-ring vertices with an interior angle > 180 deg and hole vertices
+convex seen from the hole). An edge joins two vertices when the segment lies in the area
+(vectorised ``shapely.covers`` on a prepared, 1e-7-scaled buffer of the area) and is tangent at
+both ends (a shortest path never turns into an obstacle's cone, which prunes most pairs before
+the exact test). A query adds its points as a source (outgoing edges only) and as sinks
+(incoming edges only), plus direct source-target edges where the segment is free, then runs one
+multi-source ``scipy.sparse.csgraph.dijkstra``: the whole 4n x 4n cost matrix of a stitching
+problem is one call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from pydantic import Field
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import Polygon
+
+from covplan.errors import PlanningError
+from covplan.interfaces import Options, TransitPlanner
+
+_CHUNK = 200_000  # segments per vectorised covers() call (bounds memory)
+
+
+class VisibilityParams(Options):
+    tolerance: float = Field(
+        1e-7, gt=0, description="buffer of the area for the segment tests, as a fraction of its coordinate scale"
+    )
+
+
+def reflex_vertices(area: Polygon) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, previous, next) of every free-space reflex vertex, each (m, 2).
+
+    Rings are oriented so free space lies on their left (outer CCW, holes CW); a vertex is reflex
+    for free space where the ring turns right.
+    """
+    pts, prv, nxt = [], [], []
+    rings = [(area.exterior, True)] + [(r, False) for r in area.interiors]
+    for ring, outer in rings:
+        p = np.asarray(ring.coords, dtype=float)[:-1]
+        if len(p) < 3:
+            continue
+        if ring.is_ccw != outer:
+            p = p[::-1]
+        a, b = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+        d1, d2 = p - a, b - p
+        cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+        scale = np.linalg.norm(d1, axis=1) * np.linalg.norm(d2, axis=1)
+        r = cross < -1e-12 * scale
+        pts.append(p[r])
+        prv.append(a[r])
+        nxt.append(b[r])
+    if not pts:
+        z = np.zeros((0, 2))
+        return z, z, z
+    return np.vstack(pts), np.vstack(prv), np.vstack(nxt)
+
+
+def _side(o: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Sign of the cross product d x (q - o), broadcasting."""
+    w = q - o
+    return d[..., 0] * w[..., 1] - d[..., 1] * w[..., 0]
+
+
+def _tangent(v: np.ndarray, prv: np.ndarray, nxt: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """True where the line through reflex vertex ``v`` and ``other`` keeps both ring neighbours
+    of ``v`` on one side (a shortest path can bend at ``v`` only then). Broadcasting."""
+    d = other - v
+    s1 = _side(v, d, prv)
+    s2 = _side(v, d, nxt)
+    eps = 1e-12 * (np.abs(d).sum(axis=-1) + 1.0) ** 2
+    return ~(((s1 > eps) & (s2 < -eps)) | ((s1 < -eps) & (s2 > eps)))
+
+
+class Visibility(TransitPlanner):
+    """Shortest collision-free polyline for a point robot (exact), via a reflex-vertex
+    visibility graph built once per area and multi-source Dijkstra per query batch."""
+
+    name = "visibility"
+    description = "exact shortest links around holes (reflex-vertex visibility graph + Dijkstra); the default"
+    Params = VisibilityParams
+
+    # ----- preparation --------------------------------------------------------------------
+
+    def prepare(self, area: Polygon, seed: int) -> None:
+        super().prepare(area, seed)
+        scale = max(1.0, max(abs(c) for c in area.bounds))
+        self._free = area.buffer(self.params.tolerance * scale, join_style="mitre")
+        shapely.prepare(self._free)
+        self._v, self._prv, self._nxt = reflex_vertices(area)
+        m = len(self._v)
+        rows, cols, w = np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        if m > 1:
+            i, j = np.triu_indices(m, 1)
+            ok = _tangent(self._v[i], self._prv[i], self._nxt[i], self._v[j])
+            ok &= _tangent(self._v[j], self._prv[j], self._nxt[j], self._v[i])
+            i, j = i[ok], j[ok]
+            vis = self._segments_free(self._v[i], self._v[j])
+            i, j = i[vis], j[vis]
+            d = np.linalg.norm(self._v[i] - self._v[j], axis=1)
+            rows, cols, w = np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([d, d])
+        self._graph = (rows, cols, w)
+        self._cache: dict[bytes, np.ndarray] = {}
+
+    @property
+    def n_graph_vertices(self) -> int:
+        return len(self._v)
+
+    @property
+    def n_graph_edges(self) -> int:
+        return len(self._graph[0]) // 2
+
+    def _segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Vectorised: does each segment a[i]-b[i] lie in the (buffered) area?"""
+        out = np.zeros(len(a), dtype=bool)
+        for s in range(0, len(a), _CHUNK):
+            seg = np.stack([a[s : s + _CHUNK], b[s : s + _CHUNK]], axis=1)
+            out[s : s + _CHUNK] = shapely.covers(self._free, shapely.linestrings(seg))
+        return out
+
+    def _points_to_vertices(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point index, vertex index, length) of every free, tangent point-vertex segment."""
+        m = len(self._v)
+        if m == 0 or len(pts) == 0:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        p, v = np.meshgrid(np.arange(len(pts)), np.arange(m), indexing="ij")
+        p, v = p.ravel(), v.ravel()
+        ok = _tangent(self._v[v], self._prv[v], self._nxt[v], pts[p])
+        p, v = p[ok], v[ok]
+        d = np.linalg.norm(pts[p] - self._v[v], axis=1)
+        same = d <= 1e-12
+        free = np.ones(len(p), dtype=bool)
+        free[~same] = self._segments_free(pts[p[~same]], self._v[v[~same]])
+        return p[free], v[free], d[free]
+
+    def _check_points(self, pts: np.ndarray) -> None:
+        inside = shapely.covers(self._free, shapely.points(pts))
+        if not inside.all():
+            q = pts[np.argmin(inside)]
+            raise PlanningError(
+                f"transit point ({q[0]:.3f}, {q[1]:.3f}) is outside the area; links must start and end inside it"
+            )
+
+    # ----- queries ------------------------------------------------------------------------
+
+    def _solve(self, sources: np.ndarray, targets: np.ndarray, predecessors: bool = False):
+        """Dijkstra from every source over graph + sources (out-edges) + targets (in-edges)."""
+        sources = np.asarray(sources, dtype=float).reshape(-1, 2)
+        targets = np.asarray(targets, dtype=float).reshape(-1, 2)
+        self._check_points(np.vstack([sources, targets]))
+        m, ns, nt = len(self._v), len(sources), len(targets)
+        r0, c0, w0 = self._graph
+        sp, sv, sd = self._points_to_vertices(sources)
+        tp, tv, td = self._points_to_vertices(targets)
+        si, ti = np.meshgrid(np.arange(ns), np.arange(nt), indexing="ij")
+        si, ti = si.ravel(), ti.ravel()
+        dd = np.linalg.norm(sources[si] - targets[ti], axis=1)
+        direct = self._segments_free(sources[si], targets[ti])
+        direct |= dd <= 1e-12
+        si, ti, dd = si[direct], ti[direct], dd[direct]
+        # zero-length edges vanish in a sparse matrix: lift them to a tiny positive weight
+        tiny = 1e-300
+        rows = np.concatenate([r0, m + sp, tv, m + si])
+        cols = np.concatenate([c0, sv, m + ns + tp, m + ns + ti])
+        w = np.maximum(np.concatenate([w0, sd, td, dd]), tiny)
+        n = m + ns + nt
+        g = coo_matrix((w, (rows, cols)), shape=(n, n)).tocsr()
+        res = dijkstra(g, directed=True, indices=m + np.arange(ns), return_predecessors=predecessors)
+        return res, m, ns
+
+    def cost_matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        sources = np.asarray(sources, dtype=float).reshape(-1, 2)
+        targets = np.asarray(targets, dtype=float).reshape(-1, 2)
+        us, inv_s = np.unique(sources, axis=0, return_inverse=True)
+        ut, inv_t = np.unique(targets, axis=0, return_inverse=True)
+        dist, m, ns = self._solve(us, ut)
+        c = dist[:, m + ns :]
+        c[c < 1e-200] = 0.0
+        if np.isinf(c).any():
+            raise PlanningError("some transit points cannot be connected inside the area (disconnected free space)")
+        return c[inv_s.ravel()][:, inv_t.ravel()]
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> float:
+        return float(self.cost_matrix(np.asarray(a).reshape(1, 2), np.asarray(b).reshape(1, 2))[0, 0])
+
+    def link(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        a = np.asarray(a, dtype=float).reshape(2)
+        b = np.asarray(b, dtype=float).reshape(2)
+        key = np.concatenate([a, b]).tobytes()
+        if key in self._cache:
+            return self._cache[key].copy()
+        (dist, pred), m, _ = self._solve(a.reshape(1, 2), b.reshape(1, 2), predecessors=True)
+        goal = m + 1
+        if np.isinf(dist[0, goal]):
+            raise PlanningError(
+                f"no transit inside the area from ({a[0]:.3f}, {a[1]:.3f}) to ({b[0]:.3f}, {b[1]:.3f})"
+            )
+        chain = [goal]
+        while chain[-1] != m:
+            chain.append(int(pred[0, chain[-1]]))
+        nodes = chain[::-1]
+        pts = [a] + [self._v[k] for k in nodes[1:-1]] + [b]
+        path = np.asarray(pts, dtype=float)
+        self._cache[key] = path
+        return path.copy()
