@@ -251,7 +251,7 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Pol
     than ``min_hole_area`` dropped -> optional erosion.
     """
     import cv2
-    from covplan.grid import FREE, UNKNOWN, OccupancyGrid
+    from covplan.grid import FREE, UNKNOWN, OccupancyGrid, mask_to_polygons
     from scipy import ndimage
 
     grid = OccupancyGrid.load_ros(path)
@@ -283,33 +283,7 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Pol
         small[border] = False
         small[0] = False
         comp[small[holes_lab]] = 1
-    padded = np.pad(comp, 1)
-    contours, hierarchy = cv2.findContours(padded, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    if hierarchy is None:
-        raise GeometryError(f"no free-space contour in the map {path.name}")
-    hierarchy = hierarchy[0]
-
-    def to_world(c: np.ndarray) -> np.ndarray:
-        px = c.reshape(-1, 2).astype(float) - 1.0  # undo the padding
-        return np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
-
-    shells = []
-    for i, c in enumerate(contours):
-        if hierarchy[i][3] != -1 or len(c) < 3:
-            continue
-        shell = Polygon(to_world(c)).buffer(0)
-        holes = []
-        child = hierarchy[i][2]
-        while child != -1:
-            if len(contours[child]) >= 3:
-                h = Polygon(to_world(contours[child])).buffer(0)
-                if h.area >= spec.min_hole_area:
-                    holes.append(h)
-            child = hierarchy[child][0]
-        if holes:
-            shell = shell.difference(shapely.union_all(holes))
-        shells.append(shell)
-    geom = shapely.union_all(shells).buffer(res / 2, join_style="mitre", mitre_limit=2.0)
+    geom = mask_to_polygons(comp, grid.origin, res)
     if spec.erode > 0:
         geom = geom.buffer(-spec.erode)
     polys = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 0]

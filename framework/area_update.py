@@ -48,7 +48,7 @@ class AreaUpdate:
 
 def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) -> Polygon | None:
     """The free-space component of ``grid`` containing (or nearest to) ``near``, simplified."""
-    import cv2
+    from covplan.grid import mask_to_polygons
 
     free = grid.states() == FREE
     labels, n = ndimage.label(free)
@@ -61,38 +61,12 @@ def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) 
         sizes = np.bincount(labels.ravel())
         sizes[0] = 0
         lab = int(np.argmax(sizes))
-    comp = np.pad((labels == lab).astype(np.uint8), 1)
-    contours, hierarchy = cv2.findContours(comp, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-    if hierarchy is None:
-        return None
-    res = grid.resolution
-
-    def world(c: np.ndarray) -> np.ndarray:
-        px = c.reshape(-1, 2).astype(float) - 1.0
-        return np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
-
-    hierarchy = hierarchy[0]
-    best = None
-    for i, c in enumerate(contours):
-        if hierarchy[i][3] != -1 or len(c) < 3:
-            continue
-        holes = []
-        ch = hierarchy[i][2]
-        while ch != -1:
-            if len(contours[ch]) >= 3:
-                holes.append(world(contours[ch]))
-            ch = hierarchy[ch][0]
-        poly = Polygon(world(c), holes)
-        if not poly.is_valid:
-            poly = poly.buffer(0)
-            if poly.geom_type != "Polygon":
-                poly = max(poly.geoms, key=lambda g: g.area)
-        if best is None or poly.area > best.area:
-            best = poly
+    geom = mask_to_polygons(labels == lab, grid.origin, grid.resolution)
+    best = reachable_component(geom, near)
     if best is None:
         return None
     out = shapely.simplify(best, tolerance, preserve_topology=True)
-    return out if isinstance(out, Polygon) else best
+    return out if isinstance(out, Polygon) and out.is_valid else best
 
 
 def _boundary_samples(area: Polygon, step: float) -> np.ndarray:
@@ -193,19 +167,12 @@ def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:
 
 def observed_obstacles(grid: OccupancyGrid, inflate: float):
     """Occupied cells of the grid as polygons, inflated by ``inflate`` metres."""
-    import cv2
+    from covplan.grid import mask_to_polygons
 
-    occ = (grid.states() == OCCUPIED).astype(np.uint8)
+    occ = grid.states() == OCCUPIED
     if not occ.any():
         return shapely.geometry.Polygon()
-    res = grid.resolution
-    contours, _ = cv2.findContours(np.pad(occ, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    polys = []
-    for c in contours:
-        px = c.reshape(-1, 2).astype(float) - 1.0
-        xy = np.column_stack((grid.origin[0] + (px[:, 0] + 0.5) * res, grid.origin[1] + (px[:, 1] + 0.5) * res))
-        polys.append(shapely.geometry.MultiPoint(xy).convex_hull if len(xy) < 3 else Polygon(xy).buffer(0))
-    return shapely.union_all(polys).buffer(inflate + res / 2)
+    return mask_to_polygons(occ, grid.origin, grid.resolution).buffer(inflate)
 
 
 def reachable_component(free, xy: np.ndarray) -> Polygon | None:

@@ -117,29 +117,7 @@ class CoverageGrid:
 
     def covered_polygon(self, simplify: float | None = None):
         """The covered cells as (multi)polygon geometry, for re-planning over what is left."""
-        import cv2
+        from covplan.grid import mask_to_polygons
 
-        mask = (self.covered & self.target).astype(np.uint8)
-        contours, hierarchy = cv2.findContours(np.pad(mask, 1), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
-        if hierarchy is None:
-            return shapely.geometry.Polygon()
-        res = self.resolution
-        polys = []
-        hierarchy = hierarchy[0]
-
-        def world(c):
-            px = c.reshape(-1, 2).astype(float) - 1.0
-            return np.column_stack((self.origin[0] + (px[:, 0] + 0.5) * res, self.origin[1] + (px[:, 1] + 0.5) * res))
-
-        for i, c in enumerate(contours):
-            if hierarchy[i][3] != -1 or len(c) < 3:
-                continue
-            holes = []
-            ch = hierarchy[i][2]
-            while ch != -1:
-                if len(contours[ch]) >= 3:
-                    holes.append(world(contours[ch]))
-                ch = hierarchy[ch][0]
-            polys.append(shapely.geometry.Polygon(world(c), holes).buffer(0))
-        geom = shapely.union_all(polys).buffer(res / 2, join_style="mitre")
+        geom = mask_to_polygons(self.covered & self.target, self.origin, self.resolution)
         return geom.simplify(simplify) if simplify else geom

@@ -132,3 +132,43 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: float):
+    """Polygons (with holes) tracing the True cells of ``mask`` (row 0 = lowest y).
+
+    OpenCV traces the boundary through cell centres; the result is grown by half a cell (mitre
+    joins) so it follows the cells' outer edges. Returns a shapely (Multi)Polygon.
+    """
+    import cv2
+    import shapely
+    from shapely.geometry import Polygon
+
+    m = np.pad(mask.astype(np.uint8), 1)
+    contours, hierarchy = cv2.findContours(m, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if hierarchy is None:
+        return Polygon()
+    hierarchy = hierarchy[0]
+
+    def world(c: np.ndarray) -> np.ndarray:
+        px = c.reshape(-1, 2).astype(float) - 1.0
+        return np.column_stack((origin[0] + (px[:, 0] + 0.5) * resolution, origin[1] + (px[:, 1] + 0.5) * resolution))
+
+    shells = []
+    for i, c in enumerate(contours):
+        if hierarchy[i][3] != -1:
+            continue
+        shell = Polygon(world(c)).buffer(0) if len(c) >= 3 else Polygon()
+        holes = []
+        ch = hierarchy[i][2]
+        while ch != -1:
+            if len(contours[ch]) >= 3:
+                holes.append(Polygon(world(contours[ch])).buffer(0))
+            ch = hierarchy[ch][0]
+        grown = shell.buffer(resolution / 2, join_style="mitre", mitre_limit=2.0) if not shell.is_empty else \
+            shapely.geometry.MultiPoint(world(c)).buffer(resolution / 2, cap_style="square")
+        if holes:
+            shrunk = shapely.buffer(np.array(holes, dtype=object), -resolution / 2, join_style="mitre", mitre_limit=2.0)
+            grown = grown.difference(shapely.union_all(shrunk))
+        shells.append(grown)
+    return shapely.union_all(shells) if shells else Polygon()

@@ -41,7 +41,7 @@ class AreaSpec(_Strict):
     simplify_tolerance: float = Field(0.10, ge=0, description="Douglas-Peucker tolerance, metres")
     # occupancy-grid maps
     unknown_as_obstacle: bool = Field(True, description="treat unknown map cells as obstacles")
-    min_hole_area: float = Field(0.25, ge=0, description="drop obstacles smaller than this (m^2)")
+    min_hole_area: float = Field(0.02, ge=0, description="drop obstacles smaller than this (m^2): noise specks")
     min_component_area: float = Field(1.0, ge=0, description="drop free specks smaller than this (m^2)")
     clean_radius: float = Field(0.1, ge=0, description="morphological opening of free space, metres")
     erode: float = Field(0.0, ge=0, description="shrink the free space by this much (e.g. robot radius)")
