@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 from covplan.errors import MissionError
+from covplan.outputs import atomic_write_bytes
 
 FREE, UNKNOWN, OCCUPIED = 0, 1, 2
 _LOGODDS_MAX = 10.0
@@ -71,7 +70,7 @@ class OccupancyGrid:
         pgm_path = yaml_path.with_suffix(".pgm")
         img = self.to_image()
         header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
-        _atomic_write_bytes(pgm_path, header + img.tobytes())
+        atomic_write_bytes(pgm_path, header + img.tobytes())
         meta = {
             "image": pgm_path.name,
             "resolution": float(self.resolution),
@@ -81,7 +80,7 @@ class OccupancyGrid:
             "free_thresh": float(self.free_thresh),
             "mode": "trinary",
         }
-        _atomic_write_bytes(yaml_path, yaml.safe_dump(meta, sort_keys=False).encode())
+        atomic_write_bytes(yaml_path, yaml.safe_dump(meta, sort_keys=False).encode())
         return yaml_path
 
     @classmethod
@@ -120,18 +119,6 @@ class OccupancyGrid:
         lo[p < free_t] = -_LOGODDS_MAX
         origin = meta["origin"]
         return cls(np.flipud(lo).copy(), float(meta["resolution"]), (float(origin[0]), float(origin[1])), occ_t, free_t)
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: float):
