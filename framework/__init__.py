@@ -53,6 +53,29 @@ def plan(mission, registry=None):
     return plan_mission(mission, registry)
 
 
+def run(mission, out_dir=None, registry=None, figures: bool = False):
+    """Plan a mission, then drive it in closed loop (robot + SLAM + coverage function).
+
+    ``out_dir`` (optional) receives the run outputs; returns the online run's result object with
+    ``trajectory``, ``grid`` (the final SLAM map) and ``metrics``.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from covplan import __version__ as v
+    from covplan.mission import Mission, load_mission
+    from covplan.online import run_online
+    from covplan.outputs import write_plan_outputs
+    from covplan.planner import plan_mission
+
+    if not isinstance(mission, Mission):
+        mission = load_mission(mission, registry)
+    the_plan = plan_mission(mission, registry)
+    out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix=f"covplan-{mission.name}-"))
+    write_plan_outputs(out, the_plan, mission.resolved(v))
+    return run_online(mission, the_plan, out, figures=figures)
+
+
 __all__ = [
     "CellPattern",
     "Controller",
@@ -81,4 +104,5 @@ __all__ = [
     "hookimpl",
     "load_mission",
     "plan",
+    "run",
 ]

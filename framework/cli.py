@@ -82,6 +82,17 @@ def _plan_and_write(mission, out_dir: Path, figures: bool = True):
     return plan
 
 
+def _report(out_dir: Path, enabled: bool) -> None:
+    """Write report.html into the run directory (unless disabled) and say where it is."""
+    if not enabled:
+        return
+    try:
+        from covplan.report import write_report
+    except ImportError:  # pragma: no cover - the report module ships with covplan
+        return
+    click.echo(f"report: {write_report(out_dir)}")
+
+
 def _summary(plan) -> str:
     m = plan.metrics
     return (
@@ -96,7 +107,8 @@ def _summary(plan) -> str:
 @click.argument("mission", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Run directory (default runs/<name>-<time>).")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
-def plan(mission: str, out: str | None, no_figures: bool) -> None:
+@click.option("--no-report", is_flag=True, help="Skip report.html.")
+def plan(mission: str, out: str | None, no_figures: bool, no_report: bool) -> None:
     """Plan MISSION offline and write the run outputs."""
     m = _load(mission)
     out_dir = _out_dir(m, out)
@@ -105,14 +117,16 @@ def plan(mission: str, out: str | None, no_figures: bool) -> None:
         click.echo(f"note: {note}")
     click.echo(f"planned {m.name}: {_summary(p)}")
     click.echo(f"outputs in {out_dir}")
+    _report(out_dir, not no_report)
 
 
 @cli.command()
 @click.argument("mission", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Run directory (default runs/<name>-<time>).")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
+@click.option("--no-report", is_flag=True, help="Skip report.html.")
 @click.option("--offline-only", is_flag=True, help="Stop after the offline plan.")
-def run(mission: str, out: str | None, no_figures: bool, offline_only: bool) -> None:
+def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offline_only: bool) -> None:
     """Run MISSION: the offline plan, then the online loop with its robot and SLAM."""
     m = _load(mission)
     out_dir = _out_dir(m, out)
@@ -130,6 +144,7 @@ def run(mission: str, out: str | None, no_figures: bool, offline_only: bool) -> 
             result = run_online(m, p, out_dir, figures=not no_figures)
             click.echo(result.summary())
     click.echo(f"outputs in {out_dir} ({time.perf_counter() - t0:.1f} s)")
+    _report(out_dir, not no_report)
 
 
 @cli.command()
