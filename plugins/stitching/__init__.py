@@ -5,6 +5,12 @@ from covplan import hookimpl
 
 @hookimpl
 def covplan_register(registry):
+    from covplan_plugins.stitching.classic_tsp import ClassicTsp
     from covplan_plugins.stitching.in_order import InOrder
+    from covplan_plugins.stitching.modified_tsp import ModifiedTsp
+    from covplan_plugins.stitching.optimal import Optimal
 
     registry.add("stitching", InOrder)
+    registry.add("stitching", ClassicTsp)
+    registry.add("stitching", ModifiedTsp)
+    registry.add("stitching", Optimal)
