@@ -48,10 +48,10 @@ class SimulatedParams(Options):
         None, ge=0, description="footprint radius, metres; default the mission's robot.radius"
     )
     odom_period: float = Field(0.05, gt=0, description="period of the odometry noise model, seconds")
-    alpha1: float = Field(0.05, ge=0, description="rotation noise from rotation (rad^2/rad^2)")
+    alpha1: float = Field(0.005, ge=0, description="rotation noise from rotation (rad^2/rad^2)")
     alpha2: float = Field(0.02, ge=0, description="rotation noise from translation (rad^2/m^2)")
-    alpha3: float = Field(0.05, ge=0, description="translation noise from translation (m^2/m^2)")
-    alpha4: float = Field(0.01, ge=0, description="translation noise from rotation (m^2/rad^2)")
+    alpha3: float = Field(0.03, ge=0, description="translation noise from translation (m^2/m^2)")
+    alpha4: float = Field(0.0001, ge=0, description="translation noise from rotation (m^2/rad^2)")
     beams: int = Field(400, ge=1, description="LiDAR beams per scan")
     fov_deg: float = Field(360.0, gt=0, le=360.0, description="LiDAR field of view, degrees")
     min_range: float = Field(0.15, ge=0, description="LiDAR minimum range, metres")
@@ -242,6 +242,7 @@ class SimulatedRobot(Robot):
         self.collisions = 0
         self._in_contact = False
         self._bump_side = (False, False)
+        self._free = 0.0  # distance the centre may move before the next clearance check
         # odometry model state
         self._odo_steps = max(1, round(p.odom_period / p.step))
         self._odo_ref_true = Pose2D(start.x, start.y, start.theta)
@@ -293,14 +294,20 @@ class SimulatedRobot(Robot):
                 nx = x + v / w * (math.sin(th + w * h) - math.sin(th))
                 ny = y - v / w * (math.cos(th + w * h) - math.cos(th))
             nth = float(wrap_angle(th + w * h))
-            if (nx, ny) != (x, y) and len(self._edges):
-                d_new = distance_to_edges(self._edges, nx, ny)
-                if d_new < self.radius and d_new < distance_to_edges(self._edges, x, y):
-                    self._collide(x, y, th)
-                    nx, ny, nth = x, y, th  # blocked: stays put, wheels stopped
-                elif d_new > self.radius + 1e-3:
-                    self._in_contact = False
-                    self._bump_side = (False, False)
+            moved = math.hypot(nx - x, ny - y)
+            if moved > 0.0 and len(self._edges):
+                self._free -= moved
+                if self._free <= 0.0:  # possibly near a wall: measure (else nothing can be hit)
+                    d_new = distance_to_edges(self._edges, nx, ny)
+                    if d_new < self.radius and d_new < distance_to_edges(self._edges, x, y):
+                        self._collide(x, y, th)
+                        nx, ny, nth = x, y, th  # blocked: stays put, wheels stopped
+                        d_new = distance_to_edges(self._edges, x, y)
+                    elif d_new > self.radius + 1e-3:
+                        self._in_contact = False
+                        self._bump_side = (False, False)
+                    # the centre can move this far before the disc could touch an edge
+                    self._free = d_new - self.radius - 1e-3
             self._pose[:] = (nx, ny, nth)
         self._t = (self._steps + 1) * h
         self._steps += 1
