@@ -1,0 +1,609 @@
+"""A Rao-Blackwellised particle filter SLAM in the style of GMapping (Grisetti et al. 2007).
+
+Each particle carries a pose, a trajectory (a node in a shared ancestry tree) and an occupancy grid.
+Grids are stored as 64 x 64-cell tiles in one pool with reference counts: particles share tiles
+after resampling and copy a tile only when they write to it (copy-on-write), so 30-100 particles
+at 5 cm fit in memory.
+
+Per processed scan (after ``linearUpdate`` m or ``angularUpdate`` rad of travel):
+
+1. every particle's pose is predicted by the odometry (motion noise ``srr/srt/str/stt``);
+2. the local window of every particle's map is gathered into one (P, H, W) array and turned into a
+   likelihood field (``cv2.distanceTransform`` of the occupied cells);
+3. improved proposal: hill-climbing scan matching of each particle against its own map from its
+   predicted pose (all particles at once, optionally coarse-to-fine), then ``K`` poses around the
+   match are scored by likelihood x motion prior; their Gaussian is sampled and its normaliser
+   multiplies the weight;
+4. selective resampling when N_eff = 1 / sum(w^2) < ``resampleThreshold`` * N;
+5. every particle integrates the scan into its map at its new pose (vectorised ray sampling).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from pydantic import Field
+
+from covplan.grid import OccupancyGrid
+from covplan.interfaces import Options, Slam
+from covplan.types import Odometry, Pose2D, Scan, wrap_angle
+from covplan_plugins.slam._mapping import LO_MAX, LO_MIN, ray_samples, scan_beams
+
+TILE = 64
+
+
+class ParticleFilterParams(Options):
+    """GMapping's option names; defaults are GMapping's where noted."""
+
+    particles: int = Field(30, ge=1, le=1000, description="number of particles (GMapping 30)")
+    delta: float = Field(0.05, gt=0, description="map resolution, m (GMapping 0.05)")
+    maxUrange: float = Field(20.0, gt=0, description="usable laser range, m (matching and mapping)")
+    maxRange: float = Field(80.0, gt=0, description="beams at or beyond this range are no returns, m")
+    sigma: float = Field(0.05, gt=0, description="scan-matcher endpoint std, m (GMapping 0.05)")
+    coarseSigma: float = Field(0.15, ge=0, description="std of a first, coarse matching stage, m (0 = off)")
+    lsigma: float = Field(0.075, gt=0, description="beam likelihood std, m (GMapping 0.075)")
+    ogain: float = Field(3.0, gt=0, description="likelihood smoothing gain (GMapping 3)")
+    lskip: int = Field(0, ge=0, description="beams skipped between matched beams (GMapping 0)")
+    lstep: float = Field(0.05, gt=0, description="initial translational search step, m (GMapping 0.05)")
+    astep: float = Field(0.05, gt=0, description="initial angular search step, rad (GMapping 0.05)")
+    iterations: int = Field(5, ge=1, description="step refinements of the matcher (GMapping 5)")
+    minimumScore: float = Field(0.0, ge=0, description="below this matcher score the odometry is kept")
+    srr: float = Field(0.1, ge=0, description="odometry error: translation from translation (GMapping 0.1)")
+    srt: float = Field(0.2, ge=0, description="odometry error: translation from rotation (GMapping 0.2)")
+    str_: float = Field(0.1, ge=0, alias="str", description="odometry error: rotation from translation (GMapping 0.1)")
+    stt: float = Field(0.2, ge=0, description="odometry error: rotation from rotation (GMapping 0.2)")
+    linearUpdate: float = Field(1.0, ge=0, description="process a scan after this travel, m (GMapping 1.0)")
+    angularUpdate: float = Field(0.5, ge=0, description="process a scan after this rotation, rad (GMapping 0.5)")
+    resampleThreshold: float = Field(0.5, gt=0, le=1, description="resample when N_eff < this * N (GMapping 0.5)")
+    llsamplerange: float = Field(0.01, ge=0, description="proposal sampling half-range, m (GMapping 0.01)")
+    llsamplestep: float = Field(0.01, gt=0, description="proposal sampling step, m (GMapping 0.01)")
+    lasamplerange: float = Field(0.005, ge=0, description="proposal sampling half-range, rad (GMapping 0.005)")
+    lasamplestep: float = Field(0.005, gt=0, description="proposal sampling step, rad (GMapping 0.005)")
+    threads: int = Field(2, ge=1, description="threads for the per-particle distance transforms")
+    refineTrajectory: bool = Field(True, description="trajectory(): re-match every scan against the final map")
+    occ_logodds: float = Field(0.9, gt=0, description="log-odds added at a return")
+    free_logodds: float = Field(-0.4, lt=0, description="log-odds added along a ray")
+
+    model_config = {"extra": "forbid", "populate_by_name": True}
+
+
+class TilePool:
+    """Copy-on-write tiles of every particle's map: ``table[p, ty, tx]`` is a slot of ``pool``."""
+
+    def __init__(self, n: int) -> None:
+        self.pool = np.zeros((256, TILE, TILE), dtype=np.float32)  # slot 0: the unknown tile
+        self.ref = np.zeros(256, dtype=np.int64)
+        self.free_slots = list(range(255, 0, -1))
+        self.table = np.zeros((n, 0, 0), dtype=np.int64)
+        self.tx0 = self.ty0 = 0  # global tile index of table[:, 0, 0]
+
+    def ensure(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> None:
+        """Grow the tile table to cover global tiles [lo, hi)."""
+        n, h, w = self.table.shape
+        if w and tx_lo >= self.tx0 and ty_lo >= self.ty0 and tx_hi <= self.tx0 + w and ty_hi <= self.ty0 + h:
+            return
+        pad = 4
+        if w:
+            nx0, ny0 = min(self.tx0, tx_lo - pad), min(self.ty0, ty_lo - pad)
+            nx1, ny1 = max(self.tx0 + w, tx_hi + pad), max(self.ty0 + h, ty_hi + pad)
+        else:
+            nx0, ny0, nx1, ny1 = tx_lo - pad, ty_lo - pad, tx_hi + pad, ty_hi + pad
+        new = np.zeros((n, ny1 - ny0, nx1 - nx0), dtype=np.int64)
+        if w:
+            new[:, self.ty0 - ny0 : self.ty0 - ny0 + h, self.tx0 - nx0 : self.tx0 - nx0 + w] = self.table
+        self.table, self.tx0, self.ty0 = new, nx0, ny0
+
+    def gather(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
+        """(P, (ty_hi-ty_lo)*TILE, (tx_hi-tx_lo)*TILE) copy of every particle's window."""
+        sub = self.table[:, ty_lo - self.ty0 : ty_hi - self.ty0, tx_lo - self.tx0 : tx_hi - self.tx0]
+        p, nty, ntx = sub.shape
+        return self.pool[sub].transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE)
+
+    def _alloc(self, k: int) -> np.ndarray:
+        while len(self.free_slots) < k:
+            cap = len(self.pool)
+            self.pool = np.concatenate((self.pool, np.zeros_like(self.pool)))
+            self.ref = np.concatenate((self.ref, np.zeros(cap, dtype=np.int64)))
+            self.free_slots.extend(range(2 * cap - 1, cap - 1, -1))
+        out = np.array(self.free_slots[-k:], dtype=np.int64)
+        del self.free_slots[-k:]
+        return out
+
+    def scatter(self, window: np.ndarray, touched: np.ndarray, tx_lo: int, ty_lo: int) -> None:
+        """Write the tiles flagged in ``touched`` (P, nty, ntx) of ``window`` back, copying shared ones."""
+        pi, tyi, txi = np.nonzero(touched)
+        if not len(pi):
+            return
+        p, hh, ww = window.shape
+        tiles = window.reshape(p, hh // TILE, TILE, ww // TILE, TILE)[pi, tyi, :, txi, :]
+        ty, tx = tyi + (ty_lo - self.ty0), txi + (tx_lo - self.tx0)
+        slots = self.table[pi, ty, tx]
+        inplace = (slots != 0) & (self.ref[slots] == 1)
+        self.pool[slots[inplace]] = tiles[inplace]
+        new_mask = ~inplace
+        k = int(new_mask.sum())
+        if k:
+            old = slots[new_mask]
+            fresh = self._alloc(k)
+            self.pool[fresh] = tiles[new_mask]
+            self.ref[fresh] = 1
+            self.table[pi[new_mask], ty[new_mask], tx[new_mask]] = fresh
+            old = old[old != 0]
+            np.subtract.at(self.ref, old, 1)
+            dead = np.unique(old[self.ref[old] == 0])
+            self.free_slots.extend(dead.tolist())
+
+    def resample(self, idx: np.ndarray) -> None:
+        """Particle i becomes a copy of particle ``idx[i]`` (tiles shared)."""
+        self.table = self.table[idx]
+        self.ref = np.bincount(self.table.ravel(), minlength=len(self.pool)).astype(np.int64)
+        self.ref[0] = 0
+        self.free_slots = np.nonzero(self.ref == 0)[0][:0:-1].tolist() if len(self.ref) > 1 else []
+        self.free_slots = [s for s in self.free_slots if s != 0]
+
+    def dense(self, p: int) -> tuple[np.ndarray, tuple[float, float]]:
+        """Particle ``p``'s whole map (cropped to its known tiles) and the cell index of [0, 0]."""
+        t = self.table[p]
+        ys, xs = np.nonzero(t)
+        if not len(ys):
+            return np.zeros((TILE, TILE), dtype=np.float32), (0, 0)
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        sub = t[y0:y1, x0:x1]
+        arr = self.pool[sub].transpose(0, 2, 1, 3).reshape((y1 - y0) * TILE, (x1 - x0) * TILE)
+        return arr, ((self.tx0 + x0) * TILE, (self.ty0 + y0) * TILE)
+
+    @property
+    def tiles_in_use(self) -> int:
+        return int(np.count_nonzero(self.ref))
+
+
+def org_of(tx: int, ty: int, res: float) -> np.ndarray:
+    """World position of the lower-left corner of global tile (tx, ty)."""
+    return np.array([tx * TILE * res, ty * TILE * res])
+
+
+def _compose(p: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Row-wise p (+) d for (..., 3) arrays."""
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    return np.stack(
+        (p[..., 0] + c * d[..., 0] - s * d[..., 1], p[..., 1] + s * d[..., 0] + c * d[..., 1], wrap_angle(p[..., 2] + d[..., 2])),
+        axis=-1,
+    )
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise pose of b in a's frame."""
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    return np.stack((c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])), axis=-1)
+
+
+_MOVES = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+
+
+class DistanceField:
+    """Distance fields (metres to the nearest occupied cell) of one or more maps on one window."""
+
+    def __init__(self, dist_cells: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0) -> None:
+        self.dist = dist_cells.reshape(-1)
+        self.n, self.h, self.w = dist_cells.shape
+        self.origin = np.asarray(origin, dtype=float)
+        self.res = res
+        self.far = far
+
+    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray) -> np.ndarray:
+        """Distances (m) of robot-frame ``pts`` (n, m, 2) seen from poses ``x`` (n, k, 3) in the
+        fields ``fidx`` (n,): (n, k, m). Points outside the window are ``far``."""
+        c, s = np.cos(x[..., 2])[..., None], np.sin(x[..., 2])[..., None]
+        px, py = pts[:, None, :, 0], pts[:, None, :, 1]
+        ix = np.floor((x[..., 0, None] + c * px - s * py - self.origin[0]) / self.res).astype(np.int64)
+        iy = np.floor((x[..., 1, None] + s * px + c * py - self.origin[1]) / self.res).astype(np.int64)
+        inside = (ix >= 0) & (ix < self.w) & (iy >= 0) & (iy < self.h)
+        flat = (fidx[:, None, None] * self.h + np.clip(iy, 0, self.h - 1)) * self.w + np.clip(ix, 0, self.w - 1)
+        d = self.dist[flat] * self.res
+        return np.where(inside, d, self.far)
+
+
+def distance_fields(maps: np.ndarray, threads: int = 2) -> np.ndarray:
+    """Per-map distance (cells) to the nearest occupied (log-odds > 0) cell; (n, H, W) float32."""
+    out = np.empty(maps.shape, dtype=np.float32)
+
+    def one(i: int) -> None:
+        out[i] = cv2.distanceTransform((maps[i] <= 0.0).astype(np.uint8), cv2.DIST_L2, 5)
+
+    if threads > 1 and len(maps) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads) as ex:  # cv2 releases the GIL
+            list(ex.map(one, range(len(maps))))
+    else:
+        for i in range(len(maps)):
+            one(i)
+    return out
+
+
+def match_scans(
+    field: DistanceField,
+    x: np.ndarray,
+    pts: np.ndarray,
+    valid: np.ndarray,
+    fidx: np.ndarray,
+    stages: list[tuple[float, float, float, int]],
+) -> tuple[np.ndarray, np.ndarray]:
+    """GMapping-style hill climbing of poses ``x`` (n, 3), all at once.
+
+    ``pts`` (n, m, 2) robot-frame endpoints with ``valid`` (n, m) masks, matched against fields
+    ``fidx``; each stage is (sigma, linear step, angular step, refinements): the score
+    sum(exp(-d^2 / 2 sigma^2)) is climbed by +-step moves in x, y, theta, halving the steps when no
+    move improves it. Returns the poses and their final-stage scores.
+    """
+    x = x.copy()
+    n = len(x)
+    pidx = np.arange(n)
+    best = np.zeros(n)
+    for sigma, lstep, astep, iters in stages:
+        k2 = 1.0 / (2 * sigma * sigma)
+
+        def score(cand: np.ndarray, k2: float = k2) -> np.ndarray:
+            return (np.exp(-k2 * field.lookup(cand, pts, fidx) ** 2) * valid[:, None, :]).sum(-1)
+
+        step = np.tile([lstep, lstep, astep], (n, 1))
+        refine = np.zeros(n, dtype=int)
+        best = score(x[:, None, :])[:, 0]
+        for _ in range(8 * (iters + 1)):
+            active = refine <= iters
+            if not active.any():
+                break
+            cand = x[:, None, :] + _MOVES[None, 1:] * step[:, None, :]
+            sc = score(cand)
+            j = np.argmax(sc, axis=1)
+            top = sc[pidx, j]
+            better = active & (top > best)
+            x[better] = cand[better, j[better]]
+            best[better] = top[better]
+            worse = active & ~better
+            step[worse] *= 0.5
+            refine[worse] += 1
+    x[:, 2] = wrap_angle(x[:, 2])
+    return x, best
+
+
+class ParticleFilterSlam(Slam):
+    """GMapping-style RBPF: improved proposal by scan matching, selective resampling, COW tile maps."""
+
+    name = "particle_filter"
+    description = "Rao-Blackwellised particle filter (GMapping-style): scan-matching proposal, selective resampling"
+    Params = ParticleFilterParams
+
+    def __init__(self, params: ParticleFilterParams | None = None) -> None:
+        super().__init__(params)
+        self.reset(Pose2D(0.0, 0.0, 0.0), 0)
+
+    # ----- state ------------------------------------------------------------------
+
+    def reset(self, initial_pose: Pose2D, seed: int) -> None:
+        super().reset(initial_pose, seed)
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        n = p.particles
+        self.rng = np.random.default_rng(seed)
+        self.maps = TilePool(n)
+        x0 = initial_pose.as_array()
+        self.poses = np.tile(x0, (n, 1))  # current (predicted) pose per particle
+        self.last = self.poses.copy()  # pose at the last processed scan
+        self.logw = np.zeros(n)
+        self.odo = x0.copy()  # integrated raw odometry
+        self.odo_last = x0.copy()  # raw odometry at the last processed scan
+        self.acc_lin = self.acc_ang = 0.0
+        self.first = True
+        # ancestry tree: node pose, node parent, node's scan row
+        self.node_pose: list[np.ndarray] = []
+        self.node_parent: list[np.ndarray] = []
+        self.node_row: list[int] = []
+        self.node = np.full(n, -1, dtype=np.int64)  # current node of each particle
+        self.rows_t: list[float] = []
+        self.rows_odo: list[np.ndarray] = []
+        self.rows_hits: list[np.ndarray] = []
+        self._traj_cache: tuple[tuple[int, int], np.ndarray] | None = None
+        self.n_processed = 0
+        self.n_resamples = 0
+
+    def predict(self, odometry: Odometry) -> None:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        d = odometry.delta.as_array()
+        self.odo = _compose(self.odo, d)
+        n = len(self.poses)
+        trans = math.hypot(d[0], d[1])
+        rot = abs(d[2])
+        # GMapping's sampling model: std proportional to the motion in each component
+        sx = p.srr * abs(d[0]) + p.str_ * rot + 0.3 * p.srr * abs(d[1])
+        sy = p.srr * abs(d[1]) + p.str_ * rot + 0.3 * p.srr * abs(d[0])
+        st = p.stt * rot + p.srt * trans
+        noise = self.rng.standard_normal((n, 3)) * np.array([sx, sy, st])
+        self.poses = _compose(self.poses, d + noise)
+        self.acc_lin += trans
+        self.acc_ang += rot
+
+    # ----- measurement ------------------------------------------------------------
+
+    def correct(self, scan: Scan) -> None:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        self.rows_t.append(float(scan.t))
+        self.rows_odo.append(self.odo.copy())
+        row = len(self.rows_t) - 1
+        if p.refineTrajectory:
+            self.rows_hits.append(self._beams(scan)[0][:: p.lskip + 1].astype(np.float32))
+        if not self.first and self.acc_lin < p.linearUpdate and self.acc_ang < p.angularUpdate:
+            return
+        hits, rays = self._beams(scan)
+        if len(hits) < 5:
+            return
+        if self.first:
+            self._update_maps(hits, rays, row)
+            self.first = False
+        else:
+            self._process(hits, rays)
+            self._update_maps(hits, rays, row)
+        self.acc_lin = self.acc_ang = 0.0
+        self.last = self.poses.copy()
+        self.odo_last = self.odo.copy()
+        self.n_processed += 1
+
+    def _beams(self, scan: Scan) -> tuple[np.ndarray, np.ndarray]:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        s = Scan(scan.t, scan.angles, scan.ranges, min(scan.max_range, p.maxRange))
+        hits, _, rays = scan_beams(s, p.maxUrange)
+        return hits, rays
+
+    def _window(self, rays: np.ndarray, margin: float) -> tuple[int, int, int, int]:
+        """Global tile range covering every particle's rays (plus the particles' spread and
+        ``margin`` m)."""
+        res = self.params.delta  # type: ignore[attr-defined]
+        ends = rays[:, :2] * rays[:, 2:3]
+        c, s = math.cos(self.poses[0, 2]), math.sin(self.poses[0, 2])
+        wx = self.poses[0, 0] + c * ends[:, 0] - s * ends[:, 1]
+        wy = self.poses[0, 1] + s * ends[:, 0] + c * ends[:, 1]
+        spread = np.abs(self.poses[:, :2] - self.poses[0, :2]).max(axis=0)
+        arm = float(np.hypot(ends[:, 0], ends[:, 1]).max())
+        ang = float(np.abs(wrap_angle(self.poses[:, 2] - self.poses[0, 2])).max())
+        pad = spread + margin + arm * ang
+        lo = np.array([min(wx.min(), self.poses[0, 0]), min(wy.min(), self.poses[0, 1])]) - pad
+        hi = np.array([max(wx.max(), self.poses[0, 0]), max(wy.max(), self.poses[0, 1])]) + pad
+        tlo = np.floor(lo / (res * TILE)).astype(int)
+        thi = np.floor(hi / (res * TILE)).astype(int) + 1
+        return int(tlo[0]), int(tlo[1]), int(thi[0]), int(thi[1])
+
+    def _process(self, hits: np.ndarray, rays: np.ndarray) -> None:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        res = p.delta
+        n = len(self.poses)
+        tx0, ty0, tx1, ty1 = self._window(rays, 1.0)
+        self.maps.ensure(tx0, ty0, tx1, ty1)
+        win = self.maps.gather(tx0, ty0, tx1, ty1)
+        self._win_cache = (win, (tx0, ty0, tx1, ty1))
+        field = DistanceField(distance_fields(win, p.threads), org_of(tx0, ty0, res), res)
+        pts = hits[:: p.lskip + 1][None]
+        valid = np.ones(pts.shape[:2])
+        pidx = np.arange(n)
+        fidx = pidx
+        stages = self._stages()
+        x, score = match_scans(field, self.poses, np.broadcast_to(pts, (n, *pts.shape[1:])), np.broadcast_to(valid, (n, pts.shape[1])), fidx, stages)
+        matched = score > p.minimumScore
+
+        def lookup(xx: np.ndarray) -> np.ndarray:
+            return field.lookup(xx, np.broadcast_to(pts, (n, *pts.shape[1:])), fidx)
+
+        # ----- proposal: Gaussian from K poses around the match (likelihood x motion prior) -----
+        gx = np.arange(-p.llsamplerange, p.llsamplerange + 1e-12, p.llsamplestep)
+        ga = np.arange(-p.lasamplerange, p.lasamplerange + 1e-12, p.lasamplestep)
+        off = np.stack(np.meshgrid(gx, gx, ga, indexing="ij"), -1).reshape(-1, 3)
+        centre = np.where(matched[:, None], x, self.poses)
+        samples = centre[:, None, :] + off[None]
+        d = np.minimum(lookup(samples), 3 * p.lsigma)
+        loglik = -(d**2).sum(-1) / (2 * p.lsigma**2) / p.ogain
+        # motion prior around the odometry guess from the last processed pose
+        u = _between(self.odo_last, self.odo)
+        guess = _compose(self.last, np.broadcast_to(u, self.last.shape))
+        trans, rot = math.hypot(u[0], u[1]), abs(u[2])
+        sxy = max(p.srr * trans + p.str_ * rot, 0.02)
+        sth = max(p.stt * rot + p.srt * trans, 0.02)
+        e = samples - guess[:, None, :]
+        e[..., 2] = wrap_angle(e[..., 2])
+        logprior = -0.5 * ((e[..., 0] ** 2 + e[..., 1] ** 2) / sxy**2 + e[..., 2] ** 2 / sth**2)
+        lt = loglik + logprior
+        m = lt.max(axis=1, keepdims=True)
+        tau = np.exp(lt - m)
+        eta = tau.sum(axis=1)
+        wts = tau / eta[:, None]
+        mu = (wts[..., None] * samples).sum(1)
+        dev = samples - mu[:, None, :]
+        cov = np.einsum("pk,pki,pkj->pij", wts, dev, dev) + np.diag(
+            [(0.25 * p.llsamplestep) ** 2] * 2 + [(0.25 * p.lasamplestep) ** 2]
+        )
+        chol = np.linalg.cholesky(cov)
+        draw = mu + np.einsum("pij,pj->pi", chol, self.rng.standard_normal((n, 3)))
+        draw[:, 2] = wrap_angle(draw[:, 2])
+        self.poses = draw
+        self.logw += m[:, 0] + np.log(eta)
+        self.logw -= self.logw.max()
+        self.last_score = score
+
+        # ----- selective resampling -----
+        w = np.exp(self.logw)
+        w /= w.sum()
+        neff = 1.0 / float((w**2).sum())
+        self.neff = neff
+        if neff < p.resampleThreshold * n:
+            idx = self._systematic(w)
+            self.poses = self.poses[idx]
+            self.node = self.node[idx]
+            self.maps.resample(idx)
+            self.logw = np.zeros(n)
+            win = win[idx]
+            self._win_cache = (win, (tx0, ty0, tx1, ty1))
+            self.n_resamples += 1
+
+    def _stages(self) -> list[tuple[float, float, float, int]]:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        stages = [(p.coarseSigma, 2 * p.lstep, 2 * p.astep, 2)] if p.coarseSigma > 0 else []
+        return stages + [(p.sigma, p.lstep, p.astep, p.iterations)]
+
+    def _systematic(self, w: np.ndarray) -> np.ndarray:
+        n = len(w)
+        u = (self.rng.random() + np.arange(n)) / n
+        return np.minimum(np.searchsorted(np.cumsum(w), u), n - 1)
+
+    def _update_maps(self, hits: np.ndarray, rays: np.ndarray, row: int) -> None:
+        """Integrate the scan into every particle's map at its pose; extend the trajectories."""
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        res = p.delta
+        n = len(self.poses)
+        tx0, ty0, tx1, ty1 = self._window(rays, 0.3)
+        cache = getattr(self, "_win_cache", None)
+        if cache is not None and all(
+            a <= b for a, b in zip(cache[1][:2], (tx0, ty0), strict=True)
+        ) and all(a >= b for a, b in zip(cache[1][2:], (tx1, ty1), strict=True)):
+            win, (tx0, ty0, tx1, ty1) = cache[0], cache[1]
+        else:
+            self.maps.ensure(tx0, ty0, tx1, ty1)
+            win = self.maps.gather(tx0, ty0, tx1, ty1)
+        self._win_cache = None
+        org = np.array([tx0 * TILE * res, ty0 * TILE * res])
+        hh, ww = win.shape[1:]
+        free = ray_samples(rays, res)
+
+        def cells(local: np.ndarray) -> np.ndarray:
+            c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
+            wx = self.poses[:, 0, None] + c * local[:, 0] - s * local[:, 1]
+            wy = self.poses[:, 1, None] + s * local[:, 0] + c * local[:, 1]
+            ix = np.clip(np.floor((wx - org[0]) / res).astype(np.int64), 0, ww - 1)
+            iy = np.clip(np.floor((wy - org[1]) / res).astype(np.int64), 0, hh - 1)
+            return ((np.arange(n)[:, None] * hh + iy) * ww + ix).reshape(-1)
+
+        fi, oi = cells(free), cells(hits)
+        flat = win.reshape(-1)
+        touched = np.zeros(flat.shape, dtype=bool)
+        touched[fi] = True
+        touched[oi] = True
+        before = flat[oi]
+        flat[fi] = np.clip(flat[fi] + p.free_logodds, LO_MIN, LO_MAX)
+        flat[oi] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)
+        t = touched.reshape(n, hh // TILE, TILE, ww // TILE, TILE).any(axis=(2, 4))
+        self.maps.scatter(win, t, tx0, ty0)
+        # trajectory nodes
+        self.node_pose.append(self.poses.copy())
+        self.node_parent.append(self.node.copy())
+        self.node_row.append(row)
+        base = (len(self.node_row) - 1) * n
+        self.node = base + np.arange(n)
+
+    # ----- outputs ------------------------------------------------------------------
+
+    def best(self) -> int:
+        return int(np.argmax(self.logw))
+
+    def _current(self) -> np.ndarray:
+        """Best particle's pose now: its last processed pose plus the odometry since."""
+        b = self.best()
+        return _compose(self.poses[b], _between(self.odo_last, self.odo))
+
+    @property
+    def pose(self) -> Pose2D:
+        x = self._current()
+        return Pose2D(float(x[0]), float(x[1]), float(x[2]))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        w = np.exp(self.logw - self.logw.max())
+        w /= w.sum()
+        mu = (w[:, None] * self.poses).sum(0)
+        d = self.poses - mu
+        d[:, 2] = wrap_angle(d[:, 2])
+        return np.einsum("p,pi,pj->ij", w, d, d)
+
+    def _best_path(self) -> tuple[np.ndarray, np.ndarray]:
+        """(scan rows, poses) of the best particle's processed scans, oldest first."""
+        n = len(self.poses)
+        node = int(self.node[self.best()])
+        rows, poses = [], []
+        while node >= 0:
+            k, i = divmod(node, n)
+            rows.append(self.node_row[k])
+            poses.append(self.node_pose[k][i])
+            node = int(self.node_parent[k][i])
+        return np.array(rows[::-1], dtype=int), np.array(poses[::-1]).reshape(-1, 3)
+
+    def trajectory(self) -> np.ndarray:
+        """One row per scan: :meth:`interpolated_trajectory`, then (``refineTrajectory``) every
+        scan re-matched against the best particle's final map (cached until the next scan)."""
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        key = (len(self.rows_t), self.n_processed)
+        if self._traj_cache is not None and self._traj_cache[0] == key:
+            return self._traj_cache[1].copy()
+        traj = self.interpolated_trajectory()
+        if p.refineTrajectory and len(traj) and self.n_processed:
+            traj[:, 1:] = self._refine(traj[:, 1:])
+        self._traj_cache = (key, traj)
+        return traj.copy()
+
+    def _refine(self, poses: np.ndarray, chunk: int = 128) -> np.ndarray:
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        res = p.delta
+        arr, (cx, cy) = self.maps.dense(self.best())
+        field = DistanceField(distance_fields(arr[None], 1), np.array([cx * res, cy * res]), res)
+        m = max((len(h) for h in self.rows_hits), default=0)
+        out = poses.copy()
+        stages = [(p.sigma, p.lstep, p.astep, p.iterations)]
+        for a in range(0, len(poses), chunk):
+            hs = self.rows_hits[a : a + chunk]
+            k = len(hs)
+            pts = np.zeros((k, m, 2))
+            valid = np.zeros((k, m))
+            for i, h in enumerate(hs):  # per scan, not per beam
+                pts[i, : len(h)] = h
+                valid[i, : len(h)] = 1.0
+            x, score = match_scans(field, poses[a : a + k], pts, valid, np.zeros(k, dtype=np.int64), stages)
+            ok = score > np.maximum(p.minimumScore, 0.2 * valid.sum(1))
+            out[a : a + k][ok] = x[ok]
+        return out
+
+    def interpolated_trajectory(self) -> np.ndarray:
+        """One row per scan: the best particle's poses at processed scans; in between, odometry
+        from the previous processed pose with the drift to the next one spread linearly."""
+        if not self.rows_t:
+            return np.zeros((0, 4))
+        t = np.array(self.rows_t)
+        odo = np.array(self.rows_odo)
+        rows, poses = self._best_path()
+        out = np.empty((len(t), 3))
+        if not len(rows):
+            out[:] = _compose(self.initial_pose.as_array(), _between(odo[0], odo))
+            return np.column_stack((t, out))
+        # before the first processed scan: dead reckoning backwards from it
+        k = np.arange(len(t))
+        seg = np.clip(np.searchsorted(rows, k, side="right") - 1, 0, len(rows) - 1)
+        a = rows[seg]
+        pa = poses[seg]
+        rel = _between(odo[a], odo)
+        est = _compose(pa, rel)
+        has_next = seg + 1 < len(rows)
+        nb = np.minimum(seg + 1, len(rows) - 1)
+        b = rows[nb]
+        pred_b = _compose(pa, _between(odo[a], odo[b]))
+        corr = _between(pred_b, poses[nb])  # drift over the segment, in pred_b's frame
+        frac = np.where(has_next & (b > a), (k - a) / np.maximum(b - a, 1), 0.0)
+        frac = np.clip(frac, 0.0, 1.0)
+        # apply a fraction of the correction as a world-frame offset at the end point
+        c, s = np.cos(pred_b[:, 2]), np.sin(pred_b[:, 2])
+        dxw = c * corr[:, 0] - s * corr[:, 1]
+        dyw = s * corr[:, 0] + c * corr[:, 1]
+        out[:, 0] = est[:, 0] + frac * dxw
+        out[:, 1] = est[:, 1] + frac * dyw
+        out[:, 2] = wrap_angle(est[:, 2] + frac * corr[:, 2])
+        return np.column_stack((t, out))
+
+    def occupancy_grid(self) -> OccupancyGrid:
+        res = self.params.delta  # type: ignore[attr-defined]
+        arr, (cx, cy) = self.maps.dense(self.best())
+        return OccupancyGrid(arr.astype(float), res, (cx * res, cy * res))
