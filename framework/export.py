@@ -14,6 +14,7 @@ so the frames agree. A run is geographic when ``mission.resolved.yaml`` records 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -25,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+
 from covplan.errors import CovplanError
 
 FORMATS: dict[str, str] = {
@@ -154,12 +156,7 @@ class LocalProjection:
         return cls(float(parts["lon_0"]), float(parts["lat_0"]))
 
     def _transformer(self, inverse: bool):
-        try:
-            from pyproj import Transformer
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ExportError("geographic areas need the 'pyproj' package (pip install pyproj)") from exc
-        src, dst = ("EPSG:4326", self.proj) if not inverse else (self.proj, "EPSG:4326")
-        return Transformer.from_crs(src, dst, always_xy=True)
+        return _transformer(self.proj, inverse)
 
     def to_local(self, lonlat: np.ndarray) -> np.ndarray:
         """(n, 2) lon/lat degrees -> (n, 2) metres."""
@@ -172,6 +169,56 @@ class LocalProjection:
         a = np.asarray(xy, float).reshape(-1, 2)
         lon, lat = self._transformer(True).transform(a[:, 0], a[:, 1])
         return np.column_stack((lon, lat))
+
+
+@functools.lru_cache(maxsize=16)
+def _transformer(proj: str, inverse: bool):
+    try:
+        from pyproj import Transformer
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ExportError("geographic areas need the 'pyproj' package (pip install pyproj)") from exc
+    src, dst = ("EPSG:4326", proj) if not inverse else (proj, "EPSG:4326")
+    return Transformer.from_crs(src, dst, always_xy=True)
+
+
+def _map_coords(obj: Any, fn) -> Any:
+    """A copy of a GeoJSON object with ``fn`` ((n, 2) -> (n, 2)) applied to all coordinates at once."""
+    flat: list[list[float]] = []
+
+    def collect(c: Any) -> None:
+        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
+            flat.append([float(c[0]), float(c[1])])
+        elif isinstance(c, list | tuple):
+            for i in c:
+                collect(i)
+
+    def walk_collect(o: Any) -> None:
+        if isinstance(o, dict):
+            for k, v in o.items():
+                if k == "coordinates":
+                    collect(v)
+                else:
+                    walk_collect(v)
+        elif isinstance(o, list):
+            for i in o:
+                walk_collect(i)
+
+    walk_collect(obj)
+    mapped = iter(np.asarray(fn(np.asarray(flat, float).reshape(-1, 2))).tolist()) if flat else iter(())
+
+    def conv(c: Any) -> Any:
+        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
+            return [*next(mapped), *c[2:]]
+        return [conv(i) for i in c]
+
+    def walk(o: Any) -> Any:
+        if isinstance(o, dict):
+            return {k: (conv(v) if k == "coordinates" else walk(v)) for k, v in o.items()}
+        if isinstance(o, list):
+            return [walk(i) for i in o]
+        return o
+
+    return walk(obj)
 
 
 def _all_coords(obj: Any) -> Iterable[tuple[float, float]]:
@@ -234,21 +281,9 @@ def local_projection_for(doc: dict[str, Any]) -> LocalProjection:
 def project_geojson_to_local(doc: dict[str, Any]) -> tuple[dict[str, Any], LocalProjection]:
     """A copy of a lon/lat GeoJSON with every coordinate in its local metric frame, and the frame."""
     proj = local_projection_for(doc)
-
-    def conv(c: Any) -> Any:
-        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
-            x, y = proj.to_local(np.array([c[:2]]))[0]
-            return [float(x), float(y), *c[2:]]
-        return [conv(i) for i in c]
-
-    def walk(o: Any) -> Any:
-        if isinstance(o, dict):
-            return {k: (conv(v) if k == "coordinates" else walk(v)) for k, v in o.items() if k != "crs"}
-        if isinstance(o, list):
-            return [walk(i) for i in o]
-        return o
-
-    return walk(doc), proj
+    out = _map_coords(doc, proj.to_local)
+    out.pop("crs", None)
+    return out, proj
 
 
 def run_projection(run_dir: Path) -> tuple[LocalProjection | None, str]:
@@ -352,23 +387,16 @@ def geojson_text(doc: dict[str, Any], proj: LocalProjection | None = None) -> st
         key=lambda f: (rank.get(f.get("properties", {}).get("role"), 3), f.get("properties", {}).get("order", 0)),
     )
 
-    def conv(c: Any) -> Any:
-        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
-            xy = np.array([c[:2]], float)
-            if proj is not None:
-                xy = proj.to_lonlat(xy)
-            return [float(xy[0, 0]), float(xy[0, 1])]
-        return [conv(i) for i in c]
-
-    out = []
-    for f in feats:
-        g = f["geometry"]
-        out.append({
+    out = [
+        {
             "type": "Feature",
             "properties": dict(f.get("properties") or {}),
-            "geometry": {"type": g["type"], "coordinates": conv(g["coordinates"])},
-        })
+            "geometry": {"type": f["geometry"]["type"], "coordinates": f["geometry"]["coordinates"]},
+        }
+        for f in feats
+    ]
     fc: dict[str, Any] = {"type": "FeatureCollection", "features": out}
+    fc = _map_coords(fc, proj.to_lonlat if proj is not None else (lambda a: a))
     if proj is not None:
         fc["covplan_local_frame"] = proj.proj
     return json.dumps(fc, indent=1) + "\n"
