@@ -1,0 +1,135 @@
+"""Visibility transit: optimal (vs an independent brute force), inside the area, consistent."""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+
+import numpy as np
+import pytest
+import shapely
+from covplan.area import geojson_features
+from covplan.errors import PlanningError
+from covplan_plugins.transit.visibility import Visibility, reflex_vertices
+from shapely.geometry import LineString, Polygon
+from shapely.geometry.polygon import orient
+
+
+def _rooms() -> Polygon:
+    """An L-shaped room with a U-shaped hole and a triangle: reflex vertices of both kinds."""
+    outer = [(0, 0), (20, 0), (20, 8), (12, 8), (12, 16), (0, 16)]
+    u = [(3, 2), (4, 2), (4, 9), (8, 9), (8, 2), (9, 2), (9, 10), (3, 10)]
+    tri = [(14, 2), (17, 3), (15, 5)]
+    return orient(Polygon(outer, [u, tri]), 1.0)
+
+
+def _random_free_points(area: Polygon, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x0, y0, x1, y1 = area.bounds
+    p = rng.uniform((x0, y0), (x1, y1), (n * 4, 2))
+    return p[shapely.contains_xy(area, p[:, 0], p[:, 1])][:n]
+
+
+def _brute_shortest(area: Polygon, a: np.ndarray, b: np.ndarray) -> float:
+    """Dijkstra over the complete visibility graph of ALL polygon vertices (no reflex filter,
+    no tangent pruning, a plain per-segment shapely test): an independent reference."""
+    free = area.buffer(1e-9)
+    verts = [np.asarray(r.coords)[:-1] for r in [area.exterior, *area.interiors]]
+    nodes = [a, b, *np.vstack(verts)]
+    n = len(nodes)
+    adj = [[] for _ in range(n)]
+    for i, j in itertools.combinations(range(n), 2):
+        if free.covers(LineString([nodes[i], nodes[j]])):
+            d = float(np.linalg.norm(nodes[i] - nodes[j]))
+            adj[i].append((j, d))
+            adj[j].append((i, d))
+    dist = [np.inf] * n
+    dist[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if d > dist[u]:
+            continue
+        for v, w in adj[u]:
+            if d + w < dist[v]:
+                dist[v] = d + w
+                heapq.heappush(heap, (d + w, v))
+    return dist[1]
+
+
+def _length(p: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def test_reflex_vertices_of_both_kinds():
+    v, _, _ = reflex_vertices(_rooms())
+    got = {tuple(map(float, p)) for p in v}
+    assert (12.0, 8.0) in got  # the L's inner corner
+    assert {(3.0, 2.0), (9.0, 2.0), (3.0, 10.0), (9.0, 10.0)} <= got  # U: convex from outside
+    assert {(14.0, 2.0), (17.0, 3.0), (15.0, 5.0)} <= got
+    assert (4.0, 9.0) not in got and (0.0, 0.0) not in got  # U's inner corners, outer corners
+
+
+def test_visibility_is_optimal_against_brute_force():
+    area = _rooms()
+    t = Visibility()
+    t.prepare(area, 0)
+    pts = _random_free_points(area, 14, seed=1)
+    for a, b in itertools.combinations(pts, 2):
+        assert t.cost(a, b) == pytest.approx(_brute_shortest(area, a, b), rel=1e-9, abs=1e-9)
+
+
+def test_links_inside_consistent_with_costs():
+    area = _rooms()
+    t = Visibility()
+    t.prepare(area, 0)
+    free = area.buffer(1e-7)
+    pts = _random_free_points(area, 25, seed=2)
+    c = t.cost_matrix(pts, pts)
+    assert np.allclose(np.diag(c), 0.0)
+    assert np.allclose(c, c.T, rtol=1e-12, atol=1e-9)
+    for i, j in itertools.combinations(range(len(pts)), 2):
+        p = t.link(pts[i], pts[j])
+        assert np.array_equal(p[0], pts[i]) and np.array_equal(p[-1], pts[j])
+        assert free.covers(LineString(p))
+        assert _length(p) == pytest.approx(c[i, j], rel=1e-12)
+    # inside the U's pocket to the other side of its wall: a real detour
+    a, b = np.array([6.0, 5.0]), np.array([6.0, 11.0])
+    assert t.cost(a, b) > 6.0 + 4.0
+
+
+def test_points_on_boundary_and_vertices():
+    area = _rooms()
+    t = Visibility()
+    t.prepare(area, 0)
+    corner, inner_corner = np.array([0.0, 0.0]), np.array([12.0, 8.0])
+    p = t.link(corner, np.array([19.0, 7.0]))
+    assert area.buffer(1e-7).covers(LineString(p))
+    assert t.cost(inner_corner, inner_corner) == 0.0
+    assert t.cost(np.array([14.0, 2.0]), np.array([15.0, 5.0])) > 0
+
+
+def test_outside_point_is_a_planning_error():
+    t = Visibility()
+    t.prepare(_rooms(), 0)
+    with pytest.raises(PlanningError, match="outside the area"):
+        t.link(np.array([1.0, 1.0]), np.array([15.5, 3.2]))  # inside the triangle hole
+
+
+@pytest.mark.parametrize("name", ["ethz_polygon_coverage.geojson", "fields2cover_fields.geojson"])
+def test_real_areas_links_inside(shared_data, name):
+    feats = geojson_features(shared_data("areas", name).read_text(encoding="utf-8"))
+    for fid, poly in feats:
+        poly = orient(poly, 1.0)
+        t = Visibility()
+        t.prepare(poly, 0)
+        pts = _random_free_points(poly, 12, seed=3)
+        if len(pts) < 2:
+            continue
+        free = poly.buffer(1e-7 * max(1.0, max(abs(c) for c in poly.bounds)))
+        c = t.cost_matrix(pts, pts)
+        for i in range(len(pts) - 1):
+            p = t.link(pts[i], pts[i + 1])
+            assert free.covers(LineString(p)), fid
+            assert _length(p) == pytest.approx(c[i, i + 1], rel=1e-9), fid
+            assert c[i, i + 1] >= np.linalg.norm(pts[i] - pts[i + 1]) - 1e-9
