@@ -119,9 +119,12 @@ def mission_world(mission: Mission, plan: Plan) -> Polygon:
 class CoverageLoop:
     """One online run. ``run()`` = build, begin, ``step()`` until a stop reason, finish."""
 
-    #: back off this fast (m/s) for this long (s) after a bump
+    #: after a bump: back off this fast (m/s) for this long (s), then turn away from the bumped
+    #: side by ``recovery_turn`` rad before the controller takes over again
     recovery_speed = 0.1
     recovery_time = 0.6
+    recovery_turn = 0.35
+    recovery_omega = 1.0
     #: give up ("stuck") after this many bumps without progress along the path
     max_bumps_without_progress = 8
 
@@ -190,6 +193,8 @@ class CoverageLoop:
         self.wall0 = time.perf_counter()
         self._last_correct = -math.inf
         self._recover_until = -math.inf
+        self._recover_turn_until = -math.inf
+        self._recover_turn_dir = 0.0
         self._bumped = False
         self._bumps_here = 0
         self._progress_at_bump = -math.inf
@@ -212,8 +217,11 @@ class CoverageLoop:
     def command(self) -> tuple[float, float]:
         """(v, omega) from the controller, or a back-off while recovering from a bump."""
         pose = self.slam.pose
-        if self.robot.now() < self._recover_until:
+        now = self.robot.now()
+        if now < self._recover_until:
             return -self.recovery_speed, 0.0
+        if now < self._recover_turn_until:
+            return 0.0, self._recover_turn_dir * self.recovery_omega
         v, w = self.controller.command(pose)
         self.cte.append(float(self.controller.cross_track_error))
         return v, w
@@ -233,10 +241,11 @@ class CoverageLoop:
             raise RobotFault("; ".join(h.faults))
         bumped = h.bumper_left or h.bumper_right
         if bumped and not self._bumped:
-            self.on_bump()
+            self.on_bump(h.bumper_left, h.bumper_right)
         self._bumped = bumped
 
-    def on_bump(self) -> None:
+    def on_bump(self, left: bool = True, right: bool = True) -> None:
+        """Count the bump; schedule a back-off and a turn away from the bumped side."""
         self.bumps += 1
         progress = getattr(self.controller, "progress", None)
         if progress is not None and progress <= self._progress_at_bump + 0.1:
@@ -245,6 +254,9 @@ class CoverageLoop:
             self._bumps_here = 1
             self._progress_at_bump = progress if progress is not None else -math.inf
         self._recover_until = self.robot.now() + self.recovery_time
+        self._recover_turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)
+        turn = self.recovery_turn / self.recovery_omega if self._recover_turn_dir else 0.0
+        self._recover_turn_until = self._recover_until + turn
 
     def stop_reason(self) -> str | None:
         if self.controller.done:
