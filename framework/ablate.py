@@ -6,6 +6,7 @@ A study file names a base mission and the settings to vary::
     base: ../demo.yaml                  # relative to the study file
     areas: [areas/*.geojson]            # optional; each feature of a collection is one area
     seeds: [1, 2, 3]
+    overrides: {robot.coverage_width: 1.0}   # optional: fixed changes to the base mission
     axes:
       decomposition.plugin: [bcd, msa_ear_clip]
       stitching.plugin: [classic_tsp, modified_tsp]
@@ -79,6 +80,9 @@ class Study(BaseModel):
         None, description="globs of area files replacing the base area (each GeoJSON feature is one area)"
     )
     seeds: list[int] | None = Field(None, min_length=1, description="default: the base mission's seed")
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="dotted mission paths -> a fixed value, set on the base mission"
+    )
     axes: dict[str, list[Any]] = Field(
         default_factory=dict, description="dotted mission paths -> the values to try"
     )
@@ -90,7 +94,7 @@ class Study(BaseModel):
     def _one_glob(cls, v: Any) -> Any:
         return [v] if isinstance(v, str) else v
 
-    @field_validator("axes", mode="before")
+    @field_validator("axes", "overrides", mode="before")
     @classmethod
     def _no_null_axes(cls, v: Any) -> Any:
         return {} if v is None else v
@@ -212,27 +216,44 @@ def _check_unique(values: list[Any], loc: tuple, fail, what: str) -> None:
         seen.add(key)
 
 
-def _check_axes(study: Study, fail) -> None:
+def _check_path(study: Study, name: str, loc: tuple, fail, what: str) -> None:
     top = set(Mission.model_fields)
+    parts = name.split(".")
+    if not name or any(not p for p in parts):
+        raise fail(f"'{name}' is not a dotted mission path (e.g. decomposition.plugin)", loc)
+    if parts[0] not in top:
+        close = difflib.get_close_matches(parts[0], sorted(top), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise fail(f"'{parts[0]}' is not a mission key{hint} (mission keys: {', '.join(sorted(top))})", loc)
+    if name in ("name", "seed"):
+        raise fail(f"'{name}' cannot be {what}" + (" (list seeds under 'seeds')" if name == "seed" else ""), loc)
+    area_keys = {"area", *(f"area.{k}" for k in _AREA_SOURCE_KEYS)}
+    if study.areas is not None and name in area_keys:
+        raise fail(f"'{name}' conflicts with 'areas', which already chooses the area", loc)
+
+
+def _overlap(a: str, b: str) -> bool:
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
+
+
+def _check_axes(study: Study, fail) -> None:
     names = list(study.axes)
+    for name in study.overrides:
+        _check_path(study, name, ("overrides", name), fail, "overridden")
+        for other in study.overrides:
+            if other != name and _overlap(name, other):
+                raise fail(f"the overrides '{name}' and '{other}' overlap: set one or the other", ("overrides", name))
     for name, values in study.axes.items():
         loc = ("axes", name)
-        parts = name.split(".")
-        if not name or any(not p for p in parts):
-            raise fail(f"'{name}' is not a dotted mission path (e.g. decomposition.plugin)", loc)
-        if parts[0] not in top:
-            close = difflib.get_close_matches(parts[0], sorted(top), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise fail(f"'{parts[0]}' is not a mission key{hint} (mission keys: {', '.join(sorted(top))})", loc)
-        if name in ("name", "seed"):
-            raise fail(f"'{name}' cannot be an axis" + (" (list them under 'seeds')" if name == "seed" else ""), loc)
-        if study.areas is not None and (name == "area" or name in {f"area.{k}" for k in ("file", "feature", "polygon", "holes")}):
-            raise fail(f"'{name}' conflicts with 'areas', which already chooses the area", loc)
+        _check_path(study, name, loc, fail, "an axis")
         if not values:
             raise fail("an axis needs at least one value", loc)
         for other in names:
-            if other != name and other.startswith(name + "."):
+            if other != name and _overlap(name, other):
                 raise fail(f"the axes '{name}' and '{other}' overlap: vary one or the other", loc)
+        for other in study.overrides:
+            if _overlap(name, other):
+                raise fail(f"'{name}' is both an axis and an override ('{other}')", loc)
         _check_unique(values, loc, fail, "value")
 
 
@@ -364,13 +385,15 @@ def _point_missions(
         elif area_spec is area.portable and isinstance(m.get("area"), dict):
             m["area"] = copy.deepcopy(area.portable)
         m["seed"] = seed
-        for name, value in varied.items():
+        settings = [("overrides", k, v) for k, v in loaded.study.overrides.items()]
+        settings += [("axes", k, v) for k, v in varied.items()]
+        for section, name, value in settings:
             try:
                 _set_dotted(m, name, value)
             except ValueError as exc:
                 raise MissionError(
-                    f"axis '{name}': {exc}", file=loaded.path, line=_lookup(loaded.lines, ("axes", name)),
-                    field=f"axes.{name}",
+                    f"'{name}': {exc}", file=loaded.path, line=_lookup(loaded.lines, (section, name)),
+                    field=f"{section}.{name}",
                 ) from None
         out.append(m)
     return out[0], out[1]
@@ -406,10 +429,11 @@ def validate_grid(loaded: LoadedStudy, points: list[GridPoint], registry: Regist
 def _point_error(loaded: LoadedStudy, p: GridPoint, total: int, exc: MissionError) -> MissionError:
     msg = f"grid point {p.index + 1}/{total} ({p.describe()}): {exc.message}"
     fld = exc.field or ""
-    for name in loaded.axis_names:
-        if fld and (fld == name or fld.startswith((name + ".", name + "[")) or name.startswith(fld + ".")):
-            line = _lookup(loaded.lines, ("axes", name))
-            return MissionError(msg, file=loaded.path, line=line, field=f"axes.{name}")
+    for section, names in (("axes", loaded.axis_names), ("overrides", list(loaded.study.overrides))):
+        for name in names:
+            if fld and (fld == name or fld.startswith((name + ".", name + "[")) or name.startswith(fld + ".")):
+                line = _lookup(loaded.lines, (section, name))
+                return MissionError(msg, file=loaded.path, line=line, field=f"{section}.{name}")
     if fld.startswith("area") and loaded.study.areas is not None:
         return MissionError(msg, file=exc.file or loaded.path, line=exc.line or _lookup(loaded.lines, ("areas",)),
                             field=fld or "areas")
@@ -455,18 +479,26 @@ def _plain_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _run_online(mission, plan, out_dir: Path | None) -> dict[str, Any]:
+def _run_online(mission, plan, out_dir: Path | None, registry: Registry) -> dict[str, Any]:
     try:
-        from covplan.online import run_online  # written separately; optional until it exists
+        from covplan.online import run_online  # optional: mode `run` needs it
     except ImportError as exc:
         raise CovplanError(
             f"mode 'run' needs covplan.online.run_online, which this covplan does not have ({exc}); "
             "use mode: plan"
         ) from None
-    result = run_online(mission, plan, out_dir, figures=False)
+    import inspect
+
+    kwargs: dict[str, Any] = {"figures": False}
+    if "registry" in inspect.signature(run_online).parameters:
+        kwargs["registry"] = registry
+    result = run_online(mission, plan, out_dir, **kwargs)
     metrics = result if isinstance(result, dict) else getattr(result, "metrics", None)
     if not isinstance(metrics, dict):
         raise CovplanError(f"run_online returned {type(result).__name__} without a 'metrics' mapping")
+    metrics = dict(metrics)
+    if getattr(result, "stop_reason", None):
+        metrics.setdefault("stop_reason", result.stop_reason)
     return metrics
 
 
@@ -488,7 +520,10 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
         metrics = dict(plan.metrics)
         if task["mode"] == "run":
             out_dir = Path(task["run_dir"]) if task.get("run_dir") else None
-            metrics.update(_run_online(mission, plan, out_dir))
+            online = _run_online(mission, plan, out_dir, registry)
+            for k in set(online) & set(metrics):  # the closed loop's figure wins; keep the plan's too
+                metrics[f"plan_{k}"] = metrics[k]
+            metrics.update(online)
     except CovplanError as exc:
         error = f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # noqa: BLE001 - a failing run is a result, not the study's end
@@ -642,6 +677,8 @@ class StudyResult:
     wall_s: float
     outputs: list[Path] = field(default_factory=list)
     stale_rows: int = 0
+    exec_s: float = 0.0  #: wall time spent running the grid (no validation, no outputs)
+    run_s: float = 0.0  #: the sum of the runs' own times in the workers
 
 
 def default_workers() -> int:
@@ -783,6 +820,7 @@ def run_study(
                         f"(they have: {', '.join(sorted(result['metrics']))})"
                     )
 
+        t_exec = time.perf_counter()
         try:
             if tasks:
                 if executor == "local":
@@ -793,6 +831,7 @@ def run_study(
                     raise CovplanError(f"unknown executor '{executor}' (use local or ray)")
         finally:
             prog.close()
+        exec_s = time.perf_counter() - t_exec
         rows = db.rows()
     current = {p.config_hash for p in points}
     res_rows = [rows[p.config_hash] for p in points if p.config_hash in rows]
@@ -808,6 +847,8 @@ def run_study(
         wall_s=time.perf_counter() - t_start,
         outputs=outputs,
         stale_rows=sum(h not in current for h in rows),
+        exec_s=exec_s,
+        run_s=sum(rows[t["config_hash"]]["run_s"] or 0.0 for t in tasks if t["config_hash"] in rows),
     )
 
 
@@ -1054,6 +1095,8 @@ def summary_markdown(loaded: LoadedStudy, points: list[GridPoint], rows: dict[st
     w = buf.write
     w(f"# Study `{st.name}`\n\n")
     w(f"- base mission: `{loaded.base_path}`\n- mode: {st.mode}\n")
+    if st.overrides:
+        w(f"- overrides: {', '.join(f'`{k}` = {_show(v)}' for k, v in st.overrides.items())}\n")
     w(f"- axes: {', '.join(f'`{n}` ({len(v)})' for n, v in st.axes.items()) or 'none'}\n")
     w(f"- areas: {len(loaded.areas)}, seeds: {', '.join(map(str, loaded.seeds))}\n")
     w(f"- grid points: {len(points)}; recorded: {len(have)} (ok {n_ok}, failed {n_failed})"

@@ -1,7 +1,9 @@
 """Test-only plugins for the ablation tests, and the registry factory that workers call.
 
 ``make_registry`` is module-level so a process pool (or Ray) can build the same registry in each
-worker. Stand-ins for robot/slam/controller are added only while the real ones are missing.
+worker. It holds the four core plugins the tests use (whole, boustrophedon, in_order, straight),
+added directly so that plugins other work is changing cannot break these tests, stand-ins for
+robot/slam/controller (never instantiated in plan mode) and the test plugins below.
 """
 
 from __future__ import annotations
@@ -9,7 +11,6 @@ from __future__ import annotations
 import time
 
 from covplan.interfaces import Controller, Decomposer, Options, PlanContext, Robot, Slam
-from covplan.plugins import build_registry, get_plugin_manager
 from covplan.registry import Registry
 from shapely.geometry import Polygon
 
@@ -53,11 +54,18 @@ class StubController(Controller):
 
 
 def make_registry() -> Registry:
-    """The installed plugins plus the test plugins above."""
-    registry = build_registry(get_plugin_manager())
-    for kind, cls in (("robot", StubRobot), ("slam", StubSlam), ("controller", StubController)):
-        if cls.name not in registry.names(kind):
-            registry.add(kind, cls)
-    registry.add("decomposition", Boom)
-    registry.add("decomposition", Sleepy)
+    """whole/boustrophedon/in_order/straight, stand-ins for the online kinds, and the test plugins."""
+    from covplan_plugins.decomposition.whole import Whole
+    from covplan_plugins.pattern.boustrophedon import Boustrophedon
+    from covplan_plugins.stitching.in_order import InOrder
+    from covplan_plugins.transit.straight import Straight
+
+    registry = Registry()
+    registry._current_distribution = "tests/ablate"
+    for kind, cls in (
+        ("decomposition", Whole), ("pattern", Boustrophedon), ("stitching", InOrder), ("transit", Straight),
+        ("robot", StubRobot), ("slam", StubSlam), ("controller", StubController),
+        ("decomposition", Boom), ("decomposition", Sleepy),
+    ):
+        registry.add(kind, cls)
     return registry

@@ -70,3 +70,15 @@ def test_stage_shorthand_becomes_a_mapping_and_grid_validates(write_study, stub_
     # `decomposition: whole` (shorthand in the base) became a mapping with the plugin and its option
     assert points[0].mission["decomposition"] == {"plugin": "sleepy", "sleep_s": 0.0}
     validate_grid(loaded, points, stub_factory())
+
+
+def test_overrides_are_set_on_every_point(write_study):
+    path = write_study({
+        "name": "g", "base": "missions/base.yaml", "seeds": [1],
+        "overrides": {"transit": "visibility", "robot.radius": 0.2},
+        "axes": {"robot.coverage_width": [0.5, 1.0]},
+    })
+    points = expand_grid(load_study(path))
+    assert [p.mission["robot"] for p in points] == [
+        {"coverage_width": 0.5, "radius": 0.2}, {"coverage_width": 1.0, "radius": 0.2}]
+    assert all(p.mission["transit"] == "visibility" for p in points)

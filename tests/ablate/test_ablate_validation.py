@@ -62,6 +62,10 @@ def test_invalid_yaml_names_the_line(write_study):
         ("seeds: [1, 2]", "seeds: [1, 1]", 4, "seeds[1]", "listed twice"),
         ("areas: [areas/*.geojson]", "areas: [areas/*.geojson, nowhere/*.wkt]", 3, "areas[1]", "matches no file"),
         ("base: missions/base.yaml", "base: missions/absent.yaml", 2, "base", "does not exist"),
+        ("seeds: [1, 2]", "seeds: [1, 2]\noverrides: {robot.coverage_width: 2.0}", 8,
+         "axes.robot.coverage_width", "both an axis and an override"),
+        ("seeds: [1, 2]", "seeds: [1, 2]\noverrides: {robot: {}, robot.radius: 0.1}", 5,
+         "overrides.robot", "overlap"),
     ],
 )
 def test_study_errors(write_study, old, new, line, field, words):
