@@ -1,0 +1,195 @@
+"""The simulated robot: determinism, odometry noise model, ray casting, collisions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from covplan.types import Pose2D
+from covplan_plugins.robots.simulated import (
+    SimulatedParams,
+    SimulatedRobot,
+    ray_cast,
+    ray_cast_dense,
+    sample_odometry_motion,
+    world_edges,
+)
+from shapely.geometry import Polygon, box
+
+DEMO = Polygon([(0, 0), (12, 0), (12, 8), (6, 8), (6, 5), (0, 5)], [[(2, 1), (3, 1), (3, 2), (2, 2)]])
+
+
+def _robot(world=None, start: Pose2D | None = None, seed=0, **kw) -> SimulatedRobot:
+    r = SimulatedRobot(SimulatedParams(**kw))
+    r.configure(world, start or Pose2D(1.0, 1.0, 0.0), seed, radius=0.17)
+    return r
+
+
+def _drive(robot: SimulatedRobot, steps: int = 60):
+    odo, scans = [], []
+    with robot:
+        for k in range(steps):
+            robot.drive(0.3, 0.4 * math.sin(0.1 * k))
+            robot.wait(0.05)
+            o = robot.read_odometry()
+            odo.append((o.t, o.delta.x, o.delta.y, o.delta.theta))
+            s = robot.read_scan()
+            if s is not None:
+                scans.append(s.ranges.copy())
+    return np.array(odo), scans
+
+
+def test_same_seed_same_run_other_seed_differs():
+    a_odo, a_scans = _drive(_robot(DEMO, Pose2D(4.0, 3.0, 0.0), seed=3))
+    b_odo, b_scans = _drive(_robot(DEMO, Pose2D(4.0, 3.0, 0.0), seed=3))
+    c_odo, _ = _drive(_robot(DEMO, Pose2D(4.0, 3.0, 0.0), seed=4))
+    assert np.array_equal(a_odo, b_odo)
+    assert len(a_scans) == len(b_scans) == 30  # 3 s at 10 Hz
+    for x, y in zip(a_scans, b_scans, strict=True):
+        assert np.array_equal(np.nan_to_num(x, nan=-1), np.nan_to_num(y, nan=-1))
+    assert not np.array_equal(a_odo, c_odo)
+
+
+def test_noise_free_odometry_matches_ground_truth():
+    r = _robot(None, Pose2D(0.5, -0.2, 0.3), alpha1=0, alpha2=0, alpha3=0, alpha4=0, lidar=False)
+    pose = Pose2D(0.5, -0.2, 0.3)
+    with r:
+        for k in range(100):
+            r.drive(0.25, 0.8 if k < 50 else -0.5)
+            r.wait(0.05)
+            pose = pose.compose(r.read_odometry().delta)
+        tp = r.true_pose()
+    assert abs(pose.x - tp.x) < 1e-9 and abs(pose.y - tp.y) < 1e-9 and abs(pose.theta - tp.theta) < 1e-9
+    assert math.hypot(tp.x - 0.5, tp.y + 0.2) > 0.5  # it did move
+
+
+def test_odometry_motion_model_statistics():
+    """Sample variances of (rot1, trans, rot2) match Thrun et al. table 5.6."""
+    a = (0.05, 0.02, 0.03, 0.01)
+    delta = Pose2D(0.3 * math.cos(0.2), 0.3 * math.sin(0.2), 0.5)  # rot1 = 0.2, trans 0.3, rot2 0.3
+    rng = np.random.default_rng(11)
+    n = 20000
+    s = np.array([sample_odometry_motion(rng, delta, a).as_array() for _ in range(n)])
+    trans = np.hypot(s[:, 0], s[:, 1])
+    rot1 = np.arctan2(s[:, 1], s[:, 0])
+    rot2 = s[:, 2] - rot1
+    r1, t, r2 = 0.2, 0.3, 0.3
+    var_r1 = a[0] * r1**2 + a[1] * t**2
+    var_t = a[2] * t**2 + a[3] * (r1**2 + r2**2)
+    var_r2 = a[0] * r2**2 + a[1] * t**2
+    assert abs(trans.mean() - t) < 4 * math.sqrt(var_t / n)
+    assert abs(rot1.mean() - r1) < 4 * math.sqrt(var_r1 / n)
+    for got, want in ((rot1.var(), var_r1), (trans.var(), var_t), (rot2.var(), var_r2)):
+        assert got == pytest.approx(want, rel=0.05)
+
+
+def test_backward_motion_is_not_turned_around():
+    rng = np.random.default_rng(0)
+    d = sample_odometry_motion(rng, Pose2D(-0.1, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    assert d.x == pytest.approx(-0.1) and abs(d.theta) < 1e-12
+
+
+def test_default_drift_is_create2_like():
+    """Defaults: 1 m straight gives centimetre-level, not decimetre-level, dead-reckoning error."""
+    errs = []
+    for seed in range(40):
+        r = _robot(None, Pose2D(0, 0, 0), seed=seed, lidar=False)
+        pose = Pose2D(0, 0, 0)
+        with r:
+            r.drive(0.3, 0.0)
+            for _ in range(67):
+                r.wait(0.05)
+                pose = pose.compose(r.read_odometry().delta)
+            tp = r.true_pose()
+        errs.append(math.hypot(pose.x - tp.x, pose.y - tp.y))
+    rms = math.sqrt(np.mean(np.square(errs)))
+    assert 0.005 < rms < 0.06
+
+
+def test_ray_cast_box_exact_ranges():
+    r = _robot(box(0, 0, 4, 2), Pose2D(1.0, 0.5, 0.0), beams=4, range_sigma=0, dropout=0, min_range=0)
+    with r:
+        scan = r.scan_at(np.array([1.0, 0.5, 0.0]))
+        # beams at -pi, -pi/2, 0, pi/2 in the robot frame
+        assert np.allclose(scan.angles, [-math.pi, -math.pi / 2, 0.0, math.pi / 2])
+        assert np.allclose(scan.ranges, [1.0, 0.5, 3.0, 1.5], atol=1e-12)
+        turned = r.scan_at(np.array([1.0, 0.5, math.pi / 2]))  # heading +y: front sees the top wall
+        assert np.allclose(turned.ranges, [0.5, 3.0, 1.5, 1.0], atol=1e-12)
+        diag = ray_cast(world_edges(box(0, 0, 4, 2)), 1.0, 0.5, np.array([math.atan2(1.5, 3.0)]), 6.0)
+        assert diag[0] == pytest.approx(math.hypot(3.0, 1.5), abs=1e-12)  # the corner (4, 2)
+
+
+def test_ray_cast_max_range_noise_and_dropouts():
+    world = box(0, 0, 10, 2)
+    r = _robot(world, Pose2D(1.0, 1.0, 0.0), beams=4, max_range=6.0, range_sigma=0, dropout=0, min_range=0)
+    with r:
+        s = r.scan_at(np.array([1.0, 1.0, 0.0]))
+    assert np.isnan(s.ranges[2])  # 9 m ahead: beyond max range
+    assert np.allclose(s.ranges[[0, 1, 3]], [1.0, 1.0, 1.0])
+    noisy = _robot(world, Pose2D(5.0, 1.0, 0.0), beams=400, range_sigma=0.01, dropout=0.1, seed=2)
+    with noisy:
+        s = noisy.scan_at(np.array([5.0, 1.0, 0.0]))
+    exact = ray_cast(world_edges(world), 5.0, 1.0, s.angles, 6.0)
+    dropped = np.isnan(s.ranges) & np.isfinite(exact)
+    assert 0.05 < dropped.mean() < 0.16
+    ok = np.isfinite(s.ranges)
+    assert np.std(s.ranges[ok] - exact[ok]) == pytest.approx(0.01, rel=0.2)
+
+
+def test_culled_ray_cast_equals_dense_reference():
+    rng = np.random.default_rng(5)
+    edges = world_edges(DEMO)
+    angles = -math.pi + np.arange(360) * (2 * math.pi / 360)
+    for _ in range(100):
+        x, y = rng.uniform(0.2, 11.8), rng.uniform(0.2, 4.8)
+        th = rng.uniform(-math.pi, math.pi)
+        a = ray_cast(edges, x, y, angles + th, 6.0)
+        b = ray_cast_dense(edges, x, y, angles + th, 6.0)
+        assert np.allclose(np.nan_to_num(a, posinf=-1), np.nan_to_num(b, posinf=-1), atol=1e-9)
+
+
+def test_collision_stops_like_a_bump_and_is_counted():
+    world = box(0, 0, 2, 2)
+    r = _robot(world, Pose2D(1.0, 1.0, 0.0), lidar=False, alpha1=0, alpha2=0, alpha3=0, alpha4=0)
+    with r:
+        r.drive(0.3, 0.0)
+        r.wait(5.0)
+        tp = r.true_pose()
+        assert tp.x == pytest.approx(2.0 - 0.17, abs=0.003)  # stopped at the wall, not through it
+        assert r.collisions == 1
+        h = r.health()
+        assert h.bumper_left and h.bumper_right and not h.ok
+        r.wait(1.0)
+        assert r.true_pose().x == tp.x  # wheels were stopped by the bump
+        r.drive(0.3, 0.0)  # pushing again: still blocked, same contact
+        r.wait(1.0)
+        assert r.collisions == 1 and r.true_pose().x == pytest.approx(tp.x)
+        r.drive(-0.2, 0.0)  # backing off works
+        r.wait(1.0)
+        assert r.true_pose().x < tp.x - 0.15
+        assert r.health().ok
+        r.drive(0.3, 0.0)
+        r.wait(3.0)
+        assert r.collisions == 2
+
+
+def test_unmapped_obstacle_in_world_blocks():
+    world = Polygon([(0, 0), (6, 0), (6, 2), (0, 2)], [[(3, 0.5), (3.5, 0.5), (3.5, 1.5), (3, 1.5)]])
+    r = _robot(world, Pose2D(1.0, 1.0, 0.0), lidar=False)
+    with r:
+        r.drive(0.3, 0.0)
+        r.wait(10.0)
+        assert r.true_pose().x == pytest.approx(3.0 - 0.17, abs=0.01)
+        assert r.collisions == 1
+
+
+def test_read_scan_gives_newest_once():
+    r = _robot(box(0, 0, 4, 4), Pose2D(2, 2, 0), scan_rate=10.0)
+    with r:
+        assert r.read_scan() is None
+        r.wait(0.35)
+        s = r.read_scan()
+        assert s is not None and s.t == pytest.approx(0.3)
+        assert r.read_scan() is None
+        assert len(s.ranges) == 400 and s.max_range == 6.0
