@@ -55,7 +55,9 @@ class OmplParams(Options):
     iterations: int = Field(3000, ge=1, description="RRT* iterations per link (reproducible stop)")
     turning_radius: float = Field(0.0, ge=0, description="> 0 plans car-like links of this minimum radius")
     curve: Literal["dubins", "reedsshepp"] = Field("reedsshepp", description="car model when turning_radius > 0")
-    grid_resolution: float = Field(0.05, gt=0, description="validity grid cell, metres")
+    grid_resolution: float = Field(
+        0.05, gt=0, description="validity grid cell, metres (coarsened to at most 2048 cells a side)"
+    )
     motion_resolution: float = Field(0.02, gt=0, description="Dubins/RS motion check step, metres")
     clearance: float | None = Field(
         None, ge=0, description="keep car-like links this far from walls (default: motion_resolution)"
@@ -234,7 +236,9 @@ class OmplTransit(TransitPlanner):
                 grid_area = area.buffer(-clear)
                 grid_free = grid_area.buffer(1e-7 * scale)
                 shapely.prepare(grid_free)
-        self._grid = _Grid(grid_area, grid_free, self.params.grid_resolution)
+        x0, y0, x1, y1 = area.bounds
+        res = max(self.params.grid_resolution, max(x1 - x0, y1 - y0) / 2048.0)
+        self._grid = _Grid(grid_area, grid_free, res)
         self._bounds = area.bounds
         self._exact = Visibility()
         self._exact.prepare(area, seed)

@@ -98,7 +98,8 @@ class Visibility(TransitPlanner):
     def prepare(self, area: Polygon, seed: int) -> None:
         super().prepare(area, seed)
         scale = max(1.0, max(abs(c) for c in area.bounds))
-        self._free = area.buffer(self.params.tolerance * scale, join_style="mitre")
+        tol = self.params.tolerance * scale
+        self._free = area.buffer(tol, join_style="mitre")
         shapely.prepare(self._free)
         self._v, self._prv, self._nxt = reflex_vertices(area)
         m = len(self._v)
@@ -157,20 +158,46 @@ class Visibility(TransitPlanner):
     # ----- queries ------------------------------------------------------------------------
 
     def _solve(self, sources: np.ndarray, targets: np.ndarray, predecessors: bool = False):
-        """Dijkstra from every source over graph + sources (out-edges) + targets (in-edges)."""
+        """Dijkstra from every source over graph + sources (out-edges) + targets (in-edges).
+
+        Visibility is symmetric, so point-vertex and point-point segments are tested once over
+        the union of the source and target points (stitching passes the same cell corners as
+        both), each unordered pair once.
+        """
         sources = np.asarray(sources, dtype=float).reshape(-1, 2)
         targets = np.asarray(targets, dtype=float).reshape(-1, 2)
         self._check_points(np.vstack([sources, targets]))
         m, ns, nt = len(self._v), len(sources), len(targets)
+        pts, inv = np.unique(np.vstack([sources, targets]), axis=0, return_inverse=True)
+        inv = inv.ravel()
+        s_u, t_u = inv[:ns], inv[ns:]
+        nu = len(pts)
         r0, c0, w0 = self._graph
-        sp, sv, sd = self._points_to_vertices(sources)
-        tp, tv, td = self._points_to_vertices(targets)
-        si, ti = np.meshgrid(np.arange(ns), np.arange(nt), indexing="ij")
-        si, ti = si.ravel(), ti.ravel()
+        pp, pv, pd = self._points_to_vertices(pts)
+        # point -> vertex edges of each source / target node, through its union index
+        order = np.argsort(pp, kind="stable")
+        pp, pv, pd = pp[order], pv[order], pd[order]
+        lo = np.searchsorted(pp, np.arange(nu))
+        hi = np.searchsorted(pp, np.arange(nu), side="right")
+
+        def expand(u_idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            counts = hi[u_idx] - lo[u_idx]
+            node = np.repeat(np.arange(len(u_idx)), counts)
+            pos = np.concatenate([np.arange(lo[u], hi[u]) for u in u_idx]) if len(u_idx) else np.zeros(0, int)
+            return node, pv[pos], pd[pos]
+
+        sp, sv, sd = expand(s_u)
+        tp, tv, td = expand(t_u)
+        # direct point-point visibility over the needed unordered union pairs
+        need = np.zeros((nu, nu), dtype=bool)
+        need[np.minimum.outer(s_u, t_u), np.maximum.outer(s_u, t_u)] = True
+        i, j = np.nonzero(np.triu(need, 1))
+        vis = np.eye(nu, dtype=bool)
+        free = self._segments_free(pts[i], pts[j])
+        vis[i[free], j[free]] = True
+        vis[j[free], i[free]] = True
+        si, ti = np.nonzero(vis[np.ix_(s_u, t_u)])
         dd = np.linalg.norm(sources[si] - targets[ti], axis=1)
-        direct = self._segments_free(sources[si], targets[ti])
-        direct |= dd <= 1e-12
-        si, ti, dd = si[direct], ti[direct], dd[direct]
         # zero-length edges vanish in a sparse matrix: lift them to a tiny positive weight
         tiny = 1e-300
         rows = np.concatenate([r0, m + sp, tv, m + si])
