@@ -495,7 +495,7 @@ figcaption{font-size:12px;color:var(--muted)}pre{background:#f3f4f6;padding:8px;
 .cell-label{text-anchor:middle;dominant-baseline:middle;fill:#1d2330;font-weight:700;pointer-events:none}
 .legend{display:flex;gap:14px;align-items:center;margin:6px 0;flex-wrap:wrap}.legend i{display:inline-block;width:18px;height:4px;margin-right:5px;vertical-align:middle}
 .legend button{margin-left:auto}.ctl{display:flex;gap:10px;align-items:center;margin:6px 0}.ctl input[type=range]{flex:1}.readout{min-width:320px;font-variant-numeric:tabular-nums;color:var(--muted)}
-svg.chart text{font-size:11px;fill:#555}svg.chart .gridline{stroke:#e5e7eb}
+svg.chart{max-width:100%;height:auto}svg.chart text{font-size:11px;fill:#555}#results-table td{white-space:nowrap}svg.chart .gridline{stroke:#e5e7eb}
 .two{display:grid;grid-template-columns:minmax(0,1fr) minmax(0,1fr);gap:16px;align-items:start}.two section{margin:16px 0 0}
 @media (max-width:900px){.two{grid-template-columns:1fr}}
 """
@@ -727,25 +727,39 @@ def markdown_to_html(md: str) -> str:
     return "\n".join(out)
 
 
+def _group_columns(rows: list[dict[str, str]], numeric: list[str]) -> list[str]:
+    """The columns a study varies: text columns with several values, and dotted axis paths."""
+    skip = {"seed", "status", "error", "run", "run_dir", "index", "repeat"}
+    out = []
+    for c in rows[0]:
+        if c.lower() in skip:
+            continue
+        distinct = {r.get(c) for r in rows}
+        if 1 < len(distinct) < len(rows) and (c not in numeric or "." in c):
+            out.append(c)
+    return out
+
+
 def _bar_charts(rows: list[dict[str, str]]) -> str:
-    """One small SVG bar chart per numeric column: the mean per group (the first text column)."""
+    """One small SVG bar chart per varying numeric column: its mean per combination of the axes."""
     if not rows:
         return ""
+    if "status" in rows[0]:
+        rows = [r for r in rows if r.get("status") in ("ok", "", None)] or rows
     cols = list(rows[0])
     numeric = [c for c in cols if all(_float(r.get(c)) is not None for r in rows if r.get(c) not in ("", None))
                and any(_float(r.get(c)) is not None for r in rows)]
-    text_cols = [c for c in cols if c not in numeric]
-    if not numeric:
-        return ""
-    group_col = text_cols[0] if text_cols else None
+    group_cols = _group_columns(rows, numeric)
     groups: dict[str, list[dict[str, str]]] = {}
     for r in rows:
-        groups.setdefault(r.get(group_col, "all") if group_col else "all", []).append(r)
-    skip = {"seed", "repeat", "run", "index"}
+        key = ", ".join(f"{r.get(c)}" for c in group_cols) or "all"
+        groups.setdefault(key, []).append(r)
     charts = []
-    for c in numeric[:12]:
-        if c.lower() in skip:
+    for c in numeric:
+        if c in group_cols or c.lower() in ("seed", "repeat", "run", "index"):
             continue
+        if len({r.get(c) for r in rows}) < 2:
+            continue  # the same in every run: nothing to compare
         means = []
         for g, rs in groups.items():
             vals = [v for v in (_float(r.get(c)) for r in rs) if v is not None]
@@ -754,18 +768,20 @@ def _bar_charts(rows: list[dict[str, str]]) -> str:
         if not means:
             continue
         top = max(abs(m) for _, m, _ in means) or 1.0
-        bh, w = 22, 420
+        bh, w, lw = 22, 460, 170
         h = bh * len(means) + 10
         bars = "".join(
-            f"<text x='0' y='{5 + k * bh + 15}'>{_e(g[:22])}</text>"
-            f"<rect x='150' y='{5 + k * bh + 3}' width='{max(1.0, abs(m) / top * (w - 240)):.1f}' height='{bh - 6}' fill='#5c85d6'/>"
-            f"<text x='{150 + abs(m) / top * (w - 240) + 6:.1f}' y='{5 + k * bh + 15}'>{_e(format_value(m))} (n={n})</text>"
+            f"<text x='0' y='{5 + k * bh + 15}'>{_e(g[:28])}</text>"
+            f"<rect x='{lw}' y='{5 + k * bh + 3}' width='{max(1.0, abs(m) / top * (w - lw - 120)):.1f}' height='{bh - 6}' fill='#5c85d6'/>"
+            f"<text x='{lw + abs(m) / top * (w - lw - 120) + 6:.1f}' y='{5 + k * bh + 15}'>{_e(format_value(m))} (n={n})</text>"
             for k, (g, m, n) in enumerate(means)
         )
         label, unit = metric_unit(c)
         charts.append(f"<figure><svg class='chart' viewBox='0 0 {w} {h}' width='{w}' height='{h}'>{bars}</svg>"
                       f"<figcaption>mean {_e(label)}{' [' + _e(unit) + ']' if unit and unit != 'count' else ''}"
-                      f" by {_e(group_col or 'all')}</figcaption></figure>")
+                      f" by {_e(', '.join(group_cols) or 'all')}</figcaption></figure>")
+        if len(charts) >= 12:
+            break
     if not charts:
         return ""
     return f"<section id='plots'><h2>Plots</h2><div class='figs'>{''.join(charts)}</div></section>"
