@@ -4,7 +4,7 @@ Every area is planned with the BCD and MSA ear-clip decompositions x classic TSP
 (the paper's) / optimal stitching. The table has the paper's columns: turns per decomposition
 (with modified TSP stitching, as the paper's "new" method), path lengths per stitching (on the
 MSA ear-clip cells, so only the stitching differs), plus coverage ratio and planning time of the
-paper's method (MSA ear-clip + modified TSP). A decomposition plugin that is not installed is
+paper's method (MSA ear-clip + modified TSP; BCD's coverage alongside). A decomposition plugin that is not installed is
 replaced by ``whole`` and flagged in the output.
 
     .venv/bin/python benchmarks/table1.py --out runs/table1
@@ -20,7 +20,6 @@ import sys
 from pathlib import Path
 
 import yaml
-
 from covplan.mission import load_mission
 from covplan.planner import plan_mission
 from covplan.plugins import default_registry
@@ -39,6 +38,7 @@ COLUMNS = [
     "length_optimal_m",
     "modified_le_classic",
     "coverage_ratio",
+    "coverage_ratio_bcd",
     "planning_time_s",
     "cells_bcd",
     "cells_msa_ear_clip",
@@ -87,6 +87,7 @@ def run(out: Path) -> list[dict]:
                 "length_optimal_m": round(res[msa, "optimal"]["path_length_m"], 3),
                 "modified_le_classic": "yes" if lm <= lc + 1e-9 else "NO",
                 "coverage_ratio": round(res[msa, "modified_tsp"]["coverage_ratio"], 4),
+                "coverage_ratio_bcd": round(res["bcd", "modified_tsp"]["coverage_ratio"], 4),
                 "planning_time_s": round(res[msa, "modified_tsp"]["planning_time_s"], 3),
                 "cells_bcd": int(res["bcd", "modified_tsp"]["n_cells"]),
                 "cells_msa_ear_clip": int(res[msa, "modified_tsp"]["n_cells"]),
