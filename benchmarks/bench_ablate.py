@@ -47,6 +47,10 @@ def _grid_axes(registry, width: float) -> dict[str, list]:
     return axes
 
 
+def _load() -> str:
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def _write(folder: Path, name: str, data: dict) -> Path:
     path = folder / name
     path.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -98,11 +102,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"x {args.seeds} seeds = {n} runs, transit {transit}, width {args.width} m")
             walls = {}
             for workers in (1, 2):
+                print(f"  load average before: {_load()}")
                 t0 = time.perf_counter()
                 r = run_study(loaded, folder / f"out{workers}", workers=workers, progress="log", figures=False)
                 walls[workers] = (r.exec_s, time.perf_counter() - t0, r)
                 print(f"  {workers} worker(s): executor {r.exec_s:.1f} s, whole study {walls[workers][1]:.1f} s, "
                       f"sum of runs {r.run_s:.1f} s, ok {r.ok}, failed {r.failed}")
+            print(f"  load average after: {_load()} (other work on the machine inflates the 2-worker time)")
             speedup = walls[1][0] / walls[2][0]
             print(f"  speed-up 2 workers vs 1: {speedup:.2f}x (ideal 2.00x; efficiency {speedup / 2:.0%})")
             print(f"  run-time sum with 2 workers / with 1: {walls[2][2].run_s / walls[1][2].run_s:.2f} "

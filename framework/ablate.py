@@ -796,9 +796,10 @@ def run_study(
         ]
         prog = _Progress(len(todo), loaded.study.name, progress, stream)
         prog.log(
-            f"ablate: {loaded.study.name}: {len(points)} grid points "
-            f"({max(1, len(points) // max(1, len(loaded.areas) * len(loaded.seeds)))} combinations x "
-            f"{len(loaded.areas)} areas x {len(loaded.seeds)} seeds), {len(points) - len(todo)} already done, "
+            f"ablate: {loaded.study.name}: {_plural(len(points), 'grid point')} "
+            f"({_plural(max(1, len(points) // max(1, len(loaded.areas) * len(loaded.seeds))), 'combination')} x "
+            f"{_plural(len(loaded.areas), 'area')} x {_plural(len(loaded.seeds), 'seed')}), "
+            f"{len(points) - len(todo)} already done, "
             f"{len(todo)} to run on {executor}"
         )
         mode = loaded.study.mode
@@ -1242,3 +1243,7 @@ def report(study: str | Path | LoadedStudy, out_dir: str | Path | None = None, f
     with ResultsDB(out / RESULTS_DB) as db:
         rows = db.rows()
     return write_outputs(out, loaded, expand_grid(loaded), rows, figures=figures)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
