@@ -6,9 +6,10 @@ zoom (wheel) and pan (drag) with a slider that replays the route by arc length (
 
 Every input but ``path.geojson`` is optional; whatever is missing is left out of the page.
 
-For tests the page reads its URL hash: ``#test-slider=0.5`` sets the route slider to that fraction
-on load and ``test-run=0.5`` (joined with ``&``) the run slider; the marker's position is always
-mirrored in ``data-*`` attributes of ``<svg id="plan-svg">``.
+For tests the page reads its URL hash (keys joined with ``&``): ``test-slider=F`` sets the route
+slider to fraction F on load, ``test-run=F`` the run slider, ``test-zoom=Z`` zooms by Z, and
+``test-wheel=DY`` / ``test-drag=DX,DY`` send a wheel event / a drag (pixels) to the SVG's centre.
+The markers' positions and the zoom are mirrored in ``data-*`` attributes of ``<svg id="plan-svg">``.
 """
 
 from __future__ import annotations
@@ -583,7 +584,11 @@ svg.addEventListener('wheel', (ev) => {
   apply();
 }, {passive: false});
 let drag = null;
-svg.addEventListener('pointerdown', (ev) => { drag = {x: ev.clientX, y: ev.clientY, vb: vb.slice()}; svg.setPointerCapture(ev.pointerId); svg.classList.add('drag'); });
+svg.addEventListener('pointerdown', (ev) => {
+  drag = {x: ev.clientX, y: ev.clientY, vb: vb.slice()};
+  try { svg.setPointerCapture(ev.pointerId); } catch (e) { /* synthetic pointer */ }
+  svg.classList.add('drag');
+});
 svg.addEventListener('pointermove', (ev) => {
   if (!drag) return;
   const rect = svg.getBoundingClientRect();
@@ -602,6 +607,14 @@ const fr = h.has('test-slider') ? parseFloat(h.get('test-slider')) : 0;
 routeSlider.value = fr; setRoute(fr);
 if (runSlider){ const fu = h.has('test-run') ? parseFloat(h.get('test-run')) : 0; runSlider.value = fu; setRun(fu); }
 if (h.has('test-zoom')){ const z = parseFloat(h.get('test-zoom')); const cx = vb[0] + vb[2]/2, cy = vb[1] + vb[3]/2; vb = [cx - vb[2]/z/2, cy - vb[3]/z/2, vb[2]/z, vb[3]/z]; apply(); }
+const box = svg.getBoundingClientRect(), cx = box.left + box.width / 2, cy = box.top + box.height / 2;
+if (h.has('test-wheel')) svg.dispatchEvent(new WheelEvent('wheel', {deltaY: parseFloat(h.get('test-wheel')), clientX: cx, clientY: cy, bubbles: true, cancelable: true}));
+if (h.has('test-drag')){
+  const d = h.get('test-drag').split(',').map(Number), o = {clientX: cx, clientY: cy, pointerId: 1, bubbles: true};
+  svg.dispatchEvent(new PointerEvent('pointerdown', o));
+  svg.dispatchEvent(new PointerEvent('pointermove', Object.assign({}, o, {clientX: cx + d[0], clientY: cy + d[1]})));
+  svg.dispatchEvent(new PointerEvent('pointerup', Object.assign({}, o, {clientX: cx + d[0], clientY: cy + d[1]})));
+}
 svg.dataset.routeLength = L.toFixed(6);
 document.body.dataset.reportReady = '1';
 })();

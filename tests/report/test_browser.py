@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -98,7 +99,7 @@ def test_report_renders_and_slider_moves_marker(chromium: str, plan_run: Path, t
     xy = _route(plan_run)
     seen = []
     for f in (0.0, 0.5, 1.0):
-        dom = dump_dom(chromium, report, f"test-slider={f}")
+        dom = dump_dom(chromium, report, f"test-slider={f}" + ("&test-zoom=2" if f == 1.0 else ""))
         assert dom.by_id.get("metrics-table") is not None, "metrics table missing from the rendered DOM"
         assert any(t == "tr" and a.get("data-key") == "path_length_m" for t, a in dom.tags)
         svg = dom.by_id["plan-svg"]
@@ -112,18 +113,13 @@ def test_report_renders_and_slider_moves_marker(chromium: str, plan_run: Path, t
     np.testing.assert_allclose(seen[0], xy[0], atol=1e-9)
     np.testing.assert_allclose(seen[2], xy[-1], atol=1e-6)
     assert np.linalg.norm(seen[1] - seen[0]) > 0.1, "the slider did not move the marker"
-    assert float(dom.by_id["plan-svg"]["data-route-length"]) == pytest.approx(
-        np.hypot(*np.diff(xy, axis=0).T).sum(), rel=1e-6)
-
-
-def test_zoom_changes_the_view_box(chromium: str, plan_run: Path) -> None:
-    report = write_report(plan_run)
-    dom = dump_dom(chromium, report, "test-slider=0.25&test-zoom=2")
-    svg = dom.by_id["plan-svg"]
+    svg = dom.by_id["plan-svg"]  # the last one was also zoomed in twice
     home = [float(v) for v in svg["data-viewbox"].split()]
     now = [float(v) for v in svg["viewbox"].split()]
     assert now[2] == pytest.approx(home[2] / 2) and now[3] == pytest.approx(home[3] / 2)
     assert float(svg["data-zoom"]) == pytest.approx(2.0)
+    assert float(svg["data-route-length"]) == pytest.approx(
+        np.hypot(*np.diff(xy, axis=0).T).sum(), rel=1e-6)
 
 
 def test_run_slider_replays_trajectory(chromium: str, online_run: Path) -> None:
@@ -157,3 +153,23 @@ def test_screenshot_shows_the_plan(chromium: str, plan_run: Path, tmp_path: Path
     assert count((0x15, 0x65, 0xC0)) > 200, "no sweep-blue pixels: the plan SVG did not render"
     assert count((0xFF, 0xEB, 0x3B)) > 20, "no marker-yellow pixels: the marker did not render"
     assert count((0x1F, 0x3B, 0x73)) > 5000, "no header: the page did not render"
+
+
+def test_wheel_zooms_about_the_cursor_and_drag_pans(chromium: str, plan_run: Path) -> None:
+    report = write_report(plan_run)
+    dom = dump_dom(chromium, report, "test-wheel=-300")
+    svg = dom.by_id["plan-svg"]
+    home = np.array([float(v) for v in svg["data-viewbox"].split()])
+    now = np.array([float(v) for v in svg["viewbox"].split()])
+    k = math.exp(-300 * 0.0015)
+    np.testing.assert_allclose(now[2:], home[2:] * k, rtol=1e-6)
+    # zoomed about the centre of the element, which is the centre of the view box
+    np.testing.assert_allclose(now[:2] + now[2:] / 2, home[:2] + home[2:] / 2, atol=1e-3 * home[2])  # about a pixel
+    assert float(svg["data-zoom"]) == pytest.approx(1 / k, rel=1e-3)
+
+    dom = dump_dom(chromium, report, "test-drag=100,50")
+    now = np.array([float(v) for v in dom.by_id["plan-svg"]["viewbox"].split()])
+    shift = now[:2] - home[:2]
+    np.testing.assert_allclose(now[2:], home[2:])  # a drag does not zoom
+    assert shift[0] < 0 and shift[1] < 0, "dragging right/down must move the view left/up"
+    assert shift[0] / shift[1] == pytest.approx(2.0, rel=1e-6)
