@@ -229,6 +229,10 @@ class Visibility(TransitPlanner):
         key = np.concatenate([a, b]).tobytes()
         if key in self._cache:
             return self._cache[key].copy()
+        seg = np.array([a, b])
+        if np.allclose(a, b, atol=1e-12) or self._segments_free(a.reshape(1, 2), b.reshape(1, 2))[0]:
+            self._check_points(seg)
+            return seg
         (dist, pred), m, _ = self._solve(a.reshape(1, 2), b.reshape(1, 2), predecessors=True)
         goal = m + 1
         if np.isinf(dist[0, goal]):
