@@ -125,7 +125,9 @@ class CoverageLoop:
     recovery_time = 0.6
     recovery_turn = 0.35
     recovery_omega = 1.0
-    #: give up ("stuck") after this many bumps without progress along the path
+    #: after this many bumps without progress, skip the current leg of the path if the
+    #: controller can (``skip_leg()``); give up ("stuck") after ``max_bumps_without_progress``
+    skip_after_bumps = 3
     max_bumps_without_progress = 8
 
     def __init__(
@@ -150,6 +152,7 @@ class CoverageLoop:
         self.rows: list[tuple[float, ...]] = []
         self.cte: list[float] = []
         self.bumps = 0
+        self.skipped_legs = 0
         self.notes: list[str] = []
         self._writer: TrajectoryWriter | None = None
 
@@ -254,6 +257,13 @@ class CoverageLoop:
             self._bumps_here = 1
             self._progress_at_bump = progress if progress is not None else -math.inf
         self._recover_until = self.robot.now() + self.recovery_time
+        skip = getattr(self.controller, "skip_leg", None)
+        if skip is not None and self._bumps_here >= self.skip_after_bumps:
+            self.skipped_legs += 1
+            self.notes.append(f"t={self.robot.now():.1f} s: skipped an unreachable leg after {self._bumps_here} bumps")
+            skip()
+            self._bumps_here = 0
+            self._progress_at_bump = getattr(self.controller, "progress", -math.inf)
         self._recover_turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)
         turn = self.recovery_turn / self.recovery_omega if self._recover_turn_dir else 0.0
         self._recover_turn_until = self._recover_until + turn
@@ -309,6 +319,7 @@ class CoverageLoop:
             "cross_track_rms_m": float(np.sqrt(np.mean(np.square(self.cte)))) if self.cte else None,
             "cross_track_max_m": float(np.max(self.cte)) if self.cte else None,
             "collisions": int(getattr(self.robot, "collisions", self.bumps)),
+            "skipped_legs": self.skipped_legs,
             "ate_rmse_m": None,
             "run_completed": reason == "finished",
             "stop_reason": reason,

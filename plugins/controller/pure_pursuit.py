@@ -179,6 +179,20 @@ class PurePursuit(Controller):
             omega = math.copysign(p.max_omega, omega)
         return float(v), float(omega)
 
+    def skip_leg(self) -> bool:
+        """Give up the current leg (e.g. its end is unreachable) and go on with the next one.
+
+        Returns False (and finishes) when it was the last leg."""
+        if self._done:
+            return False
+        self._s = float(self._s_cum[self._leg_range()[1]])
+        if self._leg + 1 >= len(self._legs):
+            self._done = True
+            return False
+        self._leg += 1
+        self._aligning = True
+        return True
+
     def _turn_rate(self, alpha: float) -> float:
         p = self.params
         w = p.turn_gain * alpha
