@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from covplan.errors import GeometryError, MissionError
 from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
 from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
+
+from covplan.errors import GeometryError, MissionError
 
 
 @dataclass
@@ -44,6 +45,15 @@ def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) ->
     except OSError as exc:
         raise MissionError(f"cannot read the area file {path}: {exc.strerror or exc}", field="area.file") from None
     if suffix in (".geojson", ".json"):
+        from covplan.export import is_lonlat_geojson, project_geojson_to_local
+
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise MissionError(f"not valid JSON: {exc.msg}", file=path, line=exc.lineno) from None
+        if isinstance(doc, dict) and is_lonlat_geojson(doc):
+            doc, proj = project_geojson_to_local(doc)
+            return polygon_from_geojson(json.dumps(doc), spec.feature, path), f"geojson-lonlat:{path} ({proj.proj})"
         return polygon_from_geojson(text, spec.feature, path), f"geojson:{path}"
     if suffix == ".wkt":
         try:
@@ -236,6 +246,9 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None)
     n_after = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
     if n_after != n_before:
         notes.append(f"Douglas-Peucker ({spec.simplify_tolerance} m): {n_before} -> {n_after} vertices")
+    if source.startswith("geojson-lonlat:"):
+        notes.append("the area is lon/lat: planned in a local transverse Mercator frame (metres); "
+                     "export kml/gpx to get lon/lat back")
     return PreparedArea(poly, raw, notes, source)
 
 
@@ -251,8 +264,9 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Pol
     than ``min_hole_area`` dropped -> optional erosion.
     """
     import cv2
-    from covplan.grid import FREE, UNKNOWN, OccupancyGrid, mask_to_polygons
     from scipy import ndimage
+
+    from covplan.grid import FREE, UNKNOWN, OccupancyGrid, mask_to_polygons
 
     grid = OccupancyGrid.load_ros(path)
     st = grid.states()
