@@ -21,6 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import shapely
+from shapely.geometry import LineString, Polygon, box
+from shapely.geometry.polygon import orient
+
 from covplan.area import geojson_features
 from covplan.types import CellPattern
 from covplan_plugins.stitching._tsp import gtsp_tables, held_karp, route_cost
@@ -29,8 +32,6 @@ from covplan_plugins.stitching.modified_tsp import ModifiedTsp
 from covplan_plugins.stitching.optimal import Optimal, OptimalParams
 from covplan_plugins.transit.ompl_transit import OmplParams, OmplTransit
 from covplan_plugins.transit.visibility import Visibility
-from shapely.geometry import LineString, Polygon, box
-from shapely.geometry.polygon import orient
 
 REPO = Path(__file__).resolve().parents[1]
 AREAS = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "areas"

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 import yaml
+
 from covplan.mission import load_mission
 from covplan.planner import plan_mission
 from covplan.plugins import default_registry

@@ -21,6 +21,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+
 from covplan.interfaces import TransitPlanner
 from covplan.types import CellPattern, Visit
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from pydantic import Field
+
 from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import (
@@ -16,7 +18,6 @@ from covplan_plugins.stitching._tsp import (
     point_costs,
     representative_points,
 )
-from pydantic import Field
 
 
 class ClassicTspParams(Options):

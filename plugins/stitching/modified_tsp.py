@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
 from covplan.interfaces import Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import INF, transit_blocks

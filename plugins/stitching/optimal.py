@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from pydantic import Field
+
 from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import (
@@ -18,7 +20,6 @@ from covplan_plugins.stitching._tsp import (
     viterbi,
 )
 from covplan_plugins.stitching.modified_tsp import modified_tsp_visits
-from pydantic import Field
 
 
 class OptimalParams(Options):

@@ -43,10 +43,11 @@ from typing import Literal
 
 import numpy as np
 import shapely
-from covplan.errors import PlanningError
-from covplan.interfaces import Options, TransitPlanner
 from pydantic import Field
 from shapely.geometry import LineString, Polygon
+
+from covplan.errors import PlanningError
+from covplan.interfaces import Options, TransitPlanner
 
 
 class OmplParams(Options):

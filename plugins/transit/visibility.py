@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
-from covplan.errors import PlanningError
-from covplan.interfaces import Options, TransitPlanner
 from pydantic import Field
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Polygon
+
+from covplan.errors import PlanningError
+from covplan.interfaces import Options, TransitPlanner
 
 _CHUNK = 200_000  # segments per vectorised covers() call (bounds memory)
 

@@ -6,8 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
-from covplan.types import CellPattern
 from shapely.geometry import Polygon, box
+
+from covplan.types import CellPattern
 
 
 def rect_pattern(index: int, x: float, y: float, w: float, h: float, n_lines: int, vertical: bool) -> CellPattern:

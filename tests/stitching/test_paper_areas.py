@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import pytest
 import yaml
+
 from covplan.mission import load_mission
 from covplan.planner import plan_mission
 

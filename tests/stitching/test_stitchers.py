@@ -7,6 +7,8 @@ import itertools
 import numpy as np
 import pytest
 import shapely
+from shapely.geometry import LineString, Polygon, box
+
 from covplan.interfaces import Decomposer
 from covplan.planner import plan_area
 from covplan_plugins.pattern.boustrophedon import Boustrophedon
@@ -24,7 +26,6 @@ from covplan_plugins.stitching.classic_tsp import ClassicTsp, ClassicTspParams
 from covplan_plugins.stitching.modified_tsp import ModifiedTsp
 from covplan_plugins.stitching.optimal import Optimal, OptimalParams
 from covplan_plugins.transit.visibility import Visibility
-from shapely.geometry import LineString, Polygon, box
 
 
 def _prepared(area: Polygon) -> Visibility:
@@ -221,3 +222,22 @@ def _grid_instance(n: int, rng: np.random.Generator):
         pats.append(CellPattern(i, box(x, y, x + w, y + h), 0.0, lines))
     size = side * 4.0 + 1
     return pats, rng.uniform(0, size - 1, 2), box(-1, -1, size, size)
+
+
+def test_modified_is_not_always_shorter_than_classic(synth):
+    """The paper's claim (modified <= classic on every area) is not a theorem: the greedy
+    nearest-start rule loses to a TSP over centres on some instances. Measured on 20 random
+    8-cell instances (seeds 0..19): modified longer on 10, shorter on 5, equal on 5. This pins
+    two counter-examples (seed 1: 127.76 m vs 115.75 m) and one win (seed 4)."""
+    out = {}
+    for seed in (1, 16, 4):
+        pats, start, area = synth.random_instance(8, seed)
+        tr = _prepared(area)
+        v0, e = gtsp_tables(pats, start, tr)
+        c = route_cost(ClassicTsp().stitch(pats, start, tr), v0, e)
+        m = route_cost(ModifiedTsp().stitch(pats, start, tr), v0, e)
+        o = route_cost(Optimal().stitch(pats, start, tr), v0, e)
+        assert o <= min(c, m) + 1e-9
+        out[seed] = (c, m)
+    assert out[1][1] > out[1][0] + 1.0 and out[16][1] > out[16][0] + 1.0
+    assert out[4][1] < out[4][0] - 1.0

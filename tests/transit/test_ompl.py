@@ -8,9 +8,10 @@ import textwrap
 
 import numpy as np
 import pytest
-from covplan.errors import PlanningError
 from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
+
+from covplan.errors import PlanningError
 
 pytest.importorskip("ompl")
 

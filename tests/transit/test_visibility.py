@@ -8,11 +8,12 @@ import itertools
 import numpy as np
 import pytest
 import shapely
+from shapely.geometry import LineString, Polygon
+from shapely.geometry.polygon import orient
+
 from covplan.area import geojson_features
 from covplan.errors import PlanningError
 from covplan_plugins.transit.visibility import Visibility, reflex_vertices
-from shapely.geometry import LineString, Polygon
-from shapely.geometry.polygon import orient
 
 
 def _rooms() -> Polygon:
