@@ -109,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {workers} worker(s): executor {r.exec_s:.1f} s, whole study {walls[workers][1]:.1f} s, "
                       f"sum of runs {r.run_s:.1f} s, ok {r.ok}, failed {r.failed}")
             print(f"  load average after: {_load()} (other work on the machine inflates the 2-worker time)")
+            if walls[1][2].failed or walls[2][2].failed:
+                print("  WARNING: some runs failed; the timings below compare unequal work")
             speedup = walls[1][0] / walls[2][0]
             print(f"  speed-up 2 workers vs 1: {speedup:.2f}x (ideal 2.00x; efficiency {speedup / 2:.0%})")
             print(f"  run-time sum with 2 workers / with 1: {walls[2][2].run_s / walls[1][2].run_s:.2f} "
@@ -121,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         path = _write(folder, "trivial.yaml", trivial)
         for workers in (1, 2):
             r = run_study(path, folder / f"trivial{workers}", workers=workers, progress="none", figures=False)
+            if r.failed:
+                print(f"  WARNING: {r.failed} trivial runs failed")
             per_run = (r.exec_s * workers - r.run_s) / r.ran
             print(f"trivial grid, {workers} worker(s): {r.ran} runs in {r.exec_s:.2f} s "
                   f"({r.ran / r.exec_s:.0f} runs/s), mean run {r.run_s / r.ran * 1000:.2f} ms, "

@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
 from covplan.errors import CovplanError, MissionError
 from covplan.mission import (
     Mission,
@@ -53,7 +55,6 @@ from covplan.mission import (
     read_yaml,
 )
 from covplan.registry import Registry
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 #: what a study reports when it names no ``metrics``
 DEFAULT_METRICS = ["path_length_m", "turns", "coverage_ratio", "planning_time_s"]
@@ -878,6 +879,8 @@ def _execute_local(
     """A process pool; at most 2 x workers runs submitted at a time (what a kill can lose)."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
+
+    import covplan.planner  # noqa: F401 - forked workers then run the driver's code, loaded once
 
     queue: Iterator[dict[str, Any]] = iter(tasks)
     window = 2 * workers

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import time
 
+from shapely.geometry import Polygon
+
 from covplan.interfaces import Controller, Decomposer, Options, PlanContext, Robot, Slam
 from covplan.registry import Registry
-from shapely.geometry import Polygon
 
 
 class Boom(Decomposer):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+
 from covplan.ablate import run_study
 from covplan.errors import CovplanError
 
@@ -161,3 +162,13 @@ def test_ray_executor_on_a_local_instance(write_study, stub_factory):
     rows = _rows(result.db_path)
     assert len({r["config_hash"] for r in rows}) == 24
     assert all("boom" in r["error"] for r in rows if r["status"] == "failed")
+
+
+def test_progress_bar_shows_done_total_and_rate(write_study, stub_factory):
+    import io
+
+    stream = io.StringIO()
+    path = write_study(dict(STUDY, axes={"robot.coverage_width": [1.0]}))
+    run_study(path, workers=1, registry_factory=stub_factory, progress="bar", stream=stream, figures=False)
+    text = stream.getvalue()
+    assert "6/6" in text and "run/s" in text and "ok=6" in text

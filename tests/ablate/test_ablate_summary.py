@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 
 import pytest
+
 from covplan.ablate import expand_grid, load_study, paired_comparisons, run_study, summary_markdown
 
 STUDY = {

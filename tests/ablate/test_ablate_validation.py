@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from covplan.ablate import expand_grid, load_study, validate_grid
 from covplan.errors import MissionError
 
