@@ -150,9 +150,11 @@ def _offending_edges(ring: np.ndarray, where: Point) -> str:
 
 def validate_polygon(poly: Polygon) -> None:
     """Raise GeometryError saying what is wrong with ``poly`` and where."""
-    if poly.is_empty or poly.area <= 0:
-        raise GeometryError("the area has zero area (collinear or repeated vertices)")
+    if poly.is_empty:
+        raise GeometryError("the area is empty")
     if poly.is_valid:
+        if poly.area <= 0:
+            raise GeometryError("the area has zero area (collinear or repeated vertices)")
         return
     reason = explain_validity(poly)
     outer = Polygon(poly.exterior)

@@ -70,6 +70,7 @@ def _span(p: np.ndarray, a: np.ndarray, e: np.ndarray, le: float, k: int) -> flo
 
 
 def rotate_points(p: np.ndarray, angle: float) -> np.ndarray:
+    """Points (n, 2) rotated counter-clockwise by ``angle`` radians about the origin."""
     c, s = math.cos(angle), math.sin(angle)
     return p @ np.array([[c, s], [-s, c]])
 

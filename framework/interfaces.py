@@ -15,9 +15,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Visit
 from pydantic import BaseModel, ConfigDict
 from shapely.geometry import Polygon
+
+from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Visit
 
 if TYPE_CHECKING:
     from covplan.grid import OccupancyGrid
@@ -49,6 +50,7 @@ class PlanContext:
     coverage_width: float
     seed: int
     pattern: PatternPlanner
+    clearance: float = 0.0  #: the robot's radius: its centre keeps this far from walls
 
 
 # ----- Offline planning ---------------------------------------------------------------
@@ -67,12 +69,19 @@ class PatternPlanner(Plugin):
 
     @abstractmethod
     def pattern(
-        self, cell: Polygon, spacing: float, width: float, index: int = 0, area: Polygon | None = None
+        self,
+        cell: Polygon,
+        spacing: float,
+        width: float,
+        index: int = 0,
+        area: Polygon | None = None,
+        clearance: float = 0.0,
     ) -> CellPattern:
         """The sweep pattern of ``cell``: lines ``spacing`` apart for a swath ``width`` wide.
 
         ``area`` (the whole area) tells which cell edges are walls: the swath may spill over an
-        edge shared with another cell, never over a wall.
+        edge shared with another cell, never over a wall, and the path keeps ``clearance`` (the
+        robot's radius) from walls.
         """
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
@@ -124,11 +133,16 @@ class Robot(Plugin):
     robot sleeps until ``dt`` has passed in the wall clock.
     """
 
-    def configure(self, world: Polygon | None, start: Pose2D, seed: int) -> None:
-        """Called before ``__enter__`` with the true world (simulators only), start pose and seed."""
+    #: contacts with the world so far (simulators count them; a real robot counts its bumps)
+    collisions: int = 0
+
+    def configure(self, world: Polygon | None, start: Pose2D, seed: int, *, radius: float | None = None) -> None:
+        """Called before ``__enter__`` with the true world (simulators only), the start pose, the
+        seed and the footprint radius (the mission's ``robot.radius``)."""
         self.world = world
         self.start_pose = start
         self.seed = seed
+        self.radius = radius
 
     def __enter__(self) -> Robot:
         self.connect()
@@ -231,6 +245,17 @@ class Controller(Plugin):
     @property
     def cross_track_error(self) -> float:
         return 0.0
+
+    #: metres along the path reached so far, and the path's length (None where not tracked)
+    progress: float | None = None
+    length: float | None = None
+
+    def skip_leg(self) -> bool:
+        """Give up the current leg of the path (it is blocked) and go on with the next one.
+
+        Returns False where the controller cannot skip.
+        """
+        return False
 
 
 KINDS: dict[str, type[Plugin]] = {

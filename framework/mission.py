@@ -150,8 +150,9 @@ class Mission(_Strict):
             data["area"]["file"] = str(self.resolve_path(self.area.file))
         robot = self.robot.model_dump(mode="json", include=_ROBOT_CORE_KEYS)
         robot["plugin"] = self.robot.plugin
-        if "robot" in self._params:
-            robot.update(self._params["robot"].model_dump(mode="json"))
+        if "robot" in self._params:  # plugin options never shadow the core robot keys
+            opts = self._params["robot"].model_dump(mode="json")
+            robot.update({k: v for k, v in opts.items() if k not in _ROBOT_CORE_KEYS})
         data["robot"] = robot
         for stage in SINGLE_STAGES:
             spec = {"plugin": self.stage(stage).plugin}
@@ -302,8 +303,17 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
             err = exc.errors()[0]
             oloc = (stage,) + _clean_loc(tuple(err["loc"]))
             if err["type"] == "extra_forbidden":
-                valid = ", ".join(entry.cls.Params.model_fields) or "none"
+                import difflib
+
+                names = list(entry.cls.Params.model_fields)
+                core = sorted(_ROBOT_CORE_KEYS) if stage == "robot" else []
+                valid = ", ".join(names) or "none"
                 msg = f"plugin '{spec.plugin}' has no option '{oloc[-1]}' (its options: {valid})"
+                if core:
+                    msg = f"unknown key '{oloc[-1]}': not a robot key ({', '.join(core)}) nor an option of " + msg[7:]
+                close = difflib.get_close_matches(str(oloc[-1]), core + names, n=1)
+                if close:
+                    msg += f"; did you mean '{close[0]}'?"
             else:
                 msg = f"plugin '{spec.plugin}': {err['msg']}"
             raise MissionError(msg, file=path, line=mission.line_of(oloc), field=_field_path(oloc)) from None

@@ -8,6 +8,9 @@ from typing import Any
 
 import numpy as np
 import shapely
+from shapely.geometry import Point, Polygon
+from shapely.ops import nearest_points
+
 from covplan.area import PreparedArea, prepare_area
 from covplan.errors import GeometryError, MissionError, PlanningError
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
@@ -15,8 +18,6 @@ from covplan.metrics import plan_metrics
 from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
 from covplan.types import CellPattern, Plan, Segment, Visit
-from shapely.geometry import Point, Polygon
-from shapely.ops import nearest_points
 
 
 def instantiate(mission: Mission, stage: str, registry: Registry) -> Plugin:
@@ -66,33 +67,40 @@ def plan_area(
     spacing: float,
     width: float,
     seed: int = 0,
+    clearance: float = 0.0,
     check: bool = True,
 ) -> Plan:
-    """Plan over an already prepared polygon; the pure core of :func:`plan_mission`."""
+    """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
+
+    ``clearance`` (the robot's radius) keeps the path's centre line that far from walls and holes:
+    sweeps are trimmed by the pattern, transits are planned in the area shrunk by it.
+    """
     t0 = time.perf_counter()
-    context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern)
+    context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
+                          clearance=clearance)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
     patterns: list[CellPattern] = []
     kept: list[Polygon] = []
     for c in cells:
-        pat = pattern.pattern(c, spacing, width, len(kept), area)
+        pat = pattern.pattern(c, spacing, width, len(kept), area, clearance)
         if pat.lines:
             patterns.append(pat)
             kept.append(c)
     if not patterns:
         raise PlanningError("no cell is wide enough for a single sweep line")
-    transit.prepare(area, seed)
+    free, notes = transit_space(area, patterns, clearance)
+    transit.prepare(free, seed)
     entry = start
     pre: list[Segment] = []
-    if not area.covers(Point(start)):
-        # outside start: go straight to the nearest boundary point, nudged inside
-        _, p = nearest_points(Point(start), area)
+    if not free.covers(Point(start)):
+        # a start outside the free space: straight to its nearest point, nudged inside
+        _, p = nearest_points(Point(start), free)
         inside = np.array([p.x, p.y])
-        probe = area.buffer(-1e-6).exterior if area.buffer(-1e-6).geom_type == "Polygon" else None
-        if probe is not None:
-            q = probe.interpolate(probe.project(Point(inside)))
+        shrunk = free.buffer(-1e-6)
+        if shrunk.geom_type == "Polygon" and not shrunk.is_empty:
+            q = shrunk.exterior.interpolate(shrunk.exterior.project(Point(inside)))
             inside = np.array([q.x, q.y])
         pre.append(Segment("transit", np.array([start, inside])))
         entry = inside
@@ -108,10 +116,24 @@ def plan_area(
         for kind, pts in pat.variant_segments(v.variant):
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
-    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments)
+    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=notes)
     plan.metrics = plan_metrics(plan, spacing, width)
     plan.metrics["planning_time_s"] = time.perf_counter() - t0
     return plan
+
+
+def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:
+    """Where transits run: the area shrunk by ``clearance`` when that keeps every pattern end
+    reachable (one piece), else the area itself (with a note saying so)."""
+    if clearance <= 0:
+        return area, []
+    scale = max(1.0, max(abs(c) for c in area.bounds))
+    shrunk = area.buffer(-(clearance - 2e-7 * scale))
+    ends = [p for pat in patterns for k in (0, 1, 2, 3) for p in pat.endpoints(k)]
+    if isinstance(shrunk, Polygon) and not shrunk.is_empty and all(shrunk.covers(Point(e)) for e in ends):
+        return shrunk, []
+    return area, [f"transits keep no clearance: the area shrunk by the robot radius ({clearance} m) "
+                  "falls apart or leaves pattern ends outside it (a passage narrower than the robot?)"]
 
 
 def _check_visits(visits: list[Visit], n: int) -> None:
@@ -154,7 +176,8 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         spacing=mission.robot.spacing,
         width=mission.robot.coverage_width,
         seed=mission.seed,
+        clearance=mission.robot.radius,
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0
-    plan.notes = prepared.notes
+    plan.notes = prepared.notes + plan.notes
     return plan

@@ -80,7 +80,7 @@ class Boustrophedon(PatternPlanner):
     def _raw_lines(self, cell: Polygon, spacing: float, width: float) -> tuple[float, np.ndarray]:
         """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull."""
         angle = self._angle(cell)
-        ring = rotate_points(np.asarray(cell.convex_hull.exterior.coords)[:-1], angle)
+        ring = rotate_points(np.asarray(cell.convex_hull.exterior.coords)[:-1], -angle)
         ys = sweep_offsets(ring[:, 1].min(), ring[:, 1].max(), spacing, width)
         spans = line_spans(ring, ys)
         ok = np.isfinite(spans).all(axis=1)
@@ -88,7 +88,7 @@ class Boustrophedon(PatternPlanner):
         local = np.stack(
             [np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1
         )
-        world = rotate_points(local.reshape(-1, 2), -angle).reshape(-1, 2, 2)
+        world = rotate_points(local.reshape(-1, 2), angle).reshape(-1, 2, 2)
         return angle, world
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
@@ -101,70 +101,99 @@ class Boustrophedon(PatternPlanner):
         starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
         return float(sweep + np.linalg.norm(starts - ends, axis=1).sum())
 
-    def _inner(self, area: Polygon, width: float):
-        key = (id(area), width)
+    def _inner(self, area: Polygon, inset: float):
+        """The area shrunk by ``inset`` (prepared, cached per area): where the path may run."""
+        key = (id(area), inset)
         if self._inner_cache is None or self._inner_cache[0] != key:
             scale = max(1.0, max(abs(c) for c in area.bounds))
-            inner = area.buffer(-width / 2.0 + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
+            inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
             shapely.prepare(inner)
             self._inner_cache = (key, inner)
         return self._inner_cache[1]
 
     def pattern(
-        self, cell: Polygon, spacing: float, width: float, index: int = 0, area: Polygon | None = None
+        self,
+        cell: Polygon,
+        spacing: float,
+        width: float,
+        index: int = 0,
+        area: Polygon | None = None,
+        clearance: float = 0.0,
     ) -> CellPattern:
         angle, raw = self._raw_lines(cell, spacing, width)
         if not cell.equals(cell.convex_hull):
             raw = self._clip_to(raw, cell)
         lines = raw
-        trimmed = np.zeros((len(lines), 2), dtype=bool)
-        if area is not None and len(lines):
-            inner = self._inner(area, width)
-            lines = self._clip_to(raw, inner, keep_when_empty=True)
-            trimmed = np.linalg.norm(lines - raw, axis=2) > 1e-7
         spurs = None
-        if self.params.spurs and trimmed.any() and area is not None:
-            spurs = self._spurs(lines, trimmed, angle, spacing, self._inner(area, width))
+        if area is not None and len(raw):
+            # trim line ends at walls: half a swath (never less than the robot's clearance)
+            inset = max(width / 2.0, clearance)
+            inner = self._inner(area, inset)
+            lines, kept = self._clip_to(raw, inner, return_index=True)
+            if not len(lines) and clearance > 0:
+                # a cell everywhere narrower than a swath at the walls: run where the robot fits
+                inner = self._inner(area, clearance)
+                lines, kept = self._clip_to(raw, inner, return_index=True)
+            trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
+            if self.params.spurs and trimmed.any():
+                spurs = self._spurs(lines, trimmed, angle, spacing, inner)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod
-    def _clip_to(lines: np.ndarray, region, keep_when_empty: bool = False) -> np.ndarray:
-        """Each line clipped to ``region``; the longest piece kept (lines are convex-cell chords)."""
+    def _clip_to(lines: np.ndarray, region, return_index: bool = False):
+        """Each line clipped to ``region``, the longest piece kept (lines are convex-cell chords);
+        lines missing the region are dropped. With ``return_index`` also the kept lines' indices."""
+        if not len(lines):
+            return (lines, np.zeros(0, dtype=int)) if return_index else lines
         geoms = shapely.linestrings(lines)
         clipped = shapely.intersection(geoms, region)
         out = lines.copy()
         for i, g in enumerate(clipped):
             pieces = [p for p in getattr(g, "geoms", [g]) if isinstance(p, LineString) and not p.is_empty]
             if not pieces:
-                if not keep_when_empty:
-                    out[i] = np.nan
+                out[i] = np.nan
                 continue
             best = max(pieces, key=lambda p: p.length)
             c = np.asarray(best.coords)[[0, -1]]
             if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) < 0:
                 c = c[::-1]
             out[i] = c
-        return out[np.isfinite(out).all(axis=(1, 2))]
+        ok = np.isfinite(out).all(axis=(1, 2))
+        return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
 
     def _spurs(self, lines: np.ndarray, trimmed: np.ndarray, angle: float, spacing: float, inner) -> np.ndarray:
-        """Spur tips at trimmed ends, perpendicular to the lines, clipped to the inner area."""
+        """Spur tips at the trimmed (wall-side) ends of the lines.
+
+        The spur at end ``e`` of line ``i`` runs toward the same end of the neighbouring line, a
+        ``spur_fraction`` of the way: along the wall, whatever angle the lines meet it at, so the two
+        half-spurs of neighbouring lines sweep the strip the boustrophedon turn leaves out.
+        Spurs leaving the inner area are shortened by halves, then dropped.
+        """
         n = len(lines)
-        normal = np.array([-math.sin(angle), math.cos(angle)])
-        if n > 1 and np.dot(lines[-1, 0] - lines[0, 0], normal) < 0:
-            normal = -normal
-        length = self.params.spur_fraction * spacing
         spurs = np.full((n, 2, 2, 2), np.nan)
-        if length <= 0:
+        f = self.params.spur_fraction
+        if f <= 0 or n < 2:
             return spurs
-        idx = np.argwhere(trimmed)
-        if not len(idx):
+        cand, where = [], []
+        for i, e in np.argwhere(trimmed):
+            for side, j in ((0, i - 1), (1, i + 1)):
+                if 0 <= j < n:
+                    cand.append((lines[i, e], lines[j, e]))
+                    where.append((i, e, side))
+        if not cand:
             return spurs
-        bases = lines[idx[:, 0], idx[:, 1]]
-        for side, sign in ((0, -1.0), (1, 1.0)):
-            tips = bases + sign * length * normal
-            segs = shapely.linestrings(np.stack([bases, tips], axis=1))
-            inside = shapely.covers(inner, segs)
-            for (i, e), ok, tip in zip(idx, inside, tips, strict=True):
-                if ok:
-                    spurs[i, e, side] = tip
+        base = np.array([c[0] for c in cand])
+        toward = np.array([c[1] for c in cand])
+        todo = np.ones(len(cand), dtype=bool)
+        for frac in (f, f / 2, f / 4):
+            if not todo.any():
+                break
+            tips = base + frac * (toward - base)
+            segs = shapely.linestrings(np.stack([base[todo], tips[todo]], axis=1))
+            ok = shapely.covers(inner, segs)
+            idx = np.flatnonzero(todo)[ok]
+            for k in idx:
+                i, e, side = where[k]
+                spurs[i, e, side] = tips[k]
+            todo[idx] = False
         return spurs

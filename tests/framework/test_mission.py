@@ -57,7 +57,7 @@ def _error(tmp_path, registry, text: str) -> MissionError:
 def test_misspelled_key_names_line_field_and_suggestion(tmp_path, registry):
     err = _error(tmp_path, registry, ISSUE_EXAMPLE.replace("  coverage_width: 0.5", "  coverage_widht: 0.5"))
     assert err.line == 9 and err.field == "robot.coverage_widht"
-    assert "unknown key" in err.message
+    assert "unknown key" in err.message and "did you mean 'coverage_width'" in err.message
 
 
 def test_misspelled_top_level_key_suggests(tmp_path, registry):

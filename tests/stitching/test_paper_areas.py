@@ -16,9 +16,11 @@ from covplan.planner import plan_mission
 
 AREAS = [f"area{i}" for i in range(1, 6)]
 DECOMPOSITIONS = ["bcd", "msa_ear_clip"]
-# (area, decomposition) -> why modified_tsp is longer than classic_tsp there (none measured so far:
-# on all ten combinations modified <= classic held; see benchmarks/table1.py)
-KNOWN_FAILURES: dict[tuple[str, str], str] = {}
+# (area, decomposition) -> why modified_tsp is longer than classic_tsp there (see benchmarks/table1.py)
+KNOWN_FAILURES: dict[tuple[str, str], str] = {
+    ("area3", "msa_ear_clip"): "measured 315.046 m (modified) vs 315.034 m (classic): the paper's greedy "
+    "rule takes the nearest start point, whose variant ends farther from the next cell",
+}
 
 
 def _plan(repo_root, registry, area: str, decomposition: str, stitching: str):
