@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from covplan.errors import MissionError
 from covplan.types import Odometry, Pose2D, Scan, wrap_angle
 
@@ -80,7 +81,8 @@ def read_carmen(path: str | Path, max_range: float | None = None) -> CarmenLog:
     """Read a CARMEN log (``.clf``/``.log``, optionally ``.gz``).
 
     ``max_range`` is the no-return value; by default ``PARAM robot_front_laser_max`` where present,
-    else the largest range of the log when it recurs (a sentinel), else no sentinel. Ranges at or
+    else the largest range of the log when it recurs and lies 20 % beyond every other range (a
+    sentinel such as 81.91 m), else none. Ranges at or
     above it, and ranges <= 0, become ``nan``.
     """
     import gzip
@@ -126,7 +128,10 @@ def read_carmen(path: str | Path, max_range: float | None = None) -> CarmenLog:
     if max_range is None:
         allr = np.concatenate([r[1] for r in raw])
         top = float(allr.max())
-        max_range = top if np.count_nonzero(np.abs(allr - top) < 1e-6) > max(10, 0.001 * allr.size) else math.inf
+        below = allr[allr < top - 1e-6]
+        recurs = np.count_nonzero(np.abs(allr - top) < 1e-6) >= 2
+        # a sentinel: the largest value, recurring, and well beyond every real return
+        max_range = top if recurs and len(below) and top >= 1.2 * float(below.max()) else math.inf
     scans = []
     angle_cache: dict[int, np.ndarray] = {}
     for ts, r, lp, op, lt in raw:
@@ -247,9 +252,10 @@ def run_slam_eval(
     """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log``, score it
     against ``relations`` and write ``metrics.json``, ``trajectory.csv`` and the map into ``out_dir``.
     """
+    from pydantic import ValidationError
+
     from covplan.errors import PluginError
     from covplan.plugins import default_registry
-    from pydantic import ValidationError
 
     entry = default_registry().get("slam", slam_name)
     try:
@@ -317,6 +323,9 @@ def _write_map_png(path: Path, grid: Any, traj: np.ndarray, title: str) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
-    from covplan.grid import _atomic_write_bytes
-
-    _atomic_write_bytes(path, buf.getvalue())
+    try:
+        from covplan.outputs import atomic_write_bytes
+    except ImportError:  # pragma: no cover - older core
+        path.write_bytes(buf.getvalue())
+    else:
+        atomic_write_bytes(path, buf.getvalue())

@@ -2,7 +2,7 @@
 
 State: the pose (x, y, theta) followed by landmark positions (x_j, y_j). Each scan is split into
 clusters at range jumps, every cluster into line segments by split-and-merge, and the corners
-between adjacent long segments meeting at 45-135 degrees are the landmarks, observed as
+between adjacent long segments meeting at 45-135 degrees, and the unoccluded ends of clusters at range jumps, are the landmarks, observed as
 (range, bearing). Observations are associated to landmarks by nearest neighbour under a
 Mahalanobis (chi-square) gate; unmatched ones far from every landmark start new landmarks, with
 their covariance and cross-covariances from the Jacobians of the inverse observation model.
@@ -27,15 +27,16 @@ class EkfParams(Options):
     delta: float = Field(0.05, gt=0, description="map resolution, m")
     maxUrange: float = Field(15.0, gt=0, description="usable laser range for landmarks and map, m")
     mapUrange: float = Field(20.0, gt=0, description="usable laser range for the occupancy grid, m")
-    srr: float = Field(0.05, ge=0, description="odometry translational std per metre")
-    srt: float = Field(0.02, ge=0, description="odometry translational std per radian")
-    str_: float = Field(0.02, ge=0, alias="str", description="odometry rotational std per metre")
-    stt: float = Field(0.1, ge=0, description="odometry rotational std per radian")
+    srr: float = Field(0.1, ge=0, description="odometry translational std per metre")
+    srt: float = Field(0.05, ge=0, description="odometry translational std per radian")
+    str_: float = Field(0.06, ge=0, alias="str", description="odometry rotational std per metre")
+    stt: float = Field(0.25, ge=0, description="odometry rotational std per radian")
     sigma_range: float = Field(0.05, gt=0, description="corner range std, m")
     sigma_bearing: float = Field(0.02, gt=0, description="corner bearing std, rad")
     split_threshold: float = Field(0.05, gt=0, description="split-and-merge distance threshold, m")
-    min_segment_length: float = Field(0.4, gt=0, description="shortest segment forming a corner, m")
-    min_segment_points: int = Field(6, ge=2, description="fewest points of a segment forming a corner")
+    use_endpoints: bool = Field(True, description="also use unoccluded cluster ends (jump edges) as landmarks")
+    min_segment_length: float = Field(0.3, gt=0, description="shortest segment forming a corner, m")
+    min_segment_points: int = Field(4, ge=2, description="fewest points of a segment forming a corner")
     gate: float = Field(9.21, gt=0, description="Mahalanobis gate (chi-square 2 dof, 99%)")
     new_landmark: float = Field(30.0, gt=0, description="Mahalanobis distance to every landmark above which a corner is new")
     max_landmarks: int = Field(600, ge=1, description="landmark cap")
@@ -130,8 +131,19 @@ def extract_corners(scan: Scan, params: EkfParams) -> np.ndarray:
     jump = (step > np.maximum(0.15, 4.0 * r[idx][1:] * dphi)) | (np.diff(idx) > 3)
     bounds = np.concatenate(([0], np.nonzero(jump)[0] + 1, [len(pts)]))
     corners = []
+    rr = r[idx]
     for c0, c1 in zip(bounds[:-1], bounds[1:], strict=True):  # per cluster
         cl = pts[c0:c1]
+        if len(cl) < params.min_segment_points:
+            continue
+        if params.use_endpoints and len(cl) >= params.min_segment_points:
+            # cluster ends that are not occluded: the neighbouring beam returns from farther away
+            length = float(np.hypot(*(cl[-1] - cl[0])))
+            if length >= params.min_segment_length:
+                if c0 > 0 and idx[c0] - idx[c0 - 1] == 1 and rr[c0 - 1] > rr[c0] + 0.3:
+                    corners.append(cl[0])
+                if c1 < len(pts) and idx[c1] - idx[c1 - 1] == 1 and rr[c1] > rr[c1 - 1] + 0.3:
+                    corners.append(cl[-1])
         if len(cl) < 2 * params.min_segment_points:
             continue
         segs = _split(cl, params.split_threshold)
