@@ -504,9 +504,8 @@ class ParticleFilterSlam(Slam):
         return int(np.argmax(self.logw))
 
     def _current(self) -> np.ndarray:
-        """Best particle's pose now: its last processed pose plus the odometry since."""
-        b = self.best()
-        return _compose(self.poses[b], _between(self.odo_last, self.odo))
+        """Best particle's pose now (predicted by the odometry since its last processed scan)."""
+        return self.poses[self.best()]
 
     @property
     def pose(self) -> Pose2D:

@@ -1,0 +1,63 @@
+"""SLAM benchmark on the MIT CSAIL log (Kummerle et al. 2009 relations).
+
+Runs odometry, particle_filter and ekf with their default options (override with
+``--set plugin.KEY=VALUE``) and prints the relation-error table with wall time and realtime factor.
+
+    .venv/bin/python benchmarks/bench_slam.py [--data DIR] [--out DIR] [--only particle_filter]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import yaml
+
+from covplan.slam_eval import run_slam_eval
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "slam"
+PLUGINS = ("odometry", "particle_filter", "ekf")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--log", default="mit-csail.clf")
+    ap.add_argument("--relations", default="mit-csail.relations")
+    ap.add_argument("--out", type=Path, default=REPO / "runs" / "bench_slam")
+    ap.add_argument("--only", action="append", choices=PLUGINS, help="run only this plugin (repeatable)")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="PLUGIN.KEY=VALUE")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    log, rel = args.data / args.log, args.data / args.relations
+    if not log.exists() or not rel.exists():
+        raise SystemExit(f"data not found: {log} / {rel}")
+    options: dict[str, dict] = {p: {} for p in PLUGINS}
+    for item in args.sets:
+        key, value = item.split("=", 1)
+        plugin, opt = key.split(".", 1)
+        options[plugin][opt] = yaml.safe_load(value)
+    rows = []
+    for name in args.only or PLUGINS:
+        m = run_slam_eval(log, rel, name, options[name], args.out / name, seed=args.seed)
+        rows.append(m)
+        print(json.dumps({k: v for k, v in m.items() if k != "options"}), flush=True)
+    hdr = f"{'plugin':<16} {'trans mean':>10} {'trans std':>10} {'rot mean':>9} {'rot std':>8} {'wall s':>8} {'RTF':>6} {'particles':>9} {'res m':>6}"
+    print()
+    print(f"{log.name}: relation errors (m, deg) over {rows[0]['n_relations']} relations, {rows[0]['n_scans']} scans, {os.cpu_count()} cores")
+    print(hdr)
+    print("-" * len(hdr))
+    for m in rows:
+        o = m["options"]
+        print(
+            f"{m['slam']:<16} {m['relation_trans_mean_m']:>10.4f} {m['relation_trans_std_m']:>10.4f} "
+            f"{m['relation_rot_mean_deg']:>9.3f} {m['relation_rot_std_deg']:>8.3f} {m['wall_time_s']:>8.1f} "
+            f"{m['realtime_factor']:>6.2f} {str(o.get('particles', '-')):>9} {o.get('delta', float('nan')):>6.3f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
