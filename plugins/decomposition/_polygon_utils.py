@@ -1,0 +1,332 @@
+"""Helpers shared by the decompositions: oriented rings, a vertex table, convexity at a junction,
+and a greedy merge of adjacent convex cells under the MSA cost (Hertel-Mehlhorn style).
+
+Cells are handled as cycles of integer *point ids* into one coordinate table, so two cells share an
+edge exactly when one has ``u -> v`` and the other ``v -> u``, and every output vertex is an exact
+copy of an input coordinate (or of one computed point shared by both sides of a cut): the union of
+the cells is the area up to the last floating-point bit of the computed points.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Callable
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+#: sine of the largest angle by which a cell vertex may turn the wrong way and still count as convex
+CONVEX_SIN_TOL = 1e-10
+
+
+def oriented_rings(area: Polygon) -> list[np.ndarray]:
+    """[outer CCW, hole CW, ...] as (n, 2) arrays without the closing point or repeated vertices.
+
+    Interior is on the left of every ring. Rings left with fewer than 3 vertices are dropped.
+    """
+    rings = []
+    for k, ring in enumerate([area.exterior, *area.interiors]):
+        p = np.asarray(ring.coords, dtype=float)[:-1]
+        if len(p) and np.array_equal(p[0], p[-1]):
+            p = p[:-1]
+        if len(p) > 1:
+            keep = np.any(p != np.roll(p, 1, axis=0), axis=1)
+            p = p[keep]
+        if len(p) < 3:
+            continue
+        ccw = _signed_area(p) > 0
+        if ccw != (k == 0):
+            p = p[::-1].copy()
+        rings.append(p)
+    return rings
+
+
+def _signed_area(p: np.ndarray) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0])
+
+
+def exact_rotation(angle: float) -> tuple[float, float]:
+    """(cos, sin) of ``angle``, exact for multiples of 90 degrees (so axis-aligned areas stay exact)."""
+    q = angle / (math.pi / 2.0)
+    k = round(q)
+    if abs(q - k) < 1e-12:
+        return [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][k % 4]
+    return math.cos(angle), math.sin(angle)
+
+
+def to_frame(p: np.ndarray, c: float, s: float) -> np.ndarray:
+    """Points rotated by minus the angle whose (cos, sin) is (c, s): that direction becomes +x."""
+    return np.column_stack((p[:, 0] * c + p[:, 1] * s, -p[:, 0] * s + p[:, 1] * c))
+
+
+def from_frame(p: np.ndarray, c: float, s: float) -> np.ndarray:
+    """The inverse of :func:`to_frame`."""
+    return np.column_stack((p[:, 0] * c - p[:, 1] * s, p[:, 0] * s + p[:, 1] * c))
+
+
+def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """(a - o) x (b - o): > 0 when o, a, b turn left."""
+    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+
+def convex_at(pts: np.ndarray, a: int, b: int, c: int) -> bool:
+    """True when the path a -> b -> c turns left or goes straight on (not back) at b."""
+    pa, pb, pc = pts[a], pts[b], pts[c]
+    e1 = pb - pa
+    e2 = pc - pb
+    l1 = math.hypot(e1[0], e1[1])
+    l2 = math.hypot(e2[0], e2[1])
+    if l1 == 0.0 or l2 == 0.0:
+        return False
+    cr = e1[0] * e2[1] - e1[1] * e2[0]
+    if cr >= -CONVEX_SIN_TOL * l1 * l2:
+        # nearly straight: forward is fine, a spike (going back) is not
+        return cr > CONVEX_SIN_TOL * l1 * l2 or e1[0] * e2[0] + e1[1] * e2[1] > 0
+    return False
+
+
+def clean_cycle(cycle: list[int], pts: np.ndarray, rel_tol: float = 1e-12) -> list[int]:
+    """A cell cycle without repeated (or nearly coincident) consecutive points and without
+    zero-width spikes, i.e. vertices where the boundary turns straight back. "Nearly" is
+    ``rel_tol`` times the cycle's extent; collinear vertices on a straight run are kept."""
+    out = list(cycle)
+    if len(out) < 3:
+        return []
+    xy = {v: (float(pts[v, 0]), float(pts[v, 1])) for v in out}
+    xs = [p[0] for p in xy.values()]
+    ys = [p[1] for p in xy.values()]
+    eps = rel_tol * max(max(xs) - min(xs), max(ys) - min(ys), 1e-300)
+    i = 0
+    while len(out) >= 3 and i < len(out) + 1:
+        n = len(out)
+        a, b, c = out[(i - 1) % n], out[i % n], out[(i + 1) % n]
+        (ax, ay), (bx, by), (cx, cy) = xy[a], xy[b], xy[c]
+        e1x, e1y, e2x, e2y = bx - ax, by - ay, cx - bx, cy - by
+        drop = a == b or (abs(e1x) <= eps and abs(e1y) <= eps)
+        if not drop and e1x * e2x + e1y * e2y <= 0:
+            # turning back: a spike when b lies on the line through a and c
+            dx, dy = cx - ax, cy - ay
+            d = math.hypot(dx, dy)
+            drop = d <= eps or abs(dx * (by - ay) - dy * (bx - ax)) <= eps * d
+        if drop:
+            del out[i % n]
+            i = max(i - 1, 0)
+            continue
+        i += 1
+    return out if len(out) >= 3 else []
+
+
+def split_pinches(cycle: list[int], pts: np.ndarray) -> list[list[int]]:
+    """A cycle that passes a point twice (rings touching there) as the simple cycles it is made of."""
+    seen: dict[tuple[float, float], int] = {}
+    for k, v in enumerate(cycle):
+        key = (float(pts[v, 0]), float(pts[v, 1]))
+        if key in seen:
+            j = seen[key]
+            inner = cycle[j:k]
+            outer = cycle[:j] + cycle[k:]
+            return split_pinches(inner, pts) + split_pinches(outer, pts)
+        seen[key] = k
+    return [cycle]
+
+
+def finish_cells(cycles: list[list[int]], pts: np.ndarray, min_area: float = 0.0) -> list[list[int]]:
+    """Cleaned, pinch-free cycles of positive area (``> min_area``)."""
+    out = []
+    for cyc in cycles:
+        for part in split_pinches(clean_cycle(cyc, pts), pts):
+            part = clean_cycle(part, pts)
+            if len(part) >= 3 and cycle_area(part, pts) > min_area:
+                out.append(part)
+    return out
+
+
+def hull_widths(parts: list[np.ndarray]) -> np.ndarray:
+    """The minimum width of each point set (the MSA span of its convex hull, paper Eq. 3):
+    for every hull edge the farthest hull vertex from its line, minimised over the edges.
+    Vectorised over all sets at once (O(sum of squared hull sizes) array work)."""
+    out = np.zeros(len(parts))
+    if not parts:
+        return out
+    sizes = np.array([len(q) for q in parts])
+    hulls = shapely.convex_hull(
+        shapely.multipoints(np.vstack(parts), indices=np.repeat(np.arange(len(parts)), sizes))
+    )
+    poly = shapely.get_type_id(hulls) == 3
+    which = np.flatnonzero(poly)
+    if not len(which):
+        return out
+    h, hi = shapely.get_coordinates(hulls[which], return_index=True)
+    closing = np.r_[hi[1:] != hi[:-1], True]  # each ring repeats its first point last
+    h, hi = h[~closing], hi[~closing]
+    first = np.r_[0, np.flatnonzero(hi[1:] != hi[:-1]) + 1]
+    count = np.diff(np.r_[first, len(hi)])
+    nxt = np.arange(len(h)) + 1
+    nxt[first + count - 1] = first
+    e = h[nxt] - h
+    le = np.hypot(e[:, 0], e[:, 1])
+    rep = count[hi]
+    ej = np.repeat(np.arange(len(h)), rep)
+    group = np.cumsum(rep) - rep
+    vk = first[hi[ej]] + (np.arange(len(ej)) - np.repeat(group, rep))
+    q = h[vk] - h[ej]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.abs(e[ej, 0] * q[:, 1] - e[ej, 1] * q[:, 0]) / le[ej]
+    span = np.maximum.reduceat(d, group)
+    span[le == 0] = np.inf
+    out[which] = np.minimum.reduceat(span, first)
+    return out
+
+
+def cycle_area(cycle: list[int], pts: np.ndarray) -> float:
+    if len(cycle) < 3:
+        return 0.0
+    return _signed_area(pts[cycle])
+
+
+def cycle_polygon(cycle: list[int], pts: np.ndarray) -> Polygon:
+    return Polygon(pts[cycle])
+
+
+def merge_cycles(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:
+    """The cycle of cells ``a`` (with edge u -> v) and ``b`` (with v -> u) glued along that edge."""
+    ia, ib = a.index(u), b.index(v)
+    if a[(ia + 1) % len(a)] != v or b[(ib + 1) % len(b)] != u:
+        return None
+    ra = a[ia + 1 :] + a[: ia + 1]  # v ... u
+    rb = b[ib + 1 :] + b[: ib + 1]  # u ... v
+    merged = ra + rb[1:-1]
+    if len(set(merged)) != len(merged):
+        return None  # the cells touch elsewhere too: the union would not be a simple polygon
+    return merged
+
+
+def merged_convex(a: list[int], b: list[int], u: int, v: int, pts: np.ndarray) -> list[int] | None:
+    """The merged cycle when gluing convex cells ``a`` and ``b`` along u-v keeps it convex, else None.
+
+    Only the two junction vertices change their angle, so the test is O(1) plus the gluing.
+    """
+    ia, ib = a.index(u), b.index(v)
+    na, nb = len(a), len(b)
+    if a[(ia + 1) % na] != v or b[(ib + 1) % nb] != u:
+        return None
+    # at u: previous of u in a, u, next of u in b;  at v: previous of v in b, v, next of v in a
+    if not convex_at(pts, a[ia - 1], u, b[(ib + 2) % nb]):
+        return None
+    if not convex_at(pts, b[ib - 1], v, a[(ia + 2) % na]):
+        return None
+    return merge_cycles(a, b, u, v)
+
+
+def greedy_merge(
+    cells: list[list[int]],
+    pts: np.ndarray,
+    cost: Callable[[list[int]], float],
+    slack: float = 0.0,
+) -> list[list[int]]:
+    """Merge adjacent convex cells while the union is convex and the MSA criterion (paper Eq. 4)
+    says it does not lengthen the coverage: l(A) + l(B) - l(A u B) >= -slack. Best saving first.
+
+    ``cells`` are CCW cycles of point ids; the result keeps the creation order (a merged cell takes
+    the place of the earlier of its two parts).
+    """
+    alive: dict[int, list[int]] = dict(enumerate(cells))
+    cst: dict[int, float] = {}
+    rank: dict[int, int] = {i: i for i in alive}
+    owner: dict[tuple[int, int], int] = {}
+    for i, c in alive.items():
+        for k in range(len(c)):
+            owner[(c[k], c[(k + 1) % len(c)])] = i
+
+    def l_of(i: int) -> float:
+        if i not in cst:
+            cst[i] = cost(alive[i])
+        return cst[i]
+
+    heap: list[tuple[float, int, int, int]] = []
+    seen: set[tuple[int, int]] = set()
+
+    def consider(i: int) -> None:
+        c = alive[i]
+        for k in range(len(c)):
+            u, v = c[k], c[(k + 1) % len(c)]
+            j = owner.get((v, u))
+            if j is None or j == i or (min(i, j), max(i, j)) in seen:
+                continue
+            seen.add((min(i, j), max(i, j)))
+            m = merged_convex(c, alive[j], u, v, pts)
+            if m is None:
+                continue
+            li, lj = l_of(i), l_of(j)
+            saving = li + lj - cost(m)
+            if saving >= -(slack + 1e-9 * (li + lj) + 1e-12):
+                heapq.heappush(heap, (-saving, i, j, u))
+
+    for i in list(alive):
+        consider(i)
+    new = len(cells)
+    while heap:
+        _, i, j, u = heapq.heappop(heap)
+        if i not in alive or j not in alive:
+            continue
+        a, b = alive[i], alive[j]
+        v = a[(a.index(u) + 1) % len(a)]
+        m = merged_convex(a, b, u, v, pts)
+        if m is None:  # pragma: no cover - cells only change by merging, which makes new ids
+            continue
+        for c in (a, b):
+            for k in range(len(c)):
+                owner.pop((c[k], c[(k + 1) % len(c)]), None)
+        rank[new] = min(rank[i], rank[j])
+        for old in (i, j):
+            del alive[old]
+            cst.pop(old, None)
+        alive[new] = m
+        for k in range(len(m)):
+            owner[(m[k], m[(k + 1) % len(m)])] = new
+        consider(new)
+        new += 1
+    return [alive[i] for i in sorted(alive, key=lambda i: rank[i])]
+
+
+def order_cells(cells: list[list[int]], pts: np.ndarray, start: np.ndarray) -> list[list[int]]:
+    """The cells in a depth-first walk of their adjacency graph (cells sharing an edge), from the
+    cell nearest ``start``, nearest neighbour first (Choset's exhaustive walk of the cell graph).
+    Cells the walk cannot reach (touching only at points) follow, nearest first."""
+    if len(cells) <= 1:
+        return list(cells)
+    owner: dict[tuple[int, int], int] = {}
+    for i, c in enumerate(cells):
+        for k in range(len(c)):
+            owner[(c[k], c[(k + 1) % len(c)])] = i
+    adj: list[set[int]] = [set() for _ in cells]
+    for (u, v), i in owner.items():
+        j = owner.get((v, u))
+        if j is not None and j != i:
+            adj[i].add(j)
+    cen = np.array([pts[c].mean(axis=0) for c in cells])
+    polys = [Polygon(pts[c]) for c in cells]
+    dist = shapely.distance(np.array(polys, dtype=object), shapely.Point(float(start[0]), float(start[1])))
+    seen = np.zeros(len(cells), dtype=bool)
+    out: list[int] = []
+    current = int(np.argmin(dist))
+    while True:
+        stack = [current]
+        while stack:
+            i = stack.pop()
+            if seen[i]:
+                continue
+            seen[i] = True
+            out.append(i)
+            nb = [j for j in adj[i] if not seen[j]]
+            nb.sort(key=lambda j: -float(np.hypot(*(cen[j] - cen[i]))))  # nearest popped first
+            stack.extend(nb)
+        if seen.all():
+            break
+        rest = np.flatnonzero(~seen)
+        last = cen[out[-1]]
+        current = int(rest[np.argmin(np.hypot(cen[rest, 0] - last[0], cen[rest, 1] - last[1]))])
+    return [cells[i] for i in out]

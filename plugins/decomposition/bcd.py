@@ -1,0 +1,339 @@
+"""Boustrophedon Cellular Decomposition (Choset & Pignon, 2000) by a sweep over vertex events.
+
+The area is turned so the slice direction (``angle_deg``) is vertical, and a vertical slice sweeps
+it left to right, stopping at every vertex (the events are sorted once, O(n log n)). Between events
+the open cells are kept bottom to top, each bounded by a floor edge and a ceiling edge:
+
+* **IN**: both edges of the vertex go right and the wedge between them is free space: a cell opens;
+* **OUT**: both edges come from the left, convex: the cell between them closes;
+* **split**: both edges go right around an obstacle (reflex): the cell containing the vertex
+  closes at the slice through it and two cells open, below and above the obstacle;
+* **merge**: both edges come from the left (reflex): the two cells on either side close at the
+  slice and one cell opens;
+* **middle**: one edge in, one out: the floor or ceiling of its cell moves on to the next edge.
+
+Choset's cells (``cells: monotone``) are therefore **monotone, not necessarily convex**: every
+line parallel to the slices meets a cell in one segment, but the floor and ceiling chains may bend
+both ways. Such a cell is covered exactly only by sweeping it along the slices; the boustrophedon
+pattern sweeps every cell in its own MSA direction and clips the lines to the cell, which loses
+coverage (and its turns may cross a notch) on a non-convex cell. So the default, ``cells: convex``,
+also slices at every reflex middle vertex (each piece is then convex: a trapezoidal decomposition at
+the reflex vertices), then merges adjacent pieces back while the union stays convex and the MSA
+cost (paper Eq. 4) does not grow. The cuts are still all parallel: a uni-directional decomposition.
+
+``angle_deg: auto`` tries the area's edge directions (the longest total length first, at most
+``max_candidates``), sweeps each (monotone cells), estimates the plan's turns from the cells' MSA
+widths (lines - 1 per cell, as the boustrophedon pattern counts lines, plus one per cell change)
+and keeps the direction with the fewest.
+
+Degeneracies: events are ordered by (x, y), which is the sweep of an infinitesimally rotated frame
+(symbolic perturbation), so vertical edges, collinear vertices and several vertices at one x need no
+special case: zero-width cells between slices at one x have zero area and are dropped, and slices
+through a vertex include that vertex in both neighbouring cells. Angles that are multiples of 90
+degrees rotate exactly. Cell vertices are the area's own coordinates or slice points shared by the
+cells on both sides, so the cells partition the area exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+from shapely.geometry import Polygon
+
+from covplan.interfaces import Decomposer, Options, PlanContext
+from covplan_plugins.decomposition._polygon_utils import (
+    exact_rotation,
+    finish_cells,
+    from_frame,
+    greedy_merge,
+    hull_widths,
+    order_cells,
+    oriented_rings,
+    to_frame,
+)
+
+
+class BCDParams(Options):
+    angle_deg: float | Literal["auto"] = Field(
+        "auto",
+        description=(
+            "direction of the sweep line (the slices) in degrees from +x; 'auto': the area edge "
+            "direction with the fewest estimated turns over all cells"
+        ),
+    )
+    cells: Literal["convex", "monotone"] = Field(
+        "convex",
+        description=(
+            "'convex' (default): also slice at reflex vertices, then merge neighbours while convex and "
+            "the MSA cost does not grow; 'monotone': Choset's cells, swept well only along the slices"
+        ),
+    )
+    max_candidates: int = Field(
+        24, ge=1, description="for 'auto': how many edge directions (longest total length first) are tried"
+    )
+
+
+class _Open:
+    __slots__ = ("floor", "ceil", "fpts", "cpts")
+
+    def __init__(self, floor: int, ceil: int, fpts: list[int], cpts: list[int]) -> None:
+        self.floor = floor  # edge ids (edge e runs from vertex e to nxt[e])
+        self.ceil = ceil
+        self.fpts = fpts  # point ids along the floor, left to right
+        self.cpts = cpts  # point ids along the ceiling, left to right
+
+
+class SweepError(RuntimeError):
+    """The sweep met a configuration it cannot order (only on invalid or touching rings)."""
+
+
+def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False) -> tuple[np.ndarray, list[list[int]]]:
+    """BCD of rings given as vertices ``p`` (n, 2) with ring neighbours ``prv``/``nxt`` (interior on
+    the left of every edge), slices vertical. Returns (points, cells as CCW cycles of point ids):
+    the first n points are ``p``, the rest slice points."""
+    n = len(p)
+    X = p[:, 0].tolist()
+    Y = p[:, 1].tolist()
+    order = np.lexsort((np.arange(n), p[:, 1], p[:, 0]))
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    rank_l = rank.tolist()
+    prv_l, nxt_l = prv.tolist(), nxt.tolist()
+    eps = 1e-12 * float(np.ptp(p[:, 0]) + np.ptp(p[:, 1]))  # slice points this close to an end are it
+    extra: list[tuple[float, float]] = []
+    active: list[_Open] = []
+    owner: dict[int, tuple[_Open, bool]] = {}  # edge id -> (cell, is floor)
+    closed: list[list[int]] = []
+
+    def ends(e: int) -> tuple[int, int]:
+        f = nxt_l[e]
+        return (e, f) if rank_l[e] < rank_l[f] else (f, e)
+
+    def side(e: int, v: int) -> float:
+        """> 0 when vertex v is above edge e (left to right)."""
+        a, b = ends(e)
+        return (X[b] - X[a]) * (Y[v] - Y[a]) - (Y[b] - Y[a]) * (X[v] - X[a])
+
+    def slice_point(e: int, v: int) -> int:
+        """The point of edge e on the slice through vertex v (an end's id where they coincide)."""
+        a, b = ends(e)
+        x = X[v]
+        if abs(x - X[a]) <= eps and (X[a] != X[b] or Y[a] == Y[v]):
+            return a
+        if abs(x - X[b]) <= eps and (X[a] != X[b] or Y[b] == Y[v]):
+            return b
+        if X[a] == X[b]:  # vertical edge through v: only on touching rings
+            y = min(max(Y[v], Y[a]), Y[b])
+        else:
+            t = (x - X[a]) / (X[b] - X[a])
+            y = Y[a] + t * (Y[b] - Y[a])
+        extra.append((x, y))
+        return n + len(extra) - 1
+
+    def own(c: _Open) -> None:
+        owner[c.floor] = (c, True)
+        owner[c.ceil] = (c, False)
+
+    def count_below(v: int, strict: bool) -> int:
+        lo, hi = 0, len(active)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            s = side(active[mid].ceil, v)
+            if s > 0 or (not strict and s == 0):
+                lo = mid + 1
+            else:
+                hi = mid
+        return lo
+
+    def close(c: _Open, right: list[int]) -> None:
+        closed.append(c.fpts + right + c.cpts[::-1])
+
+    for v in order.tolist():
+        a, b = prv_l[v], nxt_l[v]
+        a_left = rank_l[a] < rank_l[v]
+        b_left = rank_l[b] < rank_l[v]
+        turn = (X[b] - X[v]) * (Y[a] - Y[v]) - (Y[b] - Y[v]) * (X[a] - X[v])  # > 0: convex
+        if not a_left and not b_left:
+            if turn > 0:  # IN: floor = edge to next, ceiling = edge to previous
+                c = _Open(v, a, [v], [v])
+                active.insert(count_below(v, strict=False), c)
+                own(c)
+            else:  # split
+                k = count_below(v, strict=True)
+                if k >= len(active):
+                    raise SweepError(f"split vertex {v} lies in no open cell")
+                c = active[k]
+                f, t = slice_point(c.floor, v), slice_point(c.ceil, v)
+                close(c, [f, v, t])
+                lower = _Open(c.floor, a, [f], [v])
+                upper = _Open(v, c.ceil, [v], [t])
+                active[k : k + 1] = [lower, upper]
+                own(lower)
+                own(upper)
+        elif a_left and b_left:
+            ca, fa = owner.pop(a)
+            cb, fb = owner.pop(v)
+            if ca is cb:  # OUT
+                close(ca, [v])
+                active.remove(ca)
+            else:  # merge: the cell whose ceiling ends here is below
+                if fa == fb:
+                    raise SweepError(f"merge vertex {v} joins two floors or two ceilings")
+                lower, upper = (cb, ca) if fa else (ca, cb)
+                k = active.index(lower)
+                if k + 1 >= len(active) or active[k + 1] is not upper:
+                    raise SweepError(f"merge vertex {v} joins cells that are not neighbours")
+                f, t = slice_point(lower.floor, v), slice_point(upper.ceil, v)
+                close(lower, [f, v])
+                close(upper, [v, t])
+                owner.pop(lower.floor, None)
+                owner.pop(upper.ceil, None)
+                c = _Open(lower.floor, upper.ceil, [f], [v, t])
+                active[k : k + 2] = [c]
+                own(c)
+        else:  # middle
+            e_in, e_out = (a, v) if a_left else (v, a)
+            c, is_floor = owner.pop(e_in)
+            if convex and turn < 0:  # reflex middle vertex: slice here too
+                k = active.index(c)
+                if is_floor:
+                    t = slice_point(c.ceil, v)
+                    close(c, [v, t])
+                    new = _Open(e_out, c.ceil, [v], [t])
+                else:
+                    f = slice_point(c.floor, v)
+                    close(c, [f, v])
+                    new = _Open(c.floor, e_out, [f], [v])
+                active[k] = new
+                own(new)
+            elif is_floor:
+                c.floor = e_out
+                c.fpts.append(v)
+                owner[e_out] = (c, True)
+            else:
+                c.ceil = e_out
+                c.cpts.append(v)
+                owner[e_out] = (c, False)
+    if active:
+        raise SweepError(f"{len(active)} cells still open after the last event")
+    pts = np.vstack([p, np.asarray(extra, dtype=float).reshape(-1, 2)])
+    scale = float(np.ptp(p[:, 0]) + np.ptp(p[:, 1])) ** 2 if n else 1.0
+    return pts, finish_cells(closed, pts, 1e-15 * scale)
+
+
+def _flatten(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    p = np.vstack(rings)
+    prv, nxt = [], []
+    base = 0
+    for r in rings:
+        m = len(r)
+        idx = np.arange(base, base + m)
+        prv.append(np.roll(idx, 1))
+        nxt.append(np.roll(idx, -1))
+        base += m
+    return p, np.concatenate(prv), np.concatenate(nxt)
+
+
+def _line_count(width: float, spacing: float, coverage: float) -> int:
+    """Sweep lines across a cell ``width`` wide (the boustrophedon pattern's rule)."""
+    if width <= coverage + 1e-12:
+        return 1
+    return int(math.ceil((width - coverage) / spacing - 1e-9)) + 1
+
+
+class BCD(Decomposer):
+    """Boustrophedon Cellular Decomposition (Choset & Pignon): a sweep line stops at the area's
+    vertices (IN / OUT / split / merge / middle events, holes included) and cuts the area by slices
+    at the critical ones. Choset's cells (``cells: monotone``) are monotone with respect to the
+    sweep (each slice-parallel line meets a cell in one segment) but **not necessarily convex**;
+    the default ``cells: convex`` also slices at reflex vertices and merges the pieces back into
+    convex cells under the MSA cost."""
+
+    name = "bcd"
+    description = "Boustrophedon Cellular Decomposition: sweep-line events; convex cells (or Choset's monotone ones)"
+    Params = BCDParams
+
+    def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
+        rings = oriented_rings(area)
+        if not rings:
+            return []
+        p, prv, nxt = _flatten(rings)
+        if self.params.angle_deg == "auto":
+            angle = self.auto_angle(p, prv, nxt, context)
+        else:
+            angle = math.radians(float(self.params.angle_deg))
+        return self._cells(p, prv, nxt, angle, context)
+
+    # ----- the decomposition at one angle ------------------------------------------------------
+
+    def _sweep_at(self, p, prv, nxt, angle: float, convex: bool) -> tuple[np.ndarray, list[list[int]], float, float]:
+        """Sweep with the slices along ``angle``; the frame turns ``angle`` to +y."""
+        c, s = exact_rotation(angle - math.pi / 2.0)
+        q = to_frame(p, c, s)
+        try:
+            pts, cells = sweep(q, prv, nxt, convex)
+        except SweepError:
+            # only touching rings get here: a slightly different direction orders them
+            c, s = math.cos(angle - math.pi / 2.0 + 1e-7), math.sin(angle - math.pi / 2.0 + 1e-7)
+            q = to_frame(p, c, s)
+            pts, cells = sweep(q, prv, nxt, convex)
+        return pts, cells, c, s
+
+    def _world(self, p: np.ndarray, pts: np.ndarray, c: float, s: float) -> np.ndarray:
+        """Sweep-frame points back in the world: the area's own vertices exactly."""
+        out = np.empty_like(pts)
+        n = len(p)
+        out[:n] = p
+        if len(pts) > n:
+            out[n:] = from_frame(pts[n:], c, s)
+        return out
+
+    def _cells(self, p, prv, nxt, angle: float, context: PlanContext) -> list[Polygon]:
+        convex = self.params.cells == "convex"
+        pts, cells, c, s = self._sweep_at(p, prv, nxt, angle, convex)
+        world = self._world(p, pts, c, s)
+        if convex:
+            pattern, spacing, width = context.pattern, context.spacing, context.coverage_width
+
+            def cost(ids: list[int]) -> float:
+                return float(pattern.cost(Polygon(world[ids]), spacing, width))
+
+            cells = greedy_merge(cells, world, cost)
+        cells = order_cells(cells, world, np.asarray(context.start, dtype=float).reshape(2))
+        return [Polygon(world[cyc]) for cyc in cells]
+
+    # ----- the automatic direction ------------------------------------------------------------
+
+    def candidate_angles(self, p: np.ndarray, nxt: np.ndarray) -> list[float]:
+        """Edge directions (mod 180 degrees), the longest total length first."""
+        d = p[nxt] - p
+        length = np.hypot(d[:, 0], d[:, 1])
+        ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
+        ang[ang >= math.pi - 1e-12] = 0.0
+        key = np.round(ang / 1e-9).astype(np.int64)
+        uniq, inv = np.unique(key, return_inverse=True)
+        total = np.bincount(inv, weights=length)
+        rep = np.zeros(len(uniq))
+        rep[inv] = ang
+        best = np.argsort(-total, kind="stable")[: self.params.max_candidates]
+        return [float(rep[i]) for i in best]
+
+    def estimated_turns(self, cells: list[list[int]], pts: np.ndarray, context: PlanContext) -> float:
+        """Turns of the plan over these cells: sweep reversals (lines - 1 per cell, lines from each
+        cell's MSA width as the boustrophedon pattern counts them) plus one per cell change."""
+        widths = hull_widths([pts[cyc] for cyc in cells])
+        lines = [_line_count(w, context.spacing, context.coverage_width) for w in widths]
+        return float(sum(lines) - len(lines) + max(0, len(cells) - 1))
+
+    def auto_angle(self, p, prv, nxt, context: PlanContext) -> float:
+        """The candidate slice direction whose (monotone) cells give the fewest estimated turns."""
+        best = (math.inf, 0.0)
+        for angle in self.candidate_angles(p, nxt):
+            pts, cells, _, _ = self._sweep_at(p, prv, nxt, angle, convex=False)
+            turns = self.estimated_turns(cells, pts, context)
+            if turns < best[0] - 1e-9:
+                best = (turns, angle)
+        return best[1]
