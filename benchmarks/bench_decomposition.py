@@ -1,0 +1,393 @@
+"""Decomposition benchmark: BCD and MSA ear clipping on the real and synthetic areas, side by side
+with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) and
+``coverage-path-planner`` (CaSSAndRA's core). Prints tables; not a test.
+
+1. Plans: for every feature of every GeoJSON in ../shared/data/areas (prepared as the planner does:
+   normalise + Douglas-Peucker 0.1 m) and seeded random polygons of 10, 100 and 1000 vertices with
+   and without holes (``tests/decomposition/decomp_shapes.py``), at the width
+   max(0.5 m, sqrt(area) / 40), sweep spacing = width, start at the first outer vertex:
+   CPU time of the decomposition alone and of the whole plan, n_cells, turns, coverage_ratio,
+   outside_ratio (swath outside the area / area), length_ratio (path / (area / spacing)) and
+   efficiency = length_ratio / coverage_ratio. Swath = path buffered by half the width, flat caps.
+   covplan plans with the registry's boustrophedon pattern, ``--stitching`` (default
+   modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit.
+   Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
+   cells are joined in its order, each swept path entered at its nearer end, by covplan's
+   visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
+   area's MSA angle, distanceToBorder = width / 2, one border lap).
+   ``turns`` counts sweep reversals the same way on every path (two turning vertices less than
+   two widths apart that add up to >= 150 degrees are one reversal, other heading changes over
+   10 degrees one each); ``turns_m`` is covplan's own metric.
+2. Time targets: a 25-vertex area (< 50 ms), 1000 vertices + 20 holes (< 2 s), and the BCD sweep's
+   growth with n (fixed angle, and ``auto``) against n log n.
+
+    .venv/bin/python benchmarks/bench_decomposition.py [--quick] [--no-peers] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "decomposition"))
+
+from decomp_shapes import random_area, real_areas, width_for  # noqa: E402
+
+from covplan.geometry import msa_direction  # noqa: E402
+from covplan.interfaces import PlanContext  # noqa: E402
+from covplan.metrics import coverage_figures  # noqa: E402
+from covplan.planner import plan_area  # noqa: E402
+from covplan.plugins import default_registry  # noqa: E402
+
+SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
+METHODS = [("bcd", {}), ("msa_ear_clip", {})]
+PEERS = ["trajgenpy", "coverage-path-planner"]
+PEER_TIMEOUT_S = 300
+
+
+# ----- shared figures ---------------------------------------------------------------------------
+
+
+def path_turns(path: np.ndarray, width: float) -> int:
+    """Sweep reversals plus other heading changes > 10 degrees, the same rule for every planner."""
+    p = np.asarray(path, dtype=float)
+    d = np.diff(p, axis=0)
+    keep = np.hypot(d[:, 0], d[:, 1]) > 1e-9
+    p = np.vstack([p[:1], p[1:][keep]])
+    if len(p) < 3:
+        return 0
+    d = np.diff(p, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    dh = (np.diff(h) + np.pi) % (2 * np.pi) - np.pi  # signed change at p[1:-1]
+    seg = np.hypot(d[:, 0], d[:, 1])
+    turns, k = 0, 0
+    idx = np.flatnonzero(np.abs(dh) > math.radians(10))
+    while k < len(idx):
+        i = idx[k]
+        if k + 1 < len(idx):
+            j = idx[k + 1]
+            between = seg[i + 1 : j + 1].sum()
+            if between <= 2 * width and abs(dh[i : j + 1].sum()) >= math.radians(150):
+                turns += 1
+                k += 2
+                continue
+        turns += 1
+        k += 1
+    return turns
+
+
+def path_figures(path: np.ndarray, area: Polygon, width: float) -> dict:
+    f = coverage_figures(path, area, width)
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    lr = length / (area.area / width)
+    return {
+        "coverage_ratio": f["coverage_ratio"],
+        "outside_ratio": f["outside_ratio"],
+        "length_ratio": lr,
+        "efficiency": lr / f["coverage_ratio"] if f["coverage_ratio"] > 0 else math.inf,
+        "turns": path_turns(path, width),
+    }
+
+
+# ----- covplan ----------------------------------------------------------------------------------
+
+
+def run_covplan(registry, area: Polygon, width: float, name: str, opts: dict, stitching: str) -> dict:
+    entry = registry.get("decomposition", name)
+    start = np.asarray(area.exterior.coords[0], dtype=float)
+    pattern = registry.get("pattern", "boustrophedon").cls()
+    ctx = PlanContext(start=start, spacing=width, coverage_width=width, seed=0, pattern=pattern)
+    t = time.process_time()
+    cells = entry.cls(entry.cls.Params(**opts)).decompose(area, ctx)
+    t_dec = time.process_time() - t
+    t = time.process_time()
+    plan = plan_area(
+        area,
+        start,
+        decomposer=entry.cls(entry.cls.Params(**opts)),
+        pattern=registry.get("pattern", "boustrophedon").cls(),
+        stitcher=registry.get("stitching", stitching).cls(),
+        transit=registry.get("transit", "visibility").cls(),
+        spacing=width,
+        width=width,
+    )
+    t_plan = time.process_time() - t
+    out = path_figures(plan.path, area, width)
+    out.update(
+        decomp_s=t_dec,
+        plan_s=t_plan,
+        n_cells=len(cells),
+        swept_cells=len(plan.cells),
+        turns_m=plan.metrics["turns"],
+        coverage_ratio_m=plan.metrics["coverage_ratio"],
+    )
+    return out
+
+
+# ----- peers (each in a child process) ---------------------------------------------------------
+
+
+def _trajgenpy(area: Polygon, width: float) -> tuple[np.ndarray, int]:
+    from trajgenpy import Geometries as G
+
+    from covplan_plugins.transit.visibility import Visibility
+
+    holes = MultiPolygon([Polygon(h) for h in area.interiors]) if area.interiors else None
+    cells = G.decompose_polygon(Polygon(area.exterior), holes)
+    transit = Visibility()
+    transit.prepare(area, 0)
+    pts = [np.asarray(area.exterior.coords[0], dtype=float)[None, :]]
+    for c in cells:
+        sweep = G.generate_sweep_pattern(c, width, connect_sweeps=True)[0]
+        q = np.asarray(sweep.coords, dtype=float)
+        cur = pts[-1][-1]
+        if np.hypot(*(q[-1] - cur)) < np.hypot(*(q[0] - cur)):
+            q = q[::-1]
+        try:
+            link = transit.link(cur, q[0])
+        except Exception:  # noqa: BLE001 - a link the transit cannot make goes straight (and counts as spill)
+            link = np.array([cur, q[0]])
+        pts += [link, q]
+    return np.vstack(pts), len(cells)
+
+
+def _cpp(area: Polygon, width: float) -> tuple[np.ndarray, int]:
+    import coverage_path_planner as cpp
+
+    peri = cpp.Polygon([cpp.Point(float(x), float(y)) for x, y in list(area.exterior.coords)[:-1]])
+    env = cpp.Environment(peri)
+    for h in area.interiors:
+        env.addObstacle(cpp.Polygon([cpp.Point(float(x), float(y)) for x, y in list(h.coords)[:-1]]))
+    s = cpp.PathSettings()
+    s.pattern = "lines"
+    s.offset = width
+    s.angle = float(msa_direction(area)[1])
+    s.distanceToBorder = width / 2
+    s.mowArea = True
+    s.mowBorder = True
+    s.borderLaps = 1
+    s.mowBorderCcw = True
+    s.mowExclusionsBorder = True
+    s.exclusionsBorderLaps = 1
+    s.mowExclusionsBorderCcw = True
+    x0, y0 = area.exterior.coords[0]
+    r = cpp.PathService().computeFullTask(env, s, cpp.Point(float(x0), float(y0)))
+    path = np.array([(q.x, q.y) for q in r.path.getPoints()], dtype=float)
+    return path, len(r.slices)
+
+
+def _peer_child(conn, peer: str, wkb: bytes, width: float) -> None:
+    try:
+        area = shapely.from_wkb(wkb)
+        t = time.process_time()
+        path, n_cells = (_trajgenpy if peer == "trajgenpy" else _cpp)(area, width)
+        dt = time.process_time() - t
+        if len(path) < 2:
+            raise RuntimeError("empty path")
+        out = path_figures(path, area, width)
+        out.update(plan_s=dt, n_cells=n_cells)
+        conn.send(("ok", out))
+    except Exception as exc:  # noqa: BLE001 - reported in the table
+        conn.send(("error", f"{type(exc).__name__}: {str(exc)[:80]}"))
+
+
+def run_peer(peer: str, area: Polygon, width: float) -> dict:
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_peer_child, args=(child, peer, shapely.to_wkb(area), width))
+    proc.start()
+    child.close()
+    if parent.poll(PEER_TIMEOUT_S):
+        try:
+            status, payload = parent.recv()
+        except EOFError:
+            status, payload = "error", None
+    else:
+        status, payload = "error", f"timeout after {PEER_TIMEOUT_S} s"
+        proc.kill()
+    proc.join(5)
+    if payload is None:
+        payload = f"crashed (exit code {proc.exitcode})"
+    return payload if status == "ok" else {"error": payload}
+
+
+def peer_available(peer: str) -> str | None:
+    try:
+        if peer == "trajgenpy":
+            import trajgenpy.Geometries  # noqa: F401
+        else:
+            import coverage_path_planner  # noqa: F401
+    except Exception as exc:  # noqa: BLE001
+        return f"not installed ({type(exc).__name__}: {exc}); pip install '.[bench]'"
+    return None
+
+
+# ----- tables -----------------------------------------------------------------------------------
+
+COLS = "{:<34} {:<22} {:>8} {:>8} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7}"
+
+
+def header() -> str:
+    return COLS.format("area (vertices/holes, width)", "planner", "decomp_s", "plan_s", "cells", "turns",
+                       "turns_m", "cover", "outside", "len_r", "effic")
+
+
+def row(label: str, who: str, r: dict) -> str:
+    if "error" in r:
+        return f"{label:<34} {who:<22} {r['error']}"
+
+    def f(k, fmt):
+        return format(r[k], fmt) if k in r and r[k] is not None else "-"
+
+    return COLS.format(label, who, f("decomp_s", ".3f"), f("plan_s", ".3f"), f("n_cells", "d"), f("turns", "d"),
+                       f("turns_m", ".0f"), f("coverage_ratio", ".4f"), f("outside_ratio", ".4f"),
+                       f("length_ratio", ".3f"), f("efficiency", ".3f"))
+
+
+def n_vertices(area: Polygon) -> int:
+    return len(area.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in area.interiors)
+
+
+def bench_plans(args, registry) -> list[dict]:
+    areas = [(fid, a) for fid, a in real_areas()]
+    if args.quick:
+        areas = [(f, a) for f, a in areas if "heidelberg_room" not in f or f.endswith("104-s")]
+    areas += [(f"random_{n}_h{h}", random_area(n, h, seed=n + h)) for n, h in SYNTHETIC]
+    peers = [] if args.no_peers else PEERS
+    missing = {p: peer_available(p) for p in peers}
+    results = []
+    print(header())
+    for fid, area in areas:
+        width = width_for(area)
+        label = f"{fid.split(':')[-1][:22]} ({n_vertices(area)}/{len(area.interiors)}, {width:.2f})"
+        for name, opts in METHODS:
+            tag = name + "".join(f":{v}" for v in opts.values())
+            try:
+                r = run_covplan(registry, area, width, name, opts, args.stitching)
+                if r["n_cells"] > args.tsp_max_cells and args.stitching != "in_order":
+                    r = run_covplan(registry, area, width, name, opts, "in_order")
+                    tag += " (in_order)"
+            except Exception as exc:  # noqa: BLE001
+                r = {"error": f"{type(exc).__name__}: {str(exc)[:80]}"}
+            print(row(label, "covplan " + tag, r), flush=True)
+            results.append({"area": fid, "planner": "covplan " + tag, "width": width, **r})
+        for peer in peers:
+            r = {"error": missing[peer]} if missing[peer] else run_peer(peer, area, width)
+            print(row(label, peer, r), flush=True)
+            results.append({"area": fid, "planner": peer, "width": width, **r})
+    return results
+
+
+def summary(results: list[dict]) -> None:
+    """Per planner: how many areas meet the bar, median efficiency, wins on efficiency."""
+    by_area: dict[str, dict[str, dict]] = {}
+    for r in results:
+        by_area.setdefault(r["area"], {})[r["planner"].split(" (")[0]] = r
+    planners = sorted({p for rs in by_area.values() for p in rs})
+    print("\nsummary over", len(by_area), "areas (bar: coverage >= 0.995 and outside <= 0.01)")
+    print(f"{'planner':<24} {'ok':>4} {'errors':>6} {'bar met':>8} {'median eff':>10} {'best eff':>8}")
+    for p in planners:
+        rs = [rs[p] for rs in by_area.values() if p in rs]
+        ok = [r for r in rs if "error" not in r]
+        bar = sum(1 for r in ok if r["coverage_ratio"] >= 0.995 and r["outside_ratio"] <= 0.01)
+        wins = 0
+        for rs_a in by_area.values():
+            cand = {q: r["efficiency"] for q, r in rs_a.items() if "error" not in r}
+            if p in cand and cand[p] <= min(cand.values()) + 1e-12:
+                wins += 1
+        med = statistics.median(r["efficiency"] for r in ok) if ok else math.nan
+        print(f"{p:<24} {len(ok):>4} {len(rs) - len(ok):>6} {bar:>8} {med:>10.3f} {wins:>8}")
+
+
+# ----- time targets -------------------------------------------------------------------------------
+
+
+def _cpu(fn, repeat: int = 3) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t)
+    return best
+
+
+def bench_times(args, registry) -> dict:
+    out: dict = {}
+    print("\ntime targets (CPU seconds, best of 3; wall clock is longer on a loaded machine)")
+    for label, area, target in [("25 vertices", random_area(25, 0, seed=25), 0.05),
+                                ("1000 vertices + 20 holes", random_area(1000, 20, seed=7), 2.0)]:
+        width = width_for(area)
+        start = np.asarray(area.exterior.coords[0], dtype=float)
+        for name in ("bcd", "msa_ear_clip"):
+            entry = registry.get("decomposition", name)
+            pattern = registry.get("pattern", "boustrophedon").cls()
+            ctx = PlanContext(start=start, spacing=width, coverage_width=width, seed=0, pattern=pattern)
+            dec = _cpu(lambda e=entry, c=ctx, a=area: e.cls().decompose(a, c))
+
+            def whole(e=entry, a=area, s=start, w=width):
+                plan_area(a, s, decomposer=e.cls(), pattern=registry.get("pattern", "boustrophedon").cls(),
+                          stitcher=registry.get("stitching", "in_order").cls(),
+                          transit=registry.get("transit", "visibility").cls(), spacing=w, width=w)
+
+            tot = _cpu(whole, 1 if n_vertices(area) > 500 else 3)
+            verdict = "ok" if tot < target else ("decomposition ok, the rest is not" if dec < target else "MISSED")
+            print(f"  {label:<26} {name:<13} decomposition {dec:7.3f} s   whole plan {tot:7.3f} s   "
+                  f"target {target:g} s: {verdict}")
+            out[f"{label}/{name}"] = {"decomp_s": dec, "plan_s": tot}
+    print("\nBCD sweep time vs n (random polygons, CPU s); ratio = t / (n log2 n), normalised to the first")
+    print(f"  {'n':>6} {'angle 0, monotone':>18} {'ratio':>6} {'angle 0, convex':>16} {'auto, convex':>13} {'cells':>6}")
+    ns = [250, 500, 1000, 2000, 4000] + ([] if args.quick else [8000, 16000])
+    base = None
+    for n in ns:
+        area = random_area(n, 0, seed=11)
+        ctx = PlanContext(start=np.asarray(area.exterior.coords[0]), spacing=width_for(area),
+                          coverage_width=width_for(area), seed=0,
+                          pattern=registry.get("pattern", "boustrophedon").cls())
+        bcd = registry.get("decomposition", "bcd").cls
+        t_mono = _cpu(lambda b=bcd, c=ctx, a=area: b(b.Params(angle_deg=0.0, cells="monotone")).decompose(a, c))
+        t_conv = _cpu(lambda b=bcd, c=ctx, a=area: b(b.Params(angle_deg=0.0)).decompose(a, c), 1)
+        t_auto = _cpu(lambda b=bcd, c=ctx, a=area: b().decompose(a, c), 1) if n <= 4000 else math.nan
+        cells = len(bcd(bcd.Params(angle_deg=0.0, cells="monotone")).decompose(area, ctx))
+        ratio = t_mono / (n * math.log2(n))
+        base = base or ratio
+        print(f"  {n:>6} {t_mono:>18.4f} {ratio / base:>6.2f} {t_conv:>16.4f} {t_auto:>13.4f} {cells:>6}")
+        out[f"bcd_growth/{n}"] = {"monotone_s": t_mono, "convex_s": t_conv, "auto_s": t_auto}
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one Heidelberg room, no 8000/16000-vertex sweeps")
+    ap.add_argument("--no-peers", action="store_true", help="skip trajgenpy and coverage-path-planner")
+    ap.add_argument("--stitching", default=None, help="covplan stitching plugin (default modified_tsp if installed)")
+    ap.add_argument("--tsp-max-cells", type=int, default=150, help="above this many cells, stitch in_order")
+    ap.add_argument("--skip-plans", action="store_true")
+    ap.add_argument("--skip-times", action="store_true")
+    ap.add_argument("--json", type=Path, help="write every figure to this file")
+    args = ap.parse_args(argv)
+    registry = default_registry()
+    if args.stitching is None:
+        args.stitching = "modified_tsp" if "modified_tsp" in registry.names("stitching") else "in_order"
+    print(f"stitching: {args.stitching}; transit: visibility; pattern: boustrophedon")
+    results = [] if args.skip_plans else bench_plans(args, registry)
+    if results:
+        summary(results)
+    times = {} if args.skip_times else bench_times(args, registry)
+    if args.json:
+        args.json.write_text(json.dumps({"plans": results, "times": times}, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
