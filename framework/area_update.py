@@ -50,7 +50,11 @@ def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) 
     """The free-space component of ``grid`` containing (or nearest to) ``near``, simplified."""
     from covplan.grid import mask_to_polygons
 
-    free = grid.states() == FREE
+    import cv2
+
+    free = (grid.states() == FREE).astype(np.uint8)
+    # unobserved specks between far beams are not obstacles: close them before tracing
+    free = cv2.morphologyEx(free, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8)).astype(bool)
     labels, n = ndimage.label(free)
     if n == 0:
         return None
@@ -61,7 +65,8 @@ def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) 
         sizes = np.bincount(labels.ravel())
         sizes[0] = 0
         lab = int(np.argmax(sizes))
-    geom = mask_to_polygons(labels == lab, grid.origin, grid.resolution)
+    min_cells = max(1, int((0.2 / grid.resolution) ** 2))  # holes under ~0.2 x 0.2 m are noise
+    geom = mask_to_polygons(labels == lab, grid.origin, grid.resolution, min_cells=min_cells)
     best = reachable_component(geom, near)
     if best is None:
         return None
@@ -172,7 +177,7 @@ def observed_obstacles(grid: OccupancyGrid, inflate: float):
     occ = grid.states() == OCCUPIED
     if not occ.any():
         return shapely.geometry.Polygon()
-    return mask_to_polygons(occ, grid.origin, grid.resolution).buffer(inflate)
+    return mask_to_polygons(occ, grid.origin, grid.resolution, min_cells=2).buffer(inflate, quad_segs=4)
 
 
 def reachable_component(free, xy: np.ndarray) -> Polygon | None:

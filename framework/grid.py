@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from covplan.errors import MissionError
 from covplan.outputs import atomic_write_bytes
 
@@ -37,11 +38,14 @@ class OccupancyGrid:
         return 1.0 - 1.0 / (1.0 + np.exp(np.clip(self.log_odds, -50, 50)))
 
     def states(self) -> np.ndarray:
-        """FREE / UNKNOWN / OCCUPIED per cell, by the grid's thresholds (map_server trinary)."""
-        p = self.probabilities()
-        out = np.full(p.shape, UNKNOWN, dtype=np.uint8)
-        out[p > self.occupied_thresh] = OCCUPIED
-        out[p < self.free_thresh] = FREE
+        """FREE / UNKNOWN / OCCUPIED per cell, by the grid's thresholds (map_server trinary).
+
+        Compared in log-odds (p > t <=> l > logit(t)): no exponential over the whole grid.
+        """
+        lo = self.log_odds
+        out = np.full(lo.shape, UNKNOWN, dtype=np.uint8)
+        out[lo > np.log(self.occupied_thresh / (1.0 - self.occupied_thresh))] = OCCUPIED
+        out[lo < np.log(self.free_thresh / (1.0 - self.free_thresh))] = FREE
         return out
 
     def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
@@ -121,11 +125,12 @@ class OccupancyGrid:
         return cls(np.flipud(lo).copy(), float(meta["resolution"]), (float(origin[0]), float(origin[1])), occ_t, free_t)
 
 
-def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: float):
+def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: float, min_cells: int = 1):
     """Polygons (with holes) tracing the True cells of ``mask`` (row 0 = lowest y).
 
     OpenCV traces the boundary through cell centres; the result is grown by half a cell (mitre
-    joins) so it follows the cells' outer edges. Returns a shapely (Multi)Polygon.
+    joins) so it follows the cells' outer edges. Blobs and holes of fewer than ``min_cells`` cells
+    are left out. Returns a shapely (Multi)Polygon. Vectorised over contours.
     """
     import cv2
     import shapely
@@ -136,26 +141,43 @@ def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: 
     if hierarchy is None:
         return Polygon()
     hierarchy = hierarchy[0]
+    off = np.array(origin) + (0.5 - 1.0) * resolution  # cell centre, undoing the padding
 
-    def world(c: np.ndarray) -> np.ndarray:
-        px = c.reshape(-1, 2).astype(float) - 1.0
-        return np.column_stack((origin[0] + (px[:, 0] + 0.5) * resolution, origin[1] + (px[:, 1] + 0.5) * resolution))
+    def ring(c: np.ndarray) -> np.ndarray:
+        return c.reshape(-1, 2).astype(float) * resolution + off
 
-    shells = []
+    half = resolution / 2
+    shells, holes_of = [], []
     for i, c in enumerate(contours):
         if hierarchy[i][3] != -1:
             continue
-        shell = Polygon(world(c)).buffer(0) if len(c) >= 3 else Polygon()
         holes = []
         ch = hierarchy[i][2]
         while ch != -1:
-            if len(contours[ch]) >= 3:
-                holes.append(Polygon(world(contours[ch])).buffer(0))
+            if len(contours[ch]) >= 3 and cv2.contourArea(contours[ch]) + len(contours[ch]) / 2 >= min_cells:
+                holes.append(ring(contours[ch]))
             ch = hierarchy[ch][0]
-        grown = shell.buffer(resolution / 2, join_style="mitre", mitre_limit=2.0) if not shell.is_empty else \
-            shapely.geometry.MultiPoint(world(c)).buffer(resolution / 2, cap_style="square")
-        if holes:
-            shrunk = shapely.buffer(np.array(holes, dtype=object), -resolution / 2, join_style="mitre", mitre_limit=2.0)
-            grown = grown.difference(shapely.union_all(shrunk))
-        shells.append(grown)
-    return shapely.union_all(shells) if shells else Polygon()
+        if len(c) < 3:
+            if min_cells <= 1:
+                shells.append(shapely.geometry.MultiPoint(ring(c)).buffer(half, cap_style="square"))
+            continue
+        if cv2.contourArea(c) + len(c) / 2 < min_cells:
+            continue
+        shells.append(Polygon(ring(c)))
+        holes_of.append((len(shells) - 1, holes))
+    if not shells:
+        return Polygon()
+    arr = np.array(shells, dtype=object)
+    fixed = shapely.make_valid(arr)
+    grown = shapely.buffer(fixed, half, join_style="mitre", mitre_limit=2.0)
+    all_holes = [(k, h) for k, hs in holes_of for h in hs]
+    if all_holes:
+        hpolys = shapely.make_valid(np.array([Polygon(h) for _, h in all_holes], dtype=object))
+        shrunk = shapely.buffer(hpolys, -half, join_style="mitre", mitre_limit=2.0)
+        by_shell: dict[int, list] = {}
+        for (k, _), g in zip(all_holes, shrunk, strict=True):
+            if not g.is_empty:
+                by_shell.setdefault(k, []).append(g)
+        for k, gs in by_shell.items():
+            grown[k] = grown[k].difference(shapely.union_all(gs))
+    return shapely.union_all(grown)

@@ -88,8 +88,15 @@ class OnlineSpec(_Strict):
     deviation_tolerance: float = Field(0.5, gt=0, description="re-join or re-plan beyond this cross-track error")
     area_update_interval: float = Field(10.0, gt=0, description="seconds between dynamic area updates")
     epsilon_th: float | None = Field(None, gt=0, description="area-error threshold m^2; default avg sweep x radius")
-    replan: bool = True
-    coverage_correction: bool = True
+    replan: bool = Field(True, description="re-plan on area error, blocked path or large deviation")
+    max_replans: int = Field(20, ge=0, description="at most this many re-plans per run")
+    replan_min_interval: float = Field(5.0, ge=0, description="seconds between two re-plans at least")
+    block_check_distance: float = Field(1.0, gt=0, description="metres of path ahead checked against the SLAM map")
+    coverage_correction: bool = Field(True, description="shift each sweep sideways toward uncovered area (delta-A)")
+    correction_offsets: list[float] = Field(
+        default_factory=lambda: [-0.1, -0.05, 0.0, 0.05, 0.1], description="lateral offsets tried, metres"
+    )
+    return_to_start: bool = Field(False, description="end the route back at the start (loop-closure check)")
 
 
 SINGLE_STAGES = ("decomposition", "pattern", "stitching", "transit", "slam", "controller")

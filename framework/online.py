@@ -11,6 +11,20 @@ keeps what was driven), the online metrics merged into ``metrics.json`` and the 
 ``figures/driven.png``. Plugins are found through the registry only; the core never imports
 ``covplan_plugins``.
 
+The paper's online blocks (Sec. V, Fig. 1) run inside the loop:
+
+* the *area coverage function*: a :class:`covplan.coverage.CoverageGrid` accumulates the swath at
+  the estimated poses (``A_cov(t)`` in ``coverage.csv``); before each sweep it tries lateral
+  offsets of the sweep and takes the one with the largest delta-A that stays in the free space
+  (``corrections`` in ``events.json``);
+* the *dynamic area update*: every ``area_update_interval`` the SLAM grid's boundary is registered
+  to the mission map by ICP (:func:`covplan.area_update.area_error`); ``E_area > epsilon_th``
+  triggers a re-plan over what is left, from the current pose;
+* obstacles the map does not know: the next ``block_check_distance`` of the path is checked
+  against the SLAM map's occupied cells (inflated by the robot radius); a blocked path re-plans.
+
+Re-plans are logged with their cause and figures in ``replans.json``.
+
 :class:`CoverageLoop` keeps each concern in a small method so that the coverage function and
 dynamic re-planning (issue 7) can be added by overriding or extending them.
 """
@@ -26,13 +40,14 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from covplan.errors import RobotFault
+from shapely.geometry import Polygon
+
+from covplan.errors import CovplanError, RobotFault
 from covplan.interfaces import Controller, Robot, Slam
 from covplan.mission import Mission
 from covplan.outputs import write_metrics
 from covplan.registry import Registry
-from covplan.types import Plan, Pose2D
-from shapely.geometry import Polygon
+from covplan.types import Plan, Pose2D, Segment
 
 TRAJECTORY_HEADER = "t,x_true,y_true,theta_true,x_est,y_est,theta_est,v_cmd,omega_cmd"
 TRAJECTORY_COLUMNS = TRAJECTORY_HEADER.split(",")
@@ -201,6 +216,7 @@ class CoverageLoop:
         self._bumped = False
         self._bumps_here = 0
         self._progress_at_bump = -math.inf
+        self._begin_online()
         self._record(0.0, 0.0)
 
     # ----- one control period ------------------------------------------------------------
@@ -215,6 +231,8 @@ class CoverageLoop:
         self.sense()
         self._record(v, w)
         self.check_health()
+        self.update_coverage()
+        self.supervise()
         return self.stop_reason()
 
     def command(self) -> tuple[float, float]:
@@ -271,6 +289,8 @@ class CoverageLoop:
     def stop_reason(self) -> str | None:
         if self.controller.done:
             return "finished"
+        if self.online.coverage_target < 1.0 and self.coverage.ratio >= self.online.coverage_target:
+            return f"coverage target ({self.online.coverage_target:g})"
         elapsed = self.robot.now() - self.t0
         if elapsed >= self.online.max_duration:
             return f"time budget ({self.online.max_duration:g} s)"
@@ -331,6 +351,7 @@ class CoverageLoop:
         if len(tr) and np.isfinite(tr[:, 1]).all():
             err = np.hypot(tr[:, 1] - tr[:, 4], tr[:, 2] - tr[:, 5])
             m["ate_rmse_m"] = float(np.sqrt(np.mean(err**2)))
+        m.update(self.online_metrics(tr))
         return m
 
     def finish(self, reason: str) -> RunResult:
@@ -348,6 +369,7 @@ class CoverageLoop:
                     merged = {}
             merged.update(metrics)
             write_metrics(self.out_dir, merged)
+            self.write_online_outputs()
             if self.figures and len(self.rows) > 1:
                 try:
                     self.draw(self.out_dir / "figures" / "driven.png")
@@ -364,6 +386,7 @@ class CoverageLoop:
     def draw(self, path: Path) -> None:
         """Planned vs driven (true and estimated) path over the area (and the true world)."""
         import matplotlib.pyplot as plt
+
         from covplan.figures import _axes, _draw_polygon
 
         fig, ax = _axes(f"{self.mission.name}: planned vs driven")
@@ -379,6 +402,408 @@ class CoverageLoop:
         ax.plot(tr[:, 4], tr[:, 5], color="#ff7f0e", lw=1.0, ls="--", label="estimated")
         ax.plot([self.start.x], [self.start.y], "go", ms=5, label="start")
         ax.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+        plt.close(fig)
+
+    # ----- the paper's online blocks -------------------------------------------------------
+
+    def _begin_online(self) -> None:
+        from covplan.area_update import default_epsilon
+        from covplan.coverage import CoverageGrid
+
+        width = self.mission.robot.coverage_width
+        self.coverage = CoverageGrid.for_area(self.plan.area, width, self.online.coverage_resolution)
+        self.replans: list[dict[str, Any]] = []
+        self.corrections: list[dict[str, Any]] = []
+        self.area_updates: list[dict[str, Any]] = []
+        sweeps = [float(np.linalg.norm(ln[1] - ln[0])) for p in self.plan.patterns for ln in p.lines]
+        self.epsilon = self.online.epsilon_th or default_epsilon(sweeps, width)
+        self._last_area_update = self.robot.now()
+        self._last_block_check = -math.inf
+        self._last_replan = -math.inf
+        self._prev_est = np.array([self.start.x, self.start.y])
+        self._set_route(list(self.plan.segments), reset=False)
+        if self.online.return_to_start:
+            self._append_return()
+            self.controller.reset(self._route_path)
+        self._stalled_replans = 0
+
+    def _set_route(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
+        """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
+        pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
+        ends: list[float] = []
+        total = 0.0
+        last = None if origin is None else np.asarray(origin, float)
+        for seg in segments:
+            p = seg.points
+            if last is not None and len(p) and np.allclose(p[0], last):
+                p = p[1:]
+            if len(p):
+                chain = np.vstack([last.reshape(1, 2), p]) if last is not None else p
+                total += float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
+                pts.append(p)
+                last = p[-1]
+            ends.append(total)
+        self._route = segments
+        self._route_ends = np.asarray(ends)
+        self._route_path = np.vstack(pts) if pts else np.zeros((0, 2))
+        self._route_index = -1
+        if reset:
+            self.controller.reset(self._route_path)
+
+    def _append_return(self) -> None:
+        """A transit from the route's end back to the start, for the loop-closure figures."""
+        if not len(self._route_path):
+            return
+        end = self._route_path[-1]
+        home = np.array([self.start.x, self.start.y])
+        if np.linalg.norm(end - home) < 1e-6:
+            return
+        link = self._transit_link(end, home, self.plan.area)
+        self._set_route([*self._route, Segment("transit", link)], reset=False)
+
+    def _transit_link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray:
+        """A collision-free link in ``free`` with the mission's transit plugin (straight if it fails)."""
+        from covplan.planner import instantiate, transit_space
+
+        try:
+            transit = instantiate(self.mission, "transit", self._registry())
+            space, _ = transit_space(free, [], self.mission.robot.radius)
+            transit.prepare(space if space.covers(shapely_point(a)) and space.covers(shapely_point(b)) else free,
+                            self.mission.seed)
+            return transit.link(np.asarray(a, float), np.asarray(b, float))
+        except CovplanError:
+            return np.array([a, b], dtype=float)
+
+    def _map(self):
+        """(grid, states) of the SLAM map, refreshed at most once per simulated second."""
+        now = self.robot.now()
+        cached = getattr(self, "_map_cache", None)
+        if cached is None or now - cached[0] >= 1.0:
+            try:
+                grid = self.slam.occupancy_grid()
+                cached = (now, grid, grid.states())
+            except Exception:  # noqa: BLE001 - a back-end without a map
+                cached = (now, None, None)
+            self._map_cache = cached
+        return cached[1], cached[2]
+
+    def _registry(self) -> Registry:
+        if self.registry is None:
+            from covplan.plugins import default_registry
+
+            self.registry = default_registry()
+        return self.registry
+
+    def update_coverage(self) -> None:
+        """Sweep the swath from the previous estimated position to the current one (A_cov(t))."""
+        e = self.slam.pose
+        cur = np.array([e.x, e.y])
+        self.coverage.sweep(self._prev_est, cur, t=self.robot.now() - self.t0)
+        self._prev_est = cur
+        self._maybe_correct_sweep()
+
+    def _current_segment(self) -> int:
+        progress = getattr(self.controller, "progress", None)
+        if progress is None or not len(self._route_ends):
+            return -1
+        return int(np.searchsorted(self._route_ends, progress + 1e-6, side="right"))
+
+    def _maybe_correct_sweep(self) -> None:
+        """delta-A maximisation: entering a sweep, shift it sideways if that covers more."""
+        if not self.online.coverage_correction:
+            return
+        k = self._current_segment()
+        if k == self._route_index or k < 0 or k >= len(self._route):
+            return
+        self._route_index = k
+        seg = self._route[k]
+        if seg.kind != "sweep" or len(seg.points) != 2:
+            return
+        p, q = seg.points
+        free = self._free_for_corrections()
+        offsets = np.asarray(self.online.correction_offsets, dtype=float)
+        base_gain = self.coverage.gain(p, q)
+        off, gain = self.coverage.best_offset(
+            p, q, offsets, blocked=lambda a, b: not free.covers(shapely_line(a, b))
+        )
+        t = self.robot.now() - self.t0
+        record = {"t": t, "segment": k, "offset_m": off, "gain_m2": gain, "gain_unshifted_m2": base_gain}
+        if off != 0.0 and gain > base_gain * 1.02 + 1e-3:
+            d = q - p
+            normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+            shifted = [*self._route]
+            shifted[k] = Segment("sweep", np.array([p + off * normal, q + off * normal]), seg.cell)
+            if k + 1 < len(shifted) and len(shifted[k + 1].points):
+                nxt = shifted[k + 1].points.copy()
+                nxt[0] = q + off * normal
+                shifted[k + 1] = Segment(shifted[k + 1].kind, nxt, shifted[k + 1].cell)
+            e = self.slam.pose
+            rest = shifted[k:]
+            self._set_route(rest, origin=np.array([e.x, e.y]))
+            self._route_index = 0
+            record["applied"] = True
+        else:
+            record["applied"] = False
+        self.corrections.append(record)
+
+    def _free_for_corrections(self):
+        cached = getattr(self, "_free_cache", None)
+        if cached is None:
+            cached = self.plan.area.buffer(-self.mission.robot.radius)
+            import shapely
+
+            shapely.prepare(cached)
+            self._free_cache = cached
+        return cached
+
+    def supervise(self) -> None:
+        """The dynamic area update and the blocked-path check; either may re-plan."""
+        now = self.robot.now()
+        if now - self._last_area_update >= self.online.area_update_interval:
+            self._last_area_update = now
+            self.dynamic_area_update()
+        if now - self._last_block_check >= 0.5:
+            self._last_block_check = now
+            if self.path_blocked():
+                self.replan("blocked path: the SLAM map shows an obstacle on the route ahead")
+        cte = abs(float(getattr(self.controller, "cross_track_error", 0.0)))
+        if cte > self.online.deviation_tolerance:
+            self.replan(f"deviation: {cte:.2f} m from the path")
+
+    def dynamic_area_update(self) -> None:
+        from covplan.area_update import area_error
+
+        grid, _ = self._map()
+        if grid is None:
+            return
+        e = self.slam.pose
+        upd = area_error(grid, self.plan.area, np.array([e.x, e.y]))
+        base = getattr(self, "_e_area_base", 0.0)
+        rec = {"t": self.robot.now() - self.t0, **upd.as_dict(), "epsilon_m2": self.epsilon, "e_area_base_m2": base}
+        self.area_updates.append(rec)
+        self._e_area_last = upd.e_area
+        # E_area measured against the map the current route was planned on: a discrepancy
+        # already planned around (at the last re-plan) does not trigger again
+        if upd.e_area - base > self.epsilon and self.replan(
+            f"area error {upd.e_area:.2f} m^2 (+{upd.e_area - base:.2f} since the last plan) > epsilon {self.epsilon:.2f} m^2",
+            extra=upd.as_dict(),
+        ):
+            self._e_area_base = upd.e_area
+
+    def path_blocked(self) -> bool:
+        """True when the next stretch of the route crosses an occupied cell of the SLAM map."""
+        progress = getattr(self.controller, "progress", None)
+        if progress is None or not len(self._route_path):
+            return False
+        grid, states = self._map()
+        if grid is None:
+            return False
+        from covplan.grid import OCCUPIED
+
+        path = self._route_path
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        s = np.concatenate(([0.0], np.cumsum(seg)))
+        lo, hi = progress + self.mission.robot.radius, progress + self.online.block_check_distance
+        if hi <= lo or lo >= s[-1]:
+            return False
+        samples = np.arange(lo, min(hi, s[-1]), grid.resolution)
+        pts = np.column_stack([np.interp(samples, s, path[:, 0]), np.interp(samples, s, path[:, 1])])
+        occ = states == OCCUPIED
+        # the footprint, less one cell: beam end points smear walls a cell toward the robot
+        r = max(0, int(math.floor(self.mission.robot.radius / grid.resolution)) - 1)
+        cells = grid.world_to_cell(pts)
+        h, w = occ.shape
+        hits = 0
+        for dx in range(-r, r + 1):
+            for dy in range(-r, r + 1):
+                if dx * dx + dy * dy > r * r:
+                    continue
+                c = cells + np.array([dx, dy])
+                ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+                hits = max(hits, int(occ[c[ok, 1], c[ok, 0]].sum()))
+        return hits >= 3
+
+    def replan(self, cause: str, extra: dict[str, Any] | None = None) -> bool:
+        """Re-plan what is left to cover and can be reached, from the current pose."""
+        now = self.robot.now()
+        if not self.online.replan or len(self.replans) >= self.online.max_replans:
+            return False
+        if now - self._last_replan < self.online.replan_min_interval:
+            return False
+        self._last_replan = now
+        from covplan.area_update import remaining_area
+        from covplan.planner import instantiate, plan_area
+
+        e = self.slam.pose
+        here = np.array([e.x, e.y])
+        t_wall = time.perf_counter()
+        self._map_cache = None
+        grid, _ = self._map()
+        self._e_area_base = getattr(self, "_e_area_last", 0.0)
+        width, radius = self.mission.robot.coverage_width, self.mission.robot.radius
+        pieces = remaining_area(self.plan.area, grid, self.coverage.covered_polygon(), here, radius, width)
+        reg = self._registry()
+        segments: list[Segment] = []
+        current = here
+        planned, failed = 0, []
+        order = sorted(pieces, key=lambda g: g.distance(shapely_point(current)))
+        reach = _union_reach(self.plan.area, grid, radius, here)
+        for piece in order:
+            piece = piece.simplify(0.05)
+            if piece.geom_type != "Polygon" or piece.area < width * width:
+                continue
+            try:
+                sub = plan_area(
+                    piece, _nearest_inside(piece, current),
+                    decomposer=instantiate(self.mission, "decomposition", reg),
+                    pattern=instantiate(self.mission, "pattern", reg),
+                    stitcher=instantiate(self.mission, "stitching", reg),
+                    transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
+                    spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
+                    clearance=radius, check=False,
+                )
+            except CovplanError as exc:
+                failed.append(str(exc))
+                continue
+            first = sub.path[0]
+            segments.append(Segment("transit", self._transit_link(current, first, reach)))
+            segments.extend(sub.segments)
+            current = sub.path[-1]
+            planned += 1
+        record: dict[str, Any] = {
+            "t": now - self.t0,
+            "cause": cause,
+            "pose": [e.x, e.y, e.theta],
+            "covered_ratio": self.coverage.ratio,
+            "pieces_left": len(pieces),
+            "pieces_planned": planned,
+            "remaining_m2": float(sum(p.area for p in pieces)),
+            "new_route_m": float(sum(sg.length for sg in segments)),
+            "planning_wall_s": time.perf_counter() - t_wall,
+            **(extra or {}),
+        }
+        if failed:
+            record["failures"] = failed[:5]
+        self.replans.append(record)
+        self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} piece(s), {record['new_route_m']:.1f} m")
+        if self.online.return_to_start:
+            self._set_route(segments, reset=False, origin=here)
+            self._append_return()
+            self.controller.reset(self._route_path)
+        else:
+            self._set_route(segments, origin=here)
+        if not segments:
+            self.controller.reset(np.array([here, here]))
+        return True
+
+    def online_metrics(self, tr: np.ndarray) -> dict[str, Any]:
+        """Coverage (estimated and, where ground truth exists, actual), re-plans, loop closure."""
+        m: dict[str, Any] = {
+            "coverage_ratio_estimated": self.coverage.ratio,
+            "covered_area_estimated_m2": self.coverage.a_cov,
+            "replans": len(self.replans),
+            "sweep_corrections": sum(1 for c in self.corrections if c.get("applied")),
+            "coverage_ratio_actual": None,
+            "overlap_ratio_actual": None,
+            "loop_closure_error_m": None,
+            "loop_closure_error_deg": None,
+        }
+        if not len(tr) or not np.isfinite(tr[:, 1]).all():
+            return m
+        from covplan.area_update import reachable_component
+        from covplan.metrics import swath
+
+        width = self.mission.robot.coverage_width
+        world = getattr(self, "world", self.plan.area)
+        reach = reachable_component(world, np.array([self.start.x, self.start.y])) or world
+        xy = tr[:, 1:3]
+        keep = np.concatenate(([True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-4))
+        xy = xy[keep]
+        if len(xy) >= 2:
+            sw = swath(xy, width)
+            inside = sw.intersection(reach).area
+            m["coverage_ratio_actual"] = inside / reach.area
+            driven = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+            m["overlap_ratio_actual"] = max(0.0, driven * width - sw.area) / reach.area
+        home = np.array([self.start.x, self.start.y])
+        if np.linalg.norm(tr[-1, 1:3] - home) < 1.0:
+            m["loop_closure_error_m"] = float(np.hypot(tr[-1, 1] - tr[-1, 4], tr[-1, 2] - tr[-1, 5]))
+            m["loop_closure_error_deg"] = float(abs(math.degrees(
+                (tr[-1, 3] - tr[-1, 6] + math.pi) % (2 * math.pi) - math.pi)))
+        return m
+
+    def write_online_outputs(self) -> None:
+        """coverage.csv, replans.json, events.json, the SLAM map and the online figures."""
+        from covplan.outputs import atomic_write_json, atomic_write_text
+
+        assert self.out_dir is not None
+        hist = self.coverage.history
+        step = max(1, len(hist) // 5000)
+        target = self.coverage._target_area or 1.0
+        lines = ["t,covered_ratio,covered_m2"] + [f"{t:.2f},{a / target:.5f},{a:.4f}" for t, a in hist[::step]]
+        atomic_write_text(self.out_dir / "coverage.csv", "\n".join(lines) + "\n")
+        atomic_write_json(self.out_dir / "replans.json", self.replans)
+        atomic_write_json(self.out_dir / "events.json", {
+            "replans": self.replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
+            "notes": self.notes})
+        grid = None
+        try:
+            grid = self.slam.occupancy_grid()
+            grid.save_ros(self.out_dir / "map.yaml")
+        except Exception as exc:  # noqa: BLE001 - keep the run without a map
+            self.notes.append(f"no SLAM map written: {exc}")
+        if self.figures and len(self.rows) > 1:
+            try:
+                self.draw_map(self.out_dir / "figures" / "trajectories.png", grid)
+                self.draw_coverage(self.out_dir / "figures" / "coverage.png")
+            except Exception as exc:  # noqa: BLE001 - a figure must not lose a run
+                self.notes.append(f"online figures not drawn: {exc}")
+
+    def draw_map(self, path: Path, grid) -> None:
+        """True and estimated trajectories over the final SLAM map (the paper's Fig. 8 g, h)."""
+        import matplotlib.pyplot as plt
+
+        from covplan.figures import _axes
+
+        fig, ax = _axes(f"{self.mission.name}: trajectories over the SLAM map")
+        if grid is not None:
+            h, w = grid.shape
+            x0, y0 = grid.origin
+            ax.imshow(np.flipud(grid.to_image()), cmap="gray", origin="lower", vmin=0, vmax=255,
+                      extent=(x0, x0 + w * grid.resolution, y0, y0 + h * grid.resolution))
+        tr = self.trajectory()
+        if np.isfinite(tr[:, 1]).all():
+            ax.plot(tr[:, 1], tr[:, 2], color="#1f77b4", lw=1.0, label="true")
+        ax.plot(tr[:, 4], tr[:, 5], color="#ff7f0e", lw=0.8, ls="--", label="estimated")
+        for r in self.replans:
+            ax.plot(r["pose"][0], r["pose"][1], "rx", ms=8)
+        ax.plot([self.start.x], [self.start.y], "go", ms=5, label="start")
+        ax.legend(loc="upper right", fontsize=8)
+        fig.tight_layout()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+        plt.close(fig)
+
+    def draw_coverage(self, path: Path) -> None:
+        import matplotlib.pyplot as plt
+
+        from covplan.figures import _axes
+
+        fig, ax = _axes(f"{self.mission.name}: coverage over time")
+        ax.set_aspect("auto")
+        hist = np.asarray(self.coverage.history) if self.coverage.history else np.zeros((0, 2))
+        target = self.coverage._target_area or 1.0
+        if len(hist):
+            ax.plot(hist[:, 0], hist[:, 1] / target, lw=1.2, label="A_cov / A (estimated poses)")
+        for r in self.replans:
+            ax.axvline(r["t"], color="r", lw=0.8, ls=":")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("covered ratio")
+        ax.set_ylim(0, 1.02)
+        ax.legend(loc="lower right", fontsize=8)
         fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path)
@@ -421,3 +846,37 @@ def run_online(
 ) -> RunResult:
     """Drive ``plan`` with the mission's robot, SLAM and controller; see :class:`CoverageLoop`."""
     return CoverageLoop(mission, plan, out_dir, figures=figures, registry=registry).run()
+
+
+def shapely_point(p: np.ndarray):
+    from shapely.geometry import Point
+
+    return Point(float(p[0]), float(p[1]))
+
+
+def shapely_line(a: np.ndarray, b: np.ndarray):
+    from shapely.geometry import LineString
+
+    return LineString([a, b])
+
+
+def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
+    """``p`` if inside ``poly``, else the nearest point a hair inside it."""
+    if poly.covers(shapely_point(p)):
+        return np.asarray(p, float)
+    from shapely.ops import nearest_points
+
+    q = nearest_points(poly.buffer(-1e-3) if not poly.buffer(-1e-3).is_empty else poly, shapely_point(p))[0]
+    return np.array([q.x, q.y])
+
+
+def _union_reach(area: Polygon, grid, radius: float, here: np.ndarray):
+    """The reachable free space for links between re-planned pieces."""
+    from covplan.area_update import observed_obstacles, reachable_component
+
+    free = area
+    if grid is not None:
+        obstacles = observed_obstacles(grid, radius)
+        if not obstacles.is_empty:
+            free = free.difference(obstacles)
+    return reachable_component(free, here) or area
