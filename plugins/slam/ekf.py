@@ -6,7 +6,11 @@ between adjacent long segments meeting at 45-135 degrees, and the unoccluded end
 (range, bearing). Observations are associated to landmarks by nearest neighbour under a
 Mahalanobis (chi-square) gate; unmatched ones far from every landmark start new landmarks, with
 their covariance and cross-covariances from the Jacobians of the inverse observation model.
-Bearing residuals are wrapped. An occupancy grid is built from the estimated poses.
+Bearing residuals are wrapped; landmarks seen fewer than ``prune_min_seen`` times within
+``prune_after`` scans are dropped from the state. With ``scan_match`` (default) each scan is also
+matched against the EKF's own occupancy grid and the matched pose enters as a direct pose
+observation (set ``scan_match: false`` for the landmark-only filter). An occupancy grid is built
+from the estimated poses.
 """
 
 from __future__ import annotations
@@ -39,7 +43,12 @@ class EkfParams(Options):
     min_segment_points: int = Field(4, ge=2, description="fewest points of a segment forming a corner")
     gate: float = Field(9.21, gt=0, description="Mahalanobis gate (chi-square 2 dof, 99%)")
     new_landmark: float = Field(30.0, gt=0, description="Mahalanobis distance to every landmark above which a corner is new")
-    max_landmarks: int = Field(600, ge=1, description="landmark cap")
+    max_landmarks: int = Field(400, ge=1, description="landmark cap")
+    prune_after: int = Field(30, ge=1, description="scans after which a landmark seen fewer than prune_min_seen times is dropped")
+    prune_min_seen: int = Field(3, ge=1, description="sightings a landmark needs to survive pruning")
+    scan_match: bool = Field(True, description="also observe the pose by matching each scan against the EKF's own grid")
+    match_sigma_xy: float = Field(0.03, gt=0, description="std of a scan-matched position, m")
+    match_sigma_theta: float = Field(0.01, gt=0, description="std of a scan-matched heading, rad")
     linearUpdate: float = Field(0.1, ge=0, description="map update after this travel, m")
     angularUpdate: float = Field(0.1, ge=0, description="map update after this rotation, rad")
 
@@ -189,6 +198,8 @@ class EkfSlam(Slam):
         self.ekf.P = np.eye(3) * 1e-9
         self.n_lm = 0
         self.seen = np.zeros(0, dtype=int)
+        self.born = np.zeros(0, dtype=int)
+        self.n_scans = 0
         self.rows: list[tuple[float, float, float, float]] = []
         self.mapper = PoseMapper(p.delta, p.mapUrange, p.linearUpdate, p.angularUpdate)
         self.R1 = np.diag([p.sigma_range**2, p.sigma_bearing**2])
@@ -235,13 +246,57 @@ class EkfSlam(Slam):
 
     def correct(self, scan: Scan) -> None:
         p: EkfParams = self.params  # type: ignore[assignment]
+        self.n_scans += 1
+        if self.n_scans % 10 == 0:
+            self._prune()
         corners = extract_corners(scan, p)
         if len(corners):
             z_obs = np.column_stack((np.hypot(corners[:, 0], corners[:, 1]), np.arctan2(corners[:, 1], corners[:, 0])))
             self._associate_and_update(z_obs)
+        if p.scan_match and self.mapper.last is not None:
+            self._scan_match_update(scan)
         x = self.ekf.x[:3, 0]
         self.rows.append((scan.t, float(x[0]), float(x[1]), float(x[2])))
         self.mapper.maybe_integrate(scan, x.copy())
+
+    def _scan_match_update(self, scan: Scan) -> None:
+        """Observe the pose by hill-climbing the scan against the EKF's own occupancy grid."""
+        from covplan_plugins.slam._mapping import scan_beams
+        from covplan_plugins.slam.particle_filter import DistanceField, distance_fields, match_scans
+
+        p: EkfParams = self.params  # type: ignore[assignment]
+        g = self.mapper.grid
+        hits, _, _ = scan_beams(scan, p.mapUrange)
+        if len(hits) < 20 or not g.lo.size:
+            return
+        x0 = self.ekf.x[:3, 0].copy()
+        reach = float(np.hypot(hits[:, 0], hits[:, 1]).max()) + 1.0
+        c0 = np.floor((x0[:2] - reach) / g.res).astype(int) - np.array([g.ix0, g.iy0])
+        c1 = np.floor((x0[:2] + reach) / g.res).astype(int) - np.array([g.ix0, g.iy0]) + 1
+        c0 = np.maximum(c0, 0)
+        c1 = np.minimum(c1, np.array(g.lo.shape[::-1]))
+        if np.any(c1 - c0 < 8):
+            return
+        win = g.lo[c0[1] : c1[1], c0[0] : c1[0]]
+        field = DistanceField(distance_fields(win[None], 1), (c0 + [g.ix0, g.iy0]) * g.res, g.res)
+        pts = hits[None]
+        xm, score = match_scans(field, x0[None], pts, np.ones(pts.shape[:2]), np.zeros(1, dtype=np.int64),
+                                [(0.15, 0.1, 0.1, 2), (0.05, 0.05, 0.05, 5)])
+        if score[0] < 0.3 * len(hits):
+            return
+        R = np.diag([p.match_sigma_xy**2, p.match_sigma_xy**2, p.match_sigma_theta**2])
+        n = self.ekf.dim_x
+        H = np.zeros((3, n))
+        H[:, :3] = np.eye(3)
+
+        def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            y = a - b
+            y[2] = wrap_angle(y[2])
+            return y
+
+        self.ekf.dim_z = 3
+        self.ekf.update(xm[0].reshape(3, 1), lambda x: H, lambda x: x[:3], R=R, residual=residual)
+        self.ekf.x[2, 0] = wrap_angle(self.ekf.x[2, 0])
 
     def _associate_and_update(self, z_obs: np.ndarray) -> None:
         p: EkfParams = self.params  # type: ignore[assignment]
@@ -332,6 +387,23 @@ class EkfSlam(Slam):
         P[n : n + 2, n : n + 2] = Gx @ P[:3, :3] @ Gx.T + Gz @ self.R1 @ Gz.T
         self.n_lm += 1
         self.seen = np.append(self.seen, 1)
+        self.born = np.append(self.born, self.n_scans)
+
+    def _prune(self) -> None:
+        """Drop landmarks seen too rarely (spurious corners) from the state."""
+        p: EkfParams = self.params  # type: ignore[assignment]
+        drop = (self.seen < p.prune_min_seen) & (self.n_scans - self.born > p.prune_after)
+        if not drop.any():
+            return
+        keep_lm = ~drop
+        keep = np.concatenate(([True, True, True], np.repeat(keep_lm, 2)))
+        x, P = self.ekf.x[keep], self.ekf.P[np.ix_(keep, keep)]
+        self.ekf.dim_x = 3
+        self.ekf.resize(len(x))
+        self.ekf.x, self.ekf.P = x.copy(), P.copy()
+        self.seen, self.born = self.seen[keep_lm], self.born[keep_lm]
+        self.n_lm = int(keep_lm.sum())
+        self.n_pruned = getattr(self, "n_pruned", 0) + int(drop.sum())
 
     @property
     def pose(self) -> Pose2D:

@@ -473,23 +473,24 @@ class ParticleFilterSlam(Slam):
         hh, ww = win.shape[1:]
         free = ray_samples(rays, res)
 
+        nty, ntx = hh // TILE, ww // TILE
+        t = np.zeros((n, nty, ntx), dtype=bool)
+        prow = np.arange(n)[:, None]
+
         def cells(local: np.ndarray) -> np.ndarray:
             c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
             wx = self.poses[:, 0, None] + c * local[:, 0] - s * local[:, 1]
             wy = self.poses[:, 1, None] + s * local[:, 0] + c * local[:, 1]
             ix = np.clip(np.floor((wx - org[0]) / res).astype(np.int64), 0, ww - 1)
             iy = np.clip(np.floor((wy - org[1]) / res).astype(np.int64), 0, hh - 1)
-            return ((np.arange(n)[:, None] * hh + iy) * ww + ix).reshape(-1)
+            t[np.broadcast_to(prow, ix.shape), iy // TILE, ix // TILE] = True  # touched tiles
+            return ((prow * hh + iy) * ww + ix).reshape(-1)
 
         fi, oi = cells(free), cells(hits)
         flat = win.reshape(-1)
-        touched = np.zeros(flat.shape, dtype=bool)
-        touched[fi] = True
-        touched[oi] = True
         before = flat[oi]
-        flat[fi] = np.clip(flat[fi] + p.free_logodds, LO_MIN, LO_MAX)
+        flat[fi] = np.clip(flat[fi] + p.free_logodds, LO_MIN, LO_MAX)  # duplicates count once
         flat[oi] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)
-        t = touched.reshape(n, hh // TILE, TILE, ww // TILE, TILE).any(axis=(2, 4))
         self.maps.scatter(win, t, tx0, ty0)
         # trajectory nodes
         self.node_pose.append(self.poses.copy())

@@ -109,15 +109,26 @@ def test_particle_filter_is_deterministic(sim360) -> None:
 
 
 def test_ekf_beats_odometry(sim360, odo_ate) -> None:
-    """Margin: ATE RMSE under 0.3 m and under 15 % of dead reckoning's."""
+    """Landmark-only EKF (no scan matching). Margin: ATE RMSE under 0.3 m and under 15 % of dead
+    reckoning's."""
     odos, scans, truth = sim360
-    slam = EkfSlam(EkfParams(linearUpdate=0.5, angularUpdate=0.5))
+    slam = EkfSlam(EkfParams(linearUpdate=0.5, angularUpdate=0.5, scan_match=False))
     ate = ate_rmse(run(slam, odos, scans, START), truth)
     assert ate < 0.3 and ate < 0.15 * odo_ate
     assert slam.n_lm >= 8  # the world has 16 box corners plus the room's
     assert slam.covariance.shape == (3, 3) and np.all(np.linalg.eigvalsh(slam.covariance) > -1e-12)
     grid = slam.occupancy_grid()
     assert (grid.states() == OCCUPIED).sum() > 100
+
+
+def test_ekf_with_scan_matching_beats_odometry(sim180) -> None:
+    """The default EKF (landmarks + scan-matched pose observations), 180-degree scans, first half.
+    Margin: ATE RMSE under 0.15 m and under 20 % of dead reckoning's."""
+    odos, scans, truth = sim180
+    n = len(scans) // 2
+    odo = ate_rmse(run(OdometrySlam(), odos[:n], scans[:n], START), truth[:n])
+    ate = ate_rmse(run(EkfSlam(EkfParams(linearUpdate=0.3, angularUpdate=0.3)), odos[:n], scans[:n], START), truth[:n])
+    assert ate < 0.15 and ate < 0.2 * odo
 
 
 def test_ekf_corner_extraction() -> None:
