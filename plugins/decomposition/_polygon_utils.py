@@ -67,11 +67,6 @@ def from_frame(p: np.ndarray, c: float, s: float) -> np.ndarray:
     return np.column_stack((p[:, 0] * c - p[:, 1] * s, p[:, 0] * s + p[:, 1] * c))
 
 
-def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """(a - o) x (b - o): > 0 when o, a, b turn left."""
-    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-
 def convex_at(pts: np.ndarray, a: int, b: int, c: int) -> bool:
     """True when the path a -> b -> c turns left or goes straight on (not back) at b."""
     pa, pb, pc = pts[a], pts[b], pts[c]
@@ -185,10 +180,6 @@ def cycle_area(cycle: list[int], pts: np.ndarray) -> float:
     if len(cycle) < 3:
         return 0.0
     return _signed_area(pts[cycle])
-
-
-def cycle_polygon(cycle: list[int], pts: np.ndarray) -> Polygon:
-    return Polygon(pts[cycle])
 
 
 def merge_cycles(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:

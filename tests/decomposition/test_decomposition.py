@@ -317,3 +317,23 @@ def test_real_areas_plan(plugins, name):
         except Exception as exc:
             failures.append(f"{fid}: {type(exc).__name__}: {str(exc)[:200]}")
     assert not failures, "\n".join(failures)
+
+
+def test_msa_falls_back_to_a_merged_cdt_when_clipping_fails(plugins, monkeypatch, caplog):
+    from covplan_plugins.decomposition import msa_ear_clip
+
+    def stuck(self):
+        raise msa_ear_clip._Stuck("forced")
+
+    monkeypatch.setattr(msa_ear_clip._EarClipper, "run", stuck)
+    area = WIDE_AREAS["room_pillars"]
+    cells = decomposer(plugins, "msa_ear_clip", {}).decompose(area, context(plugins, area, 0.5))
+    assert_partition(area, cells, "msa_ear_clip", {})
+    assert "constrained Delaunay" in caplog.text
+
+
+def test_msa_ear_clipping_never_needs_the_fallback(plugins, caplog):
+    areas = [*WIDE_AREAS.values(), *DEGENERATE_AREAS.values(), *(a for _, a in REAL)]
+    for area in areas:
+        decomposer(plugins, "msa_ear_clip", {}).decompose(area, context(plugins, area, 1.0))
+    assert "ear clipping failed" not in caplog.text
