@@ -269,6 +269,7 @@ class _EarClipper:
             self._remove(b)
             cur.ids.append(int(self.uid[nc]))
             cur.c = nc
+            cur.cost = None
             return cur
         c, pa = cur.c, self.prev[b]
         if self.uid[pa] == self.uid[b]:
@@ -280,6 +281,7 @@ class _EarClipper:
         self._remove(b)
         cur.ids.appendleft(int(self.uid[pa]))
         cur.a = pa
+        cur.cost = None
         return cur
 
     def _grow(self, cur: _Cell) -> _Cell | None:
@@ -296,7 +298,7 @@ class _EarClipper:
             self.anchor = cur.c
             self._close(cur)
             return None
-        best = None  # (saving, b, merged ids, merged cost, tri ids, tri cost)
+        best = None  # (saving, ear vertex, merged ids, merged cost)
         tris = []
         for b in options:
             pa, nb = self.prev[b], self.next[b]
