@@ -256,33 +256,19 @@ class _EarClipper:
         return None
 
     def _degenerate_at_diagonal(self, cur: _Cell, b: int) -> _Cell | None:
-        """Drop a zero-area vertex at an end of the current diagonal, keeping the cell open."""
-        pts = self.pts
-        if b == cur.c:
-            a, nc = cur.a, self.next[b]
-            if self.uid[nc] == self.uid[b]:
-                self._remove(nc)
-                return cur
-            if self.uid[b] == self.uid[a] or np.dot(pts[self.uid[nc]] - pts[self.uid[a]], pts[self.uid[b]] - pts[self.uid[a]]) <= 0:
-                self._remove(b)
-                return self._close(cur)
-            self._remove(b)
-            cur.ids.append(int(self.uid[nc]))
-            cur.c = nc
-            cur.cost = None
+        """Drop a zero-area vertex at an end of the current diagonal.
+
+        A repeated point (a bridge's two copies meeting) just goes. A collinear one changes the
+        diagonal's length, so the current cell is closed: gluing ears onto a cell whose side has
+        grown along a straight line needs junction tests at vertices that are no longer its ends.
+        """
+        nb = self.next[b] if b == cur.c else self.prev[b]
+        if self.uid[nb] == self.uid[b]:
+            self._remove(nb)
             return cur
-        c, pa = cur.c, self.prev[b]
-        if self.uid[pa] == self.uid[b]:
-            self._remove(pa)
-            return cur
-        if self.uid[b] == self.uid[c] or np.dot(pts[self.uid[pa]] - pts[self.uid[c]], pts[self.uid[b]] - pts[self.uid[c]]) <= 0:
-            self._remove(b)
-            return self._close(cur)
         self._remove(b)
-        cur.ids.appendleft(int(self.uid[pa]))
-        cur.a = pa
-        cur.cost = None
-        return cur
+        self.anchor = nb
+        return self._close(cur)
 
     def _grow(self, cur: _Cell) -> _Cell | None:
         """One step of Algorithm 1: clip one of the ears next to the current cell's diagonal."""
