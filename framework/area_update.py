@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from covplan.grid import FREE, OCCUPIED, OccupancyGrid
 from scipy import ndimage
 from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon
+
+from covplan.grid import FREE, OCCUPIED, OccupancyGrid
 
 
 @dataclass
@@ -48,9 +49,9 @@ class AreaUpdate:
 
 def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) -> Polygon | None:
     """The free-space component of ``grid`` containing (or nearest to) ``near``, simplified."""
-    from covplan.grid import mask_to_polygons
-
     import cv2
+
+    from covplan.grid import mask_to_polygons
 
     free = (grid.states() == FREE).astype(np.uint8)
     # unobserved specks between far beams are not obstacles: close them before tracing
@@ -170,11 +171,36 @@ def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:
     return float(np.mean(sweep_lengths)) * coverage_width / 2.0
 
 
-def observed_obstacles(grid: OccupancyGrid, inflate: float):
-    """Occupied cells of the grid as polygons, inflated by ``inflate`` metres."""
+def unmapped_occupied(grid: OccupancyGrid, mission_area: Polygon | None, band: float | None = None,
+                      states: np.ndarray | None = None) -> np.ndarray:
+    """Occupied cells the mission map does not explain: farther than ``band`` from its walls.
+
+    The map's own walls are planned around already (sweeps keep half a swath, transits the robot
+    radius from them); what is left is what the online loop has to react to.
+    """
+    st = grid.states() if states is None else states
+    occ = st == OCCUPIED
+    if mission_area is None or not occ.any():
+        return occ
+    band = 3 * grid.resolution if band is None else band
+    iy, ix = np.nonzero(occ)
+    xs = grid.origin[0] + (ix + 0.5) * grid.resolution
+    ys = grid.origin[1] + (iy + 0.5) * grid.resolution
+    walls = mission_area.boundary.buffer(band)
+    shapely.prepare(walls)
+    explained = shapely.contains_xy(walls, xs, ys)
+    outside = ~shapely.contains_xy(mission_area, xs, ys)
+    out = occ.copy()
+    out[iy[explained | outside], ix[explained | outside]] = False
+    return out
+
+
+def observed_obstacles(grid: OccupancyGrid, inflate: float, mission_area: Polygon | None = None):
+    """Occupied cells of the grid as polygons, inflated by ``inflate`` metres; with
+    ``mission_area``, only those the map does not explain (see :func:`unmapped_occupied`)."""
     from covplan.grid import mask_to_polygons
 
-    occ = grid.states() == OCCUPIED
+    occ = unmapped_occupied(grid, mission_area)
     if not occ.any():
         return shapely.geometry.Polygon()
     return mask_to_polygons(occ, grid.origin, grid.resolution, min_cells=2).buffer(inflate, quad_segs=4)

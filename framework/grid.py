@@ -125,17 +125,42 @@ class OccupancyGrid:
         return cls(np.flipud(lo).copy(), float(meta["resolution"]), (float(origin[0]), float(origin[1])), occ_t, free_t)
 
 
+def _drop_small(mask: np.ndarray, min_cells: int) -> np.ndarray:
+    """``mask`` without its 8-connected blobs of fewer than ``min_cells`` cells, and with its
+    holes (4-connected, not touching the border) of fewer than ``min_cells`` cells filled."""
+    from scipy import ndimage
+
+    labels, n = ndimage.label(mask, structure=np.ones((3, 3)))
+    if n:
+        sizes = np.bincount(labels.ravel())
+        small = sizes < min_cells
+        small[0] = False
+        mask = mask & ~small[labels]
+    holes, n = ndimage.label(~mask)
+    if n:
+        sizes = np.bincount(holes.ravel())
+        small = sizes < min_cells
+        small[0] = False
+        border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
+        small[border] = False
+        mask = mask | small[holes]
+    return mask
+
+
 def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: float, min_cells: int = 1):
     """Polygons (with holes) tracing the True cells of ``mask`` (row 0 = lowest y).
 
     OpenCV traces the boundary through cell centres; the result is grown by half a cell (mitre
-    joins) so it follows the cells' outer edges. Blobs and holes of fewer than ``min_cells`` cells
-    are left out. Returns a shapely (Multi)Polygon. Vectorised over contours.
+    joins) so it follows the cells' outer edges (one-cell-wide blobs included). Blobs and holes of
+    fewer than ``min_cells`` cells are left out. Returns a shapely (Multi)Polygon.
     """
     import cv2
     import shapely
-    from shapely.geometry import Polygon
+    from shapely.geometry import LineString, MultiPoint, Polygon
 
+    mask = np.asarray(mask, dtype=bool)
+    if min_cells > 1:
+        mask = _drop_small(mask, min_cells)
     m = np.pad(mask.astype(np.uint8), 1)
     contours, hierarchy = cv2.findContours(m, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
@@ -154,16 +179,15 @@ def mask_to_polygons(mask: np.ndarray, origin: tuple[float, float], resolution: 
         holes = []
         ch = hierarchy[i][2]
         while ch != -1:
-            if len(contours[ch]) >= 3 and cv2.contourArea(contours[ch]) + len(contours[ch]) / 2 >= min_cells:
+            if len(contours[ch]) >= 3 and cv2.contourArea(contours[ch]) > 0:
                 holes.append(ring(contours[ch]))
             ch = hierarchy[ch][0]
-        if len(c) < 3:
-            if min_cells <= 1:
-                shells.append(shapely.geometry.MultiPoint(ring(c)).buffer(half, cap_style="square"))
+        pts = ring(c)
+        if len(pts) < 3 or cv2.contourArea(c) == 0:  # a single cell or a one-cell-wide line
+            thin = MultiPoint(pts) if len(pts) < 2 else LineString(pts)
+            shells.append(thin.buffer(half, cap_style="square", join_style="mitre"))
             continue
-        if cv2.contourArea(c) + len(c) / 2 < min_cells:
-            continue
-        shells.append(Polygon(ring(c)))
+        shells.append(Polygon(pts))
         holes_of.append((len(shells) - 1, holes))
     if not shells:
         return Polygon()

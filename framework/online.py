@@ -144,6 +144,8 @@ class CoverageLoop:
     #: controller can (``skip_leg()``); give up ("stuck") after ``max_bumps_without_progress``
     skip_after_bumps = 3
     max_bumps_without_progress = 8
+    #: metres kept beyond the footprint radius around obstacles when re-planning
+    safety_margin = 0.1
 
     def __init__(
         self,
@@ -462,20 +464,23 @@ class CoverageLoop:
         if np.linalg.norm(end - home) < 1e-6:
             return
         link = self._transit_link(end, home, self.plan.area)
+        if link is None:
+            self.notes.append("no way back to the start was found: the route ends where it ends")
+            return
         self._set_route([*self._route, Segment("transit", link)], reset=False)
 
-    def _transit_link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray:
-        """A collision-free link in ``free`` with the mission's transit plugin (straight if it fails)."""
+    def _transit_link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
+        """A collision-free link in ``free`` with the mission's transit plugin, or None."""
         from covplan.planner import instantiate, transit_space
 
         try:
             transit = instantiate(self.mission, "transit", self._registry())
-            space, _ = transit_space(free, [], self.mission.robot.radius)
+            space, _ = transit_space(free, [], self.mission.robot.radius + self.safety_margin)
             transit.prepare(space if space.covers(shapely_point(a)) and space.covers(shapely_point(b)) else free,
                             self.mission.seed)
             return transit.link(np.asarray(a, float), np.asarray(b, float))
         except CovplanError:
-            return np.array([a, b], dtype=float)
+            return None
 
     def _map(self):
         """(grid, states) of the SLAM map, refreshed at most once per simulated second."""
@@ -568,7 +573,7 @@ class CoverageLoop:
         if now - self._last_block_check >= 0.5:
             self._last_block_check = now
             if self.path_blocked():
-                self.replan("blocked path: the SLAM map shows an obstacle on the route ahead")
+                self.replan("blocked path: the SLAM map shows an obstacle on the route ahead", urgent=True)
         cte = abs(float(getattr(self.controller, "cross_track_error", 0.0)))
         if cte > self.online.deviation_tolerance:
             self.replan(f"deviation: {cte:.2f} m from the path")
@@ -601,7 +606,7 @@ class CoverageLoop:
         grid, states = self._map()
         if grid is None:
             return False
-        from covplan.grid import OCCUPIED
+        from covplan.area_update import unmapped_occupied
 
         path = self._route_path
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -611,9 +616,9 @@ class CoverageLoop:
             return False
         samples = np.arange(lo, min(hi, s[-1]), grid.resolution)
         pts = np.column_stack([np.interp(samples, s, path[:, 0]), np.interp(samples, s, path[:, 1])])
-        occ = states == OCCUPIED
-        # the footprint, less one cell: beam end points smear walls a cell toward the robot
-        r = max(0, int(math.floor(self.mission.robot.radius / grid.resolution)) - 1)
+        occ = unmapped_occupied(grid, self.plan.area, states=states)
+        # the footprint, in cells
+        r = int(math.ceil(self.mission.robot.radius / grid.resolution))
         cells = grid.world_to_cell(pts)
         h, w = occ.shape
         hits = 0
@@ -624,17 +629,20 @@ class CoverageLoop:
                 c = cells + np.array([dx, dy])
                 ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
                 hits = max(hits, int(occ[c[ok, 1], c[ok, 0]].sum()))
-        return hits >= 3
+        return hits >= 2
 
-    def replan(self, cause: str, extra: dict[str, Any] | None = None) -> bool:
-        """Re-plan what is left to cover and can be reached, from the current pose."""
+    def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False) -> bool:
+        """Re-plan what is left to cover and can be reached, from the current pose.
+
+        ``urgent`` (a blocked path) waits one second after the previous re-plan, not
+        ``replan_min_interval``.
+        """
         now = self.robot.now()
         if not self.online.replan or len(self.replans) >= self.online.max_replans:
             return False
-        if now - self._last_replan < self.online.replan_min_interval:
+        if now - self._last_replan < (1.0 if urgent else self.online.replan_min_interval):
             return False
         self._last_replan = now
-        from covplan.area_update import remaining_area
         from covplan.planner import instantiate, plan_area
 
         e = self.slam.pose
@@ -643,43 +651,45 @@ class CoverageLoop:
         self._map_cache = None
         grid, _ = self._map()
         self._e_area_base = getattr(self, "_e_area_last", 0.0)
-        width, radius = self.mission.robot.coverage_width, self.mission.robot.radius
-        pieces = remaining_area(self.plan.area, grid, self.coverage.covered_polygon(), here, radius, width)
+        width = self.mission.robot.coverage_width
+        # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
+        covered = self.coverage.covered_polygon()
+        reach = _union_reach(self.plan.area, grid, self.safety_margin, here)
+        left = reach.difference(covered) if not covered.is_empty else reach
         reg = self._registry()
         segments: list[Segment] = []
-        current = here
         planned, failed = 0, []
-        order = sorted(pieces, key=lambda g: g.distance(shapely_point(current)))
-        reach = _union_reach(self.plan.area, grid, radius, here)
-        for piece in order:
-            piece = piece.simplify(0.05)
-            if piece.geom_type != "Polygon" or piece.area < width * width:
-                continue
-            try:
-                sub = plan_area(
-                    piece, _nearest_inside(piece, current),
-                    decomposer=instantiate(self.mission, "decomposition", reg),
-                    pattern=instantiate(self.mission, "pattern", reg),
-                    stitcher=instantiate(self.mission, "stitching", reg),
-                    transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
-                    spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
-                    clearance=radius, check=False,
-                )
-            except CovplanError as exc:
-                failed.append(str(exc))
-                continue
-            first = sub.path[0]
-            segments.append(Segment("transit", self._transit_link(current, first, reach)))
+
+        def worth_sweeping(cell: Polygon) -> bool:
+            """A cell still worth a pattern: a fair part of it is not yet covered."""
+            return cell.intersection(left).area > max(0.05 * cell.area, width * width)
+
+        try:
+            sub = plan_area(
+                reach.simplify(0.05), _nearest_inside(reach, here),
+                decomposer=instantiate(self.mission, "decomposition", reg),
+                pattern=instantiate(self.mission, "pattern", reg),
+                stitcher=instantiate(self.mission, "stitching", reg),
+                transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
+                spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
+                clearance=self.mission.robot.radius, check=False, keep_cell=worth_sweeping,
+            )
+            link = self._transit_link(here, sub.path[0], reach)
+            if link is None:
+                raise CovplanError("the re-planned route cannot be reached from the current pose")
+            segments.append(Segment("transit", link))
             segments.extend(sub.segments)
-            current = sub.path[-1]
-            planned += 1
+            planned = len(sub.cells)
+        except CovplanError as exc:
+            failed.append(str(exc))
+        pieces = [g for g in getattr(left, "geoms", [left]) if g.area >= width * width]
         record: dict[str, Any] = {
             "t": now - self.t0,
             "cause": cause,
             "pose": [e.x, e.y, e.theta],
             "covered_ratio": self.coverage.ratio,
             "pieces_left": len(pieces),
-            "pieces_planned": planned,
+            "cells_planned": planned,
             "remaining_m2": float(sum(p.area for p in pieces)),
             "new_route_m": float(sum(sg.length for sg in segments)),
             "planning_wall_s": time.perf_counter() - t_wall,
@@ -688,7 +698,7 @@ class CoverageLoop:
         if failed:
             record["failures"] = failed[:5]
         self.replans.append(record)
-        self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} piece(s), {record['new_route_m']:.1f} m")
+        self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
         if self.online.return_to_start:
             self._set_route(segments, reset=False, origin=here)
             self._append_return()
@@ -870,13 +880,25 @@ def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
     return np.array([q.x, q.y])
 
 
-def _union_reach(area: Polygon, grid, radius: float, here: np.ndarray):
-    """The reachable free space for links between re-planned pieces."""
+def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray):
+    """The free space the robot can reach: the mission area less the obstacles the map does not
+    know (``margin`` kept from them), the piece holding the robot.
+
+    Unmapped obstacles are first grown by the band that hides the map's own walls as well, so that
+    a closed door (an obstacle between two mapped walls) really closes its gap; the free space is
+    then grown back by that band, which leaves ``margin`` around the obstacles.
+    """
     from covplan.area_update import observed_obstacles, reachable_component
 
-    free = area
-    if grid is not None:
-        obstacles = observed_obstacles(grid, radius)
-        if not obstacles.is_empty:
-            free = free.difference(obstacles)
-    return reachable_component(free, here) or area
+    if grid is None:
+        return area
+    band = 3 * grid.resolution
+    obstacles = observed_obstacles(grid, band + margin, area)
+    if obstacles.is_empty:
+        return area
+    free = area.difference(obstacles)
+    piece = reachable_component(free, here)
+    if piece is None:
+        return area
+    grown = piece.buffer(band, join_style="mitre").intersection(area)
+    return reachable_component(grown, here) or piece

@@ -69,11 +69,13 @@ def plan_area(
     seed: int = 0,
     clearance: float = 0.0,
     check: bool = True,
+    keep_cell=None,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
     ``clearance`` (the robot's radius) keeps the path's centre line that far from walls and holes:
     sweeps are trimmed by the pattern, transits are planned in the area shrunk by it.
+    ``keep_cell`` (optional predicate) drops cells after decomposition, e.g. those already covered.
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -81,6 +83,10 @@ def plan_area(
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
+    if keep_cell is not None:  # e.g. an online re-plan: only cells still worth sweeping
+        cells = [c for c in cells if keep_cell(c)]
+        if not cells:
+            raise PlanningError("no cell is left to cover")
     patterns: list[CellPattern] = []
     kept: list[Polygon] = []
     for c in cells:

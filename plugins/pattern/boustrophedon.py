@@ -101,12 +101,15 @@ class Boustrophedon(PatternPlanner):
         starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
         return float(sweep + np.linalg.norm(starts - ends, axis=1).sum())
 
+    #: a line may come this much (as a fraction of the inset) closer to a wall than the inset:
+    #: a nearly parallel wall would otherwise drop a whole line for a millimetre
+    wall_tolerance = 0.02
+
     def _inner(self, area: Polygon, inset: float):
         """The area shrunk by ``inset`` (prepared, cached per area): where the path may run."""
         key = (id(area), inset)
         if self._inner_cache is None or self._inner_cache[0] != key:
-            scale = max(1.0, max(abs(c) for c in area.bounds))
-            inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
+            inner = area.buffer(-inset * (1.0 - self.wall_tolerance), join_style="mitre", mitre_limit=10.0)
             shapely.prepare(inner)
             self._inner_cache = (key, inner)
         return self._inner_cache[1]
