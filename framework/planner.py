@@ -96,7 +96,11 @@ def plan_area(
             kept.append(c)
     if not patterns:
         raise PlanningError("no cell is wide enough for a single sweep line")
-    free, notes = transit_space(area, patterns, clearance)
+    # transits keep half a swath from walls where they can (their swath then stays inside the
+    # area), and at least the robot's clearance
+    free, notes = transit_space(area, patterns, max(clearance, 0.49 * width))
+    if notes and clearance > 0:
+        free, notes = transit_space(area, patterns, clearance)
     transit.prepare(free, seed)
     entry = start
     pre: list[Segment] = []

@@ -70,7 +70,7 @@ class Boustrophedon(PatternPlanner):
 
     def __init__(self, params: BoustrophedonParams | None = None) -> None:
         super().__init__(params)
-        self._inner_cache: tuple[int, object] | None = None
+        self._inner_cache: dict | None = None
 
     def _angle(self, cell: Polygon) -> float:
         if self.params.angle_deg is not None:
@@ -106,13 +106,33 @@ class Boustrophedon(PatternPlanner):
     wall_tolerance = 0.02
 
     def _inner(self, area: Polygon, inset: float):
-        """The area shrunk by ``inset`` (prepared, cached per area): where the path may run."""
+        """The area shrunk by ``inset`` (prepared, cached per area and inset): where the path may run."""
         key = (id(area), inset)
-        if self._inner_cache is None or self._inner_cache[0] != key:
-            inner = area.buffer(-inset * (1.0 - self.wall_tolerance), join_style="mitre", mitre_limit=10.0)
+        if self._inner_cache is None:
+            self._inner_cache = {}
+        if key not in self._inner_cache:
+            if len(self._inner_cache) > 8:
+                self._inner_cache.clear()
+            scale = max(1.0, max(abs(c) for c in area.bounds))
+            inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
             shapely.prepare(inner)
-            self._inner_cache = (key, inner)
-        return self._inner_cache[1]
+            self._inner_cache[key] = inner
+        return self._inner_cache[key]
+
+    def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float):
+        """Lines clipped to the area shrunk by ``inset``; a line that misses it entirely is
+        clipped with ``wall_tolerance`` slack instead (a nearly parallel wall must not drop it)."""
+        lines, kept = self._clip_to(raw, self._inner(area, inset), return_index=True)
+        missing = np.setdiff1d(np.arange(len(raw)), kept)
+        if len(missing):
+            more, idx = self._clip_to(raw[missing], self._inner(area, inset * (1 - self.wall_tolerance)),
+                                      return_index=True)
+            if len(more):
+                kept = np.concatenate([kept, missing[idx]])
+                lines = np.concatenate([lines, more]) if len(lines) else more
+                order = np.argsort(kept)
+                kept, lines = kept[order], lines[order]
+        return lines, kept
 
     def pattern(
         self,
@@ -131,12 +151,12 @@ class Boustrophedon(PatternPlanner):
         if area is not None and len(raw):
             # trim line ends at walls: half a swath (never less than the robot's clearance)
             inset = max(width / 2.0, clearance)
-            inner = self._inner(area, inset)
-            lines, kept = self._clip_to(raw, inner, return_index=True)
+            lines, kept = self._clip_lines(raw, area, inset)
             if not len(lines) and clearance > 0:
                 # a cell everywhere narrower than a swath at the walls: run where the robot fits
-                inner = self._inner(area, clearance)
-                lines, kept = self._clip_to(raw, inner, return_index=True)
+                inset = clearance
+                lines, kept = self._clip_lines(raw, area, inset)
+            inner = self._inner(area, inset * (1 - self.wall_tolerance))
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, angle, spacing, inner)
