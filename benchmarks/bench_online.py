@@ -1,0 +1,68 @@
+"""The closed loop on the simulation scenarios (missions/sim/*.yaml) with each SLAM plugin.
+
+Prints one row per (scenario, SLAM): actual coverage of the reachable true area, re-plans,
+collisions, ATE, loop-closure error, simulated duration, wall time and the real-time factor.
+Run on demand (minutes): ``.venv/bin/python benchmarks/bench_online.py [--slam odometry ...]
+[--scenario s1 ...] [--max-duration S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from covplan.mission import load_mission
+from covplan.online import run_online
+from covplan.planner import plan_mission
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--slam", nargs="*", default=["odometry", "particle_filter", "ekf"])
+    ap.add_argument("--scenario", nargs="*", default=None, help="name prefixes, e.g. s1 s2")
+    ap.add_argument("--max-duration", type=float, default=None, help="cap on simulated seconds")
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = ap.parse_args()
+    files = sorted((REPO / "missions" / "sim").glob("s*.yaml"))
+    if args.scenario:
+        files = [f for f in files if any(f.name.startswith(p) for p in args.scenario)]
+    cols = ["coverage_ratio_actual", "replans", "collisions", "ate_rmse_m", "loop_closure_error_m",
+            "loop_closure_error_deg", "duration_s", "wall_time_s"]
+    print(f"{'scenario':<24} {'slam':<16} " + " ".join(f"{c[:14]:>14}" for c in cols) + f" {'x real time':>12}")
+    rows = []
+    for f in files:
+        for slam in args.slam:
+            d = yaml.safe_load(f.read_text())
+            d["slam"] = {"plugin": slam}
+            if d["name"].startswith("s1"):
+                d.setdefault("online", {})["return_to_start"] = True
+            if args.max_duration:
+                d.setdefault("online", {})["max_duration"] = args.max_duration
+            mission = load_mission(d)
+            mission._source = f  # relative paths as in the file
+            plan = plan_mission(mission)
+            t0 = time.perf_counter()
+            with tempfile.TemporaryDirectory() as out:
+                result = run_online(mission, plan, out, figures=False)
+            wall = time.perf_counter() - t0
+            m = result.metrics
+            factor = m["duration_s"] / wall if wall > 0 else float("nan")
+            vals = " ".join(
+                f"{m.get(c):>14.4f}" if isinstance(m.get(c), float) else f"{m.get(c)!s:>14}" for c in cols
+            )
+            print(f"{f.stem:<24} {slam:<16} {vals} {factor:>12.1f}", flush=True)
+            rows.append({"scenario": f.stem, "slam": slam, **{c: m.get(c) for c in cols}, "realtime_factor": factor,
+                         "stop_reason": result.stop_reason})
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
