@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from covplan.types import Plan
 
 
@@ -45,6 +46,16 @@ def _scalebar(ax, extent: float) -> None:
     ax.add_artist(bar)
 
 
+def save_figure(fig, path: Path) -> None:
+    """Lay out, write and close a figure (creating its folder)."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def _finish(fig, ax, plan: Plan, path: Path) -> None:
     minx, miny, maxx, maxy = plan.area.bounds
     pad = 0.05 * max(maxx - minx, maxy - miny)
@@ -52,12 +63,7 @@ def _finish(fig, ax, plan: Plan, path: Path) -> None:
     ax.set_ylim(min(miny, plan.start[1]) - pad, max(maxy, plan.start[1]) + pad)
     _scalebar(ax, max(maxx - minx, maxy - miny))
     ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def write_plan_figures(out_dir: Path, plan: Plan, name: str = "") -> list[Path]:

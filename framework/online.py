@@ -387,9 +387,8 @@ class CoverageLoop:
 
     def draw(self, path: Path) -> None:
         """Planned vs driven (true and estimated) path over the area (and the true world)."""
-        import matplotlib.pyplot as plt
 
-        from covplan.figures import _axes, _draw_polygon
+        from covplan.figures import _axes, _draw_polygon, save_figure
 
         fig, ax = _axes(f"{self.mission.name}: planned vs driven")
         _draw_polygon(ax, self.plan.area, label="area")
@@ -404,10 +403,7 @@ class CoverageLoop:
         ax.plot(tr[:, 4], tr[:, 5], color="#ff7f0e", lw=1.0, ls="--", label="estimated")
         ax.plot([self.start.x], [self.start.y], "go", ms=5, label="start")
         ax.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
-        plt.close(fig)
+        save_figure(fig, path)
 
     # ----- the paper's online blocks -------------------------------------------------------
 
@@ -774,9 +770,7 @@ class CoverageLoop:
 
     def draw_map(self, path: Path, grid) -> None:
         """True and estimated trajectories over the final SLAM map (the paper's Fig. 8 g, h)."""
-        import matplotlib.pyplot as plt
-
-        from covplan.figures import _axes
+        from covplan.figures import _axes, save_figure
 
         fig, ax = _axes(f"{self.mission.name}: trajectories over the SLAM map")
         if grid is not None:
@@ -792,15 +786,10 @@ class CoverageLoop:
             ax.plot(r["pose"][0], r["pose"][1], "rx", ms=8)
         ax.plot([self.start.x], [self.start.y], "go", ms=5, label="start")
         ax.legend(loc="upper right", fontsize=8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
-        plt.close(fig)
+        save_figure(fig, path)
 
     def draw_coverage(self, path: Path) -> None:
-        import matplotlib.pyplot as plt
-
-        from covplan.figures import _axes
+        from covplan.figures import _axes, save_figure
 
         fig, ax = _axes(f"{self.mission.name}: coverage over time")
         ax.set_aspect("auto")
@@ -814,10 +803,7 @@ class CoverageLoop:
         ax.set_ylabel("covered ratio")
         ax.set_ylim(0, 1.02)
         ax.legend(loc="lower right", fontsize=8)
-        fig.tight_layout()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
-        plt.close(fig)
+        save_figure(fig, path)
 
     # ----- the whole run -----------------------------------------------------------------
 
