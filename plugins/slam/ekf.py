@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 from pydantic import Field
 
 from covplan.grid import OccupancyGrid
@@ -55,32 +54,44 @@ class EkfParams(Options):
     model_config = {"extra": "forbid", "populate_by_name": True}
 
 
-class _PoseEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the nonlinear odometry composition as its state transition."""
+def _pose_ekf_class() -> type:
+    """filterpy's EKF subclass, built on first use: importing filterpy pulls in scipy.stats
+    (seconds), which every ``covplan`` command would otherwise pay for at plugin registration."""
+    global _POSE_EKF
+    if _POSE_EKF is None:
+        from filterpy.kalman import ExtendedKalmanFilter
 
-    def predict_x(self, u=0):  # noqa: D401 - filterpy's hook
-        d = np.asarray(u, dtype=float)
-        th = float(self.x[2, 0])
-        c, s = math.cos(th), math.sin(th)
-        self.x[0, 0] += c * d[0] - s * d[1]
-        self.x[1, 0] += s * d[0] + c * d[1]
-        self.x[2, 0] = wrap_angle(th + d[2])
+        class _PoseEKF(ExtendedKalmanFilter):
+            """filterpy's EKF with the nonlinear odometry composition as its state transition."""
 
-    def resize(self, dim_x: int) -> None:
-        """Grow the state (new entries zero) keeping x and P."""
-        old = self.dim_x
-        x = np.zeros((dim_x, 1))
-        x[:old] = self.x[:old]
-        P = np.zeros((dim_x, dim_x))
-        P[:old, :old] = self.P[:old, :old]
-        self.dim_x = dim_x
-        self.x, self.P = x, P
-        self.F = np.eye(dim_x)
-        self.Q = np.zeros((dim_x, dim_x))
-        self._I = np.eye(dim_x)
-        self.x_prior, self.P_prior = x.copy(), P.copy()
-        self.x_post, self.P_post = x.copy(), P.copy()
+            def predict_x(self, u=0):  # noqa: D401 - filterpy's hook
+                d = np.asarray(u, dtype=float)
+                th = float(self.x[2, 0])
+                c, s = math.cos(th), math.sin(th)
+                self.x[0, 0] += c * d[0] - s * d[1]
+                self.x[1, 0] += s * d[0] + c * d[1]
+                self.x[2, 0] = wrap_angle(th + d[2])
 
+            def resize(self, dim_x: int) -> None:
+                """Grow the state (new entries zero) keeping x and P."""
+                old = self.dim_x
+                x = np.zeros((dim_x, 1))
+                x[:old] = self.x[:old]
+                P = np.zeros((dim_x, dim_x))
+                P[:old, :old] = self.P[:old, :old]
+                self.dim_x = dim_x
+                self.x, self.P = x, P
+                self.F = np.eye(dim_x)
+                self.Q = np.zeros((dim_x, dim_x))
+                self._I = np.eye(dim_x)
+                self.x_prior, self.P_prior = x.copy(), P.copy()
+                self.x_post, self.P_post = x.copy(), P.copy()
+
+        _POSE_EKF = _PoseEKF
+    return _POSE_EKF
+
+
+_POSE_EKF: type | None = None
 
 def _split(points: np.ndarray, thr: float) -> list[tuple[int, int]]:
     """Split-and-merge (iterative end-point fit) of ordered points: index ranges [a, b] inclusive."""
@@ -193,7 +204,7 @@ class EkfSlam(Slam):
     def reset(self, initial_pose: Pose2D, seed: int) -> None:
         super().reset(initial_pose, seed)
         p: EkfParams = self.params  # type: ignore[assignment]
-        self.ekf = _PoseEKF(dim_x=3, dim_z=2)
+        self.ekf = _pose_ekf_class()(dim_x=3, dim_z=2)
         self.ekf.x = initial_pose.as_array().reshape(3, 1)
         self.ekf.P = np.eye(3) * 1e-9
         self.n_lm = 0
