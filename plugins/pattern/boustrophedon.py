@@ -20,6 +20,9 @@ class BoustrophedonParams(Options):
     )
     spurs: bool = Field(True, description="sweep the corners at wall-side line ends with short spurs")
     spur_fraction: float = Field(0.5, ge=0, le=1, description="spur length as a fraction of the spacing")
+    overlap_edges: float = Field(
+        0.25, ge=0, le=2, description="lines run this many swath widths past edges shared with other cells"
+    )
 
 
 def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -146,6 +149,14 @@ class Boustrophedon(PatternPlanner):
         angle, raw = self._raw_lines(cell, spacing, width)
         if not cell.equals(cell.convex_hull):
             raw = self._clip_to(raw, cell)
+        if area is not None and self.params.overlap_edges > 0 and len(raw):
+            # run on past edges shared with other cells, so that the flat-capped swaths of two cells
+            # swept at different angles leave no wedge between them (walls trim them back below)
+            e = self.params.overlap_edges * width
+            d = raw[:, 1] - raw[:, 0]
+            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+            ext = np.stack([raw[:, 0] - e * d, raw[:, 1] + e * d], axis=1)
+            raw = self._clip_to(ext, cell.buffer(e, join_style="mitre", mitre_limit=2.0))
         lines = raw
         spurs = None
         if area is not None and len(raw):

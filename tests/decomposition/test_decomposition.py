@@ -238,9 +238,9 @@ def test_coverage_bar(plugins, area_name, name):
     area = _demo_area() if area_name == "demo" else WIDE_AREAS[area_name]
     if area_name == "demo" and name == "msa_ear_clip":
         pytest.xfail(
-            "boustrophedon pattern: vertex-to-vertex ear-clip cells of the demo room sweep in the "
-            "direction of a diagonal, oblique to the walls; the pattern trims lines half a swath "
-            "short of an oblique wall and leaves saw-tooth gaps there (coverage 0.989)"
+            "boustrophedon pattern: the demo room's vertex-to-vertex ear-clip cells sweep along "
+            "diagonals, which meet the walls at acute corners ((12, 0), (12, 8), (6, 5)) where no "
+            "line fits half a swath from both walls (coverage 0.989)"
         )
     p = plan(plugins, area, name, {}, width=0.5)
     assert p.metrics["coverage_ratio"] >= 0.995, p.metrics

@@ -17,10 +17,9 @@ from covplan.planner import plan_mission
 AREAS = [f"area{i}" for i in range(1, 6)]
 DECOMPOSITIONS = ["bcd", "msa_ear_clip"]
 # (area, decomposition) -> why modified_tsp is longer than classic_tsp there (see benchmarks/table1.py)
-KNOWN_FAILURES: dict[tuple[str, str], str] = {
-    ("area3", "msa_ear_clip"): "measured 315.046 m (modified) vs 315.034 m (classic): the paper's greedy "
-    "rule takes the nearest start point, whose variant ends farther from the next cell",
-}
+KNOWN_FAILURES: dict[tuple[str, str], str] = {}
+# (measured once: area3 x msa_ear_clip, 315.046 m modified vs 315.034 m classic, before the pattern
+# ran its sweeps past shared cell edges; it holds on all ten combinations since)
 
 
 def _plan(repo_root, registry, area: str, decomposition: str, stitching: str):
