@@ -16,8 +16,10 @@ def scan_beams(scan: Scan, max_urange: float) -> tuple[np.ndarray, np.ndarray, n
     """The beams of a scan in the robot frame: ``(hits, hit_ranges, rays)``.
 
     ``hits`` (n, 2) are the endpoints of returns closer than ``max_urange``, ``hit_ranges`` their
-    ranges; ``rays`` (m, 3) is (cos, sin, length) of the free part of every beam: the return's
-    range, or ``max_urange`` for a beam with no return or a longer one.
+    ranges; ``rays`` (m, 3) is (cos, sin, length) of the free part of every beam with a return:
+    its range, or ``max_urange`` for a longer one. A beam with no return (NaN, zero, or at the
+    sensor's maximum) says nothing: it may be a dropout in front of a wall, so it clears nothing
+    (as GMapping ignores readings beyond its maxRange).
     """
     a = np.asarray(scan.angles, dtype=float)
     r = np.asarray(scan.ranges, dtype=float)
@@ -26,7 +28,7 @@ def scan_beams(scan: Scan, max_urange: float) -> tuple[np.ndarray, np.ndarray, n
     c, s = np.cos(a), np.sin(a)
     hits = np.column_stack((r[hit] * c[hit], r[hit] * s[hit]))
     free_len = np.where(hit, r, max_urange)
-    rays = np.column_stack((c, s, free_len))
+    rays = np.column_stack((c, s, free_len))[valid]
     return hits, r[hit], rays
 
 
