@@ -12,6 +12,8 @@ import math
 import time
 
 import numpy as np
+from shapely.geometry import Polygon
+
 from covplan.types import Pose2D
 from covplan_plugins.robots.simulated import (
     SimulatedParams,
@@ -20,7 +22,6 @@ from covplan_plugins.robots.simulated import (
     ray_cast_dense,
     world_edges,
 )
-from shapely.geometry import Polygon
 
 TARGET = 2000.0
 

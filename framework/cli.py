@@ -9,6 +9,7 @@ import traceback
 from pathlib import Path
 
 import click
+
 from covplan import __version__
 from covplan.errors import CovplanError
 

@@ -13,6 +13,7 @@ import pluggy
 
 if TYPE_CHECKING:
     import click
+
     from covplan.mission import Mission
     from covplan.registry import Registry
     from covplan.types import Plan

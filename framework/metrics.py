@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+
 from covplan.geometry import heading_changes, polyline_length
 from covplan.types import Plan
-from shapely.geometry import LineString, Point, Polygon
 
 
 def swath(path: np.ndarray, width: float):

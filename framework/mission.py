@@ -6,9 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from covplan.errors import CovplanError, MissionError
-from covplan.interfaces import Options
-from covplan.registry import Registry
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -18,6 +15,10 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+
+from covplan.errors import CovplanError, MissionError
+from covplan.interfaces import Options
+from covplan.registry import Registry
 
 Point = tuple[float, float]
 

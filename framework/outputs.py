@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from covplan.types import Plan
 from shapely.geometry import mapping
+
+from covplan.types import Plan
 
 
 def _umask() -> int:

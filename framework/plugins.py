@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 import pluggy
+
 from covplan import hookspecs
 from covplan.errors import PluginError
 from covplan.registry import Registry

@@ -9,10 +9,11 @@ from collections.abc import Sequence
 
 import numpy as np
 import shapely
+from shapely.geometry import LineString, Polygon
+
 from covplan.geometry import is_convex
 from covplan.interfaces import Decomposer, PlanContext, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
-from shapely.geometry import LineString, Polygon
 
 
 def check_partition(area: Polygon, cells: Sequence[Polygon], rel_tol: float = 1e-9) -> None:

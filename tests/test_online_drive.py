@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+
 from covplan.errors import RobotFault
 from covplan.grid import OccupancyGrid
 from covplan.interfaces import Slam

@@ -17,9 +17,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydantic import Field
+
 from covplan.interfaces import Controller, Options
 from covplan.types import Pose2D, wrap_angle
-from pydantic import Field
 
 
 class PurePursuitParams(Options):

@@ -32,10 +32,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from covplan.interfaces import Options, Robot
-from covplan.types import Health, Odometry, Pose2D, Scan, wrap_angle
 from pydantic import Field
 from shapely.geometry import Polygon
+
+from covplan.interfaces import Options, Robot
+from covplan.types import Health, Odometry, Pose2D, Scan, wrap_angle
 
 CREATE2_RADIUS = 0.17
 

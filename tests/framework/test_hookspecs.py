@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 
 import pytest
+
 from covplan import hookimpl, hookspecs
 
 SPECS = [f for name, f in inspect.getmembers(hookspecs, inspect.isfunction) if name.startswith("covplan_")]
@@ -71,6 +72,7 @@ def test_hook_covplan_register(registry):
 
 def test_hook_covplan_add_commands():
     from click.testing import CliRunner
+
     from covplan.cli import cli
     from covplan.plugins import default_plugin_manager
 

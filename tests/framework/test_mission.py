@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+
 from covplan.errors import MissionError
 from covplan.mission import load_mission
 

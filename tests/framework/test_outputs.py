@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
 from covplan.mission import load_mission
 
 REPO = Path(__file__).resolve().parents[2]
@@ -118,6 +119,7 @@ def test_cli_plan_writes_the_contract(tmp_path):
 
 def test_cli_help_and_version():
     from click.testing import CliRunner
+
     from covplan.cli import cli
 
     runner = CliRunner()

@@ -10,6 +10,7 @@ import types
 from pathlib import Path
 
 import pytest
+
 from covplan import hookimpl
 from covplan.errors import PluginError
 from covplan.interfaces import Options, Stitcher

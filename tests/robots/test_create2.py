@@ -6,6 +6,7 @@ import math
 import time
 
 import pytest
+
 from covplan.errors import RobotFault
 from covplan.types import Pose2D
 from covplan_plugins.robots.create2 import oi

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from shapely.geometry import Polygon, box
+
 from covplan.types import Pose2D
 from covplan_plugins.robots.simulated import (
     SimulatedParams,
@@ -15,7 +17,6 @@ from covplan_plugins.robots.simulated import (
     sample_odometry_motion,
     world_edges,
 )
-from shapely.geometry import Polygon, box
 
 DEMO = Polygon([(0, 0), (12, 0), (12, 8), (6, 8), (6, 5), (0, 5)], [[(2, 1), (3, 1), (3, 2), (2, 2)]])
 

@@ -6,10 +6,11 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from pydantic import Field
+
 from covplan import hookimpl
 from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
-from pydantic import Field
 
 
 class SortedSweepParams(Options):

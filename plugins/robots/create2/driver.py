@@ -29,11 +29,12 @@ import threading
 import time
 from typing import Literal
 
+from pydantic import Field
+
 from covplan.errors import RobotFault
 from covplan.interfaces import Options, Robot
 from covplan.types import Health, Odometry, Pose2D, Scan
 from covplan_plugins.robots.create2 import oi
-from pydantic import Field
 
 
 class Create2Params(Options):

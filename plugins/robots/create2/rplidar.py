@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+
 from covplan.errors import RobotFault
 from covplan.types import Scan
 
