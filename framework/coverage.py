@@ -93,12 +93,32 @@ class CoverageGrid:
         (sy, sx), mask = self.swath_mask(np.asarray(p, float), np.asarray(q, float))
         return float((mask & ~self.covered[sy, sx] & self.target[sy, sx]).sum()) * self._cell_area
 
+    def gain_with(self, p: np.ndarray, q: np.ndarray, then: tuple[np.ndarray, np.ndarray]) -> float:
+        """delta-A of the motion p-q followed by the motion ``then``: target area the two swaths
+        newly cover together (their overlap counted once), m^2."""
+        p2, q2 = (np.asarray(v, float) for v in then)
+        lo = np.minimum.reduce([p, q, p2, q2])
+        hi = np.maximum.reduce([p, q, p2, q2])
+        sy, sx, xs, ys = self._window(lo, hi)
+        gx, gy = np.meshgrid(xs, ys)
+        mask = self._near(gx, gy, np.asarray(p, float), np.asarray(q, float)) | self._near(gx, gy, p2, q2)
+        return float((mask & ~self.covered[sy, sx] & self.target[sy, sx]).sum()) * self._cell_area
+
+    def _near(self, gx: np.ndarray, gy: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        d = q - p
+        L2 = float(d @ d)
+        t = np.clip(((gx - p[0]) * d[0] + (gy - p[1]) * d[1]) / L2, 0.0, 1.0) if L2 > 0 else 0.0
+        return (gx - p[0] - t * d[0]) ** 2 + (gy - p[1] - t * d[1]) ** 2 <= (self.width / 2.0) ** 2
+
     def best_offset(self, p: np.ndarray, q: np.ndarray, offsets: np.ndarray,
-                    blocked=None) -> tuple[float, float]:
+                    blocked=None, then: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[float, float]:
         """The lateral offset (m) of segment p-q that maximises delta-A, and that gain.
 
         Candidates are the segment shifted sideways by each of ``offsets``; ``blocked(p, q)`` may veto
-        a candidate (e.g. it would leave the free space). Ties keep the smallest |offset|.
+        a candidate (e.g. it would leave the free space). With ``then`` (the next sweep, as planned)
+        the gain counts both swaths together, so a shift that only moves the overlap into a gap
+        before the next sweep gains nothing, while one that fills a gap left by a drifted previous
+        sweep does. Ties keep the smallest |offset|.
         """
         d = np.asarray(q, float) - np.asarray(p, float)
         n = np.linalg.norm(d)
@@ -110,7 +130,7 @@ class CoverageGrid:
             a, b = p + off * normal, q + off * normal
             if blocked is not None and blocked(a, b):
                 continue
-            g = self.gain(a, b)
+            g = self.gain(a, b) if then is None else self.gain_with(a, b, then)
             if g > best[1] + 1e-12:
                 best = (float(off), g)
         return best

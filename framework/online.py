@@ -526,9 +526,12 @@ class CoverageLoop:
         p, q = seg.points
         free = self._free_for_corrections()
         offsets = np.asarray(self.online.correction_offsets, dtype=float)
-        base_gain = self.coverage.gain(p, q)
+        following = next((sg for sg in self._route[k + 1:] if sg.kind == "sweep" and len(sg.points) == 2
+                          and sg.cell == seg.cell), None)
+        then = (following.points[0], following.points[1]) if following is not None else None
+        base_gain = self.coverage.gain(p, q) if then is None else self.coverage.gain_with(p, q, then)
         off, gain = self.coverage.best_offset(
-            p, q, offsets, blocked=lambda a, b: not free.covers(shapely_line(a, b))
+            p, q, offsets, blocked=lambda a, b: not free.covers(shapely_line(a, b)), then=then
         )
         t = self.robot.now() - self.t0
         record = {"t": t, "segment": k, "offset_m": off, "gain_m2": gain, "gain_unshifted_m2": base_gain}

@@ -31,6 +31,22 @@ def test_best_offset_moves_toward_uncovered_area():
     assert off == pytest.approx(0.2) and gain > cov.gain(np.array([0.5, 2.3]), np.array([9.5, 2.3]))
 
 
+def test_best_offset_with_the_next_sweep_fills_gaps_but_does_not_make_them():
+    area = box(0, 0, 10, 4)
+    cov = CoverageGrid.for_area(area, width=1.0, resolution=0.05)
+    cov.sweep(np.array([0.5, 0.5]), np.array([9.5, 0.5]))  # previous sweep, where planned
+    p, q, nxt = np.array([0.5, 1.5]), np.array([9.5, 1.5]), (np.array([9.5, 2.5]), np.array([0.5, 2.5]))
+    offsets = np.array([-0.2, -0.1, 0.0, 0.1, 0.2])
+    # swaths that already touch: no shift (shifting away would open a gap before the next sweep)
+    assert cov.best_offset(p, q, offsets, then=nxt)[0] == 0.0
+    off, gain = cov.best_offset(p, q, offsets, then=nxt)
+    assert gain > cov.gain_with(p + [0, 0.2], q + [0, 0.2], nxt)
+    # a previous sweep that drifted 0.2 m down left a gap: shifting down fills it
+    drifted = CoverageGrid.for_area(area, width=1.0, resolution=0.05)
+    drifted.sweep(np.array([0.5, 0.3]), np.array([9.5, 0.3]))
+    assert drifted.best_offset(p, q, offsets, then=nxt)[0] == pytest.approx(-0.2)
+
+
 def test_best_offset_respects_a_veto():
     area = box(0, 0, 10, 4)
     cov = CoverageGrid.for_area(area, width=1.0, resolution=0.05)
