@@ -41,10 +41,14 @@ def test_best_offset_with_the_next_sweep_fills_gaps_but_does_not_make_them():
     assert cov.best_offset(p, q, offsets, then=nxt)[0] == 0.0
     off, gain = cov.best_offset(p, q, offsets, then=nxt)
     assert gain > cov.gain_with(p + [0, 0.2], q + [0, 0.2], nxt)
-    # a previous sweep that drifted 0.2 m down left a gap: shifting down fills it
+    # a previous sweep that drifted 0.2 m down left a gap, and the next sweep overlaps this one:
+    # shifting down fills the gap without opening another
     drifted = CoverageGrid.for_area(area, width=1.0, resolution=0.05)
     drifted.sweep(np.array([0.5, 0.3]), np.array([9.5, 0.3]))
-    assert drifted.best_offset(p, q, offsets, then=nxt)[0] == pytest.approx(-0.2)
+    close = (np.array([9.5, 2.3]), np.array([0.5, 2.3]))
+    assert drifted.best_offset(p, q, offsets, then=close)[0] == pytest.approx(-0.2)
+    # moving the gap from behind the sweep to before the next one gains nothing: no shift
+    assert drifted.best_offset(p, q, offsets, then=nxt)[0] == 0.0
 
 
 def test_best_offset_respects_a_veto():
