@@ -133,17 +133,21 @@ def plan_area(
 
 
 def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:
-    """Where transits run: the area shrunk by ``clearance`` when that keeps every pattern end
-    reachable (one piece), else the area itself (with a note saying so)."""
+    """Where transits run: the area shrunk by ``clearance`` (or a hair less, so that every pattern
+    end lies strictly inside it) when that keeps one piece, else the area itself (with a note)."""
     if clearance <= 0:
         return area, []
-    scale = max(1.0, max(abs(c) for c in area.bounds))
-    shrunk = area.buffer(-(clearance - 2e-7 * scale))
     ends = [p for pat in patterns for k in (0, 1, 2, 3) for p in pat.endpoints(k)]
-    if isinstance(shrunk, Polygon) and not shrunk.is_empty and all(shrunk.covers(Point(e)) for e in ends):
+    inset = clearance
+    if ends:
+        nearest = float(shapely.distance(area.boundary, shapely.points(np.asarray(ends))).min())
+        inset = min(clearance, nearest - 1e-4)
+    shrunk = area.buffer(-inset) if inset > 0 else area
+    ok = inset >= 0.95 * clearance and isinstance(shrunk, Polygon) and not shrunk.is_empty
+    if ok and all(shrunk.covers(Point(e)) for e in ends):
         return shrunk, []
-    return area, [f"transits keep no clearance: the area shrunk by the robot radius ({clearance} m) "
-                  "falls apart or leaves pattern ends outside it (a passage narrower than the robot?)"]
+    return area, [f"transits keep no clearance: the area shrunk by {clearance} m falls apart or leaves "
+                  "pattern ends outside it (a passage narrower than the robot?)"]
 
 
 def _check_visits(visits: list[Visit], n: int) -> None:

@@ -92,15 +92,21 @@ def route_cost(visits: Sequence[Visit], v0: np.ndarray, e: np.ndarray) -> float:
     return total
 
 
-def representative_points(patterns: Sequence[CellPattern]) -> np.ndarray:
+def representative_points(patterns: Sequence[CellPattern], free=None) -> np.ndarray:
     """A point inside each cell: its centroid, or shapely's representative point when the
-    centroid falls outside (non-convex cell)."""
+    centroid falls outside (non-convex cell). With ``free`` (the transit planner's space, which
+    may be the area shrunk by the robot's clearance), a centre outside it is replaced by the
+    middle of the cell's middle sweep line, which always lies in it."""
     out = []
     for p in patterns:
         c = p.cell.centroid
         if not p.cell.covers(c):
             c = p.cell.representative_point()
-        out.append((c.x, c.y))
+        xy = (c.x, c.y)
+        if free is not None and p.lines and not free.covers(c):
+            mid = p.lines[len(p.lines) // 2]
+            xy = tuple((mid[0] + mid[1]) / 2.0)
+        out.append(xy)
     return np.asarray(out, dtype=float).reshape(-1, 2)
 
 

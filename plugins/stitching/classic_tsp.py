@@ -38,7 +38,7 @@ class ClassicTsp(Stitcher):
     def order(self, patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[int]:
         """The centre tour (cell indices), first cell fixed by the start point."""
         n = len(patterns)
-        centres = representative_points(patterns)
+        centres = representative_points(patterns, getattr(transit, "area", None))
         c = point_costs(transit, np.vstack([np.asarray(start, dtype=float).reshape(1, 2), centres]), centres)
         first = int(np.argmin(c[0]))
         v0 = np.full((n, 1), INF)
