@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Polygon, box
+from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
 from covplan.area import geojson_features
@@ -39,22 +39,11 @@ AREAS = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "dat
 
 def instance(n: int, seed: int) -> tuple[list[CellPattern], np.ndarray, Polygon]:
     """``n`` rectangles on a jittered grid in a room with one pillar between every 2 x 2 block."""
+    from covplan.testing import rectangle_patterns
+
     rng = np.random.default_rng(seed)
+    pats = rectangle_patterns(n, rng, pitch=5.0, size=(2.0, 3.5))
     side = int(np.ceil(np.sqrt(n)))
-    pats = []
-    for i in range(n):
-        gx, gy = divmod(i, side)
-        x, y = gx * 5.0 + rng.uniform(0, 0.5), gy * 5.0 + rng.uniform(0, 0.5)
-        w, h = rng.uniform(2.0, 3.5, 2)
-        k = int(rng.integers(1, 5))
-        vertical = bool(rng.integers(0, 2))
-        lines = []
-        for t in np.linspace(0.15, 0.85, k):
-            if vertical:
-                lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
-            else:
-                lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
-        pats.append(CellPattern(i, box(x, y, x + w, y + h), 0.0, lines))
     size = side * 5.0
     pillars = [
         [(gx * 5 + 4.1, gy * 5 + 4.1), (gx * 5 + 4.1, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.1)]

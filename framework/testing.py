@@ -58,3 +58,27 @@ def check_transit(transit: TransitPlanner, area: Polygon, pairs: Sequence[tuple[
         p = transit.link(np.asarray(a, float), np.asarray(b, float))
         assert np.allclose(p[0], a, atol=tol) and np.allclose(p[-1], b, atol=tol), "link endpoints differ from the query"
         assert grown.covers(LineString(p)) if len(p) > 1 else True, f"link {a} -> {b} leaves the area"
+
+
+def rectangle_patterns(n: int, rng: np.random.Generator, pitch: float = 4.0,
+                       size: tuple[float, float] = (1.5, 3.0)) -> list[CellPattern]:
+    """``n`` synthetic cells for stitcher tests and benchmarks: rectangles on a jittered grid of
+    ``pitch`` metres, sides drawn from ``size``, each with 1-4 sweep lines along x or y."""
+    from shapely.geometry import box
+
+    side = int(np.ceil(np.sqrt(n)))
+    pats = []
+    for i in range(n):
+        gx, gy = divmod(i, side)
+        x, y = gx * pitch + rng.uniform(0, 0.5), gy * pitch + rng.uniform(0, 0.5)
+        w, h = rng.uniform(size[0], size[1], 2)
+        k = int(rng.integers(1, 5))
+        vertical = bool(rng.integers(0, 2))
+        lines = []
+        for t in np.linspace(0.15, 0.85, k):
+            if vertical:
+                lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
+            else:
+                lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
+        pats.append(CellPattern(i, box(x, y, x + w, y + h), 0.0, lines))
+    return pats

@@ -203,23 +203,10 @@ def test_u_hole_costs_are_transit_costs_not_euclidean():
 
 def _grid_instance(n: int, rng: np.random.Generator):
     """``n`` small rectangles on a jittered grid (any n), a start point and the box around them."""
-    from covplan.types import CellPattern
+    from covplan.testing import rectangle_patterns
 
+    pats = rectangle_patterns(n, rng, pitch=4.0, size=(1.5, 3.0))
     side = int(np.ceil(np.sqrt(n)))
-    pats = []
-    for i in range(n):
-        gx, gy = divmod(i, side)
-        x, y = gx * 4.0 + rng.uniform(0, 0.5), gy * 4.0 + rng.uniform(0, 0.5)
-        w, h = rng.uniform(1.5, 3.0, 2)
-        k = int(rng.integers(1, 5))
-        vertical = bool(rng.integers(0, 2))
-        lines = []
-        for t in np.linspace(0.15, 0.85, k):
-            if vertical:
-                lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
-            else:
-                lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
-        pats.append(CellPattern(i, box(x, y, x + w, y + h), 0.0, lines))
     size = side * 4.0 + 1
     return pats, rng.uniform(0, size - 1, 2), box(-1, -1, size, size)
 
