@@ -127,8 +127,11 @@ def plan_area(
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=notes)
+    planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width)
-    plan.metrics["planning_time_s"] = time.perf_counter() - t0
+    # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
+    plan.metrics["planning_time_s"] = planned - t0
+    plan.metrics["metrics_time_s"] = time.perf_counter() - planned
     return plan
 
 
@@ -192,6 +195,6 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         seed=mission.seed,
         clearance=mission.robot.radius,
     )
-    plan.metrics["planning_time_s"] = time.perf_counter() - t0
+    plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]
     plan.notes = prepared.notes + plan.notes
     return plan
