@@ -8,6 +8,7 @@ start: [0.5, 0.5]
 robot:
   plugin: simulated
   coverage_width: 0.5
+  sweep_spacing: 0.45       # 10 % overlap: a noisy estimate must not open gaps between sweeps
 decomposition: {plugin: msa_ear_clip}
 stitching: {plugin: modified_tsp}
 transit: {plugin: visibility}

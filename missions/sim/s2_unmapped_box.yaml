@@ -8,6 +8,7 @@ start: [0.5, 0.5]
 robot:
   plugin: simulated
   coverage_width: 0.5
+  sweep_spacing: 0.45       # 10 % overlap: a noisy estimate must not open gaps between sweeps
   world:
     polygon: [[0, 0], [10, 0], [10, 6], [0, 6]]
     holes: [[[4, 2], [6, 2], [6, 4], [4, 4]]]

@@ -9,6 +9,7 @@ start: [0.5, 0.5]
 robot:
   plugin: simulated
   coverage_width: 0.5
+  sweep_spacing: 0.45       # 10 % overlap: a noisy estimate must not open gaps between sweeps
   world:                       # the same rooms, door closed: only the left room is reachable
     polygon: [[0, 0], [5.9, 0], [5.9, 6], [0, 6]]
 decomposition: {plugin: msa_ear_clip}
