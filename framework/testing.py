@@ -60,12 +60,23 @@ def check_transit(transit: TransitPlanner, area: Polygon, pairs: Sequence[tuple[
         assert grown.covers(LineString(p)) if len(p) > 1 else True, f"link {a} -> {b} leaves the area"
 
 
+def rect_pattern(index: int, x: float, y: float, w: float, h: float, n_lines: int, vertical: bool) -> CellPattern:
+    """A w x h rectangle at (x, y) swept by ``n_lines`` lines along x (or y when vertical)."""
+    from shapely.geometry import box
+
+    lines = []
+    for t in np.linspace(0.15, 0.85, n_lines):
+        if vertical:
+            lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
+        else:
+            lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
+    return CellPattern(index, box(x, y, x + w, y + h), np.pi / 2 if vertical else 0.0, lines)
+
+
 def rectangle_patterns(n: int, rng: np.random.Generator, pitch: float = 4.0,
                        size: tuple[float, float] = (1.5, 3.0)) -> list[CellPattern]:
     """``n`` synthetic cells for stitcher tests and benchmarks: rectangles on a jittered grid of
     ``pitch`` metres, sides drawn from ``size``, each with 1-4 sweep lines along x or y."""
-    from shapely.geometry import box
-
     side = int(np.ceil(np.sqrt(n)))
     pats = []
     for i in range(n):
@@ -74,11 +85,5 @@ def rectangle_patterns(n: int, rng: np.random.Generator, pitch: float = 4.0,
         w, h = rng.uniform(size[0], size[1], 2)
         k = int(rng.integers(1, 5))
         vertical = bool(rng.integers(0, 2))
-        lines = []
-        for t in np.linspace(0.15, 0.85, k):
-            if vertical:
-                lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
-            else:
-                lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
-        pats.append(CellPattern(i, box(x, y, x + w, y + h), 0.0, lines))
+        pats.append(rect_pattern(i, x, y, w, h, k, vertical))
     return pats

@@ -8,18 +8,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon, box
 
+from covplan.testing import rect_pattern
 from covplan.types import CellPattern
-
-
-def rect_pattern(index: int, x: float, y: float, w: float, h: float, n_lines: int, vertical: bool) -> CellPattern:
-    """A w x h rectangle at (x, y) swept by ``n_lines`` lines along x (or y when vertical)."""
-    lines = []
-    for t in np.linspace(0.15, 0.85, n_lines):
-        if vertical:
-            lines.append(np.array([[x + t * w, y + 0.1 * h], [x + t * w, y + 0.9 * h]]))
-        else:
-            lines.append(np.array([[x + 0.1 * w, y + t * h], [x + 0.9 * w, y + t * h]]))
-    return CellPattern(index, box(x, y, x + w, y + h), np.pi / 2 if vertical else 0.0, lines)
 
 
 def random_instance(n: int, seed: int) -> tuple[list[CellPattern], np.ndarray, Polygon]:
