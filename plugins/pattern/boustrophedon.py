@@ -23,6 +23,13 @@ class BoustrophedonParams(Options):
     overlap_edges: float = Field(
         0.25, ge=0, le=2, description="lines run this many swath widths past edges shared with other cells"
     )
+    follow_side_deg: float = Field(
+        15.0,
+        ge=0,
+        le=45,
+        description="the outermost line on a side runs parallel to that side's edge when it is within this "
+        "angle of the sweep direction (a nearly parallel wall otherwise leaves a wedge uncovered); 0: never",
+    )
 
 
 def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -62,6 +69,62 @@ def sweep_offsets(lo: float, hi: float, spacing: float, width: float) -> np.ndar
     return np.linspace(lo + width / 2.0, hi - width / 2.0, n)
 
 
+def ring_ccw(poly: Polygon) -> np.ndarray:
+    """The exterior ring of ``poly`` counter-clockwise, without the closing point, (n, 2)."""
+    ring = np.asarray(poly.exterior.coords)[:-1]
+    x, y = ring[:, 0], ring[:, 1]
+    signed = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return ring if signed >= 0 else ring[::-1]
+
+
+def outer_side_line(ring: np.ndarray, top: bool, width: float, max_tilt: float) -> np.ndarray | None:
+    """The outermost sweep line on one side of a convex CCW ring in the sweep frame, tilted.
+
+    At the ring's extreme vertex on that side (the highest for ``top``), of the two edges that meet
+    there, the longer one within ``max_tilt`` of the sweep direction is taken; if it is not parallel
+    to it, the returned chord (2, 2), left to right, is that edge offset half a swath into the ring
+    and clipped to it. None where no such edge exists, where the edge is shorter than half the
+    straight outer line (a short chamfer or a facet of a curve is not a side to follow) or where
+    the straight line would be longer by a swath.
+    """
+    ys = ring[:, 1]
+    k = int(np.argmax(ys) if top else np.argmin(ys))
+    extreme = ys[k]
+    n = len(ring)
+    best: tuple[float, np.ndarray, np.ndarray, float] | None = None
+    for a, b in ((ring[k - 1], ring[k]), (ring[k], ring[(k + 1) % n])):
+        d = b - a
+        length = float(np.hypot(*d))
+        if length <= 1e-12:
+            continue
+        tilt = math.atan2(abs(d[1]), abs(d[0]))
+        if tilt <= max_tilt and (best is None or length > best[0]):
+            best = (length, a, d / length, tilt)
+    if best is None or best[3] <= 1e-9:
+        return None  # no side to follow, or one parallel to the sweeps: the straight line follows it
+    _, a, u, _ = best
+    theta = math.atan2(u[1], u[0])
+    frame = rotate_points(ring, -theta)  # the edge runs along +x there; CCW: inside is +y
+    y_line = rotate_points(a[None, :], -theta)[0, 1] + width / 2.0
+    span = line_spans(frame, np.array([y_line]))[0]
+    if not np.isfinite(span).all() or span[1] - span[0] <= 1e-9:
+        return None
+    chord = rotate_points(np.array([[span[0], y_line], [span[1], y_line]]), theta)
+    chord = chord[np.argsort(chord[:, 0])]
+    level = extreme - width / 2.0 if top else extreme + width / 2.0
+    straight = line_spans(ring, np.array([level]))[0]
+    if np.isfinite(straight).all():
+        straight_length = straight[1] - straight[0]
+        if straight_length > float(np.hypot(*(chord[1] - chord[0]))) + width or best[0] < straight_length / 2:
+            return None
+    return chord
+
+
+def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
+    """Do two segments (2, 2) cross or touch?"""
+    return bool(shapely.intersects(LineString(s), LineString(t)))
+
+
 class Boustrophedon(PatternPlanner):
     """Back-and-forth sweeps parallel to the cell's MSA edge (paper Eq. 3), spaced at most the
     sweep spacing apart, outermost lines inset by half a swath; ends trimmed half a swath short of
@@ -80,23 +143,45 @@ class Boustrophedon(PatternPlanner):
             return math.radians(self.params.angle_deg)
         return msa_direction(cell)[1]
 
-    def _raw_lines(self, cell: Polygon, spacing: float, width: float) -> tuple[float, np.ndarray]:
-        """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull."""
+    def _raw_lines(
+        self, cell: Polygon, spacing: float, width: float, follow_sides: bool = True
+    ) -> tuple[float, np.ndarray]:
+        """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull.
+
+        Lines are parallel to the sweep direction except the outermost ones, which follow a side
+        edge nearly parallel to it (:func:`outer_side_line`): the swath then touches that side along
+        its whole length instead of leaving a thin wedge the width of the side's slope.
+        """
         angle = self._angle(cell)
-        ring = rotate_points(np.asarray(cell.convex_hull.exterior.coords)[:-1], -angle)
-        ys = sweep_offsets(ring[:, 1].min(), ring[:, 1].max(), spacing, width)
+        ring = rotate_points(ring_ccw(cell.convex_hull), -angle)
+        lo, hi = ring[:, 1].min(), ring[:, 1].max()
+        max_tilt = math.radians(self.params.follow_side_deg) if follow_sides else 0.0
+        sides: dict[int, np.ndarray] = {}
+        if hi - lo > width + 1e-12 and max_tilt > 0:
+            for top in (False, True):
+                chord = outer_side_line(ring, top, width, max_tilt)
+                if chord is not None:
+                    sides[int(top)] = chord
+            if len(sides) == 2 and segments_cross(sides[0], sides[1]):
+                # a thin wedge: tilting both outer lines would cross them; keep the flatter one
+                slope = {k: abs(math.atan2(*(c[1] - c[0])[::-1])) for k, c in sides.items()}
+                del sides[max(slope, key=slope.get)]
+        lo_eff = sides[0][:, 1].min() - width / 2.0 if 0 in sides else lo
+        hi_eff = sides[1][:, 1].max() + width / 2.0 if 1 in sides else hi
+        ys = sweep_offsets(lo_eff, hi_eff, spacing, width)
         spans = line_spans(ring, ys)
-        ok = np.isfinite(spans).all(axis=1)
-        ys, spans = ys[ok], spans[ok]
-        local = np.stack(
-            [np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1
-        )
-        world = rotate_points(local.reshape(-1, 2), angle).reshape(-1, 2, 2)
+        local = np.stack([np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1)
+        if len(ys) >= 2:
+            for top, chord in sides.items():
+                local[-1 if top else 0] = chord
+        ok = np.isfinite(local).all(axis=(1, 2))
+        world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
         return angle, world
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
-        """Sweep plus turn length of the pattern over the cell's hull, without spurs: O(n + lines)."""
-        _, lines = self._raw_lines(cell, spacing, width)
+        """Sweep plus turn length of the plain MSA pattern over the cell's hull (paper Eq. 4's
+        path length: straight lines only, no spurs, no side-following outer lines): O(n + lines)."""
+        _, lines = self._raw_lines(cell, spacing, width, follow_sides=False)
         if len(lines) == 0:
             return 0.0
         sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()

@@ -1,0 +1,69 @@
+"""The boustrophedon pattern on single cells: side-following outer lines, coverage near walls."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon, box
+
+from covplan.metrics import coverage_figures
+from covplan_plugins.pattern.boustrophedon import (
+    Boustrophedon,
+    BoustrophedonParams,
+    outer_side_line,
+    ring_ccw,
+)
+
+#: a room whose left wall leans 0.25 degrees off the right one, like heidelberg room 104
+LEANING_ROOM = Polygon([(0, 0), (6, 0), (6, 9.1), (0.04, 9.15)])
+#: a corridor whose walls converge by 0.6 degrees over 24 m
+CONVERGING_CORRIDOR = Polygon([(0, 0), (1.7, 0), (1.45, 24.3), (0.2, 24.3)])
+
+
+def _cover(cell: Polygon, width: float, **params) -> float:
+    pattern = Boustrophedon(BoustrophedonParams(**params)).pattern(cell, width, width, 0, cell)
+    return coverage_figures(pattern.variant(0), cell, width)["coverage_ratio"]
+
+
+@pytest.mark.parametrize("cell", [LEANING_ROOM, CONVERGING_CORRIDOR], ids=["leaning_room", "corridor"])
+def test_outer_lines_follow_nearly_parallel_walls(cell):
+    width = 0.5
+    followed = _cover(cell, width)
+    straight = _cover(cell, width, follow_side_deg=0.0)
+    assert followed >= 0.995
+    assert followed > straight + 0.005  # the wedge along the leaning wall is what it buys
+
+
+def test_outer_line_is_parallel_to_the_followed_side_at_half_a_swath():
+    width = 0.5
+    pattern = Boustrophedon().pattern(LEANING_ROOM, width, width, 0, LEANING_ROOM)
+    wall = np.array([(0.0, 0.0), (0.04, 9.15)])
+    wall_dir = (wall[1] - wall[0]) / np.linalg.norm(wall[1] - wall[0])
+    outer = min(pattern.lines, key=lambda ln: ln[:, 0].mean())
+    d = (outer[1] - outer[0]) / np.linalg.norm(outer[1] - outer[0])
+    assert abs(abs(float(np.dot(d, wall_dir))) - 1.0) < 1e-9
+    # each end half a swath from the wall's supporting line
+    normal = np.array([-wall_dir[1], wall_dir[0]])
+    assert np.allclose(np.abs((outer - wall[0]) @ normal), width / 2, atol=1e-6)
+
+
+def test_rectangle_keeps_straight_lines():
+    pattern = Boustrophedon().pattern(box(0, 0, 20, 10), 1.0, 1.0, 0, box(0, 0, 20, 10))
+    assert len(pattern.lines) == 10
+    assert all(abs(ln[0, 1] - ln[1, 1]) < 1e-9 for ln in pattern.lines)
+
+
+def test_no_side_is_followed_on_a_curve_or_a_steep_side():
+    ellipse = Polygon([(10 * math.cos(t), 6 * math.sin(t)) for t in np.linspace(0, 2 * math.pi, 41)[:-1]])
+    ring = ring_ccw(ellipse)
+    assert outer_side_line(ring, True, 0.5, math.radians(15)) is None  # facets are short
+    triangle = ring_ccw(Polygon([(0, 0), (10, 0), (5, 8)]))
+    assert outer_side_line(triangle, True, 0.5, math.radians(15)) is None  # 58 degrees
+
+
+def test_cost_is_the_plain_msa_pattern_length():
+    """Eq. 4's cost does not depend on the coverage refinements of the drawn pattern."""
+    plain = Boustrophedon(BoustrophedonParams(follow_side_deg=0.0))
+    assert Boustrophedon().cost(LEANING_ROOM, 0.5, 0.5) == pytest.approx(plain.cost(LEANING_ROOM, 0.5, 0.5))
