@@ -235,3 +235,77 @@ def remaining_area(mission_area: Polygon, grid: OccupancyGrid | None, covered, r
     left = left.buffer(-width / 4).buffer(width / 4)  # open: drop slivers along covered edges
     parts = [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
     return sorted(parts, key=lambda g: -g.area)
+
+
+def map_edges(area: Polygon, min_length: float = 0.0) -> np.ndarray:
+    """Every wall of the mission map (outer ring and holes) as an (E, 4) array (ax, ay, bx, by)."""
+    parts = []
+    for ring in [area.exterior, *area.interiors]:
+        c = np.asarray(ring.coords, dtype=float)[:, :2]
+        parts.append(np.column_stack((c[:-1], c[1:])))
+    edges = np.vstack(parts)
+    return edges[np.hypot(edges[:, 2] - edges[:, 0], edges[:, 3] - edges[:, 1]) > max(min_length, 1e-9)]
+
+
+@dataclass
+class WallFix:
+    """A wall of the map seen in a scan: its unit normal (map frame, from the robot toward the
+    wall) and ``offset`` = distance estimated from the pose minus distance measured by the scan
+    (positive: the robot is really that much closer to the wall than its estimate says)."""
+
+    normal: np.ndarray
+    offset: float
+    points: int
+    rms: float
+
+
+def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.ndarray, *,
+               reach: float = 0.8, end_margin: float = 0.25, window: float = 0.8, gate: float = 0.12,
+               max_angle_deg: float = 8.0, min_points: int = 12, max_rms: float = 0.03) -> list[WallFix]:
+    """Mapped walls near the pose, measured in a scan (robot-frame ``points``).
+
+    For each map edge whose foot from the pose lies within ``reach`` and at least ``end_margin``
+    from the edge's ends: the scan points within ``gate`` of where the wall should be (and within
+    ``window`` of the foot along it) get a total-least-squares line. Its distance from the robot
+    does not depend on the heading estimate (the scan rotates about the robot), so comparing it
+    with the estimated distance measures the position error across the wall. Lines off the
+    expected direction by more than ``max_angle_deg``, with too few points or a residual above
+    ``max_rms`` (a corner, an unmapped object against the wall) are not used.
+    """
+    if not len(edges) or len(points) < min_points:
+        return []
+    x, y, th = pose
+    here = np.array([x, y])
+    a, b = edges[:, :2], edges[:, 2:]
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    u = d / length[:, None]
+    t = np.einsum("ij,ij->i", here - a, u)
+    foot = a + t[:, None] * u
+    dist = np.linalg.norm(foot - here, axis=1)
+    near = (dist < reach) & (dist > 1e-6) & (t >= end_margin) & (t <= length - end_margin)
+    if not near.any():
+        return []
+    c, s = math.cos(th), math.sin(th)
+    world = here + points @ np.array([[c, s], [-s, c]])
+    out: list[WallFix] = []
+    for k in np.nonzero(near)[0]:
+        n = (foot[k] - here) / dist[k]
+        across = (world - here) @ n
+        along = (world - foot[k]) @ u[k]
+        sel = (np.abs(across - dist[k]) < gate) & (np.abs(along) < window) & (along > -t[k]) & (along < length[k] - t[k])
+        if sel.sum() < min_points:
+            continue
+        q = world[sel]
+        centre = q.mean(axis=0)
+        _, sv, vt = np.linalg.svd(q - centre, full_matrices=False)
+        direction = vt[0]
+        if abs(float(direction @ u[k])) < math.cos(math.radians(max_angle_deg)):
+            continue
+        rms = float(sv[1] / math.sqrt(len(q)))
+        if rms > max_rms:
+            continue
+        normal = np.array([-direction[1], direction[0]])
+        measured = abs(float((centre - here) @ normal))
+        out.append(WallFix(n, float(dist[k] - measured), int(sel.sum()), rms))
+    return out

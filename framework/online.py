@@ -146,6 +146,13 @@ class CoverageLoop:
     max_bumps_without_progress = 8
     #: metres kept beyond the footprint radius around obstacles when re-planning
     safety_margin = 0.1
+    #: wall reference: each scan measures the robot's distance to the mapped walls near it; the
+    #: pose the follower steers by (and the coverage grid sweeps with) is the SLAM pose shifted by
+    #: the filtered difference (``wall_gain`` per scan), held ``wall_hold`` s after the last wall
+    #: seen, then faded out
+    wall_reference = True
+    wall_gain = 0.5
+    wall_hold = 1.0
 
     def __init__(
         self,
@@ -237,9 +244,17 @@ class CoverageLoop:
         self.supervise()
         return self.stop_reason()
 
+    def follow_pose(self) -> Pose2D:
+        """The SLAM pose, shifted by the wall reference: what the follower steers by."""
+        e = self.slam.pose
+        fix = getattr(self, "_wall_fix", None)
+        if fix is None or not fix.any():
+            return e
+        return Pose2D(e.x + float(fix[0]), e.y + float(fix[1]), e.theta)
+
     def command(self) -> tuple[float, float]:
         """(v, omega) from the controller, or a back-off while recovering from a bump."""
-        pose = self.slam.pose
+        pose = self.follow_pose()
         now = self.robot.now()
         if now < self._recover_until:
             return -self.recovery_speed, 0.0
@@ -256,6 +271,29 @@ class CoverageLoop:
         if scan is not None and scan.t - self._last_correct >= self.online.scan_period - 1e-9:
             self.slam.correct(scan)
             self._last_correct = scan.t
+        self._update_wall_fix(scan)
+
+    def _update_wall_fix(self, scan) -> None:
+        """The wall reference (see ``wall_reference``): update from ``scan``, or fade it out."""
+        if not self.wall_reference or not len(self._walls):
+            return
+        now = self.robot.now()
+        if scan is not None:
+            from covplan.area_update import wall_fixes
+
+            e = self.slam.pose
+            fixes = wall_fixes(scan.points(), (e.x, e.y, e.theta), self._walls)
+            for f in fixes:  # one scalar update across each wall seen
+                self._wall_fix += self.wall_gain * (f.offset - float(self._wall_fix @ f.normal)) * f.normal
+            if fixes:
+                self._wall_fix_t = now
+                self._wall_fix_count += 1
+                n = float(np.linalg.norm(self._wall_fix))
+                self._wall_fix_max = max(self._wall_fix_max, n)
+                self._wall_fix_sum += n
+                return
+        if now - self._wall_fix_t > self.wall_hold:
+            self._wall_fix *= 0.9
 
     def check_health(self) -> None:
         """Raise RobotFault on reported faults; start a back-off on a new bump."""
@@ -422,6 +460,12 @@ class CoverageLoop:
         self._last_block_check = -math.inf
         self._last_replan = -math.inf
         self._prev_est = np.array([self.start.x, self.start.y])
+        from covplan.area_update import map_edges
+
+        self._walls = map_edges(self.plan.area, min_length=0.6)
+        self._wall_fix = np.zeros(2)
+        self._wall_fix_t = -math.inf
+        self._wall_fix_count, self._wall_fix_max, self._wall_fix_sum = 0, 0.0, 0.0
         self._set_route(list(self.plan.segments), reset=False)
         if self.online.return_to_start:
             self._append_return()
@@ -466,15 +510,37 @@ class CoverageLoop:
         self._set_route([*self._route, Segment("transit", link)], reset=False)
 
     def _transit_link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
-        """A collision-free link in ``free`` with the mission's transit plugin, or None."""
+        """A link from ``a`` to ``b`` in ``free`` with the mission's transit plugin, or None.
+
+        The link runs in ``free`` shrunk by the robot radius plus ``safety_margin`` (less margin
+        if that space falls apart); an end outside that space (a sweep end half a swath from a
+        wall) joins it by a short straight stub to its nearest point. Linking in ``free`` itself
+        would let the route graze hole corners with the robot's centre.
+        """
         from covplan.planner import instantiate, transit_space
 
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        radius = self.mission.robot.radius
         try:
             transit = instantiate(self.mission, "transit", self._registry())
-            space, _ = transit_space(free, [], self.mission.robot.radius + self.safety_margin)
-            transit.prepare(space if space.covers(shapely_point(a)) and space.covers(shapely_point(b)) else free,
-                            self.mission.seed)
-            return transit.link(np.asarray(a, float), np.asarray(b, float))
+        except CovplanError:
+            return None
+        for clearance in (radius + self.safety_margin, radius + self.safety_margin / 2, radius + 0.01):
+            space, notes = transit_space(free, [], clearance)
+            if notes or not isinstance(space, Polygon) or space.is_empty:
+                continue
+            a2, b2 = _nearest_inside(space, a), _nearest_inside(space, b)
+            if np.linalg.norm(a2 - a) > clearance or np.linalg.norm(b2 - b) > clearance:
+                continue  # an end in a pocket of its own: not joined by a short stub
+            try:
+                transit.prepare(space, self.mission.seed)
+                mid = transit.link(a2, b2)
+            except CovplanError:
+                continue
+            return _dedupe(np.vstack([a.reshape(1, 2), mid, b.reshape(1, 2)]))
+        try:
+            transit.prepare(free, self.mission.seed)
+            return transit.link(a, b)
         except CovplanError:
             return None
 
@@ -500,7 +566,7 @@ class CoverageLoop:
 
     def update_coverage(self) -> None:
         """Sweep the swath from the previous estimated position to the current one (A_cov(t))."""
-        e = self.slam.pose
+        e = self.follow_pose()
         cur = np.array([e.x, e.y])
         self.coverage.sweep(self._prev_est, cur, t=self.robot.now() - self.t0)
         self._prev_est = cur
@@ -544,7 +610,7 @@ class CoverageLoop:
                 nxt = shifted[k + 1].points.copy()
                 nxt[0] = q + off * normal
                 shifted[k + 1] = Segment(shifted[k + 1].kind, nxt, shifted[k + 1].cell)
-            e = self.slam.pose
+            e = self.follow_pose()
             rest = shifted[k:]
             self._set_route(rest, origin=np.array([e.x, e.y]))
             self._route_index = 0
@@ -715,6 +781,9 @@ class CoverageLoop:
             "covered_area_estimated_m2": self.coverage.a_cov,
             "replans": len(self.replans),
             "sweep_corrections": sum(1 for c in self.corrections if c.get("applied")),
+            "wall_reference_scans": self._wall_fix_count,
+            "wall_reference_mean_m": self._wall_fix_sum / self._wall_fix_count if self._wall_fix_count else 0.0,
+            "wall_reference_max_m": self._wall_fix_max,
             "coverage_ratio_actual": None,
             "overlap_ratio_actual": None,
             "loop_closure_error_m": None,
@@ -891,3 +960,9 @@ def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray):
         return area
     grown = piece.buffer(band, join_style="mitre").intersection(area)
     return reachable_component(grown, here) or piece
+
+
+def _dedupe(path: np.ndarray) -> np.ndarray:
+    """``path`` without consecutive repeated points."""
+    keep = np.concatenate(([True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9))
+    return path[keep]

@@ -100,3 +100,95 @@ def test_each_slam_plugin_runs_the_loop(tmp_path, registry, slam):
     _, result = _run(tmp_path, registry, d)
     assert result.metrics["driven_length_m"] > 5
     assert result.metrics["ate_rmse_m"] < 0.3
+
+
+def _scan_from(world: Polygon, true_pose, seed=0):
+    from covplan.types import Pose2D
+    from covplan_plugins.robots.simulated import SimulatedParams, SimulatedRobot
+
+    robot = SimulatedRobot(SimulatedParams(range_sigma=0.01, dropout=0.01))
+    robot.configure(world, Pose2D(*true_pose), seed)
+    return robot.scan_at(np.asarray(true_pose, float))
+
+
+def test_wall_fixes_measure_the_error_across_a_wall_whatever_the_heading_error():
+    from covplan.area_update import map_edges, wall_fixes
+
+    room = Polygon(ROOM)
+    scan = _scan_from(room, (0.25, 1.8, 0.0))
+    # estimate 4 cm too far from the left wall and 3 deg off in heading
+    fixes = wall_fixes(scan.points(), (0.29, 1.8, np.radians(3.0)), map_edges(room, 0.6))
+    left = [f for f in fixes if f.normal[0] < -0.99]
+    assert len(left) == 1, fixes
+    assert left[0].offset == pytest.approx(0.04, abs=0.005)
+    assert all(abs(f.normal[1]) < 1e-9 or abs(f.normal[0]) < 1e-9 for f in fixes)
+    # an object the map does not have, lying against the wall, is not taken for it
+    box = Polygon(ROOM, [[[0.0, 1.2], [0.15, 1.2], [0.15, 2.4], [0.0, 2.4]]])
+    cluttered = wall_fixes(_scan_from(box, (0.25, 1.8, 0.0)).points(), (0.25, 1.8, 0.0), map_edges(room, 0.6))
+    assert not [f for f in cluttered if f.normal[0] < -0.99 and abs(f.offset) < 0.05]
+
+
+class _Biased:
+    """Dead reckoning whose reported pose is off by a fixed vector (a SLAM estimate with a bias)."""
+
+    bias = (0.05, 0.05)
+
+    @classmethod
+    def make(cls):
+        from covplan.types import Pose2D
+        from covplan_plugins.slam.odometry import OdometrySlam
+
+        class BiasedSlam(OdometrySlam):
+            name = "biased_odometry"
+
+            @property
+            def pose(self):
+                p = self._pose
+                return Pose2D(p.x + cls.bias[0], p.y + cls.bias[1], p.theta)
+
+        return BiasedSlam
+
+
+@pytest.mark.parametrize("wall_reference", [False, True])
+def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, registry, monkeypatch, wall_reference):
+    from covplan.online import CoverageLoop
+    from covplan.registry import Registry
+
+    reg = Registry()
+    for e in registry.entries():
+        reg.add(e.kind, e.cls)
+    reg.add("slam", _Biased.make())
+    monkeypatch.setattr(CoverageLoop, "wall_reference", wall_reference)
+    room = [[0, 0], [4, 0], [4, 2.5], [0, 2.5]]
+    d = _mission("s1-biased", {"polygon": room})
+    d["slam"] = "biased_odometry"
+    _, result = _run(tmp_path, reg, d)
+    m = result.metrics
+    xy = _true_xy(result)
+    edge_gap = Polygon(room).exterior.distance
+    clearance = min(edge_gap(Point(p)) for p in xy[::3])
+    if wall_reference:
+        assert m["wall_reference_scans"] > 50
+        assert m["coverage_ratio_actual"] >= 0.97
+        assert clearance > 0.23  # sweeps half a swath (0.25 m) from the walls, truly
+        assert m["collisions"] == 0
+    else:  # the same run without it: the bias shows in the truth
+        assert m["coverage_ratio_actual"] < 0.97
+        assert clearance < 0.21
+
+
+def test_return_link_keeps_the_robot_clear_of_hole_corners(registry):
+    from covplan.online import CoverageLoop
+
+    room = [[0, 0], [6, 0], [6, 4], [0, 4]]
+    column = [[2.5, 1.5], [3.5, 1.5], [3.5, 2.5], [2.5, 2.5]]
+    mission = load_mission(_mission("link", {"polygon": room, "holes": [column]}), registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    a, b = np.array([5.75, 3.75]), np.array([0.4, 0.4])  # a sweep end half a swath from two walls
+    link = loop._transit_link(a, b, Polygon(room, [column]))
+    assert link is not None
+    assert np.allclose(link[0], a) and np.allclose(link[-1], b)
+    line = LineString(link)
+    r = mission.robot.radius
+    assert line.distance(Polygon(column)) >= r + 0.9 * loop.safety_margin  # not through the corner
+    assert Polygon(room).buffer(-r).covers(line)
