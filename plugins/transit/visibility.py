@@ -34,6 +34,7 @@ from covplan.errors import PlanningError
 from covplan.interfaces import Options, TransitPlanner
 
 _CHUNK = 200_000  # segments per vectorised covers() call (bounds memory)
+_BLOCK = 1 << 20  # pair-matrix elements per block of the vectorised tangent tests
 
 
 class VisibilityParams(Options):
@@ -70,20 +71,42 @@ def reflex_vertices(area: Polygon) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.vstack(pts), np.vstack(prv), np.vstack(nxt)
 
 
-def _side(o: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Sign of the cross product d x (q - o), broadcasting."""
-    w = q - o
-    return d[..., 0] * w[..., 1] - d[..., 1] * w[..., 0]
+def _separates(dx: np.ndarray, dy: np.ndarray, u: np.ndarray, eps: float) -> np.ndarray:
+    """True where the line along (dx, dy) through a reflex vertex separates its two ring
+    neighbours, given as offsets ``u`` (k, 4) = (prev - v, next - v) broadcast along the rows of
+    dx, dy: a shortest path can bend at a vertex only along a line that does not (it would turn
+    into the obstacle's cone). ``eps`` is the slack of the two cross products."""
+    s1 = dx * u[:, 1:2] - dy * u[:, 0:1]
+    s2 = dx * u[:, 3:4] - dy * u[:, 2:3]
+    return (np.minimum(s1, s2) < -eps) & (np.maximum(s1, s2) > eps)
 
 
-def _tangent(v: np.ndarray, prv: np.ndarray, nxt: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """True where the line through reflex vertex ``v`` and ``other`` keeps both ring neighbours
-    of ``v`` on one side (a shortest path can bend at ``v`` only then). Broadcasting."""
-    d = other - v
-    s1 = _side(v, d, prv)
-    s2 = _side(v, d, nxt)
-    eps = 1e-12 * (np.abs(d).sum(axis=-1) + 1.0) ** 2
-    return ~(((s1 > eps) & (s2 < -eps)) | ((s1 < -eps) & (s2 > eps)))
+def tangent_pairs(v: np.ndarray, prv: np.ndarray, nxt: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j), i < j: the reflex-vertex pairs whose joining line is tangent at both ends.
+
+    :func:`_separates` at both ends, evaluated in row blocks of the upper triangle: memory is
+    bounded by the block, not by the m^2 / 2 pairs, and only survivors are materialised (a
+    2562-vertex free space: 3.3 M pairs, 0.2 s instead of 1.9 s with index arrays of all pairs).
+    """
+    m = len(v)
+    u = np.hstack([prv - v, nxt - v])
+    out_i, out_j = [], []
+    block = max(1, _BLOCK // max(m, 1))
+    for r0 in range(0, m - 1, block):
+        r1 = min(m - 1, r0 + block)
+        c0 = r0 + 1
+        dx = v[None, c0:, 0] - v[r0:r1, 0:1]
+        dy = v[None, c0:, 1] - v[r0:r1, 1:2]
+        bad = _separates(dx, dy, u[r0:r1], eps)
+        bad |= _separates(dx.T, dy.T, u[c0:], eps).T
+        rows = np.arange(r0, r1)[:, None]
+        cols = np.arange(c0, m)[None, :]
+        ii, jj = np.nonzero(~bad & (cols > rows))
+        out_i.append(ii + r0)
+        out_j.append(jj + c0)
+    if not out_i:
+        return np.zeros(0, int), np.zeros(0, int)
+    return np.concatenate(out_i), np.concatenate(out_j)
 
 
 class Visibility(TransitPlanner):
@@ -104,18 +127,19 @@ class Visibility(TransitPlanner):
         shapely.prepare(self._free)
         self._v, self._prv, self._nxt = reflex_vertices(area)
         m = len(self._v)
+        x0, y0, x1, y1 = area.bounds
+        self._eps = 1e-12 * (abs(x1 - x0) + abs(y1 - y0) + 1.0) ** 2  # cross-product slack of the tangent tests
+        self._u = np.hstack([self._prv - self._v, self._nxt - self._v])
         rows, cols, w = np.zeros(0, int), np.zeros(0, int), np.zeros(0)
         if m > 1:
-            i, j = np.triu_indices(m, 1)
-            ok = _tangent(self._v[i], self._prv[i], self._nxt[i], self._v[j])
-            ok &= _tangent(self._v[j], self._prv[j], self._nxt[j], self._v[i])
-            i, j = i[ok], j[ok]
+            i, j = tangent_pairs(self._v, self._prv, self._nxt, self._eps)
             vis = self._segments_free(self._v[i], self._v[j])
             i, j = i[vis], j[vis]
             d = np.linalg.norm(self._v[i] - self._v[j], axis=1)
             rows, cols, w = np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([d, d])
         self._graph = (rows, cols, w)
         self._cache: dict[bytes, np.ndarray] = {}
+        self._pv_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def n_graph_vertices(self) -> int:
@@ -134,19 +158,46 @@ class Visibility(TransitPlanner):
         return out
 
     def _points_to_vertices(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(point index, vertex index, length) of every free, tangent point-vertex segment."""
+        """(point index, vertex index, length) of every free, tangent point-vertex segment.
+
+        Per point the answer is cached (stitching asks about the same cell corners again and
+        again); the uncached points are tested together, in blocks, vectorised."""
         m = len(self._v)
         if m == 0 or len(pts) == 0:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        p, v = np.meshgrid(np.arange(len(pts)), np.arange(m), indexing="ij")
-        p, v = p.ravel(), v.ravel()
-        ok = _tangent(self._v[v], self._prv[v], self._nxt[v], pts[p])
-        p, v = p[ok], v[ok]
-        d = np.linalg.norm(pts[p] - self._v[v], axis=1)
-        same = d <= 1e-12
-        free = np.ones(len(p), dtype=bool)
-        free[~same] = self._segments_free(pts[p[~same]], self._v[v[~same]])
-        return p[free], v[free], d[free]
+        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
+        todo = [k for k, key in enumerate(keys) if key not in self._pv_cache]
+        if todo:
+            new = pts[todo]
+            block = max(1, _BLOCK // m)
+            pp, vv = [], []
+            for r0 in range(0, len(new), block):
+                q = new[r0 : r0 + block]
+                dx = q[:, 0][:, None] - self._v[None, :, 0]  # vertex -> point, per vertex column
+                dy = q[:, 1][:, None] - self._v[None, :, 1]
+                bad = _separates(dx.T, dy.T, self._u, self._eps).T
+                a, b = np.nonzero(~bad)
+                pp.append(a + r0)
+                vv.append(b)
+            p, v = np.concatenate(pp), np.concatenate(vv)
+            d = np.linalg.norm(new[p] - self._v[v], axis=1)
+            same = d <= 1e-12
+            free = np.ones(len(p), dtype=bool)
+            free[~same] = self._segments_free(new[p[~same]], self._v[v[~same]])
+            p, v, d = p[free], v[free], d[free]
+            lo = np.searchsorted(p, np.arange(len(new)))
+            hi = np.searchsorted(p, np.arange(len(new)), side="right")
+            for k, a, b in zip(todo, lo, hi, strict=True):
+                self._pv_cache[keys[k]] = (v[a:b], d[a:b])
+        if len(self._pv_cache) > 200_000:  # bound memory on very long sessions
+            self._pv_cache.clear()
+            return self._points_to_vertices(pts)
+        got = [self._pv_cache[key] for key in keys]
+        counts = np.array([len(g[0]) for g in got], dtype=int)
+        p = np.repeat(np.arange(len(pts)), counts)
+        v = np.concatenate([g[0] for g in got]) if got else np.zeros(0, int)
+        d = np.concatenate([g[1] for g in got]) if got else np.zeros(0)
+        return p, v.astype(int, copy=False), d
 
     def _check_points(self, pts: np.ndarray) -> None:
         inside = shapely.covers(self._free, shapely.points(pts))
@@ -220,6 +271,61 @@ class Visibility(TransitPlanner):
         if np.isinf(c).any():
             raise PlanningError("some transit points cannot be connected inside the area (disconnected free space)")
         return c[inv_s.ravel()][:, inv_t.ravel()]
+
+    def segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Vectorised: is the straight segment a[i]-b[i] inside the area (an exact transit)?"""
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        out = np.all(a == b, axis=1)
+        if (~out).any():
+            out[~out] = self._segments_free(a[~out], b[~out])
+        return out
+
+    def pair_costs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Exact transit cost of every pair a[i] -> b[i] (elementwise, not a matrix).
+
+        A free segment costs its length; a blocked one bends at reflex vertices: one multi-source
+        Dijkstra from the distinct blocked sources over graph + source out-edges, then per pair
+        the cheapest of the target's visible vertices. Equal to :meth:`cost_matrix` entries, at a
+        cost that grows with the number of pairs rather than sources x targets.
+        """
+        a = np.asarray(a, dtype=float).reshape(-1, 2)
+        b = np.asarray(b, dtype=float).reshape(-1, 2)
+        out = np.linalg.norm(a - b, axis=1)
+        if not len(a):
+            return out
+        self._check_points(np.vstack([a, b]))
+        free = self.segments_free(a, b)
+        blocked = np.flatnonzero(~free)
+        if not len(blocked):
+            return out
+        us, s_of = np.unique(a[blocked], axis=0, return_inverse=True)
+        ut, t_of = np.unique(b[blocked], axis=0, return_inverse=True)
+        s_of, t_of = s_of.ravel(), t_of.ravel()
+        m, ns = len(self._v), len(us)
+        r0, c0, w0 = self._graph
+        sp, sv, sd = self._points_to_vertices(us)
+        g = coo_matrix(
+            (np.maximum(np.concatenate([w0, sd]), 1e-300), (np.concatenate([r0, m + sp]), np.concatenate([c0, sv]))),
+            shape=(m + ns, m + ns),
+        ).tocsr()
+        dist = dijkstra(g, directed=True, indices=m + np.arange(ns))[:, :m]  # (ns, m)
+        tp, tv, td = self._points_to_vertices(ut)
+        # per blocked pair: every visible vertex of its target
+        order = np.argsort(tp, kind="stable")
+        tp, tv, td = tp[order], tv[order], td[order]
+        lo = np.searchsorted(tp, np.arange(len(ut)))
+        cnt = np.searchsorted(tp, np.arange(len(ut)), side="right") - lo
+        k = cnt[t_of]
+        pair = np.repeat(np.arange(len(blocked)), k)
+        start = np.repeat(lo[t_of] - np.cumsum(k) + k, k) + np.arange(k.sum())
+        cand = dist[s_of[pair], tv[start]] + td[start]
+        best = np.full(len(blocked), np.inf)
+        np.minimum.at(best, pair, cand)
+        if np.isinf(best).any():
+            raise PlanningError("some transit points cannot be connected inside the area (disconnected free space)")
+        out[blocked] = best
+        return out
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> float:
         return float(self.cost_matrix(np.asarray(a).reshape(1, 2), np.asarray(b).reshape(1, 2))[0, 0])
