@@ -21,6 +21,7 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
+from shapely.geometry import Point
 
 from covplan.interfaces import TransitPlanner
 from covplan.types import CellPattern, Visit
@@ -96,7 +97,8 @@ def representative_points(patterns: Sequence[CellPattern], free=None) -> np.ndar
     """A point inside each cell: its centroid, or shapely's representative point when the
     centroid falls outside (non-convex cell). With ``free`` (the transit planner's space, which
     may be the area shrunk by the robot's clearance), a centre outside it is replaced by the
-    middle of the cell's middle sweep line, which always lies in it."""
+    middle of the cell's middle sweep line, or where that is outside it too, by the pattern's
+    first start point (transit space always holds the pattern ends)."""
     out = []
     for p in patterns:
         c = p.cell.centroid
@@ -106,8 +108,246 @@ def representative_points(patterns: Sequence[CellPattern], free=None) -> np.ndar
         if free is not None and p.lines and not free.covers(c):
             mid = p.lines[len(p.lines) // 2]
             xy = tuple((mid[0] + mid[1]) / 2.0)
+            if not free.covers(Point(xy)):  # a line passing a hole closer than the transit clearance
+                xy = tuple(p.endpoints(0)[0])  # pattern ends always lie in the transit space
         out.append(xy)
     return np.asarray(out, dtype=float).reshape(-1, 2)
+
+
+# ----- lazy exact costs (many cells) -----------------------------------------------------------
+
+
+def pair_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Exact transit cost of every pair a[i] -> b[i]: the transit's own elementwise query when it
+    has one (the visibility transit: free segments cost their length, only blocked ones run
+    Dijkstra), else entries of its cost matrix over the distinct points."""
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if not len(a):
+        return np.zeros(0)
+    fast = getattr(transit, "pair_costs", None)
+    if fast is not None:
+        return np.asarray(fast(a, b), dtype=float)
+    us, inv_a = np.unique(a, axis=0, return_inverse=True)
+    ut, inv_b = np.unique(b, axis=0, return_inverse=True)
+    c = np.asarray(transit.cost_matrix(us, ut), dtype=float)
+    return c[inv_a.ravel(), inv_b.ravel()]
+
+
+def lazy_argmin(
+    transit: TransitPlanner, origin: np.ndarray, targets: np.ndarray, alive: np.ndarray, block: int = 16
+) -> tuple[int, float]:
+    """(index, cost) of the cheapest alive target from ``origin`` by exact transit cost, ties to
+    the lowest index, exactly as an argmin over a full cost row would pick it.
+
+    Euclidean distance is a lower bound of every transit cost (a path is never shorter than the
+    straight segment) and equals it when the segment is free, so targets are tried nearest first,
+    ``block`` at a time, until the next lower bound exceeds the best exact cost found."""
+    d = np.linalg.norm(targets - np.asarray(origin, dtype=float).reshape(1, 2), axis=1)
+    d[~alive] = INF
+    order = np.argsort(d, kind="stable")
+    n_alive = int(alive.sum())
+    best_cost, best_idx = INF, -1
+    pos = 0
+    free_of = getattr(transit, "segments_free", None)
+    o = np.asarray(origin, dtype=float).reshape(1, 2)
+    while pos < n_alive and d[order[pos]] <= best_cost:
+        cand = order[pos : min(pos + block, n_alive)]
+        cand = cand[d[cand] <= best_cost]
+        c = d[cand].copy()
+        if free_of is not None:
+            # free segments cost their length: only blocked ones still below the best need a path
+            blocked = ~np.asarray(free_of(np.repeat(o, len(cand), axis=0), targets[cand]), dtype=bool)
+            low = float(c[~blocked].min()) if (~blocked).any() else INF
+            need = blocked & (c <= min(best_cost, low))
+            c[blocked & ~need] = INF
+            if need.any():
+                c[need] = pair_costs(transit, np.repeat(o, int(need.sum()), axis=0), targets[cand[need]])
+        else:
+            c = pair_costs(transit, np.repeat(o, len(cand), axis=0), targets[cand])
+        low = float(c.min()) if len(c) else INF
+        if low < best_cost:
+            best_cost, best_idx = low, int(cand[c == low].min())
+        elif low == best_cost and low < INF:
+            best_idx = min(best_idx, int(cand[c == low].min()))
+        pos += block
+        block *= 2
+    return best_idx, best_cost
+
+
+def lazy_greedy(
+    starts: np.ndarray, ends: np.ndarray, origin: np.ndarray, transit: TransitPlanner
+) -> list[Visit]:
+    """The nearest-start greedy over (cell, variant) of :func:`modified_tsp_visits`, exact, without
+    the full matrix: from the origin the cheapest start of any cell, then from that variant's end
+    the cheapest start of an unvisited cell, ... ``starts``/``ends`` are (n, K, 2)."""
+    n, k = starts.shape[:2]
+    flat = starts.reshape(-1, 2)
+    alive = np.ones(n * k, dtype=bool)
+    current = np.asarray(origin, dtype=float).reshape(2)
+    visits: list[Visit] = []
+    for _ in range(n):
+        idx, _ = lazy_argmin(transit, current, flat, alive)
+        c, v = divmod(idx, k)
+        visits.append(Visit(c, v))
+        alive[c * k : (c + 1) * k] = False
+        current = ends[c, v]
+    return visits
+
+
+class LazyCosts:
+    """A symmetric cost table over points whose entries start as lower bounds (Euclidean) and
+    become exact transit costs on demand, batched: local search evaluates moves on it and only
+    accepts one after the links it adds are exact (lazy correction of the chosen links)."""
+
+    def __init__(self, transit: TransitPlanner, pts: np.ndarray) -> None:
+        self.transit = transit
+        self.pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        diff = self.pts[:, None, :] - self.pts[None, :, :]
+        self.d = np.sqrt((diff**2).sum(axis=2))
+        self.exact = np.eye(len(self.pts), dtype=bool)
+
+    def ensure(self, i: np.ndarray, j: np.ndarray) -> bool:
+        """Make entries (i, j) exact; True when any of them changed (was only a bound)."""
+        i, j = np.asarray(i, dtype=int).ravel(), np.asarray(j, dtype=int).ravel()
+        todo = ~self.exact[i, j]
+        if not todo.any():
+            return False
+        key = np.unique(np.column_stack((np.minimum(i[todo], j[todo]), np.maximum(i[todo], j[todo]))), axis=0)
+        c = pair_costs(self.transit, self.pts[key[:, 0]], self.pts[key[:, 1]])
+        changed = bool(np.any(c > self.d[key[:, 0], key[:, 1]] + 1e-12))
+        self.d[key[:, 0], key[:, 1]] = c
+        self.d[key[:, 1], key[:, 0]] = c
+        self.exact[key[:, 0], key[:, 1]] = True
+        self.exact[key[:, 1], key[:, 0]] = True
+        return changed
+
+    def neighbours(self, k: int) -> np.ndarray:
+        """(n, k) each point's k nearest others by the current table (made exact first)."""
+        n = len(self.pts)
+        k = min(k, n - 1)
+        dd = self.d.copy()
+        np.fill_diagonal(dd, INF)
+        near = np.argpartition(dd, k - 1, axis=1)[:, :k] if k > 0 else np.zeros((n, 0), int)
+        self.ensure(np.repeat(np.arange(n), k), near.ravel())
+        dd = self.d.copy()
+        np.fill_diagonal(dd, INF)
+        return np.take_along_axis(near, np.argsort(np.take_along_axis(dd, near, axis=1), axis=1), axis=1)
+
+
+def _two_opt_moves(t: np.ndarray, pos: np.ndarray, near: np.ndarray, d: np.ndarray):
+    """Every neighbour-list 2-opt move of an open path with t[0] fixed: (gain, i, j, a, b, c, e)
+    arrays; reversing t[i+1..j] replaces links (t[i], t[i+1]), (t[j], t[j+1]) by (a, b), (c, e)
+    (c, e = -1 when j is the last position: that link does not exist)."""
+    n = len(t)
+    x = np.repeat(np.arange(n), near.shape[1])
+    y = near.ravel()
+    px, py = pos[x], pos[y]
+    lo, hi = np.minimum(px, py), np.maximum(px, py)
+    ok = hi > lo + 1
+    out = []
+    for shift in (0, 1):  # the new neighbour link joins t[i], t[j] or t[i+1], t[j+1]
+        i, j = lo - shift, hi - shift
+        m = ok & (i >= 0)
+        i, j = i[m], j[m]
+        tail = j < n - 1
+        ti, ti1, tj = t[i], t[i + 1], t[j]
+        tj1 = np.where(tail, t[np.minimum(j + 1, n - 1)], -1)
+        old = d[ti, ti1] + np.where(tail, d[tj, np.maximum(tj1, 0)], 0.0)
+        new = d[ti, tj] + np.where(tail, d[ti1, np.maximum(tj1, 0)], 0.0)
+        out.append((old - new, i, j, ti, tj, np.where(tail, ti1, -1), tj1))
+    return tuple(np.concatenate([o[k] for o in out]) for k in range(7))
+
+
+def _or_opt_moves(t: np.ndarray, pos: np.ndarray, near: np.ndarray, d: np.ndarray):
+    """Neighbour-list Or-opt moves of an open path with t[0] fixed: a segment of 1-3 cells moved
+    next to a near cell of its first or last one (after or before it), either way round, all
+    scored in one broadcast per segment length. Returns (gain, i, s, p, rev, links): the segment
+    t[i..i+s-1] goes after position p of the path without it, reversed when ``rev``; ``links``
+    (k, 3, 2) are the links the move adds (-1 where a link does not exist)."""
+    n, kn = len(t), near.shape[1]
+    res = []
+    for s in (1, 2, 3):
+        if s >= n - 1:
+            break
+        i = np.arange(1, n - s + 1)[None, :, None, None, None]  # axes: end, i, neighbour, side, rev
+        f, last, prev = t[i], t[i + s - 1], t[i - 1]
+        has_next = i + s < n
+        nxt = np.where(has_next, t[np.minimum(i + s, n - 1)], -1)
+        nx0 = np.maximum(nxt, 0)
+        removed = d[prev, f] + np.where(has_next, d[last, nx0] - d[prev, nx0], 0.0)
+        anchor = np.where(np.arange(2)[:, None, None, None, None] == 0, f, last)  # (2, L, 1, 1, 1)
+        b = near[anchor[:, :, 0, 0, 0], :][..., None, None]  # (2, L, K, 1, 1)
+        pb = pos[b]
+        side = np.arange(2)[None, None, None, :, None]
+        px = pb - side  # insert on the link (t[px], t[px + 1])
+        valid = ~((pb >= i) & (pb < i + s)) & (px >= 0) & ~((px >= i - 1) & (px <= i + s - 1))
+        has_y = px + 1 < n
+        x = t[np.clip(px, 0, n - 1)]
+        y = np.where(has_y, t[np.clip(px + 1, 0, n - 1)], -1)
+        y0 = np.maximum(y, 0)
+        rev = np.arange(2, dtype=bool)[None, None, None, None, :]
+        head = np.where(rev, last, f)  # joins x
+        tail = np.where(rev, f, last)  # joins y
+        added = d[x, head] + np.where(has_y, d[tail, y0] - d[x, y0], 0.0)
+        shape = (2, len(i[0, :, 0, 0, 0]), kn, 2, 2)
+        gain = np.broadcast_to(removed - added, shape)
+        valid = np.broadcast_to(valid, shape)
+        bc = [np.broadcast_to(q, shape)[valid] for q in (i, x, head, tail, y, prev, nxt, has_y, has_next, px, rev)]
+        ii, xx, hh, tt, yy, pv, nx, hy, hn, pxx, rr = bc
+        links = np.stack([np.stack([xx, hh], 1), np.stack([np.where(hy, tt, -1), yy], 1),
+                          np.stack([np.where(hn, pv, -1), nx], 1)], axis=1)
+        p_new = np.where(pxx < ii, pxx, pxx - s)
+        res.append((gain[valid], ii, np.full(len(ii), s), p_new, rr, links))
+    if not res:
+        z = np.zeros(0, dtype=int)
+        return np.zeros(0), z, z, z, z.astype(bool), np.zeros((0, 3, 2), int)
+    return tuple(np.concatenate([r[k] for r in res]) for k in range(6))
+
+
+def sparse_local_search(
+    order: Sequence[int], costs: LazyCosts, time_budget: float = 10.0, n_near: int = 10
+) -> list[int]:
+    """2-opt and Or-opt on an open path (first node fixed) over ``n_near`` nearest-neighbour
+    candidate lists, O(n k) numpy work per move instead of O(n^2). Moves are scored on the lazy
+    table (exact on candidate pairs, lower bounds elsewhere); the best one is accepted only once
+    every link it adds is exact and it still gains, so the result's links are all exact."""
+    t = np.asarray(order, dtype=int).copy()
+    n = len(t)
+    if n < 3:
+        return list(t)
+    deadline = time.perf_counter() + time_budget
+    near = costs.neighbours(n_near)
+    costs.ensure(t[:-1], t[1:])
+    pos = np.empty(n, dtype=int)
+    while time.perf_counter() < deadline:
+        pos[t] = np.arange(n)
+        total = float(costs.d[t[:-1], t[1:]].sum())
+        tol = 1e-9 * max(1.0, total)
+        g2, i2, j2, a2, b2, c2, e2 = _two_opt_moves(t, pos, near, costs.d)
+        k2 = int(np.argmax(g2)) if len(g2) else -1
+        if k2 >= 0 and g2[k2] > tol:
+            li = np.array([a2[k2], c2[k2]])
+            lj = np.array([b2[k2], e2[k2]])
+            keep = li >= 0
+            if costs.ensure(li[keep], lj[keep]):
+                continue  # a bound was too optimistic: score again
+            i, j = int(i2[k2]), int(j2[k2])
+            t[i + 1 : j + 1] = t[i + 1 : j + 1][::-1].copy()
+            continue
+        g3, i3, s3, p3, r3, l3 = _or_opt_moves(t, pos, near, costs.d)
+        k3 = int(np.argmax(g3)) if len(g3) else -1
+        if k3 < 0 or g3[k3] <= tol:
+            break
+        links = l3[k3]
+        keep = links[:, 0] >= 0
+        if costs.ensure(links[keep, 0], links[keep, 1]):
+            continue
+        i, s, p = int(i3[k3]), int(s3[k3]), int(p3[k3])
+        seg = t[i : i + s][::-1] if r3[k3] else t[i : i + s]
+        rest = np.concatenate([t[:i], t[i + s :]])
+        t = np.concatenate([rest[: p + 1], seg, rest[p + 1 :]])
+    return list(t)
 
 
 # ----- exact: Held-Karp -----------------------------------------------------------------------

@@ -11,25 +11,38 @@ from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import (
     INF,
+    LazyCosts,
     endpoint_table,
     held_karp,
+    lazy_greedy,
     local_search,
     nearest_neighbour,
+    pair_costs,
     point_costs,
     representative_points,
+    sparse_local_search,
 )
 
 
 class ClassicTspParams(Options):
     exact_limit: int = Field(12, ge=1, le=14, description="Held-Karp up to this many cells, heuristic above")
     time_budget: float = Field(10.0, gt=0, description="seconds for 2-opt/Or-opt above exact_limit")
+    dense_limit: int = Field(
+        100,
+        ge=1,
+        description="up to this many cells the heuristic works on the full centre cost matrix (2-opt over "
+        "all pairs); above, on k-nearest candidate lists with exact costs computed lazily",
+    )
+    n_near: int = Field(10, ge=2, description="candidate-list length above dense_limit")
 
 
 class ClassicTsp(Stitcher):
     """Open TSP over the cells' centres (transit costs, so around holes), starting at the cell
     whose centre is cheapest to reach from the start point: exact Held-Karp up to
-    ``exact_limit`` cells, nearest neighbour + 2-opt/Or-opt above. Each cell is then entered at
-    the variant whose start point is cheapest to reach from the previous exit."""
+    ``exact_limit`` cells, nearest neighbour + 2-opt/Or-opt above (over all pairs up to
+    ``dense_limit`` cells; above, over ``n_near`` nearest-neighbour candidate lists, as LKH does,
+    with exact transit costs only for candidates and for the links a move would add). Each cell
+    is then entered at the variant whose start point is cheapest to reach from the previous exit."""
 
     name = "classic_tsp"
     description = "the paper's baseline: TSP over cell centres, each cell entered at its nearest start"
@@ -39,6 +52,11 @@ class ClassicTsp(Stitcher):
         """The centre tour (cell indices), first cell fixed by the start point."""
         n = len(patterns)
         centres = representative_points(patterns, getattr(transit, "area", None))
+        if n > max(self.params.dense_limit, self.params.exact_limit):
+            # nearest neighbour from the start point (its first pick is the cheapest centre)
+            first = [v.cell for v in lazy_greedy(centres[:, None, :], centres[:, None, :], start, transit)]
+            return sparse_local_search(first, LazyCosts(transit, centres), self.params.time_budget,
+                                       self.params.n_near)
         c = point_costs(transit, np.vstack([np.asarray(start, dtype=float).reshape(1, 2), centres]), centres)
         first = int(np.argmin(c[0]))
         v0 = np.full((n, 1), INF)
@@ -59,7 +77,7 @@ class ClassicTsp(Stitcher):
         visits: list[Visit] = []
         current = np.asarray(start, dtype=float)
         for cell in order:
-            costs = point_costs(transit, current.reshape(1, 2), st[cell])[0]
+            costs = pair_costs(transit, np.repeat(current.reshape(1, 2), 4, axis=0), st[cell])
             k = int(np.argmin(costs))
             visits.append(Visit(int(cell), k))
             current = en[cell, k]

@@ -8,6 +8,7 @@ import numpy as np
 
 from covplan.interfaces import Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
+from covplan_plugins.stitching._tsp import pair_costs
 
 
 class InOrder(Stitcher):
@@ -19,10 +20,10 @@ class InOrder(Stitcher):
 
     def stitch(self, patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[Visit]:
         visits = []
-        current = start
+        current = np.asarray(start, dtype=float)
         for i, pat in enumerate(patterns):
             starts = np.array([pat.endpoints(k)[0] for k in range(4)])
-            costs = transit.cost_matrix(current.reshape(1, 2), starts)[0]
+            costs = pair_costs(transit, np.repeat(current.reshape(1, 2), 4, axis=0), starts)
             k = int(np.argmin(costs))
             visits.append(Visit(i, k))
             current = pat.endpoints(k)[1]
