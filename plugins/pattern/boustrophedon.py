@@ -77,31 +77,48 @@ def ring_ccw(poly: Polygon) -> np.ndarray:
     return ring if signed >= 0 else ring[::-1]
 
 
-def outer_side_line(ring: np.ndarray, top: bool, width: float, max_tilt: float) -> np.ndarray | None:
+#: an edge is followed only if it borders this fraction of its side (of its walls), along the sweeps
+DOMINANT_SIDE = 0.75
+
+
+def outer_side_line(
+    ring: np.ndarray,
+    top: bool,
+    width: float,
+    max_tilt: float,
+    max_drop: float = math.inf,
+    followable: np.ndarray | None = None,
+) -> np.ndarray | None:
     """The outermost sweep line on one side of a convex CCW ring in the sweep frame, tilted.
 
-    At the ring's extreme vertex on that side (the highest for ``top``), of the two edges that meet
-    there, the longer one within ``max_tilt`` of the sweep direction is taken; if it is not parallel
-    to it, the returned chord (2, 2), left to right, is that edge offset half a swath into the ring
-    and clipped to it. None where no such edge exists, where the edge is shorter than half the
-    straight outer line (a short chamfer or a facet of a curve is not a side to follow) or where
-    the straight line would be longer by a swath.
+    Of the edges on that side (the upper chain for ``top``; only those ``followable`` marks, e.g.
+    walls, if given), the longest within ``max_tilt`` of the sweep direction whose drop across the
+    sweeps (length x sin tilt) is at most ``max_drop`` is taken (a steeper side meets the line ends
+    and the turns along it sweep it); if it is not parallel to it, the returned chord (2, 2), left to
+    right, is that edge offset half a swath into the ring and clipped to it (convexity keeps the
+    whole side within half a swath of it). None where no such edge exists, where the edge is
+    shorter than half the straight outer line (a short chamfer or a facet of a curve is not a side
+    to follow), where it is less than :data:`DOMINANT_SIDE` of the side, or where the straight
+    line would be longer by a swath.
     """
     ys = ring[:, 1]
-    k = int(np.argmax(ys) if top else np.argmin(ys))
-    extreme = ys[k]
-    n = len(ring)
-    best: tuple[float, np.ndarray, np.ndarray, float] | None = None
-    for a, b in ((ring[k - 1], ring[k]), (ring[k], ring[(k + 1) % n])):
-        d = b - a
-        length = float(np.hypot(*d))
-        if length <= 1e-12:
-            continue
-        tilt = math.atan2(abs(d[1]), abs(d[0]))
-        if tilt <= max_tilt and (best is None or length > best[0]):
-            best = (length, a, d / length, tilt)
-    if best is None or best[3] <= 1e-9:
-        return None  # no side to follow, or one parallel to the sweeps: the straight line follows it
+    extreme = ys.max() if top else ys.min()
+    a_all, b_all = ring, np.roll(ring, -1, axis=0)
+    d_all = b_all - a_all
+    lengths = np.hypot(d_all[:, 0], d_all[:, 1])
+    # a CCW ring runs right to left along its upper chain, left to right along its lower one
+    on_side = (d_all[:, 0] < 0) if top else (d_all[:, 0] > 0)
+    tilts = np.arctan2(np.abs(d_all[:, 1]), np.abs(d_all[:, 0]))
+    ok = on_side & (tilts <= max_tilt) & (lengths * np.sin(tilts) <= max_drop) & (lengths > 1e-12)
+    if followable is not None:
+        ok &= followable
+    candidates = np.flatnonzero(ok)
+    if not len(candidates):
+        return None
+    k = int(candidates[np.argmax(lengths[candidates])])
+    best = (float(lengths[k]), a_all[k], d_all[k] / lengths[k], float(tilts[k]))
+    if best[3] <= 1e-9:
+        return None  # the longest side edge is parallel to the sweeps: the straight line follows it
     _, a, u, _ = best
     theta = math.atan2(u[1], u[0])
     frame = rotate_points(ring, -theta)  # the edge runs along +x there; CCW: inside is +y
@@ -117,7 +134,21 @@ def outer_side_line(ring: np.ndarray, top: bool, width: float, max_tilt: float) 
         straight_length = straight[1] - straight[0]
         if straight_length > float(np.hypot(*(chord[1] - chord[0]))) + width or best[0] < straight_length / 2:
             return None
+    # one edge must make the side: following it where the side bends would open a wedge elsewhere
+    side = on_side if followable is None else on_side & followable
+    reach = np.abs(d_all[:, 0])  # how much of the sweeps' length each edge borders
+    if reach[k] < DOMINANT_SIDE * float((reach * side).sum()):
+        return None
     return chord
+
+
+def wall_edges(ring: np.ndarray, area: Polygon) -> np.ndarray:
+    """Which edges of ``ring`` (n, 2) lie on the boundary of ``area``: (n,) bool."""
+    b = np.roll(ring, -1, axis=0)
+    probe = np.concatenate([ring, (ring + b) / 2.0, b])
+    scale = max(1.0, float(np.abs(ring).max()))
+    near = shapely.distance(area.boundary, shapely.points(probe)) <= 1e-7 * scale
+    return near.reshape(3, -1).all(axis=0)
 
 
 def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
@@ -144,7 +175,7 @@ class Boustrophedon(PatternPlanner):
         return msa_direction(cell)[1]
 
     def _raw_lines(
-        self, cell: Polygon, spacing: float, width: float, follow_sides: bool = True
+        self, cell: Polygon, spacing: float, width: float, follow_sides: bool = True, area: Polygon | None = None
     ) -> tuple[float, np.ndarray]:
         """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull.
 
@@ -153,22 +184,31 @@ class Boustrophedon(PatternPlanner):
         its whole length instead of leaving a thin wedge the width of the side's slope.
         """
         angle = self._angle(cell)
-        ring = rotate_points(ring_ccw(cell.convex_hull), -angle)
+        hull = ring_ccw(cell.convex_hull)
+        ring = rotate_points(hull, -angle)
         lo, hi = ring[:, 1].min(), ring[:, 1].max()
         max_tilt = math.radians(self.params.follow_side_deg) if follow_sides else 0.0
         sides: dict[int, np.ndarray] = {}
         if hi - lo > width + 1e-12 and max_tilt > 0:
+            walls = None if area is None else wall_edges(hull, area)
             for top in (False, True):
-                chord = outer_side_line(ring, top, width, max_tilt)
+                chord = outer_side_line(ring, top, width, max_tilt, 2.0 * spacing, walls)
                 if chord is not None:
                     sides[int(top)] = chord
             if len(sides) == 2 and segments_cross(sides[0], sides[1]):
                 # a thin wedge: tilting both outer lines would cross them; keep the flatter one
                 slope = {k: abs(math.atan2(*(c[1] - c[0])[::-1])) for k, c in sides.items()}
                 del sides[max(slope, key=slope.get)]
-        lo_eff = sides[0][:, 1].min() - width / 2.0 if 0 in sides else lo
-        hi_eff = sides[1][:, 1].max() + width / 2.0 if 1 in sides else hi
-        ys = sweep_offsets(lo_eff, hi_eff, spacing, width)
+        ys = sweep_offsets(lo, hi, spacing, width)
+        if sides and len(ys) >= 2:
+            # the inner lines stay where they are unless a tilted outer line leaves more than a
+            # spacing to its neighbour somewhere; then they are spread again up to it
+            gap_lo = ys[1] - sides[0][:, 1].min() if 0 in sides else 0.0
+            gap_hi = sides[1][:, 1].max() - ys[-2] if 1 in sides else 0.0
+            if max(gap_lo, gap_hi) > spacing + 1e-9:
+                lo_eff = sides[0][:, 1].min() - width / 2.0 if 0 in sides else lo
+                hi_eff = sides[1][:, 1].max() + width / 2.0 if 1 in sides else hi
+                ys = sweep_offsets(lo_eff, hi_eff, spacing, width)
         spans = line_spans(ring, ys)
         local = np.stack([np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1)
         if len(ys) >= 2:
@@ -207,14 +247,21 @@ class Boustrophedon(PatternPlanner):
             self._inner_cache[key] = inner
         return self._inner_cache[key]
 
-    def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float):
+    def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float, clearance: float = 0.0):
         """Lines clipped to the area shrunk by ``inset``; a line that misses it entirely is
-        clipped with ``wall_tolerance`` slack instead (a nearly parallel wall must not drop it)."""
-        lines, kept = self._clip_to(raw, self._inner(area, inset), return_index=True)
+        clipped with ``wall_tolerance`` slack instead (a nearly parallel wall must not drop it).
+
+        A line the shrunk area splits into collinear pieces (a wall corner or a hole's corner
+        comes within ``inset`` of its middle) is kept whole from its first piece to its last where
+        the robot still fits along it (the area shrunk by ``clearance``): only the swath's edge
+        grazes the corner, where keeping the longest piece would leave the rest of the line
+        unswept."""
+        bridge = self._inner(area, clearance)
+        lines, kept = self._clip_to(raw, self._inner(area, inset), return_index=True, bridge=bridge)
         missing = np.setdiff1d(np.arange(len(raw)), kept)
         if len(missing):
             more, idx = self._clip_to(raw[missing], self._inner(area, inset * (1 - self.wall_tolerance)),
-                                      return_index=True)
+                                      return_index=True, bridge=bridge)
             if len(more):
                 kept = np.concatenate([kept, missing[idx]])
                 lines = np.concatenate([lines, more]) if len(lines) else more
@@ -231,7 +278,7 @@ class Boustrophedon(PatternPlanner):
         area: Polygon | None = None,
         clearance: float = 0.0,
     ) -> CellPattern:
-        angle, raw = self._raw_lines(cell, spacing, width)
+        angle, raw = self._raw_lines(cell, spacing, width, area=area)
         if not cell.equals(cell.convex_hull):
             raw = self._clip_to(raw, cell)
         if area is not None and self.params.overlap_edges > 0 and len(raw):
@@ -247,11 +294,11 @@ class Boustrophedon(PatternPlanner):
         if area is not None and len(raw):
             # trim line ends at walls: half a swath (never less than the robot's clearance)
             inset = max(width / 2.0, clearance)
-            lines, kept = self._clip_lines(raw, area, inset)
+            lines, kept = self._clip_lines(raw, area, inset, clearance)
             if not len(lines) and clearance > 0:
                 # a cell everywhere narrower than a swath at the walls: run where the robot fits
                 inset = clearance
-                lines, kept = self._clip_lines(raw, area, inset)
+                lines, kept = self._clip_lines(raw, area, inset, clearance)
             inner = self._inner(area, inset * (1 - self.wall_tolerance))
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
@@ -259,24 +306,41 @@ class Boustrophedon(PatternPlanner):
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod
-    def _clip_to(lines: np.ndarray, region, return_index: bool = False):
+    def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None):
         """Each line clipped to ``region``, the longest piece kept (lines are convex-cell chords);
-        lines missing the region are dropped. With ``return_index`` also the kept lines' indices."""
+        lines missing the region are dropped. Where ``bridge`` covers the segment from a line's
+        first piece to its last, that whole segment is kept instead. With ``return_index`` also
+        the kept lines' indices."""
         if not len(lines):
             return (lines, np.zeros(0, dtype=int)) if return_index else lines
         geoms = shapely.linestrings(lines)
         clipped = shapely.intersection(geoms, region)
         out = lines.copy()
+        split: list[int] = []
         for i, g in enumerate(clipped):
             pieces = [p for p in getattr(g, "geoms", [g]) if isinstance(p, LineString) and not p.is_empty]
             if not pieces:
                 out[i] = np.nan
                 continue
+            d = lines[i, 1] - lines[i, 0]
+            if bridge is not None and len(pieces) > 1:
+                ends = np.vstack([np.asarray(p.coords)[[0, -1]] for p in pieces])
+                t = (ends - lines[i, 0]) @ d
+                out[i] = ends[[np.argmin(t), np.argmax(t)]]
+                split.append(i)
+                continue
             best = max(pieces, key=lambda p: p.length)
             c = np.asarray(best.coords)[[0, -1]]
-            if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) < 0:
+            if np.dot(c[1] - c[0], d) < 0:
                 c = c[::-1]
             out[i] = c
+        if split:  # whole spans where the robot fits along them, the longest piece elsewhere
+            fits = shapely.covers(bridge, shapely.linestrings(out[split]))
+            for i, ok in zip(split, fits, strict=True):
+                if not ok:
+                    pieces = [p for p in getattr(clipped[i], "geoms", [clipped[i]]) if isinstance(p, LineString)]
+                    c = np.asarray(max(pieces, key=lambda p: p.length).coords)[[0, -1]]
+                    out[i] = c if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) >= 0 else c[::-1]
         ok = np.isfinite(out).all(axis=(1, 2))
         return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
 

@@ -67,3 +67,16 @@ def test_cost_is_the_plain_msa_pattern_length():
     """Eq. 4's cost does not depend on the coverage refinements of the drawn pattern."""
     plain = Boustrophedon(BoustrophedonParams(follow_side_deg=0.0))
     assert Boustrophedon().cost(LEANING_ROOM, 0.5, 0.5) == pytest.approx(plain.cost(LEANING_ROOM, 0.5, 0.5))
+
+
+def test_a_line_grazing_a_hole_corner_is_kept_whole_where_the_robot_fits():
+    """The inset area splits the top line at the hole; its swath only grazes the hole there."""
+    area = Polygon(box(0, 0, 10, 4).exterior.coords, [box(4, 2.2, 5, 3.5).exterior.coords])
+    cell = box(0, 0, 10, 2.2)
+    pattern = Boustrophedon().pattern(cell, 0.5, 0.5, 0, area, clearance=0.17)
+    top = max(pattern.lines, key=lambda ln: ln[0, 1])
+    assert top[0, 1] > 2.2 - 0.5  # within half a swath of the hole's edge
+    assert abs(top[1, 0] - top[0, 0]) == pytest.approx(9.5, abs=1e-5)  # not just the longer piece
+    # where the robot itself does not fit past the hole, the longest piece is all that is left
+    tight = Boustrophedon().pattern(cell, 0.5, 0.5, 0, area, clearance=0.5)
+    assert all(abs(ln[1, 0] - ln[0, 0]) < 9.0 for ln in tight.lines if ln[0, 1] > 1.75)
