@@ -153,6 +153,12 @@ class CoverageLoop:
     wall_reference = True
     wall_gain = 0.5
     wall_hold = 1.0
+    #: guard: no forward motion that brings the centre within ``robot.radius`` of an occupied
+    #: cell of the SLAM map (walls included) ``guard_lookahead`` m ahead; held ``guard_patience``
+    #: s without progress, a transit is re-linked around the obstacle, a sweep leg is skipped
+    guard = True
+    guard_lookahead = 0.04
+    guard_patience = 1.5
 
     def __init__(
         self,
@@ -225,6 +231,10 @@ class CoverageLoop:
         self._bumped = False
         self._bumps_here = 0
         self._progress_at_bump = -math.inf
+        self.bump_log: list[dict[str, Any]] = []
+        self.guard_log: list[dict[str, Any]] = []
+        self._guarded_since = -math.inf
+        self._guard_progress = -math.inf
         self._begin_online()
         self._record(0.0, 0.0)
 
@@ -262,7 +272,88 @@ class CoverageLoop:
             return 0.0, self._recover_turn_dir * self.recovery_omega
         v, w = self.controller.command(pose)
         self.cte.append(float(self.controller.cross_track_error))
+        if v > 0 and self.guard and self._guard_blocks(v):
+            self._on_guard(now)
+            return 0.0, w
+        self._guarded_since = -math.inf
         return v, w
+
+    def _clearance(self):
+        """(grid, metres from each cell to the nearest occupied cell of the SLAM map), or None."""
+        grid, states = self._map()
+        if grid is None or states is None:
+            return None
+        cached = getattr(self, "_clear_cache", None)
+        if cached is None or cached[0] is not states:
+            from scipy import ndimage
+
+            from covplan.grid import OCCUPIED
+
+            occ = states == OCCUPIED
+            dist = ndimage.distance_transform_edt(~occ) * grid.resolution if occ.any() else None
+            cached = (states, grid, dist)
+            self._clear_cache = cached
+        return None if cached[2] is None else (cached[1], cached[2])
+
+    def _guard_blocks(self, v: float) -> bool:
+        """True when driving on would bring the centre within the radius of an occupied cell."""
+        cl = self._clearance()
+        if cl is None:
+            return False
+        grid, dist = cl
+        e = self.slam.pose
+        step = v * self.online.dt + self.guard_lookahead
+        pts = np.array([[e.x, e.y], [e.x + step * math.cos(e.theta), e.y + step * math.sin(e.theta)]])
+        c = grid.world_to_cell(pts)
+        h, w = dist.shape
+        if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
+            return False
+        here, ahead = dist[c[:, 1], c[:, 0]]
+        return bool(ahead < self.mission.robot.radius and ahead < here)
+
+    def _on_guard(self, now: float) -> None:
+        """Forward motion refused; held too long without progress: detour or skip the leg."""
+        progress = getattr(self.controller, "progress", None)
+        if self._guarded_since == -math.inf or (progress is not None and progress > self._guard_progress + 0.05):
+            self._guarded_since = now
+            self._guard_progress = progress if progress is not None else -math.inf
+            return
+        if now - self._guarded_since < self.guard_patience:
+            return
+        self._guarded_since = -math.inf
+        e = self.slam.pose
+        k = self._current_segment()
+        kind = self._route[k].kind if 0 <= k < len(self._route) else None
+        rec: dict[str, Any] = {"t": now - self.t0, "est": [e.x, e.y, e.theta], "segment": k, "kind": kind}
+        tp = self.robot.true_pose()
+        if tp is not None:
+            rec["true"] = [tp.x, tp.y, tp.theta]
+        here = np.array([e.x, e.y])
+        again = any(g["action"] == "detour" and np.hypot(*(np.array(g["est"][:2]) - here)) < 0.1
+                    for g in self.guard_log[-3:])
+        if kind == "transit" and not again and self._detour(k):
+            rec["action"] = "detour"
+        else:
+            skip = getattr(self.controller, "skip_leg", None)
+            rec["action"] = "skip leg" if skip is not None else "none"
+            if skip is not None:
+                self.skipped_legs += 1
+                skip()
+        self.guard_log.append(rec)
+        self.notes.append(f"t={rec['t']:.1f} s: the SLAM map blocks the {kind or 'route'} ahead: {rec['action']}")
+
+    def _detour(self, k: int) -> bool:
+        """Re-link the current transit from the robot to its end around what the SLAM map shows."""
+        grid, _ = self._map()
+        e = self.slam.pose
+        here = np.array([e.x, e.y])
+        reach = _union_reach(self.plan.area, grid, self.safety_margin, here)
+        seg = self._route[k]
+        link = self._transit_link(here, seg.points[-1], reach)
+        if link is None:
+            return False
+        self._set_route([Segment("transit", link, seg.cell), *self._route[k + 1:]], origin=here)
+        return True
 
     def sense(self) -> None:
         """Odometry into ``slam.predict``; the newest scan into ``slam.correct`` when due."""
@@ -308,6 +399,13 @@ class CoverageLoop:
     def on_bump(self, left: bool = True, right: bool = True) -> None:
         """Count the bump; schedule a back-off and a turn away from the bumped side."""
         self.bumps += 1
+        e, tp = self.slam.pose, self.robot.true_pose()
+        k = self._current_segment()
+        self.bump_log.append({
+            "t": self.robot.now() - self.t0, "est": [e.x, e.y, e.theta],
+            "true": [tp.x, tp.y, tp.theta] if tp is not None else None,
+            "segment": k, "kind": self._route[k].kind if 0 <= k < len(self._route) else None,
+            "left": bool(left), "right": bool(right)})
         progress = getattr(self.controller, "progress", None)
         if progress is not None and progress <= self._progress_at_bump + 0.1:
             self._bumps_here += 1
@@ -781,6 +879,7 @@ class CoverageLoop:
             "covered_area_estimated_m2": self.coverage.a_cov,
             "replans": len(self.replans),
             "sweep_corrections": sum(1 for c in self.corrections if c.get("applied")),
+            "guard_stops": len(self.guard_log),
             "wall_reference_scans": self._wall_fix_count,
             "wall_reference_mean_m": self._wall_fix_sum / self._wall_fix_count if self._wall_fix_count else 0.0,
             "wall_reference_max_m": self._wall_fix_max,
@@ -826,7 +925,7 @@ class CoverageLoop:
         atomic_write_json(self.out_dir / "replans.json", self.replans)
         atomic_write_json(self.out_dir / "events.json", {
             "replans": self.replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
-            "notes": self.notes})
+            "bumps": self.bump_log, "guard": self.guard_log, "notes": self.notes})
         grid = None
         try:
             grid = self.slam.occupancy_grid()

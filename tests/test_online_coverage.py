@@ -129,7 +129,8 @@ def test_wall_fixes_measure_the_error_across_a_wall_whatever_the_heading_error()
 
 
 class _Biased:
-    """Dead reckoning whose reported pose is off by a fixed vector (a SLAM estimate with a bias)."""
+    """Dead reckoning in a frame off by a fixed vector: pose and map both shifted (a SLAM
+    estimate with a bias, consistent with its own map)."""
 
     bias = (0.05, 0.05)
 
@@ -141,10 +142,9 @@ class _Biased:
         class BiasedSlam(OdometrySlam):
             name = "biased_odometry"
 
-            @property
-            def pose(self):
-                p = self._pose
-                return Pose2D(p.x + cls.bias[0], p.y + cls.bias[1], p.theta)
+            def reset(self, initial_pose, seed):
+                p = initial_pose
+                super().reset(Pose2D(p.x + cls.bias[0], p.y + cls.bias[1], p.theta), seed)
 
         return BiasedSlam
 
@@ -192,3 +192,29 @@ def test_return_link_keeps_the_robot_clear_of_hole_corners(registry):
     r = mission.robot.radius
     assert line.distance(Polygon(column)) >= r + 0.9 * loop.safety_margin  # not through the corner
     assert Polygon(room).buffer(-r).covers(line)
+
+
+@pytest.mark.parametrize("guard", [False, True])
+def test_guard_never_drives_into_the_slam_map(tmp_path, registry, monkeypatch, guard):
+    """With re-planning off, only the guard stands between the route and an unmapped box on it."""
+    from covplan.online import CoverageLoop
+
+    monkeypatch.setattr(CoverageLoop, "guard", guard)
+    room = [[0, 0], [3, 0], [3, 2], [0, 2]]
+    box = [[1.3, 0.05], [1.7, 0.05], [1.7, 0.6], [1.3, 0.6]]
+    d = _mission("guard", {"polygon": room}, {"polygon": room, "holes": [box]}, replan=False, max_duration=40)
+    _, result = _run(tmp_path, registry, d)
+    m = result.metrics
+    gap = min(Polygon(box).distance(Point(p)) for p in _true_xy(result))
+    events = json.loads((tmp_path / "events.json").read_text())
+    if guard:
+        assert m["collisions"] == 0, events["bumps"]
+        assert m["guard_stops"] >= 1 and events["guard"][0]["action"] in ("detour", "skip leg")
+        assert gap > mission_radius(d)
+        assert m["driven_length_m"] > 5  # it went on past the box
+    else:
+        assert m["collisions"] >= 1 and events["bumps"] and events["bumps"][0]["true"] is not None
+
+
+def mission_radius(d) -> float:
+    return load_mission(d).robot.radius
