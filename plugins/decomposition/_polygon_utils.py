@@ -212,14 +212,67 @@ def merged_convex(a: list[int], b: list[int], u: int, v: int, pts: np.ndarray) -
     return merge_cycles(a, b, u, v)
 
 
+def glue(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:
+    """The cycle of cells ``a`` (with edge u -> v) and ``b`` (with v -> u) glued along the whole
+    chain of edges they share around u-v (collinear pieces of one cut, or a run of cuts), or None
+    when the union would not be a simple polygon (the cells touch elsewhere too)."""
+    na, nb = len(a), len(b)
+    ia = a.index(u)
+    if a[(ia + 1) % na] != v:
+        return None
+    pos_b = {x: k for k, x in enumerate(b)}
+
+    def shared(k: int) -> bool:  # edge a[k] -> a[k+1] is b's a[k+1] -> a[k]
+        x, y = a[k % na], a[(k + 1) % na]
+        j = pos_b.get(y)
+        return j is not None and b[(j + 1) % nb] == x
+
+    if not shared(ia):
+        return None
+    s, e = ia, ia + 1  # the shared chain runs a[s] -> ... -> a[e]
+    while e - s < na and shared(e):
+        e += 1
+    while e - s < na and shared(s - 1):
+        s -= 1
+    if e - s >= na:
+        return None
+    ra = [a[k % na] for k in range(e, s + na + 1)]  # a[e] ... a[s], around a outside the chain
+    jb = pos_b[a[s % na]]
+    rb = b[jb:] + b[:jb]  # a[s] ... a[e] ... (chain back to a[s])
+    je = rb.index(a[e % na])
+    merged = ra + rb[1:je]
+    if len(set(merged)) != len(merged):
+        return None
+    return merged
+
+
+def concavity(cycle: list[int], pts: np.ndarray) -> float:
+    """How far the cell is from convex: the largest distance of its boundary from its convex
+    hull's (attained at a vertex: inside a convex polygon that distance is a minimum of linear
+    functions, so concave along every edge). 0 for a convex cell."""
+    p = pts[cycle]
+    hull = shapely.convex_hull(shapely.multipoints(p))
+    if shapely.get_type_id(hull) != 3:
+        return 0.0
+    return float(shapely.distance(shapely.get_exterior_ring(hull), shapely.points(p)).max())
+
+
 def greedy_merge(
     cells: list[list[int]],
     pts: np.ndarray,
     cost: Callable[[list[int]], float],
     slack: float = 0.0,
+    max_concavity: float = 0.0,
 ) -> list[list[int]]:
     """Merge adjacent convex cells while the union is convex and the MSA criterion (paper Eq. 4)
     says it does not lengthen the coverage: l(A) + l(B) - l(A u B) >= -slack. Best saving first.
+
+    ``max_concavity`` > 0 (metres) also merges cells whose union is only *nearly* convex: its
+    boundary within that distance of its convex hull (an approximate convex decomposition, after
+    Lien & Amato). A jagged wall (a scanned room, a noisy map) otherwise forces a cut at every
+    reflex vertex and hundreds of cells thinner than a swath, each swept by a line of its own.
+    Such cells are still exact pieces of the partition; a pattern over the hull clipped to the
+    cell loses at most that depth at the walls.
 
     ``cells`` are CCW cycles of point ids; the result keeps the creation order (a merged cell takes
     the place of the earlier of its two parts).
@@ -231,6 +284,15 @@ def greedy_merge(
     for i, c in alive.items():
         for k in range(len(c)):
             owner[(c[k], c[(k + 1) % len(c)])] = i
+
+    def joined(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:
+        if max_concavity <= 0:
+            return merged_convex(a, b, u, v, pts)
+        # nearly convex parts: the union's hull grows, so its depth is measured afresh
+        m = glue(a, b, u, v)
+        if m is None or concavity(m, pts) > max_concavity:
+            return None
+        return m
 
     def l_of(i: int) -> float:
         if i not in cst:
@@ -248,7 +310,7 @@ def greedy_merge(
             if j is None or j == i or (min(i, j), max(i, j)) in seen:
                 continue
             seen.add((min(i, j), max(i, j)))
-            m = merged_convex(c, alive[j], u, v, pts)
+            m = joined(c, alive[j], u, v)
             if m is None:
                 continue
             li, lj = l_of(i), l_of(j)
@@ -265,7 +327,7 @@ def greedy_merge(
             continue
         a, b = alive[i], alive[j]
         v = a[(a.index(u) + 1) % len(a)]
-        m = merged_convex(a, b, u, v, pts)
+        m = joined(a, b, u, v)
         if m is None:  # pragma: no cover - cells only change by merging, which makes new ids
             continue
         for c in (a, b):

@@ -21,6 +21,14 @@ also slices at every reflex middle vertex (each piece is then convex: a trapezoi
 the reflex vertices), then merges adjacent pieces back while the union stays convex and the MSA
 cost (paper Eq. 4) does not grow. The cuts are still all parallel: a uni-directional decomposition.
 
+A jagged wall (a scanned room, a noisy map, a finely sampled curve) has a reflex vertex every few
+centimetres, and exact convexity needs a cut at each: hundreds of cells thinner than a swath, each
+swept by a line of its own (a 1000-vertex random polygon: 436 cells, a path 7.6 times the lower
+bound). ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by default)
+then merges neighbours further while the union stays within that distance of its convex hull, with
+two spacings of slack on the MSA criterion (the cell change a merge saves is a transit out of one
+cell and into the next): at 0.02 the same polygon gives 38 cells and a path 1.4 times the bound.
+
 ``angle_deg: auto`` tries the area's edge directions (the longest total length first, at most
 ``max_candidates``), sweeps each (monotone cells), estimates the plan's turns from the cells' MSA
 widths (lines - 1 per cell, as the boustrophedon pattern counts lines, plus one per cell change)
@@ -73,6 +81,16 @@ class BCDParams(Options):
     )
     max_candidates: int = Field(
         24, ge=1, description="for 'auto': how many edge directions (longest total length first) are tried"
+    )
+    merge_concavity: float = Field(
+        0.0,
+        ge=0,
+        le=0.5,
+        description=(
+            "for 'convex': also merge neighbours whose union is nearly convex, its boundary within this "
+            "fraction of the coverage width of its convex hull (0: exactly convex cells). A jagged wall "
+            "otherwise leaves a cut at every reflex vertex: hundreds of cells thinner than a swath"
+        ),
     )
 
 
@@ -302,6 +320,9 @@ class BCD(Decomposer):
                 return float(pattern.cost(Polygon(world[ids]), spacing, width))
 
             cells = greedy_merge(cells, world, cost)
+            if self.params.merge_concavity > 0:
+                tol = self.params.merge_concavity * context.coverage_width
+                cells = greedy_merge(cells, world, cost, 2 * context.spacing, max_concavity=tol)
         cells = order_cells(cells, world, np.asarray(context.start, dtype=float).reshape(2))
         return [Polygon(world[cyc]) for cyc in cells]
 

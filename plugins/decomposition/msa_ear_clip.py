@@ -11,7 +11,9 @@ from the start; where neither is an ear the nearest ear along the boundary start
 Holes are joined to the outer ring by bridge edges before clipping, as earcut does (each hole,
 taken by its leftmost vertex, is joined to the nearest ring vertex it sees), which gives one
 weakly simple ring. After clipping, a greedy pass merges adjacent convex cells (also across
-bridges) under the same criterion, best saving first (Hertel-Mehlhorn style).
+bridges) under the same criterion, best saving first (Hertel-Mehlhorn style). Beyond the paper,
+``merge_concavity`` > 0 (off by default) merges further while the union stays nearly convex (see
+:func:`~covplan_plugins.decomposition._polygon_utils.greedy_merge`): for jagged walls.
 
 Robustness: point ids are by exact coordinates, so bridge copies of a vertex are one point;
 collinear and repeated vertices are clipped as zero-area ears; an ear must be strictly convex
@@ -58,6 +60,16 @@ class MSAEarClipParams(Options):
     )
     merge_slack_m: float = Field(
         0.0, ge=0, description="merge also when it lengthens the coverage path by at most this many metres"
+    )
+    merge_concavity: float = Field(
+        0.0,
+        ge=0,
+        le=0.5,
+        description=(
+            "beyond the paper: after the post-merge, also merge neighbours whose union is nearly convex, its "
+            "boundary within this fraction of the coverage width of its convex hull (0, the default: the "
+            "paper's convex cells)"
+        ),
     )
 
 
@@ -416,4 +428,7 @@ class MSAEarClip(Decomposer):
         cells = finish_cells(cells, pts)
         if self.params.post_merge:
             cells = greedy_merge(cells, pts, cost, self.params.merge_slack_m)
+        if self.params.merge_concavity > 0:
+            tol = self.params.merge_concavity * width
+            cells = greedy_merge(cells, pts, cost, self.params.merge_slack_m + 2 * spacing, max_concavity=tol)
         return [Polygon(pts[c]) for c in cells]
