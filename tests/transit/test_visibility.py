@@ -134,3 +134,57 @@ def test_real_areas_links_inside(shared_data, name):
             assert free.covers(LineString(p)), fid
             assert _length(p) == pytest.approx(c[i, i + 1], rel=1e-9), fid
             assert c[i, i + 1] >= np.linalg.norm(pts[i] - pts[i + 1]) - 1e-9
+
+
+def test_pair_costs_are_the_cost_matrix_entries():
+    """Elementwise queries (free segments by length, blocked ones by one multi-source Dijkstra)
+    equal the matrix; a second call, from the per-point caches, too; free segments are exactly
+    those shapely finds inside the area."""
+    area = _rooms()
+    t = Visibility()
+    t.prepare(area, 0)
+    pts = _random_free_points(area, 30, seed=4)
+    c = t.cost_matrix(pts, pts)
+    i, j = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    got = t.pair_costs(pts[i], pts[j])
+    assert np.allclose(got, c[i, j], rtol=1e-12, atol=1e-12)
+    sel = np.random.default_rng(0).permutation(len(i))[:100]
+    assert np.allclose(t.pair_costs(pts[i[sel]], pts[j[sel]]), c[i[sel], j[sel]], rtol=1e-12, atol=1e-12)
+    free = t.segments_free(pts[i], pts[j])
+    ref = shapely.covers(area.buffer(1e-6), shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
+    assert np.array_equal(free | (i == j), ref | (i == j))
+    assert (~free).any() and np.all(got[~free] > np.linalg.norm(pts[i] - pts[j], axis=1)[~free] + 1e-9)
+    with pytest.raises(PlanningError, match="outside the area"):
+        t.pair_costs(np.array([[1.0, 1.0]]), np.array([[15.5, 3.2]]))
+
+
+def _plain_tangent(v, prv, nxt, a, b) -> np.ndarray:
+    """Does the line v[a] -> v[b] keep both ring neighbours of v[a] on one side?"""
+    d = v[b] - v[a]
+    s1 = d[:, 0] * (prv[a] - v[a])[:, 1] - d[:, 1] * (prv[a] - v[a])[:, 0]
+    s2 = d[:, 0] * (nxt[a] - v[a])[:, 1] - d[:, 1] * (nxt[a] - v[a])[:, 0]
+    return ~(((s1 > 1e-9) & (s2 < -1e-9)) | ((s1 < -1e-9) & (s2 > 1e-9)))
+
+
+def test_graph_matches_the_all_pairs_tangent_filter():
+    """The blocked upper-triangle tangent filter keeps exactly the edges of a plain all-pairs
+    test (both ends tangent, segment inside), on an area with holes and on a jagged ring."""
+    rng = np.random.default_rng(9)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, 300))
+    r = 20 * (1 + 0.05 * np.cos(3 * ang)) + rng.normal(0, 0.2, 300)
+    jagged = orient(Polygon(np.column_stack((r * np.cos(ang), r * np.sin(ang)))), 1.0)
+    for area in (_rooms(), jagged):
+        t = Visibility()
+        t.prepare(area, 0)
+        v, prv, nxt = reflex_vertices(area)
+        m = len(v)
+        i, j = np.triu_indices(m, 1)
+
+        ok = _plain_tangent(v, prv, nxt, i, j) & _plain_tangent(v, prv, nxt, j, i)
+        i, j = i[ok], j[ok]
+        inside = shapely.covers(t._free, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
+        want = {(int(a), int(b)) for a, b in zip(i[inside], j[inside], strict=True)}
+        rows, cols, _ = t._graph
+        got = {(int(a), int(b)) for a, b in zip(rows, cols, strict=True) if a < b}
+        assert got == want
