@@ -10,7 +10,8 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    outside_ratio (swath outside the area / area), length_ratio (path / (area / spacing)) and
    efficiency = length_ratio / coverage_ratio. Swath = path buffered by half the width, flat caps.
    covplan plans with the registry's boustrophedon pattern, ``--stitching`` (default
-   modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit.
+   modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit; each
+   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells; ``--no-merged`` skips).
    Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
    cells are joined in its order, each swept path entered at its nearer end, by covplan's
    visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
@@ -18,8 +19,11 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    ``turns`` counts sweep reversals the same way on every path (two turning vertices less than
    two widths apart that add up to >= 150 degrees are one reversal, other heading changes over
    10 degrees one each); ``turns_m`` is covplan's own metric.
-2. Time targets: a 25-vertex area (< 50 ms), 1000 vertices + 20 holes (< 2 s), and the BCD sweep's
-   growth with n (fixed angle, and ``auto``) against n log n.
+2. Time targets: a 25-vertex area (< 50 ms), 1000 vertices + 20 holes (< 2 s), CPU best of 3
+   (wall clock too) of the decomposition alone and of the plan (``plan_area`` with ``score=False``:
+   the metrics' swath buffers are timed apart as "score"), per decomposition with modified_tsp,
+   classic_tsp and in_order; and the BCD sweep's growth with n (fixed angle, and ``auto``) against
+   n log n.
 
     .venv/bin/python benchmarks/bench_decomposition.py [--quick] [--no-peers] [--json out.json]
 """
@@ -52,6 +56,8 @@ from covplan.plugins import default_registry  # noqa: E402
 
 SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
 METHODS = [("bcd", {}), ("msa_ear_clip", {})]
+#: the nearly convex merge (off by default): what it buys on jagged walls, next to the defaults
+MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02})]
 PEERS = ["trajgenpy", "coverage-path-planner"]
 PEER_TIMEOUT_S = 300
 
@@ -271,8 +277,8 @@ def bench_plans(args, registry) -> list[dict]:
     for fid, area in areas:
         width = width_for(area)
         label = f"{fid.split(':')[-1][:22]} ({n_vertices(area)}/{len(area.interiors)}, {width:.2f})"
-        for name, opts in METHODS:
-            tag = name + "".join(f":{v}" for v in opts.values())
+        for name, opts in METHODS + ([] if args.no_merged else MERGED):
+            tag = name + "".join(f":{k}={v}" for k, v in opts.items())
             try:
                 r = run_covplan(registry, area, width, name, opts, args.stitching)
                 if r["n_cells"] > args.tsp_max_cells and args.stitching != "in_order":
@@ -322,29 +328,54 @@ def _cpu(fn, repeat: int = 3) -> float:
     return best
 
 
+def _cpu_wall(fn, repeat: int = 3) -> tuple[float, float]:
+    """(best CPU seconds, best wall seconds) over ``repeat`` runs."""
+    cpu, wall = math.inf, math.inf
+    for _ in range(repeat):
+        t, w = time.process_time(), time.perf_counter()
+        fn()
+        cpu, wall = min(cpu, time.process_time() - t), min(wall, time.perf_counter() - w)
+    return cpu, wall
+
+
+TIME_STITCHERS = ["modified_tsp", "classic_tsp", "in_order"]
+
+
 def bench_times(args, registry) -> dict:
     out: dict = {}
-    print("\ntime targets (CPU seconds, best of 3; wall clock is longer on a loaded machine)")
+    print("\ntime targets (CPU seconds, best of 3, wall clock in brackets; 'plan' is plan_area without the "
+          "metrics, 'score' what the metrics add: the swath buffers of the route)")
     for label, area, target in [("25 vertices", random_area(25, 0, seed=25), 0.05),
                                 ("1000 vertices + 20 holes", random_area(1000, 20, seed=7), 2.0)]:
         width = width_for(area)
         start = np.asarray(area.exterior.coords[0], dtype=float)
-        for name in ("bcd", "msa_ear_clip"):
+        for name, opts in METHODS + ([] if args.no_merged else MERGED):
             entry = registry.get("decomposition", name)
+            tag = name + "".join(f":{k}={v}" for k, v in opts.items())
             pattern = registry.get("pattern", "boustrophedon").cls()
             ctx = PlanContext(start=start, spacing=width, coverage_width=width, seed=0, pattern=pattern)
-            dec = _cpu(lambda e=entry, c=ctx, a=area: e.cls().decompose(a, c))
+            dec = _cpu(lambda e=entry, c=ctx, a=area, o=opts: e.cls(e.cls.Params(**o)).decompose(a, c))
+            for st in TIME_STITCHERS if not opts else ["modified_tsp"]:
 
-            def whole(e=entry, a=area, s=start, w=width):
-                plan_area(a, s, decomposer=e.cls(), pattern=registry.get("pattern", "boustrophedon").cls(),
-                          stitcher=registry.get("stitching", "in_order").cls(),
-                          transit=registry.get("transit", "visibility").cls(), spacing=w, width=w)
+                def whole(e=entry, a=area, s=start, w=width, o=opts, st=st, score=False):
+                    return plan_area(a, s, decomposer=e.cls(e.cls.Params(**o)),
+                                     pattern=registry.get("pattern", "boustrophedon").cls(),
+                                     stitcher=registry.get("stitching", st).cls(),
+                                     transit=registry.get("transit", "visibility").cls(), spacing=w, width=w,
+                                     score=score)
 
-            tot = _cpu(whole, 1 if n_vertices(area) > 500 else 3)
-            verdict = "ok" if tot < target else ("decomposition ok, the rest is not" if dec < target else "MISSED")
-            print(f"  {label:<26} {name:<13} decomposition {dec:7.3f} s   whole plan {tot:7.3f} s   "
-                  f"target {target:g} s: {verdict}")
-            out[f"{label}/{name}"] = {"decomp_s": dec, "plan_s": tot}
+                tot, wall = _cpu_wall(whole)
+                plan = whole(score=True)
+                scored = _cpu(lambda f=whole: f(score=True), 1) - tot
+                verdict = "ok" if tot < target else ("decomposition ok, the rest is not" if dec < target else "MISSED")
+                print(f"  {label:<25} {tag:<30} {st:<13} decomposition {dec:6.3f} s  plan {tot:6.3f} s "
+                      f"({wall:6.3f} s)  score +{max(scored, 0.0):5.3f} s  cells {len(plan.cells):4d}  "
+                      f"len_r {plan.metrics['length_ratio']:6.3f}  cover {plan.metrics['coverage_ratio']:.4f}  "
+                      f"target {target:g} s: {verdict}", flush=True)
+                out[f"{label}/{tag}/{st}"] = {"decomp_s": dec, "plan_s": tot, "plan_wall_s": wall,
+                                              "score_s": scored, "n_cells": len(plan.cells),
+                                              "length_ratio": plan.metrics["length_ratio"],
+                                              "coverage_ratio": plan.metrics["coverage_ratio"]}
     print("\nBCD sweep time vs n (random polygons, CPU s); ratio = t / (n log2 n), normalised to the first")
     print(f"  {'n':>6} {'angle 0, monotone':>18} {'ratio':>6} {'angle 0, convex':>16} {'auto, convex':>13} {'cells':>6}")
     ns = [250, 500, 1000, 2000, 4000] + ([] if args.quick else [8000, 16000])
@@ -371,7 +402,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="one Heidelberg room, no 8000/16000-vertex sweeps")
     ap.add_argument("--no-peers", action="store_true", help="skip trajgenpy and coverage-path-planner")
     ap.add_argument("--stitching", default=None, help="covplan stitching plugin (default modified_tsp if installed)")
-    ap.add_argument("--tsp-max-cells", type=int, default=150, help="above this many cells, stitch in_order")
+    ap.add_argument("--tsp-max-cells", type=int, default=2000, help="above this many cells, stitch in_order")
+    ap.add_argument("--no-merged", action="store_true", help="skip the merge_concavity rows")
     ap.add_argument("--skip-plans", action="store_true")
     ap.add_argument("--skip-times", action="store_true")
     ap.add_argument("--json", type=Path, help="write every figure to this file")

@@ -70,12 +70,15 @@ def plan_area(
     clearance: float = 0.0,
     check: bool = True,
     keep_cell=None,
+    score: bool = True,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
     ``clearance`` (the robot's radius) keeps the path's centre line that far from walls and holes:
     sweeps are trimmed by the pattern, transits are planned in the area shrunk by it.
     ``keep_cell`` (optional predicate) drops cells after decomposition, e.g. those already covered.
+    ``score=False`` skips the metrics but the timings (the swath buffers of a long route cost as
+    much as planning it): for benchmarks that time the planning alone.
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -128,7 +131,7 @@ def plan_area(
         current = pat.endpoints(v.variant)[1]
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=notes)
     planned = time.perf_counter()
-    plan.metrics = plan_metrics(plan, spacing, width)
+    plan.metrics = plan_metrics(plan, spacing, width) if score else {}
     # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
     plan.metrics["planning_time_s"] = planned - t0
     plan.metrics["metrics_time_s"] = time.perf_counter() - planned
@@ -147,7 +150,7 @@ def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) 
         inset = min(clearance, nearest - 1e-4)
     shrunk = area.buffer(-inset) if inset > 0 else area
     ok = inset >= 0.95 * clearance and isinstance(shrunk, Polygon) and not shrunk.is_empty
-    if ok and all(shrunk.covers(Point(e)) for e in ends):
+    if ok and (not ends or bool(shapely.covers(shrunk, shapely.points(np.asarray(ends))).all())):
         return shrunk, []
     return area, [f"transits keep no clearance: the area shrunk by {clearance} m falls apart or leaves "
                   "pattern ends outside it (a passage narrower than the robot?)"]

@@ -129,14 +129,71 @@ def split_pinches(cycle: list[int], pts: np.ndarray) -> list[list[int]]:
 
 
 def finish_cells(cycles: list[list[int]], pts: np.ndarray, min_area: float = 0.0) -> list[list[int]]:
-    """Cleaned, pinch-free cycles of positive area (``> min_area``)."""
+    """Cleaned, pinch-free cycles of positive area (``> min_area``).
+
+    Most cycles need no cleaning: one vectorised pass over all their vertices finds those where
+    :func:`clean_cycle` would drop a vertex (a repeat, a near-coincident point, a spike) or
+    :func:`split_pinches` would split (a coordinate met twice); only those take the per-vertex
+    Python path, the rest are kept as they are when their area exceeds ``min_area``."""
+    if not cycles:
+        return []
+    if sum(len(c) for c in cycles) < 400:  # the vectorised pass costs more than it saves
+        simple = (np.zeros(len(cycles), dtype=bool), np.zeros(len(cycles)))
+    else:
+        simple = _clean_already(cycles, pts)
     out = []
-    for cyc in cycles:
+    for cyc, ok, area in zip(cycles, *simple, strict=True):
+        if ok:
+            if area > min_area:
+                out.append(list(cyc))
+            continue
         for part in split_pinches(clean_cycle(cyc, pts), pts):
             part = clean_cycle(part, pts)
             if len(part) >= 3 and cycle_area(part, pts) > min_area:
                 out.append(part)
     return out
+
+
+def _clean_already(cycles: list[list[int]], pts: np.ndarray, rel_tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """(ok, area) per cycle: ok where neither :func:`clean_cycle` nor :func:`split_pinches`
+    would change it (the same tests, vectorised over every vertex of every cycle)."""
+    lens = np.array([len(c) for c in cycles], dtype=np.int64)
+    ok = lens >= 3
+    area = np.zeros(len(cycles))
+    if not ok.any():
+        return ok, area
+    flat = np.fromiter((v for c in cycles for v in c), dtype=np.int64, count=int(lens.sum()))
+    first = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    cyc = np.repeat(np.arange(len(cycles)), lens)
+    k = np.arange(len(flat)) - first[cyc]
+    nxt = first[cyc] + (k + 1) % np.maximum(lens[cyc], 1)
+    prv = first[cyc] + (k - 1) % np.maximum(lens[cyc], 1)
+    b = pts[flat]
+    a = pts[flat[prv]]
+    c = pts[flat[nxt]]
+    safe = np.minimum(first, len(flat) - 1)  # reduceat starts (empty cycles are never ok)
+    ext = np.maximum(np.maximum.reduceat(b[:, 0], safe) - np.minimum.reduceat(b[:, 0], safe),
+                     np.maximum.reduceat(b[:, 1], safe) - np.minimum.reduceat(b[:, 1], safe))
+    eps = rel_tol * np.maximum(ext, 1e-300)[cyc]
+    e1, e2 = b - a, c - b
+    drop = (flat[prv] == flat) | ((np.abs(e1[:, 0]) <= eps) & (np.abs(e1[:, 1]) <= eps))
+    back = (e1[:, 0] * e2[:, 0] + e1[:, 1] * e2[:, 1]) <= 0
+    ac = c - a
+    dac = np.hypot(ac[:, 0], ac[:, 1])
+    cross = np.abs(ac[:, 0] * e1[:, 1] - ac[:, 1] * e1[:, 0])
+    drop |= back & ((dac <= eps) | (cross <= eps * dac))
+    bad = np.zeros(len(cycles), dtype=bool)
+    np.logical_or.at(bad, cyc, drop)
+    # a coordinate met twice in one cycle (same id, or two ids at one place): a pinch
+    _, key = np.unique(b, axis=0, return_inverse=True)
+    pair = np.unique(np.column_stack((cyc, key.ravel())), axis=0)
+    counts = np.bincount(pair[:, 0], minlength=len(cycles))
+    bad |= counts != lens
+    ok &= ~bad
+    cross_sum = b[:, 0] * c[:, 1] - c[:, 0] * b[:, 1]
+    area = 0.5 * np.add.reduceat(cross_sum, safe)
+    area[lens == 0] = 0.0
+    return ok, area
 
 
 def hull_widths(parts: list[np.ndarray]) -> np.ndarray:

@@ -316,8 +316,13 @@ class BCD(Decomposer):
         if convex:
             pattern, spacing, width = context.pattern, context.spacing, context.coverage_width
 
+            memo: dict[tuple[int, ...], float] = {}  # both merge passes ask about the same cells
+
             def cost(ids: list[int]) -> float:
-                return float(pattern.cost(Polygon(world[ids]), spacing, width))
+                key = tuple(ids)
+                if key not in memo:
+                    memo[key] = float(pattern.cost(Polygon(world[ids]), spacing, width))
+                return memo[key]
 
             cells = greedy_merge(cells, world, cost)
             if self.params.merge_concavity > 0:
