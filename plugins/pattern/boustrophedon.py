@@ -142,6 +142,27 @@ def outer_side_line(
     return chord
 
 
+def clip_beyond_chord(lines: np.ndarray, chord: np.ndarray, top: bool, width: float) -> np.ndarray:
+    """Horizontal lines (n, 2, 2) of the sweep frame cut where they enter the swath of a tilted
+    outer ``chord`` (above it for ``top``): the chord sweeps that band along the side, the inner
+    lines end at its edge as they would at a wall. Lines wholly inside it come back NaN."""
+    (x0, y0), (x1, y1) = chord
+    slope = (y1 - y0) / (x1 - x0)
+    half = width / 2.0 * math.hypot(1.0, slope)  # half a swath, measured across the horizontal lines
+    out = lines.copy()
+    y = lines[:, 0, 1]
+    # keep y <= chord(x) - half (top) or y >= chord(x) + half (bottom): a bound on x per line
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_edge = x0 + ((y + half if top else y - half) - y0) / slope
+    keep_right = (slope > 0) == top  # the chord rises to the right above the line: keep the right part
+    lo = np.where(keep_right, np.maximum(lines[:, 0, 0], x_edge), lines[:, 0, 0])
+    hi = np.where(keep_right, lines[:, 1, 0], np.minimum(lines[:, 1, 0], x_edge))
+    gone = hi <= lo + 1e-9
+    out[:, 0, 0], out[:, 1, 0] = lo, hi
+    out[gone] = np.nan
+    return out
+
+
 def wall_edges(ring: np.ndarray, area: Polygon) -> np.ndarray:
     """Which edges of ``ring`` (n, 2) lie on the boundary of ``area``: (n,) bool."""
     b = np.roll(ring, -1, axis=0)
@@ -192,7 +213,7 @@ class Boustrophedon(PatternPlanner):
         if hi - lo > width + 1e-12 and max_tilt > 0:
             walls = None if area is None else wall_edges(hull, area)
             for top in (False, True):
-                chord = outer_side_line(ring, top, width, max_tilt, 2.0 * spacing, walls)
+                chord = outer_side_line(ring, top, width, max_tilt, followable=walls)
                 if chord is not None:
                     sides[int(top)] = chord
             if len(sides) == 2 and segments_cross(sides[0], sides[1]):
@@ -213,8 +234,9 @@ class Boustrophedon(PatternPlanner):
         local = np.stack([np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1)
         if len(ys) >= 2:
             for top, chord in sides.items():
+                local[1:-1] = clip_beyond_chord(local[1:-1], chord, top, width)
                 local[-1 if top else 0] = chord
-        ok = np.isfinite(local).all(axis=(1, 2))
+        ok = np.isfinite(local).all(axis=(1, 2)) & (np.abs(local[:, 1, 0] - local[:, 0, 0]) > 1e-9)
         world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
         return angle, world
 

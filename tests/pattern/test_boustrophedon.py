@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon, box
+from shapely.geometry import LineString, Polygon, box
 
 from covplan.metrics import coverage_figures
 from covplan_plugins.pattern.boustrophedon import (
@@ -80,3 +80,22 @@ def test_a_line_grazing_a_hole_corner_is_kept_whole_where_the_robot_fits():
     # where the robot itself does not fit past the hole, the longest piece is all that is left
     tight = Boustrophedon().pattern(cell, 0.5, 0.5, 0, area, clearance=0.5)
     assert all(abs(ln[1, 0] - ln[0, 0]) < 9.0 for ln in tight.lines if ln[0, 1] > 1.75)
+
+
+#: paper area 2: its long right wall meets the sweeps at 8 degrees, with a 1.4 m drop across them
+PAPER_AREA_2 = Polygon([(7.66, 14.2), (0.0, 10.37), (1.46, 0.0), (9.63, 2.73), (10.49, 4.54)])
+
+
+def test_inner_lines_end_at_the_swath_edge_of_a_followed_side():
+    width = 0.5
+    pattern = Boustrophedon().pattern(PAPER_AREA_2, width, width, 0, PAPER_AREA_2)
+    wall = LineString([(7.66, 14.2), (10.49, 4.54)])
+    outer = min(pattern.lines, key=lambda ln: wall.distance(LineString(ln)) + LineString(ln).hausdorff_distance(wall))
+    assert LineString(outer).hausdorff_distance(wall) < 0.5 * width + 0.8  # runs along the wall
+    chord = LineString(outer)
+    run_on = BoustrophedonParams().overlap_edges * width  # line ends run on this far past cell edges
+    for ln in pattern.lines:
+        if ln is not outer:
+            assert chord.distance(LineString(ln)) >= width / 2 - run_on - 1e-6  # not inside its swath
+    assert _cover(PAPER_AREA_2, width) >= 0.995
+    assert _cover(PAPER_AREA_2, width) > _cover(PAPER_AREA_2, width, follow_side_deg=0.0)
