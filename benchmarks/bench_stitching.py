@@ -3,7 +3,8 @@
 1. Stitching on synthetic instances (rectangular cells of 1-4 sweep lines on a jittered grid, in
    a room with pillars so transits bend): for 5, 10, 12 cells the time of every stitcher and its
    route's gap to the exact optimum (Held-Karp with variants); for 50 and 200 cells the times and
-   the route lengths relative to ``optimal``'s heuristic.
+   the route lengths relative to ``optimal``'s heuristic; for 200 and 600 cells the lazy
+   modified_tsp and the candidate-list classic_tsp against their full-matrix / dense versions.
 2. Transit: OMPL (RRTConnect + simplify + exact segment validator) vs the visibility graph on the
    areas in ../shared/data/areas: per area, random point pairs whose straight segment is blocked;
    link time and length ratio OMPL / visibility (exact optimum).
@@ -26,9 +27,16 @@ from shapely.geometry.polygon import orient
 
 from covplan.area import geojson_features
 from covplan.types import CellPattern
-from covplan_plugins.stitching._tsp import gtsp_tables, held_karp, route_cost
-from covplan_plugins.stitching.classic_tsp import ClassicTsp
-from covplan_plugins.stitching.modified_tsp import ModifiedTsp
+from covplan_plugins.stitching._tsp import (
+    endpoint_table,
+    gtsp_tables,
+    held_karp,
+    pair_costs,
+    route_cost,
+    variant_lengths,
+)
+from covplan_plugins.stitching.classic_tsp import ClassicTsp, ClassicTspParams
+from covplan_plugins.stitching.modified_tsp import ModifiedTsp, ModifiedTspParams
 from covplan_plugins.stitching.optimal import Optimal, OptimalParams
 from covplan_plugins.transit.ompl_transit import OmplParams, OmplTransit
 from covplan_plugins.transit.visibility import Visibility
@@ -109,6 +117,40 @@ def bench_stitching(quick: bool) -> None:
         )
 
 
+def route_length(visits, pats, start: np.ndarray, tr) -> float:
+    """Exact length of a stitched route: its transits (pair queries) plus the variants' own."""
+    st, en = endpoint_table(pats)
+    w = variant_lengths(pats)
+    a = np.vstack([np.asarray(start, dtype=float).reshape(1, 2)] + [en[v.cell, v.variant][None] for v in visits[:-1]])
+    b = np.array([st[v.cell, v.variant] for v in visits])
+    return float(pair_costs(tr, a, b).sum() + sum(w[v.cell, v.variant] for v in visits))
+
+
+def bench_many_cells(quick: bool) -> None:
+    """Hundreds of cells: the lazy 4n x 4n greedy against the full matrix, and classic_tsp on
+    candidate lists against its dense 2-opt (where the dense one is affordable)."""
+    print("\n## Stitching: many cells (CPU s, best of 1; route length incl. variant lengths)\n")
+    print("| cells | reflex vertices | stitcher | CPU s | wall s | route m | / modified |")
+    print("|---|---|---|---|---|---|---|")
+    for n in (200,) if quick else (200, 600):
+        pats, start, area = instance(n, 0)
+        runs = [("modified_tsp (lazy)", ModifiedTsp()), ("classic_tsp (candidate lists)", ClassicTsp())]
+        if n <= 200:
+            runs += [("modified_tsp (full matrix)", ModifiedTsp(ModifiedTspParams(matrix="full"))),
+                     ("classic_tsp (dense)", ClassicTsp(ClassicTspParams(dense_limit=10**6)))]
+        base = None
+        for label, st in runs:
+            tr = Visibility()
+            tr.prepare(area, 0)  # a fresh transit each time: no cached visibility carried over
+            t, w = time.process_time(), time.perf_counter()
+            vis = st.stitch(pats, start, tr)
+            cpu, wall = time.process_time() - t, time.perf_counter() - w
+            length = route_length(vis, pats, start, tr)
+            base = base or length
+            print(f"| {n} | {tr.n_graph_vertices} | {label} | {cpu:.2f} | {wall:.2f} | {length:.1f} | "
+                  f"{length / base:.4f} |", flush=True)
+
+
 def blocked_pairs(area: Polygon, k: int, seed: int) -> np.ndarray:
     """Up to ``k`` random pairs of free points whose straight segment leaves the area."""
     rng = np.random.default_rng(seed)
@@ -176,6 +218,7 @@ def main() -> None:
     args = ap.parse_args()
     if not args.skip_stitching:
         bench_stitching(args.quick)
+        bench_many_cells(args.quick)
     if not args.skip_ompl:
         bench_transit(args.quick)
 

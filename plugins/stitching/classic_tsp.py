@@ -14,10 +14,10 @@ from covplan_plugins.stitching._tsp import (
     LazyCosts,
     endpoint_table,
     held_karp,
+    lazy_argmin,
     lazy_greedy,
     local_search,
     nearest_neighbour,
-    pair_costs,
     point_costs,
     representative_points,
     sparse_local_search,
@@ -76,9 +76,9 @@ class ClassicTsp(Stitcher):
         st, en = endpoint_table(patterns)
         visits: list[Visit] = []
         current = np.asarray(start, dtype=float)
+        everyone = np.ones(st.shape[1], dtype=bool)
         for cell in order:
-            costs = pair_costs(transit, np.repeat(current.reshape(1, 2), 4, axis=0), st[cell])
-            k = int(np.argmin(costs))
+            k, _ = lazy_argmin(transit, current, st[cell], everyone)  # = argmin of the exact costs
             visits.append(Visit(int(cell), k))
             current = en[cell, k]
         return visits

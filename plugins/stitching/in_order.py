@@ -8,7 +8,7 @@ import numpy as np
 
 from covplan.interfaces import Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
-from covplan_plugins.stitching._tsp import pair_costs
+from covplan_plugins.stitching._tsp import lazy_argmin
 
 
 class InOrder(Stitcher):
@@ -23,8 +23,7 @@ class InOrder(Stitcher):
         current = np.asarray(start, dtype=float)
         for i, pat in enumerate(patterns):
             starts = np.array([pat.endpoints(k)[0] for k in range(4)])
-            costs = pair_costs(transit, np.repeat(current.reshape(1, 2), 4, axis=0), starts)
-            k = int(np.argmin(costs))
+            k, _ = lazy_argmin(transit, current, starts, np.ones(len(starts), dtype=bool))
             visits.append(Visit(i, k))
             current = pat.endpoints(k)[1]
         return visits
