@@ -117,16 +117,19 @@ def representative_points(patterns: Sequence[CellPattern], free=None) -> np.ndar
 # ----- lazy exact costs (many cells) -----------------------------------------------------------
 
 
-def pair_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def pair_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray, bound: float | None = None) -> np.ndarray:
     """Exact transit cost of every pair a[i] -> b[i]: the transit's own elementwise query when it
     has one (the visibility transit: free segments cost their length, only blocked ones run
-    Dijkstra), else entries of its cost matrix over the distinct points."""
+    Dijkstra), else entries of its cost matrix over the distinct points. With ``bound``, costs
+    not below it may be returned as inf (the caller only needs to know they are not below)."""
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
     if not len(a):
         return np.zeros(0)
     fast = getattr(transit, "pair_costs", None)
     if fast is not None:
+        if bound is not None and np.isfinite(bound):
+            return np.asarray(fast(a, b, bound=bound), dtype=float)
         return np.asarray(fast(a, b), dtype=float)
     us, inv_a = np.unique(a, axis=0, return_inverse=True)
     ut, inv_b = np.unique(b, axis=0, return_inverse=True)
@@ -162,7 +165,9 @@ def lazy_argmin(
             need = blocked & (c <= min(best_cost, low))
             c[blocked & ~need] = INF
             if need.any():
-                c[need] = pair_costs(transit, np.repeat(o, int(need.sum()), axis=0), targets[cand[need]])
+                # a blocked target matters only if it beats the best so far: a bounded query
+                c[need] = pair_costs(transit, np.repeat(o, int(need.sum()), axis=0), targets[cand[need]],
+                                     bound=min(best_cost, low))
         else:
             c = pair_costs(transit, np.repeat(o, len(cand), axis=0), targets[cand])
         low = float(c.min()) if len(c) else INF

@@ -157,7 +157,9 @@ class Visibility(TransitPlanner):
             out[s : s + _CHUNK] = shapely.covers(self._free, shapely.linestrings(seg))
         return out
 
-    def _points_to_vertices(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _points_to_vertices(
+        self, pts: np.ndarray, restrict: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(point index, vertex index, length) of every free, tangent point-vertex segment.
 
         Per point the answer is cached (stitching asks about the same cell corners again and
@@ -193,6 +195,10 @@ class Visibility(TransitPlanner):
             self._pv_cache.clear()
             return self._points_to_vertices(pts)
         got = [self._pv_cache[key] for key in keys]
+        if restrict is not None:
+            allowed = np.zeros(m, dtype=bool)
+            allowed[restrict] = True
+            got = [(gv[allowed[gv]], gd[allowed[gv]]) for gv, gd in got]
         counts = np.array([len(g[0]) for g in got], dtype=int)
         p = np.repeat(np.arange(len(pts)), counts)
         v = np.concatenate([g[0] for g in got]) if got else np.zeros(0, int)
@@ -281,13 +287,18 @@ class Visibility(TransitPlanner):
             out[~out] = self._segments_free(a[~out], b[~out])
         return out
 
-    def pair_costs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def pair_costs(self, a: np.ndarray, b: np.ndarray, bound: np.ndarray | float | None = None) -> np.ndarray:
         """Exact transit cost of every pair a[i] -> b[i] (elementwise, not a matrix).
 
         A free segment costs its length; a blocked one bends at reflex vertices: one multi-source
         Dijkstra from the distinct blocked sources over graph + source out-edges, then per pair
         the cheapest of the target's visible vertices. Equal to :meth:`cost_matrix` entries, at a
         cost that grows with the number of pairs rather than sources x targets.
+
+        With ``bound`` (per pair or one number), a blocked pair whose cost is not below it may
+        come back as ``inf`` ("at least the bound"): only reflex vertices inside the ellipse
+        |a v| + |v b| < bound can be on such a path, so only those are tested (a nearest-first
+        search that already holds a cheaper candidate asks exactly this).
         """
         a = np.asarray(a, dtype=float).reshape(-1, 2)
         b = np.asarray(b, dtype=float).reshape(-1, 2)
@@ -299,6 +310,11 @@ class Visibility(TransitPlanner):
         blocked = np.flatnonzero(~free)
         if not len(blocked):
             return out
+        if bound is not None:
+            lim = np.broadcast_to(np.asarray(bound, dtype=float), (len(a),))[blocked]
+            if np.isfinite(lim).all():
+                out[blocked] = self._bounded(a[blocked], b[blocked], lim)
+                return out
         us, s_of = np.unique(a[blocked], axis=0, return_inverse=True)
         ut, t_of = np.unique(b[blocked], axis=0, return_inverse=True)
         s_of, t_of = s_of.ravel(), t_of.ravel()
@@ -326,6 +342,58 @@ class Visibility(TransitPlanner):
             raise PlanningError("some transit points cannot be connected inside the area (disconnected free space)")
         out[blocked] = best
         return out
+
+    def _bounded(self, a: np.ndarray, b: np.ndarray, lim: np.ndarray) -> np.ndarray:
+        """Costs of blocked pairs, exact where below ``lim``, else inf; per distinct source, over
+        the reflex vertices inside the pairs' ellipses only (uncached visibility tests)."""
+        out = np.full(len(a), np.inf)
+        m = len(self._v)
+        if m == 0:
+            return out
+        r0, c0, w0 = self._graph
+        us, s_of = np.unique(a, axis=0, return_inverse=True)
+        for si in range(len(us)):
+            rows = np.flatnonzero(s_of.ravel() == si)
+            s, t, u = us[si], b[rows], lim[rows] * (1 + 1e-12) + 1e-12
+            ds = np.hypot(self._v[:, 0] - s[0], self._v[:, 1] - s[1])
+            dt = np.hypot(self._v[None, :, 0] - t[:, 0:1], self._v[None, :, 1] - t[:, 1:2])  # (k, m)
+            inside = (ds[None, :] + dt) < u[:, None]
+            sub = np.flatnonzero(inside.any(axis=0))
+            if not len(sub):
+                continue
+            sp, sv, sd = self._visible(s[None, :], sub)
+            if not len(sv):
+                continue
+            keep = np.zeros(m, dtype=bool)
+            keep[sub] = True
+            e = keep[r0] & keep[c0]
+            g = coo_matrix((np.maximum(np.concatenate([w0[e], sd]), 1e-300),
+                            (np.concatenate([r0[e], np.full(len(sv), m)]), np.concatenate([c0[e], sv]))),
+                           shape=(m + 1, m + 1)).tocsr()
+            dist = dijkstra(g, directed=True, indices=m, limit=float(u.max()))[:m]
+            tp, tv, td = self._visible(t, sub)
+            best = np.full(len(rows), np.inf)
+            np.minimum.at(best, tp, dist[tv] + td)
+            best[best >= u] = np.inf
+            out[rows] = best
+        return out
+
+    def _visible(self, pts: np.ndarray, sub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point index, vertex index, length) of free, tangent segments from each point to the
+        vertices ``sub``: from the cache where the point is in it, else tested now (not cached)."""
+        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
+        if all(k in self._pv_cache for k in keys):
+            return self._points_to_vertices(pts, restrict=sub)
+        p, v = np.nonzero(np.ones((len(pts), len(sub)), dtype=bool))
+        v = sub[v]
+        dx, dy = pts[p, 0] - self._v[v, 0], pts[p, 1] - self._v[v, 1]
+        ok = ~_separates(dx[:, None], dy[:, None], self._u[v], self._eps)[:, 0]
+        p, v = p[ok], v[ok]
+        d = np.linalg.norm(pts[p] - self._v[v], axis=1)
+        same = d <= 1e-12
+        free = np.ones(len(p), dtype=bool)
+        free[~same] = self._segments_free(pts[p[~same]], self._v[v[~same]])
+        return p[free], v[free], d[free]
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> float:
         return float(self.cost_matrix(np.asarray(a).reshape(1, 2), np.asarray(b).reshape(1, 2))[0, 0])

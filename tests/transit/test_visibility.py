@@ -188,3 +188,23 @@ def test_graph_matches_the_all_pairs_tangent_filter():
         rows, cols, _ = t._graph
         got = {(int(a), int(b)) for a, b in zip(rows, cols, strict=True) if a < b}
         assert got == want
+
+
+def test_bounded_pair_costs_exact_below_the_bound():
+    """With a bound, a blocked pair costs exactly its transit below it and 'at least the bound'
+    (inf) otherwise; free pairs always cost their length."""
+    area = _rooms()
+    t = Visibility()
+    t.prepare(area, 0)
+    pts = _random_free_points(area, 24, seed=5)
+    i, j = np.meshgrid(np.arange(len(pts)), np.arange(len(pts)), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    exact = t.pair_costs(pts[i], pts[j])
+    fresh = Visibility()
+    fresh.prepare(area, 0)  # nothing cached: the ellipse-restricted tests run
+    for bound in (5.0, 12.0, 30.0):
+        got = fresh.pair_costs(pts[i], pts[j], bound=bound)
+        below = exact < bound
+        assert np.allclose(got[below], exact[below], rtol=1e-12, atol=1e-12)
+        assert np.all(np.isinf(got[~below]) | (got[~below] >= bound))
+    assert np.isinf(fresh.pair_costs(pts[i], pts[j], bound=exact.max() / 4)).any()
