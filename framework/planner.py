@@ -148,7 +148,10 @@ def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) 
     if ends:
         nearest = float(shapely.distance(area.boundary, shapely.points(np.asarray(ends))).min())
         inset = min(clearance, nearest - 1e-4)
-    shrunk = area.buffer(-inset) if inset > 0 else area
+    # 8 segments per quarter circle (GEOS: 16) round the corners of obstacles: their chords come
+    # at most 0.5 % of the inset closer to the corner, and the visibility graph has a third
+    # fewer reflex vertices to pair (a 1000-vertex area with 20 holes: 2562 -> 1620)
+    shrunk = area.buffer(-inset, quad_segs=8) if inset > 0 else area
     ok = inset >= 0.95 * clearance and isinstance(shrunk, Polygon) and not shrunk.is_empty
     if ok and (not ends or bool(shapely.covers(shrunk, shapely.points(np.asarray(ends))).all())):
         return shrunk, []
