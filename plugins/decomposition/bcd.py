@@ -88,8 +88,9 @@ class BCDParams(Options):
         le=0.5,
         description=(
             "for 'convex': also merge neighbours whose union is nearly convex, its boundary within this "
-            "fraction of the coverage width of its convex hull (0: exactly convex cells). A jagged wall "
-            "otherwise leaves a cut at every reflex vertex: hundreds of cells thinner than a swath"
+            "fraction of the coverage width of its convex hull, with two sweep spacings of slack on the MSA "
+            "criterion (0: exactly convex cells). A jagged wall otherwise leaves a cut at every reflex "
+            "vertex: hundreds of cells thinner than a swath"
         ),
     )
 

@@ -67,8 +67,8 @@ class MSAEarClipParams(Options):
         le=0.5,
         description=(
             "beyond the paper: after the post-merge, also merge neighbours whose union is nearly convex, its "
-            "boundary within this fraction of the coverage width of its convex hull (0, the default: the "
-            "paper's convex cells)"
+            "boundary within this fraction of the coverage width of its convex hull, with two sweep spacings "
+            "of slack on the MSA criterion (the cell change a merge saves); 0, the default: the paper's convex cells"
         ),
     )
 
