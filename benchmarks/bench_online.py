@@ -1,7 +1,8 @@
 """The closed loop on the simulation scenarios (missions/sim/*.yaml) with each SLAM plugin.
 
 Prints one row per (scenario, SLAM): actual coverage of the reachable true area, re-plans,
-collisions, ATE, loop-closure error, simulated duration, wall time and the real-time factor.
+collisions, guard stops (forward motion refused by the SLAM map), skipped legs, ATE, loop-closure
+error, simulated duration, wall time and the real-time factor.
 Run on demand (minutes): ``.venv/bin/python benchmarks/bench_online.py [--slam odometry ...]
 [--scenario s1 ...] [--max-duration S]``.
 """
@@ -33,8 +34,8 @@ def main() -> None:
     files = sorted((REPO / "missions" / "sim").glob("s*.yaml"))
     if args.scenario:
         files = [f for f in files if any(f.name.startswith(p) for p in args.scenario)]
-    cols = ["coverage_ratio_actual", "replans", "collisions", "ate_rmse_m", "loop_closure_error_m",
-            "loop_closure_error_deg", "duration_s", "wall_time_s"]
+    cols = ["coverage_ratio_actual", "replans", "collisions", "guard_stops", "skipped_legs", "ate_rmse_m",
+            "loop_closure_error_m", "loop_closure_error_deg", "duration_s", "wall_time_s"]
     print(f"{'scenario':<24} {'slam':<16} " + " ".join(f"{c[:14]:>14}" for c in cols) + f" {'x real time':>12}")
     rows = []
     for f in files:

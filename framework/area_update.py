@@ -260,13 +260,16 @@ class WallFix:
 
 
 def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.ndarray, *,
-               reach: float = 0.8, end_margin: float = 0.25, window: float = 0.8, gate: float = 0.12,
+               reach: float = 0.8, overhang: float = 0.5, end_margin: float = 0.1, window: float = 0.8,
+               gate: float = 0.12,
                max_angle_deg: float = 8.0, min_points: int = 12, max_rms: float = 0.03) -> list[WallFix]:
     """Mapped walls near the pose, measured in a scan (robot-frame ``points``).
 
-    For each map edge whose foot from the pose lies within ``reach`` and at least ``end_margin``
-    from the edge's ends: the scan points within ``gate`` of where the wall should be (and within
-    ``window`` of the foot along it) get a total-least-squares line. Its distance from the robot
+    For each map edge whose line passes within ``reach`` of the pose, its foot on the line at most
+    ``overhang`` beyond the edge's ends (passing a corner, the wall ahead already counts): the scan
+    points within ``gate`` of where the wall should be, on the edge at least ``end_margin`` from its
+    ends (not the crossing wall at a corner) and within ``window`` of the foot along it, get a
+    total-least-squares line. Its distance from the robot
     does not depend on the heading estimate (the scan rotates about the robot), so comparing it
     with the estimated distance measures the position error across the wall. Lines off the
     expected direction by more than ``max_angle_deg``, with too few points or a residual above
@@ -283,7 +286,7 @@ def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.n
     t = np.einsum("ij,ij->i", here - a, u)
     foot = a + t[:, None] * u
     dist = np.linalg.norm(foot - here, axis=1)
-    near = (dist < reach) & (dist > 1e-6) & (t >= end_margin) & (t <= length - end_margin)
+    near = (dist < reach) & (dist > 1e-6) & (t >= -overhang) & (t <= length + overhang)
     if not near.any():
         return []
     c, s = math.cos(th), math.sin(th)
@@ -293,7 +296,8 @@ def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.n
         n = (foot[k] - here) / dist[k]
         across = (world - here) @ n
         along = (world - foot[k]) @ u[k]
-        sel = (np.abs(across - dist[k]) < gate) & (np.abs(along) < window) & (along > -t[k]) & (along < length[k] - t[k])
+        on_edge = (along > end_margin - t[k]) & (along < length[k] - t[k] - end_margin)
+        sel = (np.abs(across - dist[k]) < gate) & (np.abs(along) < window) & on_edge
         if sel.sum() < min_points:
             continue
         q = world[sel]
@@ -309,3 +313,13 @@ def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.n
         measured = abs(float((centre - here) @ normal))
         out.append(WallFix(n, float(dist[k] - measured), int(sel.sum()), rms))
     return out
+
+
+def distance_to_edges(edges: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance from each of ``points`` (n, 2) to the nearest of ``edges`` (E, 4), metres."""
+    p = np.asarray(points, float).reshape(-1, 1, 2)
+    a, b = edges[None, :, :2], edges[None, :, 2:]
+    d = b - a
+    t = np.clip(((p - a) * d).sum(axis=2) / (d * d).sum(axis=2), 0.0, 1.0)
+    q = a + t[..., None] * d
+    return np.linalg.norm(p - q, axis=2).min(axis=1)

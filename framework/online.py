@@ -279,7 +279,9 @@ class CoverageLoop:
         return v, w
 
     def _clearance(self):
-        """(grid, metres from each cell to the nearest occupied cell of the SLAM map), or None."""
+        """(grid, metres from each cell to the nearest occupied cell of the SLAM map that the
+        mission map does not explain), or None. The mapped walls are guarded against exactly, with
+        the map's own edges (:meth:`_guard_blocks`): the SLAM grid blurs them by a cell or so."""
         grid, states = self._map()
         if grid is None or states is None:
             return None
@@ -287,29 +289,45 @@ class CoverageLoop:
         if cached is None or cached[0] is not states:
             from scipy import ndimage
 
-            from covplan.grid import OCCUPIED
+            from covplan.area_update import unmapped_occupied
 
-            occ = states == OCCUPIED
+            occ = unmapped_occupied(grid, self.plan.area, states=states)
             dist = ndimage.distance_transform_edt(~occ) * grid.resolution if occ.any() else None
             cached = (states, grid, dist)
             self._clear_cache = cached
         return None if cached[2] is None else (cached[1], cached[2])
 
     def _guard_blocks(self, v: float) -> bool:
-        """True when driving on would bring the centre within the radius of an occupied cell."""
+        """True when driving on would bring the centre within the robot radius of a wall of the
+        mission map (by the follower's pose) or of an unmapped occupied cell of the SLAM map (by
+        the SLAM pose, in the map's own frame), and closer to it than it is now."""
+        step = v * self.online.dt + self.guard_lookahead
+        # never past the stop point the controller is heading for (a sweep end facing a wall)
+        remaining = getattr(self.controller, "leg_remaining", None)
+        if remaining is not None:
+            step = min(step, float(remaining) + 0.01)
+        radius = self.mission.robot.radius
+
+        def ahead(pose: Pose2D) -> np.ndarray:
+            return np.array([[pose.x, pose.y],
+                             [pose.x + step * math.cos(pose.theta), pose.y + step * math.sin(pose.theta)]])
+
+        if len(self._all_walls):
+            from covplan.area_update import distance_to_edges
+
+            here, there = distance_to_edges(self._all_walls, ahead(self.follow_pose()))
+            if there < radius and there < here:
+                return True
         cl = self._clearance()
         if cl is None:
             return False
         grid, dist = cl
-        e = self.slam.pose
-        step = v * self.online.dt + self.guard_lookahead
-        pts = np.array([[e.x, e.y], [e.x + step * math.cos(e.theta), e.y + step * math.sin(e.theta)]])
-        c = grid.world_to_cell(pts)
+        c = grid.world_to_cell(ahead(self.slam.pose))
         h, w = dist.shape
         if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
             return False
-        here, ahead = dist[c[:, 1], c[:, 0]]
-        return bool(ahead < self.mission.robot.radius and ahead < here)
+        here, there = dist[c[:, 1], c[:, 0]]
+        return bool(there < radius and there < here)
 
     def _on_guard(self, now: float) -> None:
         """Forward motion refused; held too long without progress: detour or skip the leg."""
@@ -347,7 +365,7 @@ class CoverageLoop:
         grid, _ = self._map()
         e = self.slam.pose
         here = np.array([e.x, e.y])
-        reach = _union_reach(self.plan.area, grid, self.safety_margin, here)
+        reach = _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius)
         seg = self._route[k]
         link = self._transit_link(here, seg.points[-1], reach)
         if link is None:
@@ -561,6 +579,7 @@ class CoverageLoop:
         from covplan.area_update import map_edges
 
         self._walls = map_edges(self.plan.area, min_length=0.6)
+        self._all_walls = map_edges(self.plan.area)
         self._wall_fix = np.zeros(2)
         self._wall_fix_t = -math.inf
         self._wall_fix_count, self._wall_fix_max, self._wall_fix_sum = 0, 0.0, 0.0
@@ -817,7 +836,7 @@ class CoverageLoop:
         width = self.mission.robot.coverage_width
         # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
         covered = self.coverage.covered_polygon()
-        reach = _union_reach(self.plan.area, grid, self.safety_margin, here)
+        reach = _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius)
         left = reach.difference(covered) if not covered.is_empty else reach
         reg = self._registry()
         segments: list[Segment] = []
@@ -829,7 +848,9 @@ class CoverageLoop:
 
         try:
             sub = plan_area(
-                reach.simplify(0.05), _nearest_inside(reach, here),
+                # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
+                # outline of a closed door leaves notches that split the room into slivers
+                reach.simplify(self.safety_margin), _nearest_inside(reach, here),
                 decomposer=instantiate(self.mission, "decomposition", reg),
                 pattern=instantiate(self.mission, "pattern", reg),
                 stitcher=instantiate(self.mission, "stitching", reg),
@@ -1037,7 +1058,7 @@ def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
     return np.array([q.x, q.y])
 
 
-def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray):
+def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: float | None = None):
     """The free space the robot can reach: the mission area less the obstacles the map does not
     know (``margin`` kept from them), the piece holding the robot.
 
@@ -1058,7 +1079,12 @@ def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray):
     if piece is None:
         return area
     grown = piece.buffer(band, join_style="mitre").intersection(area)
-    return reachable_component(grown, here) or piece
+    grown = reachable_component(grown, here) or piece
+    # open by the robot radius: spikes into a doorway the obstacle half closes, narrower than the
+    # robot, are no free space to plan in (they made the re-planned cells slivers swept diagonally)
+    r = 0.17 if radius is None else radius
+    opened = grown.buffer(-r, join_style="mitre").buffer(r, join_style="mitre").intersection(grown)
+    return (reachable_component(opened, here) or grown) if not opened.is_empty else grown
 
 
 def _dedupe(path: np.ndarray) -> np.ndarray:

@@ -48,6 +48,7 @@ def test_scenario1_map_matches_world_no_replan(tmp_path, registry):
     _, result = _run(tmp_path, registry, _mission("s1-small", {"polygon": ROOM}))
     m = result.metrics
     assert m["replans"] == 0, json.loads((tmp_path / "replans.json").read_text())
+    assert m["guard_stops"] == 0 and m["skipped_legs"] == 0  # sweep ends facing a wall are no obstacle
     assert m["coverage_ratio_actual"] >= 0.97
     assert m["collisions"] == 0
     assert (tmp_path / "coverage.csv").read_text().startswith("t,covered_ratio,covered_m2\n")
@@ -218,3 +219,39 @@ def test_guard_never_drives_into_the_slam_map(tmp_path, registry, monkeypatch, g
 
 def mission_radius(d) -> float:
     return load_mission(d).robot.radius
+
+
+def test_reach_past_a_closed_door_is_one_clean_room():
+    """The free space re-planned after a closed door: the left room, no spikes into the doorway,
+    simplified within the margin to a plain rectangle (one cell of straight sweeps)."""
+    from covplan.grid import OccupancyGrid
+    from covplan.online import CoverageLoop, _union_reach
+
+    area = Polygon([[0, 0], [3, 0], [3, 1.2], [3.2, 1.2], [3.2, 0], [6.2, 0], [6.2, 3], [3.2, 3],
+                    [3.2, 2.2], [3, 2.2], [3, 3], [0, 3]])
+    res = 0.05
+    lo = np.full((int(3.4 / res), int(6.6 / res)), -2.0)  # all seen free
+    origin = (-0.2, -0.2)
+    ys = np.arange(lo.shape[0]) * res + origin[1] + res / 2
+    xs = np.arange(lo.shape[1]) * res + origin[0] + res / 2
+    door_col = int((3.0 + res / 2 - origin[0]) / res)
+    lo[(ys > 1.2) & (ys < 2.2), door_col] = 3.0  # the closed door's face, seen from the left
+    grid = OccupancyGrid(lo, res, origin)
+    assert xs[door_col] == pytest.approx(3.025)
+    reach = _union_reach(area, grid, CoverageLoop.safety_margin, np.array([0.5, 0.5]), 0.17)
+    assert reach.bounds[2] <= 3.0 + 1e-6, "free space leaks into the doorway"
+    assert reach.area > 0.95 * 9.0
+    simple = reach.simplify(CoverageLoop.safety_margin)
+    assert len(simple.exterior.coords) - 1 <= 6 and not simple.interiors
+
+
+def test_wall_fixes_see_the_wall_ahead_when_passing_a_corner():
+    """Under a room's corner the wall beyond it already references the pose (the robot passes the
+    corner with the clearance planned, not the estimate's error less)."""
+    from covplan.area_update import map_edges, wall_fixes
+
+    area = Polygon([[0, 0], [4, 0], [4, 2], [2, 2], [2, 4], [0, 4]])
+    scan = _scan_from(area, (1.9, 1.75, 0.0))
+    fixes = wall_fixes(scan.points(), (1.9, 1.72, 0.0), map_edges(area, 0.6))
+    up = [f for f in fixes if f.normal[1] > 0.99]
+    assert len(up) == 1 and up[0].offset == pytest.approx(0.03, abs=0.005)

@@ -91,6 +91,13 @@ class PurePursuit(Controller):
         return self._done
 
     @property
+    def leg_remaining(self) -> float:
+        """Arc length from the progress to the current leg's end (its stop point), metres."""
+        if self._done or not self._legs:
+            return 0.0
+        return max(float(self._s_cum[self._leg_range()[1]]) - self._s, 0.0)
+
+    @property
     def cross_track_error(self) -> float:
         """Distance from the last pose to the path near the current progress, metres."""
         return self._cte

@@ -120,3 +120,18 @@ def test_degenerate_paths():
     assert c.done and c.command(Pose2D(0, 0, 0)) == (0.0, 0.0)
     c.reset(np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]]))  # duplicate points are dropped
     assert not c.done and c.length == pytest.approx(1.0)
+
+
+def test_leg_remaining_is_the_arc_length_to_the_next_stop_point():
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.5, 1.0]])  # two 90 deg corners: 3 legs
+    c = PurePursuit()
+    c.reset(path)
+    assert c.leg_remaining == pytest.approx(2.0)
+    c.command(Pose2D(0.0, 0.0, 0.0))
+    c.command(Pose2D(0.8, 0.01, 0.0))
+    assert c.leg_remaining == pytest.approx(1.2, abs=1e-6)
+    c.skip_leg()  # on to the 1 m leg up
+    assert c.leg_remaining == pytest.approx(1.0)
+    c.skip_leg()
+    c.skip_leg()
+    assert c.done and c.leg_remaining == 0.0
