@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from decomp_shapes import DEGENERATE_AREAS, WIDE_AREAS, random_area
+from decomp_shapes import DEGENERATE_AREAS, WIDE_AREAS, random_area, real_areas
 from shapely.geometry import Point, Polygon
 
 from covplan.geometry import is_convex
@@ -120,3 +120,15 @@ def test_jagged_walls_give_far_fewer_cells(registry, name):
     merged = _decompose(registry, name, area, width, merge_concavity=0.02)
     assert all(is_convex(c) for c in exact)
     assert len(merged) < 0.5 * len(exact), (len(merged), len(exact))
+
+
+@pytest.mark.parametrize("name", ["bcd", "msa_ear_clip"])
+def test_merged_cells_on_the_real_areas(registry, name):
+    areas = real_areas()
+    if not areas:
+        pytest.skip("../shared/data/areas not found (set COVPLAN_SHARED_DATA)")
+    for fid, area in areas:
+        width = max(0.5, math.sqrt(area.area) / 40)
+        cells = _decompose(registry, name, area, width, merge_concavity=0.05)
+        check_partition(area, cells)
+        assert all(_depth(c) <= 0.05 * width * (1 + 1e-9) + 1e-12 for c in cells), fid
