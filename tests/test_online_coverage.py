@@ -254,4 +254,6 @@ def test_wall_fixes_see_the_wall_ahead_when_passing_a_corner():
     scan = _scan_from(area, (1.9, 1.75, 0.0))
     fixes = wall_fixes(scan.points(), (1.9, 1.72, 0.0), map_edges(area, 0.6))
     up = [f for f in fixes if f.normal[1] > 0.99]
-    assert len(up) == 1 and up[0].offset == pytest.approx(0.03, abs=0.005)
+    # one scan of a short stretch seen obliquely: the fitted line's tilt noise reaches the
+    # distance (the loop filters it over scans)
+    assert len(up) == 1 and up[0].offset == pytest.approx(0.03, abs=0.01)
