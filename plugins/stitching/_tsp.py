@@ -161,13 +161,13 @@ def lazy_argmin(
         if free_of is not None:
             # free segments cost their length: only blocked ones still below the best need a path
             blocked = ~np.asarray(free_of(np.repeat(o, len(cand), axis=0), targets[cand]), dtype=bool)
-            low = float(c[~blocked].min()) if (~blocked).any() else INF
-            need = blocked & (c <= min(best_cost, low))
+            free_best = min(best_cost, float(c[~blocked].min()) if (~blocked).any() else INF)
+            need = blocked & (c <= free_best)
             c[blocked & ~need] = INF
             if need.any():
                 # a blocked target matters only if it beats the best so far: a bounded query
                 c[need] = pair_costs(transit, np.repeat(o, int(need.sum()), axis=0), targets[cand[need]],
-                                     bound=min(best_cost, low))
+                                     bound=free_best)
         else:
             c = pair_costs(transit, np.repeat(o, len(cand), axis=0), targets[cand])
         low = float(c.min()) if len(c) else INF
