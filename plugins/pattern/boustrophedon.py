@@ -23,6 +23,13 @@ class BoustrophedonParams(Options):
     overlap_edges: float = Field(
         0.25, ge=0, le=2, description="lines run this many swath widths past edges shared with other cells"
     )
+    corner_run_on: float = Field(
+        6.0,
+        ge=0,
+        le=20,
+        description="the outermost lines run on past shared cell edges along a wall, up to this many "
+        "swath widths, into the corner a neighbouring cell's sweeps cannot reach; 0: never",
+    )
     follow_side_deg: float = Field(
         15.0,
         ge=0,
@@ -311,6 +318,8 @@ class Boustrophedon(PatternPlanner):
             d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
             ext = np.stack([raw[:, 0] - e * d, raw[:, 1] + e * d], axis=1)
             raw = self._clip_to(ext, cell.buffer(e, join_style="mitre", mitre_limit=2.0))
+        if area is not None and self.params.corner_run_on > 0 and len(raw):
+            raw = self._run_on_along_walls(raw, area, width)
         lines = raw
         spurs = None
         if area is not None and len(raw):
@@ -326,6 +335,47 @@ class Boustrophedon(PatternPlanner):
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, angle, spacing, inner)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
+
+    def _wall_band(self, area: Polygon, width: float):
+        """The part of ``area`` within 0.75 swath of its boundary (prepared, cached)."""
+        key = (id(area), "band", width)
+        if self._inner_cache is None:
+            self._inner_cache = {}
+        if key not in self._inner_cache:
+            band = area.intersection(area.boundary.buffer(0.75 * width))
+            shapely.prepare(band)
+            self._inner_cache[key] = band
+        return self._inner_cache[key]
+
+    def _run_on_along_walls(self, raw: np.ndarray, area: Polygon, width: float) -> np.ndarray:
+        """The first and last lines extended along the wall they follow, through shared cell
+        edges, up to ``corner_run_on`` swaths, as long as they stay within 0.75 swath of a wall.
+
+        A cell cut off a room corner by a diagonal (ear clipping makes them) leaves the corner to
+        a neighbour whose sweeps meet it at an acute angle and cannot reach it; the line along the
+        wall can. The walls trim it back to half a swath afterwards."""
+        band = self._wall_band(area, width)
+        out = raw.copy()
+        reach = self.params.corner_run_on * width
+        for i in sorted({0, len(raw) - 1}):
+            a, b = raw[i]
+            d = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
+            if not shapely.covers(band, shapely.points(a + (b - a) / 2.0)):
+                continue  # not a line along a wall
+            for end, sign in ((0, -1.0), (1, 1.0)):
+                base = raw[i, end]
+                tip = base + sign * reach * d
+                piece = shapely.intersection(LineString([base, tip]), band)
+                pieces = [g for g in getattr(piece, "geoms", [piece]) if isinstance(g, LineString) and not g.is_empty]
+                starting = [g for g in pieces if g.distance(shapely.points(base)) <= 1e-9 * max(1.0, reach)]
+                if not starting:
+                    continue
+                far = max((np.asarray(g.coords)[[0, -1]] for g in starting),
+                          key=lambda c: float(np.max((c - base) @ (sign * d))))
+                k = int(np.argmax((far - base) @ (sign * d)))
+                if float((far[k] - base) @ (sign * d)) > 1e-9:
+                    out[i, end] = far[k]
+        return out
 
     @staticmethod
     def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None):

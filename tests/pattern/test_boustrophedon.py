@@ -99,3 +99,18 @@ def test_inner_lines_end_at_the_swath_edge_of_a_followed_side():
             assert chord.distance(LineString(ln)) >= width / 2 - run_on - 1e-6  # not inside its swath
     assert _cover(PAPER_AREA_2, width) >= 0.995
     assert _cover(PAPER_AREA_2, width) > _cover(PAPER_AREA_2, width, follow_side_deg=0.0)
+
+
+def test_the_line_along_a_wall_runs_on_into_the_corner_a_diagonal_cut_off():
+    """Ear clipping cuts the demo room's corner (12, 0) by the diagonal (3, 1)-(12, 0): the sweep
+    along the bottom wall runs on through it to half a swath from the right wall."""
+    area = Polygon([(0, 0), (12, 0), (12, 8), (6, 8), (6, 5), (0, 5)], [[(2, 1), (3, 1), (3, 2), (2, 2)]])
+    cell = Polygon([(3, 1), (2, 1), (0, 0), (12, 0)])
+    width = 0.5
+    bottom = min(Boustrophedon().pattern(cell, width, width, 0, area).lines, key=lambda ln: ln[:, 1].max())
+    assert bottom[:, 0].max() == pytest.approx(12 - width / 2, abs=1e-5)
+    plain = Boustrophedon(BoustrophedonParams(corner_run_on=0.0)).pattern(cell, width, width, 0, area)
+    assert min(plain.lines, key=lambda ln: ln[:, 1].max())[:, 0].max() < 11.0
+    # a line in the open (not along a wall) stops at the shared edge as before
+    upper = max(Boustrophedon().pattern(cell, width, width, 0, area).lines, key=lambda ln: ln[:, 1].min())
+    assert upper[:, 0].max() < 12 - 9 * upper[:, 1].min() + width
