@@ -315,6 +315,15 @@ class Visibility(TransitPlanner):
             if np.isfinite(lim).all():
                 out[blocked] = self._bounded(a[blocked], b[blocked], lim)
                 return out
+        else:
+            # most detours are short: try the ellipse of 1.5 x the straight distance first (exact
+            # where the path is shorter), the full graph only for the rest
+            got = self._bounded(a[blocked], b[blocked], 1.5 * out[blocked] + 1e-9)
+            done = np.isfinite(got)
+            out[blocked[done]] = got[done]
+            blocked = blocked[~done]
+            if not len(blocked):
+                return out
         us, s_of = np.unique(a[blocked], axis=0, return_inverse=True)
         ut, t_of = np.unique(b[blocked], axis=0, return_inverse=True)
         s_of, t_of = s_of.ravel(), t_of.ravel()
