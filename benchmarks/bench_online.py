@@ -30,6 +30,8 @@ def main() -> None:
     ap.add_argument("--scenario", nargs="*", default=None, help="name prefixes, e.g. s1 s2")
     ap.add_argument("--max-duration", type=float, default=None, help="cap on simulated seconds")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="keep each run's outputs (trajectory, coverage, events, map) in OUT/<scenario>-<slam>")
     args = ap.parse_args()
     files = sorted((REPO / "missions" / "sim").glob("s*.yaml"))
     if args.scenario:
@@ -50,8 +52,11 @@ def main() -> None:
             mission._source = f  # relative paths as in the file
             plan = plan_mission(mission)
             t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory() as out:
-                result = run_online(mission, plan, out, figures=False)
+            if args.out is not None:
+                result = run_online(mission, plan, args.out / f"{f.stem}-{slam}", figures=False)
+            else:
+                with tempfile.TemporaryDirectory() as out:
+                    result = run_online(mission, plan, out, figures=False)
             wall = time.perf_counter() - t0
             m = result.metrics
             factor = m["duration_s"] / wall if wall > 0 else float("nan")
