@@ -32,6 +32,10 @@ from covplan.types import Odometry, Pose2D, Scan, wrap_angle
 from covplan_plugins.slam._mapping import LO_MAX, LO_MIN, ray_samples, scan_beams
 
 TILE = 64
+# map channels of a tile: the output log-odds, the matcher's log-odds (weaker misses), the number
+# of returns in the cell and the sums of their x and y within it (cell units: the cell mean)
+LO, MLO, NHIT, SX, SY = range(5)
+N_CHANNELS = 5
 
 
 class ParticleFilterParams(Options):
@@ -64,16 +68,25 @@ class ParticleFilterParams(Options):
     threads: int = Field(2, ge=1, description="threads for the per-particle distance transforms")
     refineTrajectory: bool = Field(True, description="trajectory(): re-match every scan against the final map")
     occ_logodds: float = Field(0.9, gt=0, description="log-odds added at a return")
-    free_logodds: float = Field(-0.4, lt=0, description="log-odds added along a ray")
+    free_logodds: float = Field(-0.4, lt=0, description="log-odds added along a ray (the output map)")
+    match_free_logodds: float = Field(
+        -0.1, lt=0,
+        description="log-odds a ray takes from the matcher's map: weak, so rays grazing a wall do not "
+        "erode it (returns >= 10 % of passes keep a cell occupied, GMapping's fullnessThreshold)",
+    )
+    subcell: bool = Field(True, description="match endpoints to the mean return of the nearest occupied cell")
 
     model_config = {"extra": "forbid", "populate_by_name": True}
 
 
 class TilePool:
-    """Copy-on-write tiles of every particle's map: ``table[p, ty, tx]`` is a slot of ``pool``."""
+    """Copy-on-write tiles of every particle's map: ``table[p, ty, tx]`` is a slot of ``pool``.
 
-    def __init__(self, n: int) -> None:
-        self.pool = np.zeros((256, TILE, TILE), dtype=np.float32)  # slot 0: the unknown tile
+    A tile holds ``channels`` (C) float32 layers of TILE x TILE cells; windows are (P, C, H, W).
+    """
+
+    def __init__(self, n: int, channels: int = 1) -> None:
+        self.pool = np.zeros((256, channels, TILE, TILE), dtype=np.float32)  # slot 0: the unknown tile
         self.ref = np.zeros(256, dtype=np.int64)
         self.free_slots = list(range(255, 0, -1))
         self.table = np.zeros((n, 0, 0), dtype=np.int64)
@@ -96,10 +109,11 @@ class TilePool:
         self.table, self.tx0, self.ty0 = new, nx0, ny0
 
     def gather(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
-        """(P, (ty_hi-ty_lo)*TILE, (tx_hi-tx_lo)*TILE) copy of every particle's window."""
+        """(P, C, (ty_hi-ty_lo)*TILE, (tx_hi-tx_lo)*TILE) copy of every particle's window."""
         sub = self.table[:, ty_lo - self.ty0 : ty_hi - self.ty0, tx_lo - self.tx0 : tx_hi - self.tx0]
         p, nty, ntx = sub.shape
-        return self.pool[sub].transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE)
+        c = self.pool.shape[1]
+        return self.pool[sub].transpose(0, 3, 1, 4, 2, 5).reshape(p, c, nty * TILE, ntx * TILE)
 
     def _alloc(self, k: int) -> np.ndarray:
         while len(self.free_slots) < k:
@@ -112,12 +126,13 @@ class TilePool:
         return out
 
     def scatter(self, window: np.ndarray, touched: np.ndarray, tx_lo: int, ty_lo: int) -> None:
-        """Write the tiles flagged in ``touched`` (P, nty, ntx) of ``window`` back, copying shared ones."""
+        """Write the tiles flagged in ``touched`` (P, nty, ntx) of ``window`` (P, C, H, W) back,
+        copying shared ones."""
         pi, tyi, txi = np.nonzero(touched)
         if not len(pi):
             return
-        p, hh, ww = window.shape
-        tiles = window.reshape(p, hh // TILE, TILE, ww // TILE, TILE)[pi, tyi, :, txi, :]
+        p, c, hh, ww = window.shape
+        tiles = window.reshape(p, c, hh // TILE, TILE, ww // TILE, TILE)[pi, :, tyi, :, txi, :]
         ty, tx = tyi + (ty_lo - self.ty0), txi + (tx_lo - self.tx0)
         slots = self.table[pi, ty, tx]
         inplace = (slots != 0) & (self.ref[slots] == 1)
@@ -144,14 +159,16 @@ class TilePool:
         self.free_slots = [s for s in self.free_slots if s != 0]
 
     def dense(self, p: int) -> tuple[np.ndarray, tuple[float, float]]:
-        """Particle ``p``'s whole map (cropped to its known tiles) and the cell index of [0, 0]."""
+        """Particle ``p``'s whole map (C, H, W), cropped to its known tiles, and the cell index of
+        [0, 0]."""
         t = self.table[p]
+        c = self.pool.shape[1]
         ys, xs = np.nonzero(t)
         if not len(ys):
-            return np.zeros((TILE, TILE), dtype=np.float32), (0, 0)
+            return np.zeros((c, TILE, TILE), dtype=np.float32), (0, 0)
         y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
         sub = t[y0:y1, x0:x1]
-        arr = self.pool[sub].transpose(0, 2, 1, 3).reshape((y1 - y0) * TILE, (x1 - x0) * TILE)
+        arr = self.pool[sub].transpose(2, 0, 3, 1, 4).reshape(c, (y1 - y0) * TILE, (x1 - x0) * TILE)
         return arr, ((self.tx0 + x0) * TILE, (self.ty0 + y0) * TILE)
 
     @property
@@ -224,8 +241,86 @@ def distance_fields(maps: np.ndarray, threads: int = 2) -> np.ndarray:
     return out
 
 
+class NearestPointField:
+    """Sub-cell likelihood field: for every cell of one or more maps on one window, the point
+    (cell units, window frame) of its nearest occupied cell, the mean of the returns that cell
+    received (GMapping's cell mean) or its centre. A lookup measures from the endpoint itself to
+    that point, so neither the endpoint nor the wall is rounded to a cell centre: a wall on a cell
+    boundary, hit on both sides of it, reads where it is instead of half a cell off."""
+
+    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0) -> None:
+        """``near`` (n, H, W, 2): x and y of the nearest occupied point (``FAR_POINT`` where a map
+        has none)."""
+        self.n, self.h, self.w, _ = near.shape
+        self.nxy = near.reshape(-1, 2)  # (x, y) side by side: one gather per lookup
+        self.origin = np.asarray(origin, dtype=float)
+        self.res = res
+        self.far = far
+
+    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray) -> np.ndarray:
+        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside."""
+        inv = 1.0 / self.res
+        c = (np.cos(x[..., 2]) * inv).astype(np.float32)[..., None]
+        s = (np.sin(x[..., 2]) * inv).astype(np.float32)[..., None]
+        ox = ((x[..., 0] - self.origin[0]) * inv).astype(np.float32)[..., None]
+        oy = ((x[..., 1] - self.origin[1]) * inv).astype(np.float32)[..., None]
+        p32 = pts.astype(np.float32, copy=False)
+        px, py = p32[:, None, :, 0], p32[:, None, :, 1]
+        fx = ox + c * px - s * py
+        fy = oy + s * px + c * py
+        ix, iy = fx.astype(np.int64), fy.astype(np.int64)  # truncation: floor where inside
+        inside = (fx >= 0) & (ix < self.w) & (fy >= 0) & (iy < self.h)
+        np.clip(ix, 0, self.w - 1, out=ix)
+        np.clip(iy, 0, self.h - 1, out=iy)
+        q = self.nxy[(fidx[:, None, None] * self.h + iy) * self.w + ix]
+        dx, dy = fx - q[..., 0], fy - q[..., 1]
+        d = np.sqrt(dx * dx + dy * dy) * np.float32(self.res)
+        return np.where(inside, np.minimum(d, self.far), self.far)
+
+
+FAR_POINT = 1e6  # the nearest occupied point of a map with none
+
+
+def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int = 2) -> np.ndarray:
+    """(n, H, W, 2) float32 for :class:`NearestPointField`: per cell, the mean return of the
+    nearest cell flagged in ``occupied`` (n, H, W), from ``sums`` (n, 3, H, W: the number of
+    returns and the sums of their x and y within the cell, cell units; ``None``: cell centres).
+    ``cv2.distanceTransformWithLabels`` finds the nearest cell (its pixel labels number the zero
+    pixels in raster order)."""
+    n, h, w = occupied.shape
+    out = np.full((n, h, w, 2), FAR_POINT, dtype=np.float32)
+
+    def one(i: int) -> None:
+        occ = occupied[i]
+        idx = np.flatnonzero(occ)
+        if not len(idx):
+            return
+        _, lab = cv2.distanceTransformWithLabels(
+            (~occ).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+        )
+        iy, ix = np.divmod(idx, w)
+        if sums is None:
+            px, py = ix + 0.5, iy + 0.5
+        else:
+            cnt = np.maximum(sums[i, 0].reshape(-1)[idx], 1.0)
+            px = ix + sums[i, 1].reshape(-1)[idx] / cnt
+            py = iy + sums[i, 2].reshape(-1)[idx] / cnt
+        k = lab.reshape(-1) - 1
+        out[i] = np.column_stack((px, py)).astype(np.float32)[k].reshape(h, w, 2)
+
+    if threads > 1 and n > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads) as ex:  # cv2 releases the GIL
+            list(ex.map(one, range(n)))
+    else:
+        for i in range(n):
+            one(i)
+    return out
+
+
 def match_scans(
-    field: DistanceField,
+    field: DistanceField | NearestPointField,
     x: np.ndarray,
     pts: np.ndarray,
     valid: np.ndarray,
@@ -288,7 +383,7 @@ class ParticleFilterSlam(Slam):
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         n = p.particles
         self.rng = np.random.default_rng(seed)
-        self.maps = TilePool(n)
+        self.maps = TilePool(n, N_CHANNELS)
         x0 = initial_pose.as_array()
         self.poses = np.tile(x0, (n, 1))  # current (predicted) pose per particle
         self.last = self.poses.copy()  # pose at the last processed scan
@@ -321,6 +416,8 @@ class ParticleFilterSlam(Slam):
         sy = p.srr * abs(d[1]) + p.str_ * rot + 0.3 * p.srr * abs(d[0])
         st = p.stt * rot + p.srt * trans
         noise = self.rng.standard_normal((n, 3)) * np.array([sx, sy, st])
+        if self.first:  # no map yet: every particle dead-reckons from the given start pose, so
+            noise[:] = 0.0  # the first scan is mapped at one pose (not a random heading per particle)
         self.poses = _compose(self.poses, d + noise)
         self.acc_lin += trans
         self.acc_ang += rot
@@ -382,7 +479,7 @@ class ParticleFilterSlam(Slam):
         self.maps.ensure(tx0, ty0, tx1, ty1)
         win = self.maps.gather(tx0, ty0, tx1, ty1)
         self._win_cache = (win, (tx0, ty0, tx1, ty1))
-        field = DistanceField(distance_fields(win, p.threads), org_of(tx0, ty0, res), res)
+        field = self._field(win, org_of(tx0, ty0, res), p.threads)
         pts = hits[:: p.lskip + 1][None]
         valid = np.ones(pts.shape[:2])
         pidx = np.arange(n)
@@ -444,6 +541,13 @@ class ParticleFilterSlam(Slam):
             self._win_cache = (win, (tx0, ty0, tx1, ty1))
             self.n_resamples += 1
 
+    def _field(self, win: np.ndarray, origin: np.ndarray, threads: int) -> NearestPointField:
+        """The matcher's likelihood field of windows ``win`` (P, C, H, W): the nearest cell that is
+        occupied in the matcher's log-odds, measured to its mean return (``subcell``) or centre."""
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        sums = win[:, NHIT : SY + 1] if p.subcell else None
+        return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta)
+
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         stages = [(p.coarseSigma, 2 * p.lstep, 2 * p.astep, 2)] if p.coarseSigma > 0 else []
@@ -470,27 +574,35 @@ class ParticleFilterSlam(Slam):
             win = self.maps.gather(tx0, ty0, tx1, ty1)
         self._win_cache = None
         org = np.array([tx0 * TILE * res, ty0 * TILE * res])
-        hh, ww = win.shape[1:]
+        nch, hh, ww = win.shape[1:]
         free = ray_samples(rays, res)
 
         nty, ntx = hh // TILE, ww // TILE
         t = np.zeros((n, nty, ntx), dtype=bool)
         prow = np.arange(n)[:, None]
 
-        def cells(local: np.ndarray) -> np.ndarray:
+        def cells(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """Flat index of channel 0 in ``win`` and the x, y within the cell (cell units)."""
             c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
-            wx = self.poses[:, 0, None] + c * local[:, 0] - s * local[:, 1]
-            wy = self.poses[:, 1, None] + s * local[:, 0] + c * local[:, 1]
-            ix = np.clip(np.floor((wx - org[0]) / res).astype(np.int64), 0, ww - 1)
-            iy = np.clip(np.floor((wy - org[1]) / res).astype(np.int64), 0, hh - 1)
+            fx = (self.poses[:, 0, None] + c * local[:, 0] - s * local[:, 1] - org[0]) / res
+            fy = (self.poses[:, 1, None] + s * local[:, 0] + c * local[:, 1] - org[1]) / res
+            ix = np.clip(np.floor(fx).astype(np.int64), 0, ww - 1)
+            iy = np.clip(np.floor(fy).astype(np.int64), 0, hh - 1)
             t[np.broadcast_to(prow, ix.shape), iy // TILE, ix // TILE] = True  # touched tiles
-            return ((prow * hh + iy) * ww + ix).reshape(-1)
+            flat = ((prow * nch * hh + iy) * ww + ix).reshape(-1)
+            return flat, np.clip(fx - ix, 0.0, 1.0).reshape(-1), np.clip(fy - iy, 0.0, 1.0).reshape(-1)
 
-        fi, oi = cells(free), cells(hits)
+        (fi, _, _), (oi, ox, oy) = cells(free), cells(hits)
         flat = win.reshape(-1)
-        before = flat[oi]
-        flat[fi] = np.clip(flat[fi] + p.free_logodds, LO_MIN, LO_MAX)  # duplicates count once
-        flat[oi] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)
+        plane = hh * ww
+        for ch, miss in ((LO, p.free_logodds), (MLO, p.match_free_logodds)):
+            f, o = fi + ch * plane, oi + ch * plane
+            before = flat[o]
+            flat[f] = np.clip(flat[f] + miss, LO_MIN, LO_MAX)  # duplicates count once
+            flat[o] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)  # a return beats a miss
+        np.add.at(flat, oi + NHIT * plane, 1.0)
+        np.add.at(flat, oi + SX * plane, ox)
+        np.add.at(flat, oi + SY * plane, oy)
         self.maps.scatter(win, t, tx0, ty0)
         # trajectory nodes
         self.node_pose.append(self.poses.copy())
@@ -505,8 +617,11 @@ class ParticleFilterSlam(Slam):
         return int(np.argmax(self.logw))
 
     def _current(self) -> np.ndarray:
-        """Best particle's pose now (predicted by the odometry since its last processed scan)."""
-        return self.poses[self.best()]
+        """Best particle's pose now: its pose at the last processed scan composed with the raw
+        odometry since (as GMapping's map -> odom correction), so the motion noise the particles
+        carry between scans does not jitter the estimate."""
+        b = self.best()
+        return _compose(self.last[b], _between(self.odo_last, self.odo))
 
     @property
     def pose(self) -> Pose2D:
@@ -551,7 +666,7 @@ class ParticleFilterSlam(Slam):
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         res = p.delta
         arr, (cx, cy) = self.maps.dense(self.best())
-        field = DistanceField(distance_fields(arr[None], 1), np.array([cx * res, cy * res]), res)
+        field = self._field(arr[None], np.array([cx * res, cy * res]), 1)
         m = max((len(h) for h in self.rows_hits), default=0)
         out = poses.copy()
         stages = [(p.sigma, p.lstep, p.astep, p.iterations)]
@@ -606,4 +721,4 @@ class ParticleFilterSlam(Slam):
     def occupancy_grid(self) -> OccupancyGrid:
         res = self.params.delta  # type: ignore[attr-defined]
         arr, (cx, cy) = self.maps.dense(self.best())
-        return OccupancyGrid(arr.astype(float), res, (cx * res, cy * res))
+        return OccupancyGrid(arr[LO].astype(float), res, (cx * res, cy * res))

@@ -144,26 +144,27 @@ def test_ekf_corner_extraction() -> None:
 
 
 def test_tile_pool_copy_on_write() -> None:
-    pool = TilePool(3)
+    pool = TilePool(3, channels=2)
     pool.ensure(0, 0, 2, 2)
     win = pool.gather(0, 0, 2, 2)
-    win[0, 5, 5] = 1.0
+    assert win.shape == (3, 2, 2 * TILE, 2 * TILE)
+    win[0, :, 5, 5] = (1.0, 7.0)
     touched = np.zeros((3, 2, 2), dtype=bool)
     touched[0, 0, 0] = True
     pool.scatter(win, touched, 0, 0)
     pool.resample(np.array([0, 0, 0]))  # all three share particle 0's tile
     assert pool.tiles_in_use == 1
     win = pool.gather(0, 0, 2, 2)
-    assert (win[:, 5, 5] == 1.0).all()
-    win[1, 5, 5] = -2.0
+    assert (win[:, 0, 5, 5] == 1.0).all() and (win[:, 1, 5, 5] == 7.0).all()
+    win[1, 0, 5, 5] = -2.0
     touched[:] = False
     touched[1, 0, 0] = True
     pool.scatter(win, touched, 0, 0)
     again = pool.gather(0, 0, 2, 2)
-    assert again[0, 5, 5] == 1.0 and again[2, 5, 5] == 1.0 and again[1, 5, 5] == -2.0
+    assert again[0, 0, 5, 5] == 1.0 and again[2, 0, 5, 5] == 1.0 and again[1, 0, 5, 5] == -2.0
     assert pool.tiles_in_use == 2
     arr, (cx, cy) = pool.dense(1)
-    assert arr.shape == (TILE, TILE) and (cx, cy) == (0, 0) and arr[5, 5] == -2.0
+    assert arr.shape == (2, TILE, TILE) and (cx, cy) == (0, 0) and arr[0, 5, 5] == -2.0 and arr[1, 5, 5] == 7.0
 
 
 def test_interface_contract() -> None:
