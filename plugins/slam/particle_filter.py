@@ -21,6 +21,7 @@ Per processed scan (after ``linearUpdate`` m or ``angularUpdate`` rad of travel)
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import cv2
 import numpy as np
@@ -32,6 +33,7 @@ from covplan.types import Odometry, Pose2D, Scan, wrap_angle
 from covplan_plugins.slam._mapping import LO_MAX, LO_MIN, ray_samples, scan_beams
 
 TILE = 64
+ODO_HISTORY = 200  # odometry readings kept to place a late scan at its own time
 # map channels of a tile: the output log-odds, the matcher's log-odds (weaker misses), the number
 # of returns in the cell and the sums of their x and y within it (cell units: the cell mean)
 LO, MLO, NHIT, SX, SY = range(5)
@@ -403,6 +405,7 @@ class ParticleFilterSlam(Slam):
         self._traj_cache: tuple[tuple[int, int], np.ndarray] | None = None
         self.n_processed = 0
         self.n_resamples = 0
+        self.odo_hist: deque[tuple[float, np.ndarray]] = deque(maxlen=ODO_HISTORY)  # (t, odo) per reading
 
     def predict(self, odometry: Odometry) -> None:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
@@ -421,10 +424,43 @@ class ParticleFilterSlam(Slam):
         self.poses = _compose(self.poses, d + noise)
         self.acc_lin += trans
         self.acc_ang += rot
+        self.odo_hist.append((float(odometry.t), self.odo.copy()))
+
+    def odometry_at(self, t: float) -> np.ndarray:
+        """The integrated raw odometry pose at time ``t``: interpolated between the readings that
+        bracket it (clamped to the short history kept)."""
+        if not self.odo_hist:
+            return self.odo.copy()
+        ts = np.array([h[0] for h in self.odo_hist])
+        k = int(np.searchsorted(ts, t))
+        if k <= 0:
+            return self.odo_hist[0][1].copy()
+        if k >= len(ts):
+            return self.odo_hist[-1][1].copy()
+        (ta, a), (tb, b) = self.odo_hist[k - 1], self.odo_hist[k]
+        f = (t - ta) / (tb - ta) if tb > ta else 1.0
+        rel = _between(a, b)
+        return _compose(a, rel * f)
 
     # ----- measurement ------------------------------------------------------------
 
     def correct(self, scan: Scan) -> None:
+        """Process ``scan`` at its own time: odometry already applied past ``scan.t`` is taken off
+        the particles for the update and put back after it (as GMapping looks up the odometry at
+        the scan's stamp), so a scan older than the latest reading is not matched at a later pose."""
+        newest = self.odo_hist[-1][0] if self.odo_hist else -math.inf
+        if scan.t >= newest - 1e-9:
+            self._correct(scan)
+            return
+        now = self.odo.copy()
+        then = self.odometry_at(float(scan.t))
+        self.poses = _compose(self.poses, np.broadcast_to(_between(now, then), self.poses.shape))
+        self.odo = then
+        self._correct(scan)
+        self.poses = _compose(self.poses, np.broadcast_to(_between(then, now), self.poses.shape))
+        self.odo = now
+
+    def _correct(self, scan: Scan) -> None:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         self.rows_t.append(float(scan.t))
         self.rows_odo.append(self.odo.copy())
