@@ -163,8 +163,8 @@ class CellPattern:
         """Sides needing a spur at the end of line ``i`` joined to line ``connected`` (or free)."""
         if connected is not None:
             return (0,) if connected > i else (1,)
-        if other is not None:  # a free end: the side toward the neighbour
-            return (1,) if other > i else (0,)
+        if other is not None:  # a free end: the side toward the neighbour, then the outer side
+            return (1, 0) if other > i else (0, 1)
         return (0, 1)
 
     def endpoints(self, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -334,6 +334,8 @@ class Boustrophedon(PatternPlanner):
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, angle, spacing, inner)
+            if self.params.spurs and len(lines):
+                spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     def _wall_band(self, area: Polygon, width: float):
@@ -415,6 +417,70 @@ class Boustrophedon(PatternPlanner):
                     out[i] = c if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) >= 0 else c[::-1]
         ok = np.isfinite(out).all(axis=(1, 2))
         return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
+
+    def _corners(self, area: Polygon, inset: float, width: float) -> np.ndarray:
+        """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners: the
+        point half a swath (``inset``) from both walls, on the bisector; cached per area."""
+        key = (id(area), "corners", inset)
+        if self._inner_cache is None:
+            self._inner_cache = {}
+        if key not in self._inner_cache:
+            out = []
+            for k, ring in enumerate([area.exterior, *area.interiors]):
+                pts = np.asarray(ring.coords)[:-1]
+                if len(pts) < 3:
+                    continue
+                x, y = pts[:, 0], pts[:, 1]
+                ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) > 0
+                free_left = ccw == (k == 0)  # the free space lies left of each edge
+                if not free_left:
+                    pts = pts[::-1]
+                prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+                u = (pts - prev) / np.linalg.norm(pts - prev, axis=1, keepdims=True)
+                v = (nxt - pts) / np.linalg.norm(nxt - pts, axis=1, keepdims=True)
+                convex = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0] > 1e-9
+                bis = v - u  # points into the free space at a convex corner
+                bis /= np.maximum(np.linalg.norm(bis, axis=1, keepdims=True), 1e-12)
+                half_sin = np.sqrt(np.clip((1 - np.einsum("ij,ij->i", -u, v)) / 2, 1e-12, 1))  # sin(theta/2)
+                depth = inset / half_sin
+                keep = convex & (depth <= 3.0 * width)
+                q = pts + bis * depth[:, None]
+                out.append(np.stack([pts[keep], q[keep]], axis=1))
+            self._inner_cache[key] = np.concatenate(out) if out else np.zeros((0, 2, 2))
+        return self._inner_cache[key]
+
+    def _corner_spurs(self, cell: Polygon, lines: np.ndarray, spurs: np.ndarray | None, area: Polygon,
+                      inset: float, width: float, inner) -> np.ndarray | None:
+        """Spurs from the outermost lines' ends into the area's corners near the cell that no
+        line or spur comes near: where two walls meet, only a path into the corner sweeps it.
+
+        The corner's deepest reachable point (half a swath from both walls) counts as reached
+        when the pattern passes within a quarter swath of it; otherwise the nearest free spur
+        slot on the outer side of the first or last line whose straight way there is clear gets
+        it. Neighbouring cells may both reach for a corner they share: that overlap is small."""
+        corners = self._corners(area, inset, width)
+        if not len(corners):
+            return spurs
+        near = shapely.distance(cell, shapely.points(corners[:, 0])) <= width
+        if not near.any():
+            return spurs
+        n = len(lines)
+        spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
+        segs = [ln for ln in lines] + [np.stack([lines[i, e], spurs[i, e, sd]])
+                                        for i, e, sd in np.argwhere(np.isfinite(spurs[..., 0]))]
+        path = shapely.multilinestrings([np.asarray(sg) for sg in segs])
+        for q in corners[near, 1]:
+            if path.distance(shapely.points(q)) <= width / 4.0:
+                continue
+            slots = [(i, e, sd) for i, sd in ((0, 0), (n - 1, 1)) for e in (0, 1) if np.isnan(spurs[i, e, sd]).any()]
+            slots.sort(key=lambda t: float(np.hypot(*(lines[t[0], t[1]] - q))))
+            for i, e, sd in slots:
+                if float(np.hypot(*(lines[i, e] - q))) > 3.0 * width:
+                    break
+                if shapely.covers(inner, LineString([lines[i, e], q])):
+                    spurs[i, e, sd] = q
+                    break
+        return spurs
 
     def _spurs(self, lines: np.ndarray, trimmed: np.ndarray, angle: float, spacing: float, inner) -> np.ndarray:
         """Spur tips at the trimmed (wall-side) ends of the lines.

@@ -236,12 +236,6 @@ def _coverage_segments_outside(p, width: float) -> float:
 def test_coverage_bar(plugins, area_name, name):
     """coverage >= 0.995, and the sweeps and turns never spill more than 1 % outside."""
     area = _demo_area() if area_name == "demo" else WIDE_AREAS[area_name]
-    if area_name == "demo" and name == "msa_ear_clip":
-        pytest.xfail(
-            "boustrophedon pattern: the demo room's vertex-to-vertex ear-clip cells sweep along "
-            "diagonals, which meet the walls at acute corners ((12, 0), (12, 8), (6, 5)) where no "
-            "line fits half a swath from both walls (coverage 0.989)"
-        )
     p = plan(plugins, area, name, {}, width=0.5)
     assert p.metrics["coverage_ratio"] >= 0.995, p.metrics
     assert _coverage_segments_outside(p, 0.5) <= 0.01

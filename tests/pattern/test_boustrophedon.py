@@ -114,3 +114,17 @@ def test_the_line_along_a_wall_runs_on_into_the_corner_a_diagonal_cut_off():
     # a line in the open (not along a wall) stops at the shared edge as before
     upper = max(Boustrophedon().pattern(cell, width, width, 0, area).lines, key=lambda ln: ln[:, 1].min())
     assert upper[:, 0].max() < 12 - 9 * upper[:, 1].min() + width
+
+
+def test_a_corner_no_line_reaches_gets_a_spur_to_half_a_swath_from_both_walls():
+    """The demo room's upper triangle (6, 8), (6, 5), (12, 8) sweeps along its diagonal, which
+    meets the top wall at 26.6 degrees: the room corner (12, 8) is reached by a corner spur."""
+    area = Polygon([(0, 0), (12, 0), (12, 8), (6, 8), (6, 5), (0, 5)], [[(2, 1), (3, 1), (3, 2), (2, 2)]])
+    cell = Polygon([(6, 8), (6, 5), (12, 8)])
+    width = 0.5
+    pattern = Boustrophedon().pattern(cell, width, width, 0, area)
+    corner = np.array([12 - width / 2, 8 - width / 2])
+    tips = pattern.spurs[np.isfinite(pattern.spurs[..., 0])]
+    assert np.hypot(*(tips - corner).T).min() < 1e-6
+    for k in range(4):  # every start/end variant visits it
+        assert np.hypot(*(pattern.variant(k) - corner).T).min() < 1e-6
