@@ -187,7 +187,14 @@ def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
 class Boustrophedon(PatternPlanner):
     """Back-and-forth sweeps parallel to the cell's MSA edge (paper Eq. 3), spaced at most the
     sweep spacing apart, outermost lines inset by half a swath; ends trimmed half a swath short of
-    walls (never of edges shared with other cells) so the swath does not spill outside the area."""
+    walls (never of edges shared with other cells) so the swath does not spill outside the area.
+
+    :meth:`cost` is the paper's plain pattern length (Eq. 4), what the decompositions compare.
+    The drawn pattern adds what a flat-capped swath needs to reach every wall and corner, each an
+    option: an outermost line parallel to a nearly parallel wall (``follow_side_deg``), lines
+    running on past shared edges (``overlap_edges``) and, along a wall, into a corner a diagonal
+    cut off (``corner_run_on``), spurs at trimmed line ends and into corners no line reaches
+    (``spurs``), and lines kept whole past a hole corner that only grazes their swath."""
 
     name = "boustrophedon"
     description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
