@@ -3,17 +3,36 @@
 from __future__ import annotations
 
 import numpy as np
+import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from covplan.geometry import heading_changes, polyline_length
 from covplan.types import Plan
 
+#: vertices per piece of :func:`swath`
+SWATH_PIECE = 32
+
 
 def swath(path: np.ndarray, width: float):
-    """The area swept by a path: the polyline buffered by half the width, flat caps."""
-    if len(path) < 2:
-        return Point(path[0]).buffer(width / 2.0)
-    return LineString(path).buffer(width / 2.0, cap_style="flat")
+    """The area swept by a path: the polyline buffered by half the width, flat caps.
+
+    Buffered in pieces of :data:`SWATH_PIECE` segments with a disc at every joint (the round
+    join there) and united: the same region as one buffer of the whole polyline, to the arcs'
+    discretisation (measured within 3e-7 of the area), but GEOS buffers a long self-overlapping
+    coverage route far faster in pieces (4060 vertices: 28 s as one buffer, 1.1 s in pieces).
+    """
+    p = np.asarray(path, dtype=float)
+    if len(p) < 2:
+        return Point(p[0]).buffer(width / 2.0)
+    if len(p) <= SWATH_PIECE + 1:
+        return LineString(p).buffer(width / 2.0, cap_style="flat")
+    cut = np.r_[np.arange(0, len(p) - 1, SWATH_PIECE), len(p) - 1]
+    rows = np.concatenate([np.arange(a, b + 1) for a, b in zip(cut[:-1], cut[1:], strict=True)])
+    which = np.repeat(np.arange(len(cut) - 1), np.diff(cut) + 1)
+    # quad_segs as the method's default (the vectorised function's is 8)
+    pieces = shapely.buffer(shapely.linestrings(p[rows], indices=which), width / 2.0, quad_segs=16, cap_style="flat")
+    joints = shapely.buffer(shapely.points(p[cut[1:-1]]), width / 2.0, quad_segs=16)
+    return shapely.union_all(np.concatenate([pieces, joints]))
 
 
 def coverage_figures(path: np.ndarray, area: Polygon, width: float) -> dict[str, float]:
