@@ -30,6 +30,9 @@ class BoustrophedonParams(Options):
         description="the outermost lines run on past shared cell edges along a wall, up to this many "
         "swath widths, into the corner a neighbouring cell's sweeps cannot reach; 0: never",
     )
+    follow_shared_sides: bool = Field(
+        True, description="where no wall side is followed, follow an edge shared with another cell"
+    )
     follow_side_deg: float = Field(
         15.0,
         ge=0,
@@ -149,6 +152,30 @@ def outer_side_line(
     return chord
 
 
+def run_into_tails(ring: np.ndarray, line: np.ndarray, width: float) -> np.ndarray:
+    """A horizontal outer line (2, 2) of the sweep frame run on to the ring's extreme x at either
+    end where all of the ring beyond that end lies within the line's swath.
+
+    A cell tapering to a point (a sliver triangle, an acute corner) is thinner than half a swath
+    beyond where the outer line leaves it: that tail is swept only if the line runs on, outside
+    the cell, over it (into the neighbour or up to a wall, which trims it)."""
+    y = line[0, 1]
+    out = line.copy()
+    xs, ys = ring[:, 0], ring[:, 1]
+    for end, beyond, extreme in ((0, xs < line[0, 0], xs.min()), (1, xs > line[1, 0], xs.max())):
+        if not beyond.any():
+            continue
+        # the ring beyond x = x_end: its vertices there and where its edges cross that x
+        x_end = line[end, 0]
+        a, b = ring, np.roll(ring, -1, axis=0)
+        crosses = (a[:, 0] - x_end) * (b[:, 0] - x_end) < 0
+        t = (x_end - a[crosses, 0]) / (b[crosses, 0] - a[crosses, 0])
+        y_cross = a[crosses, 1] + t * (b[crosses, 1] - a[crosses, 1])
+        if np.all(np.abs(np.concatenate([ys[beyond], y_cross]) - y) <= width / 2.0 + 1e-9):
+            out[end, 0] = extreme
+    return out
+
+
 def clip_beyond_chord(lines: np.ndarray, chord: np.ndarray, top: bool, width: float) -> np.ndarray:
     """Horizontal lines (n, 2, 2) of the sweep frame cut where they enter the swath of a tilted
     outer ``chord`` (above it for ``top``): the chord sweeps that band along the side, the inner
@@ -228,6 +255,10 @@ class Boustrophedon(PatternPlanner):
             walls = None if area is None else wall_edges(hull, area)
             for top in (False, True):
                 chord = outer_side_line(ring, top, width, max_tilt, followable=walls)
+                if chord is None and walls is not None and self.params.follow_shared_sides:
+                    # a shared side that drops more than four spacings across the sweeps meets their
+                    # ends, which run on past it, as the neighbour's do: nothing to follow there
+                    chord = outer_side_line(ring, top, width, max_tilt, 4.0 * spacing, followable=~walls)
                 if chord is not None:
                     sides[int(top)] = chord
             if len(sides) == 2 and segments_cross(sides[0], sides[1]):
@@ -251,6 +282,10 @@ class Boustrophedon(PatternPlanner):
                 local[1:-1] = clip_beyond_chord(local[1:-1], chord, top, width)
                 local[-1 if top else 0] = chord
         ok = np.isfinite(local).all(axis=(1, 2)) & (np.abs(local[:, 1, 0] - local[:, 0, 0]) > 1e-9)
+        if follow_sides and ok.any():
+            outer = [int(np.flatnonzero(ok)[0]), int(np.flatnonzero(ok)[-1])]
+            for k in sorted({i for i, top in zip(outer, (0, 1), strict=True) if top not in sides}):
+                local[k] = run_into_tails(ring, local[k], width)
         world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
         return angle, world
 

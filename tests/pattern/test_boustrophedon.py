@@ -14,6 +14,7 @@ from covplan_plugins.pattern.boustrophedon import (
     BoustrophedonParams,
     outer_side_line,
     ring_ccw,
+    run_into_tails,
 )
 
 #: a room whose left wall leans 0.25 degrees off the right one, like heidelberg room 104
@@ -128,3 +129,42 @@ def test_a_corner_no_line_reaches_gets_a_spur_to_half_a_swath_from_both_walls():
     assert np.hypot(*(tips - corner).T).min() < 1e-6
     for k in range(4):  # every start/end variant visits it
         assert np.hypot(*(pattern.variant(k) - corner).T).min() < 1e-6
+
+
+def test_an_outer_line_runs_on_over_a_tail_thinner_than_its_swath():
+    """A sliver tapering to a point: past where the outer line leaves it, the sliver lies within
+    the line's swath, so the line runs on to its tip; a line whose swath misses part of the rest
+    stays put."""
+    ring = np.array([(0.0, 0.0), (30.0, 0.0), (0.0, 2.0)])
+    low = run_into_tails(ring, np.array([[0.0, 0.5], [22.5, 0.5]]), width=1.0)
+    assert low[1, 0] == pytest.approx(30.0) and low[0, 0] == 0.0
+    high = np.array([[0.0, 1.5], [7.5, 1.5]])
+    assert np.array_equal(run_into_tails(ring, high, width=1.0), high)
+
+
+def test_a_sliver_between_two_cells_is_covered_when_shared_sides_are_followed():
+    """Two cells meeting along a side that drops 0.4 m (less than a swath) across their 40 m
+    sweeps: no line meets it, so following it closes the wedge each straight outer line leaves."""
+    t = 0.4 / 40
+    area = box(0, 0, 40, 6.5)
+    lower = Polygon([(0, 0), (40, 0), (40, 3 - 20 * t), (0, 3 + 20 * t)])
+    upper = Polygon([(0, 3 + 20 * t), (40, 3 - 20 * t), (40, 6.5), (0, 6.5)])
+    width = 0.5
+
+    def cover(**params) -> float:
+        b = Boustrophedon(BoustrophedonParams(angle_deg=0.0, **params))
+        path = np.vstack([b.pattern(c, width, width, i, area).variant(0) for i, c in enumerate((lower, upper))])
+        return coverage_figures(path, area, width)["coverage_ratio"]
+
+    assert cover() >= 0.995
+    assert cover() > cover(follow_shared_sides=False) + 0.002
+
+
+def test_a_shared_side_the_sweeps_meet_is_not_followed():
+    """A shared side dropping 3.5 m across the sweeps meets their ends: following it would only
+    add turns along it."""
+    t = math.tan(math.radians(5))
+    area = box(0, 0, 40, 6.5)
+    lower = Polygon([(0, 0), (40, 0), (40, 3 - 20 * t), (0, 3 + 20 * t)])
+    pattern = Boustrophedon(BoustrophedonParams(angle_deg=0.0)).pattern(lower, 0.5, 0.5, 0, area)
+    assert all(abs(ln[0, 1] - ln[1, 1]) < 1e-9 for ln in pattern.lines)
