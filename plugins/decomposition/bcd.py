@@ -23,11 +23,12 @@ cost (paper Eq. 4) does not grow. The cuts are still all parallel: a uni-directi
 
 A jagged wall (a scanned room, a noisy map, a finely sampled curve) has a reflex vertex every few
 centimetres, and exact convexity needs a cut at each: hundreds of cells thinner than a swath, each
-swept by a line of its own (a 1000-vertex random polygon: 436 cells, a path 7.6 times the lower
-bound). ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by default)
+swept by a line of its own (the benchmark's random_1000_h0: 499 cells, a path 9.3 times the
+lower bound). ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by default)
 then merges neighbours further while the union stays within that distance of its convex hull, with
 two spacings of slack on the MSA criterion (the cell change a merge saves is a transit out of one
-cell and into the next): at 0.02 the same polygon gives 38 cells and a path 1.4 times the bound.
+cell and into the next): at 0.02 the same polygon gives 42 cells and a path 1.6 times the bound,
+coverage 0.9996 -> 0.9976 (benchmarks/bench_decomposition.py has the rows).
 
 ``angle_deg: auto`` tries the area's edge directions (the longest total length first, at most
 ``max_candidates``), sweeps each (monotone cells), estimates the plan's turns from the cells' MSA
