@@ -92,13 +92,17 @@ def plan_area(
             raise PlanningError("no cell is left to cover")
     patterns: list[CellPattern] = []
     kept: list[Polygon] = []
+    unswept: list[Polygon] = []
     for c in cells:
         pat = pattern.pattern(c, spacing, width, len(kept), area, clearance)
         if pat.lines:
             patterns.append(pat)
             kept.append(c)
+        else:
+            unswept.append(c)
     if not patterns:
         raise PlanningError("no cell is wide enough for a single sweep line")
+    lineless = [unswept_note(unswept, area)] if unswept else []
     # transits keep half a swath from walls where they can (their swath then stays inside the
     # area), and at least the robot's clearance
     free, notes = transit_space(area, patterns, max(clearance, 0.49 * width))
@@ -129,13 +133,23 @@ def plan_area(
         for kind, pts in pat.variant_segments(v.variant):
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
-    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=notes)
+    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=lineless + notes)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
     # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
     plan.metrics["planning_time_s"] = planned - t0
     plan.metrics["metrics_time_s"] = time.perf_counter() - planned
     return plan
+
+
+def unswept_note(cells: list[Polygon], area: Polygon) -> str:
+    """What the plan leaves out: cells the pattern found no line in (narrower than the robot fits
+    between their walls), so that a user sees the gap in numbers rather than only in the figure."""
+    lost = sum(c.area for c in cells)
+    where = ", ".join(f"({c.centroid.x:.2f}, {c.centroid.y:.2f})" for c in cells[:3])
+    more = f" and {len(cells) - 3} more" if len(cells) > 3 else ""
+    return (f"{len(cells)} cell(s) with no sweep line (too narrow for the robot between walls) left "
+            f"unswept: {lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
 
 
 def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:
