@@ -35,9 +35,10 @@ from covplan_plugins.slam._mapping import LO_MAX, LO_MIN, ray_samples, scan_beam
 TILE = 64
 ODO_HISTORY = 200  # odometry readings kept to place a late scan at its own time
 # map channels of a tile: the output log-odds, the matcher's log-odds (weaker misses), the number
-# of returns in the cell and the sums of their x and y within it (cell units: the cell mean)
-LO, MLO, NHIT, SX, SY = range(5)
-N_CHANNELS = 5
+# of returns in the cell and the sums of their x and y within it (cell units: the cell mean),
+# and the sums of the directions of the beams that hit it (which side the cell was seen from)
+LO, MLO, NHIT, SX, SY, SVX, SVY = range(7)
+N_CHANNELS = 7
 
 
 class ParticleFilterParams(Options):
@@ -77,6 +78,10 @@ class ParticleFilterParams(Options):
         "erode it (returns >= 10 % of passes keep a cell occupied, GMapping's fullnessThreshold)",
     )
     subcell: bool = Field(True, description="match endpoints to the mean return of the nearest occupied cell")
+    sameSide: bool = Field(
+        True, description="match an endpoint only to a cell hit from the same side: a thin wall's far face "
+        "is not matched to its near face",
+    )
 
     model_config = {"extra": "forbid", "populate_by_name": True}
 
@@ -251,16 +256,18 @@ class NearestPointField:
     boundary, hit on both sides of it, reads where it is instead of half a cell off."""
 
     def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0) -> None:
-        """``near`` (n, H, W, 2): x and y of the nearest occupied point (``FAR_POINT`` where a map
-        has none)."""
+        """``near`` (n, H, W, 4): x and y of the nearest occupied point (``FAR_POINT`` where a map
+        has none) and the mean direction of the beams that hit it (zero: any side)."""
         self.n, self.h, self.w, _ = near.shape
-        self.nxy = near.reshape(-1, 2)  # (x, y) side by side: one gather per lookup
+        self.nxy = near.reshape(-1, 4)  # side by side: one gather per lookup
         self.origin = np.asarray(origin, dtype=float)
         self.res = res
         self.far = far
 
     def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray) -> np.ndarray:
-        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside."""
+        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside and where
+        the nearest occupied cell was hit from the other side (the beam's direction against the
+        cell's mean beam direction): the far face of a thin wall never matches its near face."""
         inv = 1.0 / self.res
         c = (np.cos(x[..., 2]) * inv).astype(np.float32)[..., None]
         s = (np.sin(x[..., 2]) * inv).astype(np.float32)[..., None]
@@ -277,20 +284,23 @@ class NearestPointField:
         q = self.nxy[(fidx[:, None, None] * self.h + iy) * self.w + ix]
         dx, dy = fx - q[..., 0], fy - q[..., 1]
         d = np.sqrt(dx * dx + dy * dy) * np.float32(self.res)
-        return np.where(inside, np.minimum(d, self.far), self.far)
+        same_side = (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
+        return np.where(inside & same_side, np.minimum(d, self.far), self.far)
 
 
 FAR_POINT = 1e6  # the nearest occupied point of a map with none
 
 
 def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int = 2) -> np.ndarray:
-    """(n, H, W, 2) float32 for :class:`NearestPointField`: per cell, the mean return of the
-    nearest cell flagged in ``occupied`` (n, H, W), from ``sums`` (n, 3, H, W: the number of
-    returns and the sums of their x and y within the cell, cell units; ``None``: cell centres).
+    """(n, H, W, 4) float32 for :class:`NearestPointField`: per cell, the mean return of the
+    nearest cell flagged in ``occupied`` (n, H, W) and its mean beam direction, from ``sums``
+    (n, 5, H, W: the number of returns, the sums of their x and y within the cell, cell units, and
+    of their beam directions; 3 layers: any direction; ``None``: cell centres, any direction).
     ``cv2.distanceTransformWithLabels`` finds the nearest cell (its pixel labels number the zero
     pixels in raster order)."""
     n, h, w = occupied.shape
-    out = np.full((n, h, w, 2), FAR_POINT, dtype=np.float32)
+    out = np.full((n, h, w, 4), FAR_POINT, dtype=np.float32)
+    out[..., 2:] = 0.0
 
     def one(i: int) -> None:
         occ = occupied[i]
@@ -302,13 +312,15 @@ def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int =
         )
         iy, ix = np.divmod(idx, w)
         if sums is None:
-            px, py = ix + 0.5, iy + 0.5
+            cols = (ix + 0.5, iy + 0.5, np.zeros(len(idx)), np.zeros(len(idx)))
         else:
             cnt = np.maximum(sums[i, 0].reshape(-1)[idx], 1.0)
-            px = ix + sums[i, 1].reshape(-1)[idx] / cnt
-            py = iy + sums[i, 2].reshape(-1)[idx] / cnt
+            sides = len(sums[i]) >= 5
+            cols = (ix + sums[i, 1].reshape(-1)[idx] / cnt, iy + sums[i, 2].reshape(-1)[idx] / cnt,
+                    sums[i, 3].reshape(-1)[idx] if sides else np.zeros(len(idx)),
+                    sums[i, 4].reshape(-1)[idx] if sides else np.zeros(len(idx)))
         k = lab.reshape(-1) - 1
-        out[i] = np.column_stack((px, py)).astype(np.float32)[k].reshape(h, w, 2)
+        out[i] = np.column_stack(cols).astype(np.float32)[k].reshape(h, w, 4)
 
     if threads > 1 and n > 1:
         from concurrent.futures import ThreadPoolExecutor
@@ -581,7 +593,7 @@ class ParticleFilterSlam(Slam):
         """The matcher's likelihood field of windows ``win`` (P, C, H, W): the nearest cell that is
         occupied in the matcher's log-odds, measured to its mean return (``subcell``) or centre."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
-        sums = win[:, NHIT : SY + 1] if p.subcell else None
+        sums = win[:, NHIT : (SVY if p.sameSide else SY) + 1] if p.subcell else None
         return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta)
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
@@ -629,6 +641,7 @@ class ParticleFilterSlam(Slam):
             return flat, np.clip(fx - ix, 0.0, 1.0).reshape(-1), np.clip(fy - iy, 0.0, 1.0).reshape(-1)
 
         (fi, _, _), (oi, ox, oy) = cells(free), cells(hits)
+        ang = np.arctan2(hits[:, 1], hits[:, 0])[None, :] + self.poses[:, 2:3]  # world beam directions
         flat = win.reshape(-1)
         plane = hh * ww
         for ch, miss in ((LO, p.free_logodds), (MLO, p.match_free_logodds)):
@@ -639,6 +652,9 @@ class ParticleFilterSlam(Slam):
         np.add.at(flat, oi + NHIT * plane, 1.0)
         np.add.at(flat, oi + SX * plane, ox)
         np.add.at(flat, oi + SY * plane, oy)
+        if p.sameSide:
+            np.add.at(flat, oi + SVX * plane, np.cos(ang).reshape(-1))
+            np.add.at(flat, oi + SVY * plane, np.sin(ang).reshape(-1))
         self.maps.scatter(win, t, tx0, ty0)
         # trajectory nodes
         self.node_pose.append(self.poses.copy())

@@ -162,3 +162,23 @@ def test_odometry_at_interpolates_the_readings() -> None:
     assert slam.odometry_at(1.5) == pytest.approx([1.5, 0.0, 0.0])
     assert slam.odometry_at(0.0) == pytest.approx([1.0, 0.0, 0.0])  # clamped to the history
     assert slam.odometry_at(9.0) == pytest.approx([2.0, 0.0, 0.0])
+
+
+def test_a_wall_seen_from_one_side_does_not_match_beams_from_the_other() -> None:
+    """s5's 0.2 m wall between the rooms: leaving the door, returns from its room-2 face were
+    pulled onto its mapped room-1 face (0.2 m x error for the rest of the run). A cell only matches
+    beams from the side it was hit from."""
+    slam = map_along_wall(ParticleFilterParams(particles=1))
+    res = slam.params.delta
+    arr, (cx, cy) = slam.maps.dense(0)
+    field = slam._field(arr[None], np.array([cx * res, cy * res]), 1)
+    from_north = np.array([[[3.025, 0.5, -math.pi / 2]]])  # the mapped side, looking south
+    from_south = np.array([[[3.025, -0.5, math.pi / 2]]])  # the other side, looking north
+    d_n = field.lookup(from_north, np.array([[[0.52, 0.0]]]), np.zeros(1, dtype=np.int64))[0, 0, 0]
+    d_s = field.lookup(from_south, np.array([[[0.48, 0.0]]]), np.zeros(1, dtype=np.int64))[0, 0, 0]
+    assert d_n < 0.03  # (3.025, -0.02): 2 cm behind the mapped surface
+    assert d_s == field.far
+    either = ParticleFilterSlam(ParticleFilterParams(particles=1, sameSide=False))
+    either.maps = slam.maps
+    f2 = either._field(arr[None], np.array([cx * res, cy * res]), 1)
+    assert f2.lookup(from_south, np.array([[[0.48, 0.0]]]), np.zeros(1, dtype=np.int64))[0, 0, 0] < 0.02
