@@ -342,7 +342,9 @@ class CoverageLoop:
         e = self.slam.pose
         k = self._current_segment()
         kind = self._route[k].kind if 0 <= k < len(self._route) else None
-        rec: dict[str, Any] = {"t": now - self.t0, "est": [e.x, e.y, e.theta], "segment": k, "kind": kind}
+        f = self.follow_pose()
+        rec: dict[str, Any] = {"t": now - self.t0, "est": [e.x, e.y, e.theta], "follow": [f.x, f.y, f.theta],
+                               "segment": k, "kind": kind}
         tp = self.robot.true_pose()
         if tp is not None:
             rec["true"] = [tp.x, tp.y, tp.theta]
@@ -421,6 +423,7 @@ class CoverageLoop:
         k = self._current_segment()
         self.bump_log.append({
             "t": self.robot.now() - self.t0, "est": [e.x, e.y, e.theta],
+            "follow": [float(v) for v in (self.follow_pose().x, self.follow_pose().y)],
             "true": [tp.x, tp.y, tp.theta] if tp is not None else None,
             "segment": k, "kind": self._route[k].kind if 0 <= k < len(self._route) else None,
             "left": bool(left), "right": bool(right)})
