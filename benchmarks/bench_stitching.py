@@ -47,19 +47,9 @@ AREAS = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "dat
 
 def instance(n: int, seed: int) -> tuple[list[CellPattern], np.ndarray, Polygon]:
     """``n`` rectangles on a jittered grid in a room with one pillar between every 2 x 2 block."""
-    from covplan.testing import rectangle_patterns
+    from covplan.testing import pillar_room
 
-    rng = np.random.default_rng(seed)
-    pats = rectangle_patterns(n, rng, pitch=5.0, size=(2.0, 3.5))
-    side = int(np.ceil(np.sqrt(n)))
-    size = side * 5.0
-    pillars = [
-        [(gx * 5 + 4.1, gy * 5 + 4.1), (gx * 5 + 4.1, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.1)]
-        for gx in range(side - 1)
-        for gy in range(side - 1)
-    ]
-    area = orient(Polygon([(-1, -1), (size, -1), (size, size), (-1, size)], pillars), 1.0)
-    return pats, np.array([-0.5, -0.5]), area
+    return pillar_room(n, seed)
 
 
 def timed(fn):

@@ -87,3 +87,22 @@ def rectangle_patterns(n: int, rng: np.random.Generator, pitch: float = 4.0,
         vertical = bool(rng.integers(0, 2))
         pats.append(rect_pattern(i, x, y, w, h, k, vertical))
     return pats
+
+
+def pillar_room(n: int, seed: int) -> tuple[list[CellPattern], np.ndarray, Polygon]:
+    """A stitching instance at scale: ``n`` :func:`rectangle_patterns` cells on a jittered 5 m
+    grid in a room with a pillar between every 2 x 2 block (so many straight joins are blocked
+    and transits bend); (patterns, start point in a corner, area oriented CCW)."""
+    from shapely.geometry.polygon import orient
+
+    rng = np.random.default_rng(seed)
+    pats = rectangle_patterns(n, rng, pitch=5.0, size=(2.0, 3.5))
+    side = int(np.ceil(np.sqrt(n)))
+    size = side * 5.0
+    pillars = [
+        [(gx * 5 + 4.1, gy * 5 + 4.1), (gx * 5 + 4.1, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.1)]
+        for gx in range(side - 1)
+        for gy in range(side - 1)
+    ]
+    area = orient(Polygon([(-1, -1), (size, -1), (size, size), (-1, size)], pillars), 1.0)
+    return pats, np.array([-0.5, -0.5]), area

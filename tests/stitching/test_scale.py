@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shapely.geometry import Polygon
-from shapely.geometry.polygon import orient
 
-from covplan.testing import rectangle_patterns
+from covplan.testing import pillar_room as pillar_room_instance
 from covplan_plugins.stitching._tsp import (
     INF,
     LazyCosts,
@@ -32,21 +30,11 @@ from covplan_plugins.transit.visibility import Visibility
 
 
 def pillar_room(n: int, seed: int):
-    """``n`` rectangles on a jittered 5 m grid, a pillar between every 2 x 2 block (so many
-    straight joins are blocked and transits bend), a start point in a corner."""
-    rng = np.random.default_rng(seed)
-    pats = rectangle_patterns(n, rng, pitch=5.0, size=(2.0, 3.5))
-    side = int(np.ceil(np.sqrt(n)))
-    size = side * 5.0
-    pillars = [
-        [(gx * 5 + 4.1, gy * 5 + 4.1), (gx * 5 + 4.1, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.9), (gx * 5 + 4.9, gy * 5 + 4.1)]
-        for gx in range(side - 1)
-        for gy in range(side - 1)
-    ]
-    area = orient(Polygon([(-1, -1), (size, -1), (size, size), (-1, size)], pillars), 1.0)
+    """:func:`covplan.testing.pillar_room` with its visibility transit prepared."""
+    pats, start, area = pillar_room_instance(n, seed)
     tr = Visibility()
     tr.prepare(area, 0)
-    return pats, np.array([-0.5, -0.5]), tr
+    return pats, start, tr
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
