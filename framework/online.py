@@ -159,6 +159,8 @@ class CoverageLoop:
     guard = True
     guard_lookahead = 0.04
     guard_patience = 1.5
+    #: a delta-A shift of a sweep keeps this much beyond the robot radius from the map's walls
+    correction_clearance = 0.06
 
     def __init__(
         self,
@@ -742,7 +744,8 @@ class CoverageLoop:
     def _free_for_corrections(self):
         cached = getattr(self, "_free_cache", None)
         if cached is None:
-            cached = self.plan.area.buffer(-self.mission.robot.radius)
+            # the guard's radius plus its lookahead and a hair: a shifted sweep the guard would stop
+            cached = self.plan.area.buffer(-(self.mission.robot.radius + self.correction_clearance))
             import shapely
 
             shapely.prepare(cached)

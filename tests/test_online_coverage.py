@@ -257,3 +257,16 @@ def test_wall_fixes_see_the_wall_ahead_when_passing_a_corner():
     # one scan of a short stretch seen obliquely: the fitted line's tilt noise reaches the
     # distance (the loop filters it over scans)
     assert len(up) == 1 and up[0].offset == pytest.approx(0.03, abs=0.01)
+
+
+def test_delta_a_shift_never_brings_a_sweep_within_the_guard_of_a_wall(registry):
+    """A sweep half a swath from a wall may not be shifted toward it (the guard would stop it)."""
+    from covplan.online import CoverageLoop
+
+    mission = load_mission(_mission("shift", {"polygon": ROOM}), registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    free = loop._free_for_corrections()
+    r = mission.robot.radius
+    assert free.covers(LineString([[1, 0.25], [4, 0.25]]))  # as planned
+    assert not free.covers(LineString([[1, 0.20], [4, 0.20]]))  # 5 cm toward the wall
+    assert Polygon(ROOM).exterior.distance(free.exterior) >= r + loop.guard_lookahead
