@@ -98,6 +98,12 @@ class OnlineSpec(_Strict):
         default_factory=lambda: [-0.1, -0.05, 0.0, 0.05, 0.1], description="lateral offsets tried, metres"
     )
     return_to_start: bool = Field(False, description="end the route back at the start (loop-closure check)")
+    wall_reference: bool = Field(
+        True, description="steer by the SLAM pose corrected across the mapped walls each scan measures"
+    )
+    guard: bool = Field(
+        True, description="refuse forward motion into mapped walls or unexplained SLAM obstacles (robot radius)"
+    )
 
 
 SINGLE_STAGES = ("decomposition", "pattern", "stitching", "transit", "slam", "controller")

@@ -181,6 +181,8 @@ class CoverageLoop:
         self.registry = registry
         self.robot, self.slam, self.controller = robot, slam, controller
         self.online = mission.online
+        self.wall_reference = self.online.wall_reference
+        self.guard = self.online.guard
         self.rows: list[tuple[float, ...]] = []
         self.cte: list[float] = []
         self.bumps = 0

@@ -151,17 +151,15 @@ class _Biased:
 
 
 @pytest.mark.parametrize("wall_reference", [False, True])
-def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, registry, monkeypatch, wall_reference):
-    from covplan.online import CoverageLoop
+def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, registry, wall_reference):
     from covplan.registry import Registry
 
     reg = Registry()
     for e in registry.entries():
         reg.add(e.kind, e.cls)
     reg.add("slam", _Biased.make())
-    monkeypatch.setattr(CoverageLoop, "wall_reference", wall_reference)
     room = [[0, 0], [4, 0], [4, 2.5], [0, 2.5]]
-    d = _mission("s1-biased", {"polygon": room})
+    d = _mission("s1-biased", {"polygon": room}, wall_reference=wall_reference)
     d["slam"] = "biased_odometry"
     _, result = _run(tmp_path, reg, d)
     m = result.metrics
@@ -196,14 +194,12 @@ def test_return_link_keeps_the_robot_clear_of_hole_corners(registry):
 
 
 @pytest.mark.parametrize("guard", [False, True])
-def test_guard_never_drives_into_the_slam_map(tmp_path, registry, monkeypatch, guard):
+def test_guard_never_drives_into_the_slam_map(tmp_path, registry, guard):
     """With re-planning off, only the guard stands between the route and an unmapped box on it."""
-    from covplan.online import CoverageLoop
-
-    monkeypatch.setattr(CoverageLoop, "guard", guard)
     room = [[0, 0], [3, 0], [3, 2], [0, 2]]
     box = [[1.3, 0.05], [1.7, 0.05], [1.7, 0.6], [1.3, 0.6]]
-    d = _mission("guard", {"polygon": room}, {"polygon": room, "holes": [box]}, replan=False, max_duration=40)
+    d = _mission("guard", {"polygon": room}, {"polygon": room, "holes": [box]}, replan=False, max_duration=40,
+                 guard=guard)
     _, result = _run(tmp_path, registry, d)
     m = result.metrics
     gap = min(Polygon(box).distance(Point(p)) for p in _true_xy(result))
