@@ -79,8 +79,8 @@ class ParticleFilterParams(Options):
     )
     subcell: bool = Field(True, description="match endpoints to the mean return of the nearest occupied cell")
     sameSide: bool = Field(
-        True, description="match an endpoint only to a cell hit from the same side: a thin wall's far face "
-        "is not matched to its near face",
+        False, description="match an endpoint only to a cell hit from the same side: a thin wall's far face "
+        "is not matched to its near face (off: one closed-loop s5 run was worse with it, unexplained)",
     )
 
     model_config = {"extra": "forbid", "populate_by_name": True}

@@ -168,7 +168,7 @@ def test_a_wall_seen_from_one_side_does_not_match_beams_from_the_other() -> None
     """s5's 0.2 m wall between the rooms: leaving the door, returns from its room-2 face were
     pulled onto its mapped room-1 face (0.2 m x error for the rest of the run). A cell only matches
     beams from the side it was hit from."""
-    slam = map_along_wall(ParticleFilterParams(particles=1))
+    slam = map_along_wall(ParticleFilterParams(particles=1, sameSide=True))
     res = slam.params.delta
     arr, (cx, cy) = slam.maps.dense(0)
     field = slam._field(arr[None], np.array([cx * res, cy * res]), 1)
