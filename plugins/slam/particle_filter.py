@@ -255,11 +255,14 @@ class NearestPointField:
     that point, so neither the endpoint nor the wall is rounded to a cell centre: a wall on a cell
     boundary, hit on both sides of it, reads where it is instead of half a cell off."""
 
-    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0) -> None:
+    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True) -> None:
         """``near`` (n, H, W, 4): x and y of the nearest occupied point (``FAR_POINT`` where a map
-        has none) and the mean direction of the beams that hit it (zero: any side)."""
+        has none) and the mean direction of the beams that hit it (zero: any side). ``sided``
+        False: the directions are all zero, so only x and y are kept and looked up."""
         self.n, self.h, self.w, _ = near.shape
-        self.nxy = near.reshape(-1, 4)  # side by side: one gather per lookup
+        self.sided = sided
+        # side by side: one gather per lookup
+        self.nxy = near.reshape(-1, 4) if sided else np.ascontiguousarray(near[..., :2]).reshape(-1, 2)
         self.origin = np.asarray(origin, dtype=float)
         self.res = res
         self.far = far
@@ -284,8 +287,9 @@ class NearestPointField:
         q = self.nxy[(fidx[:, None, None] * self.h + iy) * self.w + ix]
         dx, dy = fx - q[..., 0], fy - q[..., 1]
         d = np.sqrt(dx * dx + dy * dy) * np.float32(self.res)
-        same_side = (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
-        return np.where(inside & same_side, np.minimum(d, self.far), self.far)
+        if self.sided:
+            inside &= (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
+        return np.where(inside, np.minimum(d, self.far), self.far)
 
 
 FAR_POINT = 1e6  # the nearest occupied point of a map with none
@@ -594,7 +598,8 @@ class ParticleFilterSlam(Slam):
         occupied in the matcher's log-odds, measured to its mean return (``subcell``) or centre."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         sums = win[:, NHIT : (SVY if p.sameSide else SY) + 1] if p.subcell else None
-        return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta)
+        return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta,
+                                 sided=p.sameSide and p.subcell)
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
