@@ -3,7 +3,7 @@
 Prints one row per (scenario, SLAM): actual coverage of the reachable true area, re-plans,
 collisions, guard stops (forward motion refused by the SLAM map), skipped legs, ATE, loop-closure
 error, simulated duration, wall time and the real-time factor.
-Run on demand (minutes): ``.venv/bin/python benchmarks/bench_online.py [--slam odometry ...]
+Run on demand (minutes): ``.venv/bin/python benchmarks/bench_online.py [--slam odometry ...] [--slam-set KEY=VALUE ...]
 [--scenario s1 ...] [--max-duration S]``.
 """
 
@@ -27,6 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--slam", nargs="*", default=["odometry", "particle_filter", "ekf"])
+    ap.add_argument("--slam-set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="SLAM plugin options for every run, e.g. --slam-set particles=50 sameSide=true")
     ap.add_argument("--scenario", nargs="*", default=None, help="name prefixes, e.g. s1 s2")
     ap.add_argument("--max-duration", type=float, default=None, help="cap on simulated seconds")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
@@ -43,7 +45,13 @@ def main() -> None:
     for f in files:
         for slam in args.slam:
             d = yaml.safe_load(f.read_text())
-            d["slam"] = {"plugin": slam}
+            own = d.get("slam")
+            own = {"plugin": own} if isinstance(own, str) else dict(own or {})
+            # the mission's own options for this plugin are kept; --slam-set overrides them
+            d["slam"] = own if own.get("plugin") == slam else {"plugin": slam}
+            for kv in args.slam_set:
+                key, _, value = kv.partition("=")
+                d["slam"][key] = yaml.safe_load(value)
             if d["name"].startswith("s1"):
                 d.setdefault("online", {})["return_to_start"] = True
             if args.max_duration:
