@@ -8,8 +8,9 @@ import numpy as np
 import shapely
 from pydantic import Field
 from shapely.geometry import LineString, Polygon
+from shapely.geometry.polygon import orient
 
-from covplan.geometry import msa_direction, rotate_points
+from covplan.geometry import msa_direction, ring_coords, rotate_points
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern
 
@@ -81,10 +82,8 @@ def sweep_offsets(lo: float, hi: float, spacing: float, width: float) -> np.ndar
 
 def ring_ccw(poly: Polygon) -> np.ndarray:
     """The exterior ring of ``poly`` counter-clockwise, without the closing point, (n, 2)."""
-    ring = np.asarray(poly.exterior.coords)[:-1]
-    x, y = ring[:, 0], ring[:, 1]
-    signed = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-    return ring if signed >= 0 else ring[::-1]
+    ring = ring_coords(poly)
+    return ring if poly.exterior.is_ccw else ring[::-1]
 
 
 #: an edge is followed only if it borders this fraction of its side (of its walls), along the sweeps
@@ -126,10 +125,9 @@ def outer_side_line(
     if not len(candidates):
         return None
     k = int(candidates[np.argmax(lengths[candidates])])
-    best = (float(lengths[k]), a_all[k], d_all[k] / lengths[k], float(tilts[k]))
-    if best[3] <= 1e-9:
+    if tilts[k] <= 1e-9:
         return None  # the longest side edge is parallel to the sweeps: the straight line follows it
-    _, a, u, _ = best
+    a, u = a_all[k], d_all[k] / lengths[k]
     theta = math.atan2(u[1], u[0])
     frame = rotate_points(ring, -theta)  # the edge runs along +x there; CCW: inside is +y
     y_line = rotate_points(a[None, :], -theta)[0, 1] + width / 2.0
@@ -142,7 +140,7 @@ def outer_side_line(
     straight = line_spans(ring, np.array([level]))[0]
     if np.isfinite(straight).all():
         straight_length = straight[1] - straight[0]
-        if straight_length > float(np.hypot(*(chord[1] - chord[0]))) + width or best[0] < straight_length / 2:
+        if straight_length > float(np.hypot(*(chord[1] - chord[0]))) + width or lengths[k] < straight_length / 2:
             return None
     # one edge must make the side: following it where the side bends would open a wedge elsewhere
     side = on_side if followable is None else on_side & followable
@@ -197,13 +195,43 @@ def clip_beyond_chord(lines: np.ndarray, chord: np.ndarray, top: bool, width: fl
     return out
 
 
-def wall_edges(ring: np.ndarray, area: Polygon) -> np.ndarray:
-    """Which edges of ``ring`` (n, 2) lie on the boundary of ``area``: (n,) bool."""
+def wall_edges(ring: np.ndarray, boundary) -> np.ndarray:
+    """Which edges of ``ring`` (n, 2) lie on ``boundary`` (an area's walls): (n,) bool."""
     b = np.roll(ring, -1, axis=0)
     probe = np.concatenate([ring, (ring + b) / 2.0, b])
     scale = max(1.0, float(np.abs(ring).max()))
-    near = shapely.distance(area.boundary, shapely.points(probe)) <= 1e-7 * scale
+    near = shapely.distance(boundary, shapely.points(probe)) <= 1e-7 * scale
     return near.reshape(3, -1).all(axis=0)
+
+
+def convex_corners(area: Polygon, inset: float, width: float) -> np.ndarray:
+    """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners (of its free
+    space, holes included): the point ``inset`` from both walls, on the bisector; corners whose
+    point lies more than three swaths deep (very acute ones) are left out."""
+    out = []
+    free_left = orient(area, 1.0)  # exterior CCW, holes CW: the free space left of every edge
+    for ring in [free_left.exterior, *free_left.interiors]:
+        pts = ring_coords(Polygon(ring))
+        if len(pts) < 3:
+            continue
+        prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+        u = (pts - prev) / np.linalg.norm(pts - prev, axis=1, keepdims=True)
+        v = (nxt - pts) / np.linalg.norm(nxt - pts, axis=1, keepdims=True)
+        convex = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0] > 1e-9
+        bis = v - u  # points into the free space at a convex corner
+        bis /= np.maximum(np.linalg.norm(bis, axis=1, keepdims=True), 1e-12)
+        half_sin = np.sqrt(np.clip((1 - np.einsum("ij,ij->i", -u, v)) / 2, 1e-12, 1))  # sin(theta/2)
+        depth = inset / half_sin
+        keep = convex & (depth <= 3.0 * width)
+        q = pts + bis * depth[:, None]
+        out.append(np.stack([pts[keep], q[keep]], axis=1))
+    return np.concatenate(out) if out else np.zeros((0, 2, 2))
+
+
+def _longest_piece(pieces: list[LineString], direction: np.ndarray) -> np.ndarray:
+    """The end points (2, 2) of the longest of ``pieces``, ordered along ``direction``."""
+    c = np.asarray(max(pieces, key=lambda p: p.length).coords)[[0, -1]]
+    return c[::-1] if np.dot(c[1] - c[0], direction) < 0 else c
 
 
 def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
@@ -229,7 +257,29 @@ class Boustrophedon(PatternPlanner):
 
     def __init__(self, params: BoustrophedonParams | None = None) -> None:
         super().__init__(params)
-        self._inner_cache: dict | None = None
+        self._area_cache: dict = {}
+
+    def _per_area(self, area: Polygon, key: tuple, build):
+        """``build()`` cached for this ``area`` object and ``key``; the cache holds the area itself,
+        so a new area that reuses a freed one's id() is never served the old one's geometry."""
+        held = self._area_cache.get(id(area))
+        if held is None or held[0] is not area:
+            if len(self._area_cache) > 8:
+                self._area_cache.clear()
+            held = self._area_cache[id(area)] = (area, {})
+        if key not in held[1]:
+            held[1][key] = build()
+        return held[1][key]
+
+    def _boundary(self, area: Polygon):
+        """The area's walls (prepared, cached)."""
+
+        def build():
+            walls = area.boundary
+            shapely.prepare(walls)
+            return walls
+
+        return self._per_area(area, ("boundary",), build)
 
     def _angle(self, cell: Polygon) -> float:
         if self.params.angle_deg is not None:
@@ -252,7 +302,7 @@ class Boustrophedon(PatternPlanner):
         max_tilt = math.radians(self.params.follow_side_deg) if follow_sides else 0.0
         sides: dict[int, np.ndarray] = {}
         if hi - lo > width + 1e-12 and max_tilt > 0:
-            walls = None if area is None else wall_edges(hull, area)
+            walls = None if area is None else wall_edges(hull, self._boundary(area))
             for top in (False, True):
                 chord = outer_side_line(ring, top, width, max_tilt, followable=walls)
                 if chord is None and walls is not None and self.params.follow_shared_sides:
@@ -306,17 +356,14 @@ class Boustrophedon(PatternPlanner):
 
     def _inner(self, area: Polygon, inset: float):
         """The area shrunk by ``inset`` (prepared, cached per area and inset): where the path may run."""
-        key = (id(area), inset)
-        if self._inner_cache is None:
-            self._inner_cache = {}
-        if key not in self._inner_cache:
-            if len(self._inner_cache) > 8:
-                self._inner_cache.clear()
+
+        def build():
             scale = max(1.0, max(abs(c) for c in area.bounds))
             inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
             shapely.prepare(inner)
-            self._inner_cache[key] = inner
-        return self._inner_cache[key]
+            return inner
+
+        return self._per_area(area, ("inner", inset), build)
 
     def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float, clearance: float = 0.0):
         """Lines clipped to the area shrunk by ``inset``; a line that misses it entirely is
@@ -382,14 +429,13 @@ class Boustrophedon(PatternPlanner):
 
     def _wall_band(self, area: Polygon, width: float):
         """The part of ``area`` within 0.75 swath of its boundary (prepared, cached)."""
-        key = (id(area), "band", width)
-        if self._inner_cache is None:
-            self._inner_cache = {}
-        if key not in self._inner_cache:
+
+        def build():
             band = area.intersection(area.boundary.buffer(0.75 * width))
             shapely.prepare(band)
-            self._inner_cache[key] = band
-        return self._inner_cache[key]
+            return band
+
+        return self._per_area(area, ("band", width), build)
 
     def _run_on_along_walls(self, raw: np.ndarray, area: Polygon, width: float) -> np.ndarray:
         """The first and last lines extended along the wall they follow, through shared cell
@@ -445,51 +491,20 @@ class Boustrophedon(PatternPlanner):
                 out[i] = ends[[np.argmin(t), np.argmax(t)]]
                 split.append(i)
                 continue
-            best = max(pieces, key=lambda p: p.length)
-            c = np.asarray(best.coords)[[0, -1]]
-            if np.dot(c[1] - c[0], d) < 0:
-                c = c[::-1]
-            out[i] = c
+            out[i] = _longest_piece(pieces, d)
         if split:  # whole spans where the robot fits along them, the longest piece elsewhere
             fits = shapely.covers(bridge, shapely.linestrings(out[split]))
             for i, ok in zip(split, fits, strict=True):
                 if not ok:
                     pieces = [p for p in getattr(clipped[i], "geoms", [clipped[i]]) if isinstance(p, LineString)]
-                    c = np.asarray(max(pieces, key=lambda p: p.length).coords)[[0, -1]]
-                    out[i] = c if np.dot(c[1] - c[0], lines[i, 1] - lines[i, 0]) >= 0 else c[::-1]
+                    out[i] = _longest_piece(pieces, lines[i, 1] - lines[i, 0])
         ok = np.isfinite(out).all(axis=(1, 2))
         return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
 
     def _corners(self, area: Polygon, inset: float, width: float) -> np.ndarray:
         """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners: the
         point half a swath (``inset``) from both walls, on the bisector; cached per area."""
-        key = (id(area), "corners", inset)
-        if self._inner_cache is None:
-            self._inner_cache = {}
-        if key not in self._inner_cache:
-            out = []
-            for k, ring in enumerate([area.exterior, *area.interiors]):
-                pts = np.asarray(ring.coords)[:-1]
-                if len(pts) < 3:
-                    continue
-                x, y = pts[:, 0], pts[:, 1]
-                ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) > 0
-                free_left = ccw == (k == 0)  # the free space lies left of each edge
-                if not free_left:
-                    pts = pts[::-1]
-                prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-                u = (pts - prev) / np.linalg.norm(pts - prev, axis=1, keepdims=True)
-                v = (nxt - pts) / np.linalg.norm(nxt - pts, axis=1, keepdims=True)
-                convex = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0] > 1e-9
-                bis = v - u  # points into the free space at a convex corner
-                bis /= np.maximum(np.linalg.norm(bis, axis=1, keepdims=True), 1e-12)
-                half_sin = np.sqrt(np.clip((1 - np.einsum("ij,ij->i", -u, v)) / 2, 1e-12, 1))  # sin(theta/2)
-                depth = inset / half_sin
-                keep = convex & (depth <= 3.0 * width)
-                q = pts + bis * depth[:, None]
-                out.append(np.stack([pts[keep], q[keep]], axis=1))
-            self._inner_cache[key] = np.concatenate(out) if out else np.zeros((0, 2, 2))
-        return self._inner_cache[key]
+        return self._per_area(area, ("corners", inset, width), lambda: convex_corners(area, inset, width))
 
     def _corner_spurs(self, cell: Polygon, lines: np.ndarray, spurs: np.ndarray | None, area: Polygon,
                       inset: float, width: float, inner) -> np.ndarray | None:
