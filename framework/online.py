@@ -146,17 +146,16 @@ class CoverageLoop:
     max_bumps_without_progress = 8
     #: metres kept beyond the footprint radius around obstacles when re-planning
     safety_margin = 0.1
-    #: wall reference: each scan measures the robot's distance to the mapped walls near it; the
-    #: pose the follower steers by (and the coverage grid sweeps with) is the SLAM pose shifted by
-    #: the filtered difference (``wall_gain`` per scan), held ``wall_hold`` s after the last wall
-    #: seen, then faded out
-    wall_reference = True
+    #: wall reference (``online.wall_reference``): each scan measures the robot's distance to the
+    #: mapped walls near it; the pose the follower steers by (and the coverage grid sweeps with) is
+    #: the SLAM pose shifted by the filtered difference (``wall_gain`` per scan), held ``wall_hold``
+    #: s after the last wall seen, then faded out
     wall_gain = 0.5
     wall_hold = 1.0
-    #: guard: no forward motion that brings the centre within ``robot.radius`` of an occupied
-    #: cell of the SLAM map (walls included) ``guard_lookahead`` m ahead; held ``guard_patience``
-    #: s without progress, a transit is re-linked around the obstacle, a sweep leg is skipped
-    guard = True
+    #: guard (``online.guard``): no forward motion that brings the centre within ``robot.radius``
+    #: of an occupied cell of the SLAM map (walls included) ``guard_lookahead`` m ahead; held
+    #: ``guard_patience`` s without progress, a transit is re-linked around the obstacle, a sweep
+    #: leg is skipped
     guard_lookahead = 0.04
     guard_patience = 1.5
     #: a delta-A shift of a sweep keeps this much beyond the robot radius from the map's walls
@@ -181,8 +180,6 @@ class CoverageLoop:
         self.registry = registry
         self.robot, self.slam, self.controller = robot, slam, controller
         self.online = mission.online
-        self.wall_reference = self.online.wall_reference
-        self.guard = self.online.guard
         self.rows: list[tuple[float, ...]] = []
         self.cte: list[float] = []
         self.bumps = 0
@@ -276,7 +273,7 @@ class CoverageLoop:
             return 0.0, self._recover_turn_dir * self.recovery_omega
         v, w = self.controller.command(pose)
         self.cte.append(float(self.controller.cross_track_error))
-        if v > 0 and self.guard and self._guard_blocks(v):
+        if v > 0 and self.online.guard and self._guard_blocks(v):
             self._on_guard(now)
             return 0.0, w
         self._guarded_since = -math.inf
@@ -390,7 +387,7 @@ class CoverageLoop:
 
     def _update_wall_fix(self, scan) -> None:
         """The wall reference (see ``wall_reference``): update from ``scan``, or fade it out."""
-        if not self.wall_reference or not len(self._walls):
+        if not self.online.wall_reference or not len(self._walls):
             return
         now = self.robot.now()
         if scan is not None:
