@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from covplan.mission import load_mission
+from covplan.mission import load_mission, parse_assignments
 from covplan.online import run_online
 from covplan.planner import plan_mission
 
@@ -35,6 +35,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None,
                     help="keep each run's outputs (trajectory, coverage, events, map) in OUT/<scenario>-<slam>")
     args = ap.parse_args()
+    slam_set = parse_assignments(args.slam_set)
     files = sorted((REPO / "missions" / "sim").glob("s*.yaml"))
     if args.scenario:
         files = [f for f in files if any(f.name.startswith(p) for p in args.scenario)]
@@ -49,9 +50,7 @@ def main() -> None:
             own = {"plugin": own} if isinstance(own, str) else dict(own or {})
             # the mission's own options for this plugin are kept; --slam-set overrides them
             d["slam"] = own if own.get("plugin") == slam else {"plugin": slam}
-            for kv in args.slam_set:
-                key, _, value = kv.partition("=")
-                d["slam"][key] = yaml.safe_load(value)
+            d["slam"].update(slam_set)
             if d["name"].startswith("s1"):
                 d.setdefault("online", {})["return_to_start"] = True
             if args.max_duration:

@@ -13,8 +13,7 @@ import json
 import os
 from pathlib import Path
 
-import yaml
-
+from covplan.mission import parse_assignments
 from covplan.slam_eval import run_slam_eval
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,10 +35,9 @@ def main() -> None:
     if not log.exists() or not rel.exists():
         raise SystemExit(f"data not found: {log} / {rel}")
     options: dict[str, dict] = {p: {} for p in PLUGINS}
-    for item in args.sets:
-        key, value = item.split("=", 1)
+    for key, value in parse_assignments(args.sets).items():
         plugin, opt = key.split(".", 1)
-        options[plugin][opt] = yaml.safe_load(value)
+        options[plugin][opt] = value
     rows = []
     for name in args.only or PLUGINS:
         m = run_slam_eval(log, rel, name, options[name], args.out / name, seed=args.seed)

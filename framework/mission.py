@@ -184,6 +184,24 @@ class Mission(_Strict):
         return None
 
 
+def parse_assignments(items) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (command-line option overrides) as a dict, each value read as a YAML
+    scalar (``3`` an int, ``true`` a bool, ``a:b`` a string; empty: ``""``).
+
+    :raises ValueError: naming the item without ``=``.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"expected KEY=VALUE, got '{item}'")
+        key, raw = item.split("=", 1)
+        try:
+            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            out[key.strip()] = raw
+    return out
+
+
 def _line_map(text: str) -> dict[tuple, int]:
     """Map every key path of a YAML document to its 1-based line."""
     lines: dict[tuple, int] = {}

@@ -5,20 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-import yaml
+
+from covplan.mission import parse_assignments
 
 
 def _parse_set(values: tuple[str, ...]) -> dict:
-    out = {}
-    for item in values:
-        if "=" not in item:
-            raise click.BadParameter(f"expected KEY=VALUE, got '{item}'", param_hint="--set")
-        key, raw = item.split("=", 1)
-        try:
-            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            out[key.strip()] = raw
-    return out
+    try:
+        return parse_assignments(values)
+    except ValueError as e:
+        raise click.BadParameter(str(e), param_hint="--set") from None
 
 
 @click.command("slam-eval")

@@ -187,3 +187,12 @@ def test_schema_is_json_schema():
 
     s = mission_schema()
     assert s["type"] == "object" and "area" in s["properties"] and "name" in s["required"]
+
+
+def test_parse_assignments_reads_yaml_scalars_and_names_a_bad_item():
+    from covplan.mission import parse_assignments
+
+    assert parse_assignments(["particles=50", "sameSide=true", "name=a:b", "empty="]) == {
+        "particles": 50, "sameSide": True, "name": "a:b", "empty": ""}
+    with pytest.raises(ValueError, match="'particles50'"):
+        parse_assignments(["particles50"])
