@@ -20,7 +20,17 @@ class BoustrophedonParams(Options):
         None, description="fixed sweep direction in degrees; default: each cell's MSA direction"
     )
     spurs: bool = Field(True, description="sweep the corners at wall-side line ends with short spurs")
-    spur_fraction: float = Field(0.5, ge=0, le=1, description="spur length as a fraction of the spacing")
+    spur_fraction: float = Field(
+        0.5, ge=0, le=1, description="longest spur, as a fraction of the way to the neighbouring line's end"
+    )
+    coverage_slack: float = Field(
+        0.001,
+        ge=0,
+        le=0.05,
+        description="share of a cell's area the pattern may leave unswept to save length: a last line "
+        "for a strip thinner than this share of the cell's width is dropped, and spurs are shortened "
+        "while what they leave (estimated per gap) stays within it; 0: full spurs, every line",
+    )
     overlap_edges: float = Field(
         0.25, ge=0, le=2, description="lines run this many swath widths past edges shared with other cells"
     )
@@ -71,19 +81,66 @@ def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
             return np.column_stack((np.nanmin(allx, axis=1), np.nanmax(allx, axis=1)))
 
 
-def sweep_offsets(lo: float, hi: float, spacing: float, width: float) -> np.ndarray:
-    """Line positions across [lo, hi]: outermost lines half a swath in, at most ``spacing`` apart."""
+def sweep_offsets(lo: float, hi: float, spacing: float, width: float, slack: float = 0.0) -> np.ndarray:
+    """Line positions across [lo, hi]: outermost lines half a swath in, at most ``spacing`` apart.
+
+    With ``slack`` > 0, one line fewer at exactly ``spacing`` (centred) where the strip it leaves
+    unswept is at most ``slack`` of the span: the last line of a cell a hair wider than a whole
+    number of spacings sweeps a whole line's length for that hair (:func:`dropped_strip`)."""
     span = hi - lo
     if span <= width + 1e-12:
         return np.array([(lo + hi) / 2.0])
     n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
+    strip = dropped_strip(span, spacing, width)
+    if slack > 0 and n >= 3 and strip <= slack * span:
+        inset = (width + strip) / 2.0
+        return np.linspace(lo + inset, hi - inset, n - 1)
     return np.linspace(lo + width / 2.0, hi - width / 2.0, n)
+
+
+def dropped_strip(span: float, spacing: float, width: float) -> float:
+    """Width of the strip one line fewer than :func:`sweep_offsets` needs (at ``spacing``) leaves."""
+    if span <= width + 1e-12:
+        return math.inf
+    n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
+    return span - width - (n - 2) * spacing
 
 
 def ring_ccw(poly: Polygon) -> np.ndarray:
     """The exterior ring of ``poly`` counter-clockwise, without the closing point, (n, 2)."""
     ring = ring_coords(poly)
     return ring if poly.exterior.is_ccw else ring[::-1]
+
+
+#: spur fractions (of the way to the neighbouring line's end) and, per angle between the wall and
+#: the lines' normal (:data:`SPUR_ANGLES_DEG`), what a gap between two lines' ends leaves unswept
+#: beyond what full spurs (0.5 each) leave, in swath widths squared (spacing = width). Measured with
+#: the metrics' swath (flat caps, round joins) on 40 x 20 swath parallelograms whose end walls lean
+#: by that angle, per gap: without spurs a gap at a square wall leaves 0.149 w^2, spurs of 0.25 leave
+#: 0.011, while the last quarter of the way costs a whole swath of path per gap
+SPUR_FRACTIONS = np.array([0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5])
+SPUR_ANGLES_DEG = np.array([0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0])
+SPUR_GAP_LOSS = np.array([
+    [0.1492, 0.0724, 0.0485, 0.0315, 0.0194, 0.0111, 0.0056, 0.0024, 0.0007, 0.0001, 0.0],
+    [0.1569, 0.0765, 0.0511, 0.0331, 0.0203, 0.0116, 0.0059, 0.0025, 0.0008, 0.0001, 0.0],
+    [0.1813, 0.0908, 0.0598, 0.0384, 0.0235, 0.0134, 0.0068, 0.0029, 0.0009, 0.0001, 0.0],
+    [0.2265, 0.1275, 0.0795, 0.0502, 0.0305, 0.0172, 0.0087, 0.0037, 0.0011, 0.0002, 0.0],
+    [0.3019, 0.1954, 0.1301, 0.0764, 0.0453, 0.0252, 0.0126, 0.0053, 0.0016, 0.0002, 0.0],
+    [0.4271, 0.3080, 0.2302, 0.1524, 0.0825, 0.0443, 0.0217, 0.0090, 0.0027, 0.0004, 0.0],
+    [0.6492, 0.5079, 0.4079, 0.3079, 0.2079, 0.1079, 0.0485, 0.0194, 0.0056, 0.0007, 0.0],
+    [1.1111, 0.9236, 0.7774, 0.6312, 0.4851, 0.3389, 0.1927, 0.0662, 0.0179, 0.0022, 0.0],
+])
+
+
+def spur_fraction_for(angle_deg: np.ndarray, budget: np.ndarray) -> np.ndarray:
+    """The shortest spur fraction (of :data:`SPUR_FRACTIONS`) whose gap loss at that wall angle
+    (:data:`SPUR_GAP_LOSS`, interpolated; past 70 degrees the full spur) is within ``budget``
+    (swath widths squared), per gap."""
+    a = np.clip(np.asarray(angle_deg, dtype=float), 0.0, SPUR_ANGLES_DEG[-1])
+    loss = np.stack([np.interp(a, SPUR_ANGLES_DEG, SPUR_GAP_LOSS[:, k]) for k in range(len(SPUR_FRACTIONS))], axis=1)
+    ok = loss <= np.asarray(budget, dtype=float)[:, None] + 1e-12
+    frac = SPUR_FRACTIONS[np.argmax(ok, axis=1)]  # the last column (0 loss) always qualifies
+    return np.where(np.asarray(angle_deg) > SPUR_ANGLES_DEG[-1], SPUR_FRACTIONS[-1], frac)
 
 
 #: an edge is followed only if it borders this fraction of its side (of its walls), along the sweeps
@@ -249,7 +306,12 @@ class Boustrophedon(PatternPlanner):
     option: an outermost line parallel to a nearly parallel wall (``follow_side_deg``), lines
     running on past shared edges (``overlap_edges``) and, along a wall, into a corner a diagonal
     cut off (``corner_run_on``), spurs at trimmed line ends and into corners no line reaches
-    (``spurs``), and lines kept whole past a hole corner that only grazes their swath."""
+    (``spurs``), and lines kept whole past a hole corner that only grazes their swath.
+
+    ``coverage_slack`` spends a small share of each cell's area on length: a line for a strip
+    thinner than that share of the cell's width is dropped, and spurs stop where the rest of the way
+    sweeps almost nothing (their last quarter sweeps hundredths of a swath squared per gap for a
+    whole swath of path: on a 20 x 10 swath room, 0.05 % of the area for 4 % of the path)."""
 
     name = "boustrophedon"
     description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
@@ -287,9 +349,16 @@ class Boustrophedon(PatternPlanner):
         return msa_direction(cell)[1]
 
     def _raw_lines(
-        self, cell: Polygon, spacing: float, width: float, follow_sides: bool = True, area: Polygon | None = None
-    ) -> tuple[float, np.ndarray]:
-        """(angle, lines (n, 2, 2) in the world frame) clipped to the cell's hull.
+        self,
+        cell: Polygon,
+        spacing: float,
+        width: float,
+        follow_sides: bool = True,
+        area: Polygon | None = None,
+        slack: float = 0.0,
+    ) -> tuple[float, np.ndarray, float]:
+        """(angle, lines (n, 2, 2) in the world frame clipped to the cell's hull, the share of the
+        cell's width a line dropped under ``slack`` leaves unswept (:func:`sweep_offsets`)).
 
         Lines are parallel to the sweep direction except the outermost ones, which follow a side
         edge nearly parallel to it (:func:`outer_side_line`): the swath then touches that side along
@@ -315,7 +384,10 @@ class Boustrophedon(PatternPlanner):
                 # a thin wedge: tilting both outer lines would cross them; keep the flatter one
                 slope = {k: abs(math.atan2(*(c[1] - c[0])[::-1])) for k, c in sides.items()}
                 del sides[max(slope, key=slope.get)]
-        ys = sweep_offsets(lo, hi, spacing, width)
+        # a followed side fixes its outer line: the slack drops no line next to it
+        ys = sweep_offsets(lo, hi, spacing, width, 0.0 if sides else slack)
+        n_full = 1 if hi - lo <= width + 1e-12 else int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
+        dropped = dropped_strip(hi - lo, spacing, width) / (hi - lo) if len(ys) < n_full else 0.0
         if sides and len(ys) >= 2:
             # the inner lines stay where they are unless a tilted outer line leaves more than a
             # spacing to its neighbour somewhere; then they are spread again up to it
@@ -337,12 +409,12 @@ class Boustrophedon(PatternPlanner):
             for k in sorted({i for i, top in zip(outer, (0, 1), strict=True) if top not in sides}):
                 local[k] = run_into_tails(ring, local[k], width)
         world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
-        return angle, world
+        return angle, world, dropped
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """Sweep plus turn length of the plain MSA pattern over the cell's hull (paper Eq. 4's
         path length: straight lines only, no spurs, no side-following outer lines): O(n + lines)."""
-        _, lines = self._raw_lines(cell, spacing, width, follow_sides=False)
+        _, lines, _ = self._raw_lines(cell, spacing, width, follow_sides=False)
         if len(lines) == 0:
             return 0.0
         sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()
@@ -396,7 +468,8 @@ class Boustrophedon(PatternPlanner):
         area: Polygon | None = None,
         clearance: float = 0.0,
     ) -> CellPattern:
-        angle, raw = self._raw_lines(cell, spacing, width, area=area)
+        slack = self.params.coverage_slack if area is not None else 0.0
+        angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
         if not cell.equals(cell.convex_hull):
             raw = self._clip_to(raw, cell)
         if area is not None and self.params.overlap_edges > 0 and len(raw):
@@ -422,7 +495,7 @@ class Boustrophedon(PatternPlanner):
             inner = self._inner(area, inset * (1 - self.wall_tolerance))
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
-                spurs = self._spurs(lines, trimmed, angle, spacing, inner)
+                spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
@@ -539,39 +612,49 @@ class Boustrophedon(PatternPlanner):
                     break
         return spurs
 
-    def _spurs(self, lines: np.ndarray, trimmed: np.ndarray, angle: float, spacing: float, inner) -> np.ndarray:
+    def _spurs(self, lines: np.ndarray, trimmed: np.ndarray, spacing: float, width: float, inner,
+               slack: float) -> np.ndarray:
         """Spur tips at the trimmed (wall-side) ends of the lines.
 
-        The spur at end ``e`` of line ``i`` runs toward the same end of the neighbouring line, a
+        The spur at end ``e`` of line ``i`` runs toward the same end of the neighbouring line, up to
         ``spur_fraction`` of the way: along the wall, whatever angle the lines meet it at, so the two
-        half-spurs of neighbouring lines sweep the strip the boustrophedon turn leaves out.
-        Spurs leaving the inner area are shortened by halves, then dropped.
+        spurs of neighbouring lines sweep the strip the boustrophedon turn leaves out. With a
+        ``slack`` (a share of the area between the two lines), each pair of spurs is as short as
+        :func:`spur_fraction_for` says leaves at most that much of its gap unswept: the last tenths
+        of a spur sweep hundredths of a swath squared. Spurs leaving the inner area are shortened
+        by halves, then dropped.
         """
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan)
         f = self.params.spur_fraction
         if f <= 0 or n < 2:
             return spurs
-        cand, where = [], []
-        for i, e in np.argwhere(trimmed):
-            for side, j in ((0, i - 1), (1, i + 1)):
-                if 0 <= j < n:
-                    cand.append((lines[i, e], lines[j, e]))
-                    where.append((i, e, side))
-        if not cand:
+        where = np.array([(i, e, side, j) for i, e in np.argwhere(trimmed)
+                          for side, j in ((0, i - 1), (1, i + 1)) if 0 <= j < n], dtype=int).reshape(-1, 4)
+        if not len(where):
             return spurs
-        base = np.array([c[0] for c in cand])
-        toward = np.array([c[1] for c in cand])
-        todo = np.ones(len(cand), dtype=bool)
-        for frac in (f, f / 2, f / 4):
+        base = lines[where[:, 0], where[:, 1]]
+        toward = lines[where[:, 3], where[:, 1]]
+        fracs = np.full(len(where), f)
+        if slack > 0:
+            d = toward - base
+            u = lines[where[:, 0], 1] - lines[where[:, 0], 0]
+            lengths = np.hypot(u[:, 0], u[:, 1])
+            u /= np.maximum(lengths, 1e-12)[:, None]
+            along = np.abs(d[:, 0] * u[:, 0] + d[:, 1] * u[:, 1])
+            across = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
+            ln = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+            between = (ln[where[:, 0]] + ln[where[:, 3]]) / 2.0 * across  # area between the two lines
+            fracs = np.minimum(f, spur_fraction_for(np.degrees(np.arctan2(along, across)),
+                                                    slack * between / width**2))
+        todo = fracs > 0
+        for scale in (1.0, 0.5, 0.25):
             if not todo.any():
                 break
-            tips = base + frac * (toward - base)
+            tips = base + (scale * fracs)[:, None] * (toward - base)
             segs = shapely.linestrings(np.stack([base[todo], tips[todo]], axis=1))
-            ok = shapely.covers(inner, segs)
-            idx = np.flatnonzero(todo)[ok]
-            for k in idx:
-                i, e, side = where[k]
-                spurs[i, e, side] = tips[k]
+            idx = np.flatnonzero(todo)[shapely.covers(inner, segs)]
+            i, e, side = where[idx, 0], where[idx, 1], where[idx, 2]
+            spurs[i, e, side] = tips[idx]
             todo[idx] = False
         return spurs

@@ -1,0 +1,78 @@
+"""The boustrophedon pattern's coverage slack: shorter spurs and no line for a hair-thin strip,
+within the share of the cell's area the slack allows."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon, box
+
+from covplan.geometry import polyline_length
+from covplan.metrics import coverage_figures
+from covplan_plugins.pattern.boustrophedon import (
+    SPUR_ANGLES_DEG,
+    SPUR_FRACTIONS,
+    Boustrophedon,
+    BoustrophedonParams,
+    spur_fraction_for,
+    sweep_offsets,
+)
+
+
+def _figures(cell: Polygon, width: float, **params) -> tuple[float, float, int]:
+    """(path length, coverage ratio, lines) of the cell's own pattern, the cell as the area."""
+    pattern = Boustrophedon(BoustrophedonParams(**params)).pattern(cell, width, width, 0, cell)
+    path = pattern.variant(0)
+    return polyline_length(path), coverage_figures(path, cell, width)["coverage_ratio"], len(pattern.lines)
+
+
+@pytest.mark.parametrize("cell", [box(0, 0, 20, 10), Polygon([(0, 0), (30, 0), (36, 12), (6, 12)])],
+                         ids=["rectangle", "parallelogram"])
+def test_slack_shortens_the_spurs_within_its_share_of_the_area(cell):
+    width = 1.0
+    full_len, full_cov, _ = _figures(cell, width, coverage_slack=0.0)
+    len_, cov, _ = _figures(cell, width)
+    slack = BoustrophedonParams().coverage_slack
+    assert len_ < full_len * 0.97  # the spurs' last tenths are most of their length
+    assert cov >= full_cov - slack - 1e-4  # and leave no more than the slack allows
+    assert cov >= 0.995
+
+
+def test_no_slack_keeps_the_full_spurs():
+    """coverage_slack 0 is the pattern as it was: every spur spur_fraction of the way."""
+    cell = box(0, 0, 20, 10)
+    pattern = Boustrophedon(BoustrophedonParams(coverage_slack=0.0)).pattern(cell, 1.0, 1.0, 0, cell)
+    ok = np.isfinite(pattern.spurs[..., 0])
+    i, e, side = np.nonzero(ok)
+    tips = pattern.spurs[ok]
+    lines = np.array(pattern.lines)
+    toward = lines[np.where(side == 0, i - 1, i + 1), e]
+    base = lines[i, e]
+    assert np.allclose(np.hypot(*(tips - base).T), 0.5 * np.hypot(*(toward - base).T))
+
+
+def test_a_hair_thin_strip_gets_no_line_of_its_own():
+    """A cell 10.005 swaths wide: ten lines at exactly the spacing leave 0.05 % unswept (the spurs may take the rest of the slack), an eleventh
+    line would add a tenth to the length; without slack (or for a wider strip) it is swept."""
+    width = 1.0
+    hair = box(0, 0, 30, 10.005)
+    _, cov, n = _figures(hair, width)
+    _, cov0, n0 = _figures(hair, width, coverage_slack=0.0)
+    assert (n, n0) == (10, 11)
+    assert cov >= cov0 - BoustrophedonParams().coverage_slack - 1e-4  # the strip and shorter spurs together
+    ys = sweep_offsets(0.0, 10.005, width, width, slack=0.001)
+    assert np.diff(ys).max() <= width + 1e-9  # never more than the spacing apart
+    assert ys[0] == pytest.approx(width / 2 + 0.0025) and ys[-1] == pytest.approx(10.005 - width / 2 - 0.0025)
+    assert len(sweep_offsets(0.0, 10.05, width, width, slack=0.001)) == 11  # a 0.5 % strip is swept
+
+
+def test_spur_fraction_for_is_monotone_in_budget_and_angle():
+    angles = np.array([0.0, 15.0, 35.0, 55.0, 70.0, 80.0])
+    budgets = np.array([0.0, 0.005, 0.02, 0.1, 1.0])
+    f = np.array([[spur_fraction_for(np.array([a]), np.array([b]))[0] for b in budgets] for a in angles])
+    assert np.all(np.diff(f, axis=1) <= 0)  # more budget, shorter spurs
+    assert np.all(np.diff(f, axis=0) >= 0)  # a steeper wall needs longer ones
+    assert np.all(f[:, 0] == SPUR_FRACTIONS[-1]) and f[-1].min() == SPUR_FRACTIONS[-1]  # no budget / past the table
+    assert angles[-2] == SPUR_ANGLES_DEG[-1] and math.isclose(f[0, -1], 0.0)
