@@ -31,6 +31,7 @@ dynamic re-planning (issue 7) can be added by overriding or extending them.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import math
@@ -147,11 +148,13 @@ class CoverageLoop:
     #: metres kept beyond the footprint radius around obstacles when re-planning
     safety_margin = 0.1
     #: wall reference (``online.wall_reference``): each scan measures the robot's distance to the
-    #: mapped walls near it; the pose the follower steers by (and the coverage grid sweeps with) is
-    #: the SLAM pose shifted by the filtered difference (``wall_gain`` per scan), held ``wall_hold``
-    #: s after the last wall seen, then faded out
+    #: mapped walls within ``wall_reach`` m; the pose the follower steers by (and the coverage grid
+    #: sweeps with) is the SLAM pose shifted by the filtered difference (``wall_gain`` per scan).
+    #: Where no wall is seen the last shift fades with the distance driven (1/e per
+    #: ``wall_fade_distance`` m away from where a wall was last seen): a SLAM map's error changes with the place, not the time
     wall_gain = 0.5
-    wall_hold = 1.0
+    wall_reach = 2.0
+    wall_fade_distance = 3.0
     #: guard (``online.guard``): no forward motion that brings the centre within ``robot.radius``
     #: of an occupied cell of the SLAM map (walls included) ``guard_lookahead`` m ahead; held
     #: ``guard_patience`` s without progress, a transit is re-linked around the obstacle, a sweep
@@ -300,8 +303,8 @@ class CoverageLoop:
 
     def _guard_blocks(self, v: float) -> bool:
         """True when driving on would bring the centre within the robot radius of a wall of the
-        mission map (by the follower's pose) or of an unmapped occupied cell of the SLAM map (by
-        the SLAM pose, in the map's own frame), and closer to it than it is now."""
+        mission map or of an unmapped occupied cell of the SLAM map (both by the follower's pose:
+        :meth:`_map` puts the grid in its frame), and closer to it than it is now."""
         step = v * self.online.dt + self.guard_lookahead
         # never past the stop point the controller is heading for (a sweep end facing a wall)
         remaining = getattr(self.controller, "leg_remaining", None)
@@ -323,7 +326,7 @@ class CoverageLoop:
         if cl is None:
             return False
         grid, dist = cl
-        c = grid.world_to_cell(ahead(self.slam.pose))
+        c = grid.world_to_cell(ahead(self.follow_pose()))
         h, w = dist.shape
         if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
             return False
@@ -366,7 +369,7 @@ class CoverageLoop:
     def _detour(self, k: int) -> bool:
         """Re-link the current transit from the robot to its end around what the SLAM map shows."""
         grid, _ = self._map()
-        e = self.slam.pose
+        e = self.follow_pose()
         here = np.array([e.x, e.y])
         reach = _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius)
         seg = self._route[k]
@@ -389,23 +392,30 @@ class CoverageLoop:
         """The wall reference (see ``wall_reference``): update from ``scan``, or fade it out."""
         if not self.online.wall_reference or not len(self._walls):
             return
-        now = self.robot.now()
         if scan is not None:
             from covplan.area_update import wall_fixes
 
-            e = self.slam.pose
-            fixes = wall_fixes(scan.points(), (e.x, e.y, e.theta), self._walls)
-            for f in fixes:  # one scalar update across each wall seen
-                self._wall_fix += self.wall_gain * (f.offset - float(self._wall_fix @ f.normal)) * f.normal
+            # measured from the corrected pose: the scan is gated around where the walls should be
+            # by the current correction, so an error growing past the gate is still tracked
+            f = self.follow_pose()
+            fixes = wall_fixes(scan.points(), (f.x, f.y, f.theta), self._walls, reach=self.wall_reach)
+            step = np.zeros(2)
+            for fx in fixes:  # one scalar update across each wall seen
+                step += self.wall_gain * (fx.offset - float(step @ fx.normal)) * fx.normal
+            self._wall_fix += step
             if fixes:
-                self._wall_fix_t = now
+                e = self.slam.pose
+                self._wall_fix_anchor = (np.array([e.x, e.y]), self._wall_fix.copy())
                 self._wall_fix_count += 1
                 n = float(np.linalg.norm(self._wall_fix))
                 self._wall_fix_max = max(self._wall_fix_max, n)
                 self._wall_fix_sum += n
                 return
-        if now - self._wall_fix_t > self.wall_hold:
-            self._wall_fix *= 0.9
+        if self._wall_fix_anchor is not None:
+            e = self.slam.pose
+            where, fix = self._wall_fix_anchor
+            away = float(np.hypot(e.x - where[0], e.y - where[1]))
+            self._wall_fix = fix * math.exp(-away / self.wall_fade_distance)
 
     def check_health(self) -> None:
         """Raise RobotFault on reported faults; start a back-off on a new bump."""
@@ -585,7 +595,7 @@ class CoverageLoop:
         self._walls = map_edges(self.plan.area, min_length=0.6)
         self._all_walls = map_edges(self.plan.area)
         self._wall_fix = np.zeros(2)
-        self._wall_fix_t = -math.inf
+        self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._wall_fix_count, self._wall_fix_max, self._wall_fix_sum = 0, 0.0, 0.0
         self._set_route(list(self.plan.segments), reset=False)
         if self.online.return_to_start:
@@ -666,12 +676,23 @@ class CoverageLoop:
             return None
 
     def _map(self):
-        """(grid, states) of the SLAM map, refreshed at most once per simulated second."""
+        """(grid, states) of the SLAM map, refreshed at most once per simulated second.
+
+        The grid is shifted by the wall reference (``follow_pose`` less the SLAM pose), so that it
+        lies in the frame the route and the mission map are in: a SLAM map a little rotated about
+        the start is off by that much across a corridor 20 m away, which would read as unmapped
+        obstacles along the walls.
+        """
         now = self.robot.now()
         cached = getattr(self, "_map_cache", None)
         if cached is None or now - cached[0] >= 1.0:
             try:
                 grid = self.slam.occupancy_grid()
+                fix = getattr(self, "_wall_fix", None)
+                if fix is not None and fix.any():
+                    # into the mission frame near the robot, as the follower sees it
+                    grid = dataclasses.replace(grid, origin=(grid.origin[0] + float(fix[0]),
+                                                             grid.origin[1] + float(fix[1])))
                 cached = (now, grid, grid.states())
             except Exception:  # noqa: BLE001 - a back-end without a map
                 cached = (now, None, None)
@@ -771,7 +792,7 @@ class CoverageLoop:
         grid, _ = self._map()
         if grid is None:
             return
-        e = self.slam.pose
+        e = self.follow_pose()
         upd = area_error(grid, self.plan.area, np.array([e.x, e.y]))
         base = getattr(self, "_e_area_base", 0.0)
         rec = {"t": self.robot.now() - self.t0, **upd.as_dict(), "epsilon_m2": self.epsilon, "e_area_base_m2": base}
@@ -832,7 +853,7 @@ class CoverageLoop:
         self._last_replan = now
         from covplan.planner import instantiate, plan_area
 
-        e = self.slam.pose
+        e = self.follow_pose()  # the mission frame the route is in
         here = np.array([e.x, e.y])
         t_wall = time.perf_counter()
         self._map_cache = None
@@ -886,6 +907,12 @@ class CoverageLoop:
         }
         if failed:
             record["failures"] = failed[:5]
+        if failed and len(self._route_path):
+            # no new route: keep driving the current one rather than stop with area left to cover
+            record["action"] = "kept the current route"
+            self.replans.append(record)
+            self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}) failed ({failed[0]}): kept the current route")
+            return False
         self.replans.append(record)
         self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
         if self.online.return_to_start:

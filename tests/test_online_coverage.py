@@ -150,6 +150,54 @@ class _Biased:
         return BiasedSlam
 
 
+class _Rotated:
+    """Dead reckoning whose frame is turned about the start (its initial heading is off): pose and
+    map agree with each other, but drift from the mission map in proportion to the distance from
+    the start: a SLAM map built a little rotated, as a long corridor leaves it."""
+
+    degrees = 1.5
+
+    @classmethod
+    def make(cls):
+        from covplan.types import Pose2D
+        from covplan_plugins.slam.odometry import OdometrySlam
+
+        class RotatedSlam(OdometrySlam):
+            name = "rotated_odometry"
+
+            def reset(self, initial_pose, seed):
+                p = initial_pose
+                super().reset(Pose2D(p.x, p.y, p.theta + np.radians(cls.degrees)), seed)
+
+        return RotatedSlam
+
+
+@pytest.mark.parametrize("wall_reference", [False, True])
+def test_wall_reference_tracks_an_error_growing_past_its_gate(tmp_path, registry, wall_reference):
+    """1.5 deg about the start is 0.3 m across the corridor 12 m on, past the 0.12 m gate of the
+    wall fits: the reference follows it only if each scan is gated around the corrected pose."""
+    from covplan.registry import Registry
+
+    reg = Registry()
+    for e in registry.entries():
+        reg.add(e.kind, e.cls)
+    reg.add("slam", _Rotated.make())
+    corridor = [[0, 0], [12, 0], [12, 2], [0, 2]]
+    d = _mission("corridor-rotated", {"polygon": corridor}, wall_reference=wall_reference, max_duration=600)
+    d["slam"] = "rotated_odometry"
+    _, result = _run(tmp_path, reg, d)
+    m = result.metrics
+    xy = _true_xy(result)
+    clearance = min(Polygon(corridor).exterior.distance(Point(p)) for p in xy[::3])
+    if wall_reference:
+        assert m["wall_reference_max_m"] > 0.2  # it did follow the drift past the gate
+        assert m["collisions"] == 0
+        assert clearance > 0.17  # never nearer a wall than the robot radius
+        assert m["coverage_ratio_actual"] >= 0.97
+    else:
+        assert m["collisions"] > 0 or clearance < 0.17 or m["coverage_ratio_actual"] < 0.97
+
+
 @pytest.mark.parametrize("wall_reference", [False, True])
 def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, registry, wall_reference):
     from covplan.registry import Registry
