@@ -23,6 +23,14 @@ class BoustrophedonParams(Options):
     spur_fraction: float = Field(
         0.5, ge=0, le=1, description="longest spur, as a fraction of the way to the neighbouring line's end"
     )
+    cell_cost: float = Field(
+        1.0,
+        ge=0,
+        le=10,
+        description="what :meth:`Boustrophedon.cost` adds per cell, in spacings: the way into and out of "
+        "a cell that the paper's Eq. 4 leaves out, so that a decomposition weighs the cell change a "
+        "merge saves",
+    )
     coverage_slack: float = Field(
         0.001,
         ge=0,
@@ -413,14 +421,19 @@ class Boustrophedon(PatternPlanner):
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """Sweep plus turn length of the plain MSA pattern over the cell's hull (paper Eq. 4's
-        path length: straight lines only, no spurs, no side-following outer lines): O(n + lines)."""
+        path length: straight lines only, no spurs, no side-following outer lines), plus
+        ``cell_cost`` spacings for the way into and out of the cell: O(n + lines).
+
+        Without that term two triangles can undercut the square they make by centimetres (Heidelberg
+        room 107: 42.45 m against 42.63 m) while the drawn patterns differ by a tenth (46.5 m against
+        42.3 m: the triangles' lines meet every wall at 45 degrees) and the cell change is a transit."""
         _, lines, _ = self._raw_lines(cell, spacing, width, follow_sides=False)
         if len(lines) == 0:
             return 0.0
         sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()
         ends = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[:-1, 1], lines[:-1, 0])
         starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
-        return float(sweep + np.linalg.norm(starts - ends, axis=1).sum())
+        return float(sweep + np.linalg.norm(starts - ends, axis=1).sum() + self.params.cell_cost * spacing)
 
     #: a line may come this much (as a fraction of the inset) closer to a wall than the inset:
     #: a nearly parallel wall would otherwise drop a whole line for a millimetre

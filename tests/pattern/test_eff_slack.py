@@ -76,3 +76,25 @@ def test_spur_fraction_for_is_monotone_in_budget_and_angle():
     assert np.all(np.diff(f, axis=0) >= 0)  # a steeper wall needs longer ones
     assert np.all(f[:, 0] == SPUR_FRACTIONS[-1]) and f[-1].min() == SPUR_FRACTIONS[-1]  # no budget / past the table
     assert angles[-2] == SPUR_ANGLES_DEG[-1] and math.isclose(f[0, -1], 0.0)
+
+
+def test_cell_cost_keeps_a_room_one_cell():
+    """A room a few centimetres off square: Eq. 4 alone has ear clipping cut it along the diagonal
+    (two triangles whose plain patterns undercut the room's by centimetres, swept at 45 degrees to
+    every wall); the cell change the default cell_cost adds keeps it whole, and its drawn path is
+    shorter and covers more."""
+    from covplan.interfaces import PlanContext
+    from covplan_plugins.decomposition.msa_ear_clip import MSAEarClip
+
+    room = Polygon([(0, 0), (4, 0), (4.03, 4.35), (0.02, 4.36)])
+    width = 0.5
+    out = {}
+    for cc in (0.0, BoustrophedonParams().cell_cost):
+        pattern = Boustrophedon(BoustrophedonParams(cell_cost=cc))
+        ctx = PlanContext(start=np.zeros(2), spacing=width, coverage_width=width, seed=0, pattern=pattern)
+        cells = MSAEarClip().decompose(room, ctx)
+        path = np.vstack([pattern.pattern(c, width, width, i, room).variant(0) for i, c in enumerate(cells)])
+        out[cc] = (len(cells), polyline_length(path), coverage_figures(path, room, width)["coverage_ratio"])
+    (n0, len0, cov0), (n1, len1, cov1) = out.values()
+    assert (n0, n1) == (2, 1)
+    assert len1 < 0.95 * len0 and cov1 > cov0
