@@ -38,7 +38,7 @@ ODO_HISTORY = 200  # odometry readings kept to place a late scan at its own time
 # of returns in the cell and the sums of their x and y within it (cell units: the cell mean),
 # and the sums of the directions of the beams that hit it (which side the cell was seen from)
 LO, MLO, NHIT, SX, SY, SVX, SVY = range(7)
-N_CHANNELS = 7
+N_CHANNELS = 7  # with sameSide; without it the last two are never written and not kept
 
 
 class ParticleFilterParams(Options):
@@ -117,10 +117,44 @@ class TilePool:
 
     def gather(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
         """(P, C, (ty_hi-ty_lo)*TILE, (tx_hi-tx_lo)*TILE) copy of every particle's window."""
-        sub = self.table[:, ty_lo - self.ty0 : ty_hi - self.ty0, tx_lo - self.tx0 : tx_hi - self.tx0]
+        sub = self._sub(tx_lo, ty_lo, tx_hi, ty_hi)
         p, nty, ntx = sub.shape
         c = self.pool.shape[1]
         return self.pool[sub].transpose(0, 3, 1, 4, 2, 5).reshape(p, c, nty * TILE, ntx * TILE)
+
+    def _sub(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
+        """(P, nty, ntx) slots of global tiles [lo, hi) (inside the table: see :meth:`ensure`)."""
+        return self.table[:, ty_lo - self.ty0 : ty_hi - self.ty0, tx_lo - self.tx0 : tx_hi - self.tx0]
+
+    def positive(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int, channel: int) -> np.ndarray:
+        """(P, H, W) bool window of ``channel > 0``: one channel compared on the tiles, so only a
+        byte per cell is rearranged (not every channel's float, as :meth:`gather` does)."""
+        sub = self._sub(tx_lo, ty_lo, tx_hi, ty_hi)
+        p, nty, ntx = sub.shape
+        return (self.pool[sub, channel] > 0.0).transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE)
+
+    def values(self, pi: np.ndarray, cy: np.ndarray, cx: np.ndarray, channels: slice) -> np.ndarray:
+        """(k, C') values of ``channels`` at the global cells (``cx``, ``cy``) of particles ``pi``
+        (inside the table)."""
+        slots = self.table[pi, cy // TILE - self.ty0, cx // TILE - self.tx0]
+        return self.pool[slots, channels, cy % TILE, cx % TILE].reshape(len(pi), -1)
+
+    def own(self, pi: np.ndarray, ty: np.ndarray, tx: np.ndarray) -> None:
+        """Make the tiles (``pi``, ``ty``, ``tx``) (table indices, no repeats) private to their
+        particle before it writes to them: a shared tile is copied, an unknown one allocated."""
+        slots = self.table[pi, ty, tx]
+        shared = (slots == 0) | (self.ref[slots] > 1)
+        k = int(shared.sum())
+        if not k:
+            return
+        old = slots[shared]
+        fresh = self._alloc(k)
+        self.pool[fresh] = self.pool[old]  # slot 0 is the all-zero unknown tile
+        self.ref[fresh] = 1
+        self.table[pi[shared], ty[shared], tx[shared]] = fresh
+        old = old[old != 0]
+        np.subtract.at(self.ref, old, 1)
+        self.free_slots.extend(np.unique(old[self.ref[old] == 0]).tolist())
 
     def _alloc(self, k: int) -> np.ndarray:
         while len(self.free_slots) < k:
@@ -165,17 +199,17 @@ class TilePool:
         self.free_slots = np.nonzero(self.ref == 0)[0][:0:-1].tolist() if len(self.ref) > 1 else []
         self.free_slots = [s for s in self.free_slots if s != 0]
 
-    def dense(self, p: int) -> tuple[np.ndarray, tuple[float, float]]:
-        """Particle ``p``'s whole map (C, H, W), cropped to its known tiles, and the cell index of
-        [0, 0]."""
+    def dense(self, p: int, channels: slice = slice(None)) -> tuple[np.ndarray, tuple[float, float]]:
+        """Particle ``p``'s whole map (C, H, W) (or only ``channels``), cropped to its known tiles,
+        and the cell index of [0, 0]."""
         t = self.table[p]
-        c = self.pool.shape[1]
+        c = len(range(self.pool.shape[1])[channels])
         ys, xs = np.nonzero(t)
         if not len(ys):
             return np.zeros((c, TILE, TILE), dtype=np.float32), (0, 0)
         y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
         sub = t[y0:y1, x0:x1]
-        arr = self.pool[sub].transpose(2, 0, 3, 1, 4).reshape(c, (y1 - y0) * TILE, (x1 - x0) * TILE)
+        arr = self.pool[sub, channels].transpose(2, 0, 3, 1, 4).reshape(c, (y1 - y0) * TILE, (x1 - x0) * TILE)
         return arr, ((self.tx0 + x0) * TILE, (self.ty0 + y0) * TILE)
 
     @property
@@ -256,13 +290,18 @@ class NearestPointField:
     boundary, hit on both sides of it, reads where it is instead of half a cell off."""
 
     def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True) -> None:
-        """``near`` (n, H, W, 4): x and y of the nearest occupied point (``FAR_POINT`` where a map
-        has none) and the mean direction of the beams that hit it (zero: any side). ``sided``
+        """``near`` (n, H, W, 4 or 2): x and y of the nearest occupied point (``FAR_POINT`` where a
+        map has none) and the mean direction of the beams that hit it (zero: any side). ``sided``
         False: the directions are all zero, so only x and y are kept and looked up."""
-        self.n, self.h, self.w, _ = near.shape
+        self.n, self.h, self.w, c = near.shape
         self.sided = sided
-        # side by side: one gather per lookup
-        self.nxy = near.reshape(-1, 4) if sided else np.ascontiguousarray(near[..., :2]).reshape(-1, 2)
+        if sided and c < 4:
+            raise ValueError("a sided field needs the beam directions (4 columns)")
+        self.cols = 4 if sided else 2
+        # each cell's columns as one opaque item: a lookup is one 1-D take, much faster than
+        # gathering rows of a 2-D array; the bytes (so the values) are unchanged
+        near = np.ascontiguousarray(near[..., : self.cols], dtype=np.float32)
+        self.packed = near.view(f"V{4 * self.cols}").reshape(-1)
         self.origin = np.asarray(origin, dtype=float)
         self.res = res
         self.far = far
@@ -284,7 +323,8 @@ class NearestPointField:
         inside = (fx >= 0) & (ix < self.w) & (fy >= 0) & (iy < self.h)
         np.clip(ix, 0, self.w - 1, out=ix)
         np.clip(iy, 0, self.h - 1, out=iy)
-        q = self.nxy[(fidx[:, None, None] * self.h + iy) * self.w + ix]
+        flat = (fidx[:, None, None] * self.h + iy) * self.w + ix
+        q = self.packed.take(flat).view(np.float32).reshape(*flat.shape, self.cols)
         dx, dy = fx - q[..., 0], fy - q[..., 1]
         d = np.sqrt(dx * dx + dy * dy) * np.float32(self.res)
         if self.sided:
@@ -296,35 +336,55 @@ FAR_POINT = 1e6  # the nearest occupied point of a map with none
 
 
 def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int = 2) -> np.ndarray:
-    """(n, H, W, 4) float32 for :class:`NearestPointField`: per cell, the mean return of the
-    nearest cell flagged in ``occupied`` (n, H, W) and its mean beam direction, from ``sums``
-    (n, 5, H, W: the number of returns, the sums of their x and y within the cell, cell units, and
-    of their beam directions; 3 layers: any direction; ``None``: cell centres, any direction).
+    """(n, H, W, 4) float32 for :class:`NearestPointField` (2 columns, x and y, when ``sums`` has
+    no directions): per cell, the mean return of the nearest cell flagged in ``occupied`` (n, H, W)
+    and its mean beam direction, from ``sums`` (n, 5, H, W: the number of returns, the sums of
+    their x and y within the cell, cell units, and of their beam directions; 3 layers: any
+    direction; ``None``: cell centres, any direction)."""
+    pi, iy, ix = np.nonzero(occupied)
+    vals = None if sums is None else sums.transpose(0, 2, 3, 1)[pi, iy, ix]
+    return points_field(occupied, pi, iy, ix, vals, threads)
+
+
+def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None) -> np.ndarray:
+    """(k, 2 or 4) float32 columns of occupied cells (``ix``, ``iy``): the mean return (cell
+    units) from ``vals`` (k, 3 or 5: returns, sums of x and y, of the beam directions) or the cell
+    centre (``vals`` None), and the beam direction sums when ``vals`` has them."""
+    if vals is None:
+        return np.column_stack((ix + 0.5, iy + 0.5)).astype(np.float32)
+    cnt = np.maximum(vals[:, 0], 1.0)
+    cols = [ix + vals[:, 1] / cnt, iy + vals[:, 2] / cnt]
+    if vals.shape[1] >= 5:
+        cols += [vals[:, 3], vals[:, 4]]
+    return np.column_stack(cols).astype(np.float32)
+
+
+def points_field(occupied: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray,
+                 vals: np.ndarray | None, threads: int = 2) -> np.ndarray:
+    """:func:`nearest_points` from the occupied cells (``pi``, ``iy``, ``ix``: ``np.nonzero`` of
+    ``occupied``, raster order per map) and their channel values ``vals`` (k, 3 or 5, or None).
     ``cv2.distanceTransformWithLabels`` finds the nearest cell (its pixel labels number the zero
-    pixels in raster order)."""
+    pixels in raster order); each cell's columns are then taken as one opaque item."""
     n, h, w = occupied.shape
-    out = np.full((n, h, w, 4), FAR_POINT, dtype=np.float32)
-    out[..., 2:] = 0.0
+    pts = _cell_points(iy, ix, vals)
+    c = pts.shape[1]
+    item = f"V{4 * c}"
+    out = np.empty((n, h, w, c), dtype=np.float32)
+    packed = out.view(item)[..., 0]  # (n, H, W) view of out
+    src = pts.view(item)[:, 0]
+    empty = np.array([FAR_POINT, FAR_POINT, 0.0, 0.0][:c], dtype=np.float32).view(item)[0]
+    stop = np.cumsum(np.bincount(pi, minlength=n))
+    inv = (~occupied).view(np.uint8)  # 1 where free: cv2 measures to the zero pixels
 
     def one(i: int) -> None:
-        occ = occupied[i]
-        idx = np.flatnonzero(occ)
-        if not len(idx):
+        a, b = (stop[i - 1] if i else 0), stop[i]
+        if a == b:
+            packed[i] = empty
             return
         _, lab = cv2.distanceTransformWithLabels(
-            (~occ).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+            np.ascontiguousarray(inv[i]), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
         )
-        iy, ix = np.divmod(idx, w)
-        if sums is None:
-            cols = (ix + 0.5, iy + 0.5, np.zeros(len(idx)), np.zeros(len(idx)))
-        else:
-            cnt = np.maximum(sums[i, 0].reshape(-1)[idx], 1.0)
-            sides = len(sums[i]) >= 5
-            cols = (ix + sums[i, 1].reshape(-1)[idx] / cnt, iy + sums[i, 2].reshape(-1)[idx] / cnt,
-                    sums[i, 3].reshape(-1)[idx] if sides else np.zeros(len(idx)),
-                    sums[i, 4].reshape(-1)[idx] if sides else np.zeros(len(idx)))
-        k = lab.reshape(-1) - 1
-        out[i] = np.column_stack(cols).astype(np.float32)[k].reshape(h, w, 4)
+        np.take(src[a:b], lab - 1, out=packed[i])
 
     if threads > 1 and n > 1:
         from concurrent.futures import ThreadPoolExecutor
@@ -350,33 +410,33 @@ def match_scans(
     ``pts`` (n, m, 2) robot-frame endpoints with ``valid`` (n, m) masks, matched against fields
     ``fidx``; each stage is (sigma, linear step, angular step, refinements): the score
     sum(exp(-d^2 / 2 sigma^2)) is climbed by +-step moves in x, y, theta, halving the steps when no
-    move improves it. Returns the poses and their final-stage scores.
+    move improves it; only the poses still refining are scored. Returns the poses and their
+    final-stage scores.
     """
     x = x.copy()
     n = len(x)
-    pidx = np.arange(n)
     best = np.zeros(n)
     for sigma, lstep, astep, iters in stages:
         k2 = 1.0 / (2 * sigma * sigma)
 
-        def score(cand: np.ndarray, k2: float = k2) -> np.ndarray:
-            return (np.exp(-k2 * field.lookup(cand, pts, fidx) ** 2) * valid[:, None, :]).sum(-1)
+        def score(cand: np.ndarray, rows: np.ndarray, k2: float = k2) -> np.ndarray:
+            return (np.exp(-k2 * field.lookup(cand, pts[rows], fidx[rows]) ** 2) * valid[rows, None, :]).sum(-1)
 
         step = np.tile([lstep, lstep, astep], (n, 1))
         refine = np.zeros(n, dtype=int)
-        best = score(x[:, None, :])[:, 0]
+        best = score(x[:, None, :], slice(None))[:, 0]
         for _ in range(8 * (iters + 1)):
-            active = refine <= iters
-            if not active.any():
+            act = np.flatnonzero(refine <= iters)
+            if not len(act):
                 break
-            cand = x[:, None, :] + _MOVES[None, 1:] * step[:, None, :]
-            sc = score(cand)
+            cand = x[act, None, :] + _MOVES[None, 1:] * step[act, None, :]
+            sc = score(cand, act)
             j = np.argmax(sc, axis=1)
-            top = sc[pidx, j]
-            better = active & (top > best)
-            x[better] = cand[better, j[better]]
-            best[better] = top[better]
-            worse = active & ~better
+            top = sc[np.arange(len(act)), j]
+            up = top > best[act]
+            better, worse = act[up], act[~up]
+            x[better] = cand[up, j[up]]
+            best[better] = top[up]
             step[worse] *= 0.5
             refine[worse] += 1
     x[:, 2] = wrap_angle(x[:, 2])
@@ -401,7 +461,7 @@ class ParticleFilterSlam(Slam):
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         n = p.particles
         self.rng = np.random.default_rng(seed)
-        self.maps = TilePool(n, N_CHANNELS)
+        self.maps = TilePool(n, N_CHANNELS if p.sameSide else SY + 1)
         x0 = initial_pose.as_array()
         self.poses = np.tile(x0, (n, 1))  # current (predicted) pose per particle
         self.last = self.poses.copy()  # pose at the last processed scan
@@ -419,6 +479,7 @@ class ParticleFilterSlam(Slam):
         self.rows_odo: list[np.ndarray] = []
         self.rows_hits: list[np.ndarray] = []
         self._traj_cache: tuple[tuple[int, int], np.ndarray] | None = None
+        self._win_bounds: tuple[int, int, int, int] | None = None  # the last matcher window
         self.n_processed = 0
         self.n_resamples = 0
         self.odo_hist: deque[tuple[float, np.ndarray]] = deque(maxlen=ODO_HISTORY)  # (t, odo) per reading
@@ -525,13 +586,11 @@ class ParticleFilterSlam(Slam):
 
     def _process(self, hits: np.ndarray, rays: np.ndarray) -> None:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
-        res = p.delta
         n = len(self.poses)
         tx0, ty0, tx1, ty1 = self._window(rays, 1.0)
         self.maps.ensure(tx0, ty0, tx1, ty1)
-        win = self.maps.gather(tx0, ty0, tx1, ty1)
-        self._win_cache = (win, (tx0, ty0, tx1, ty1))
-        field = self._field(win, org_of(tx0, ty0, res), p.threads)
+        self._win_bounds = (tx0, ty0, tx1, ty1)
+        field = self._pool_field(tx0, ty0, tx1, ty1, p.threads)
         pts = hits[:: p.lskip + 1][None]
         valid = np.ones(pts.shape[:2])
         pidx = np.arange(n)
@@ -589,8 +648,6 @@ class ParticleFilterSlam(Slam):
             self.node = self.node[idx]
             self.maps.resample(idx)
             self.logw = np.zeros(n)
-            win = win[idx]
-            self._win_cache = (win, (tx0, ty0, tx1, ty1))
             self.n_resamples += 1
 
     def _field(self, win: np.ndarray, origin: np.ndarray, threads: int) -> NearestPointField:
@@ -600,6 +657,20 @@ class ParticleFilterSlam(Slam):
         sums = win[:, NHIT : (SVY if p.sameSide else SY) + 1] if p.subcell else None
         return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta,
                                  sided=p.sameSide and p.subcell)
+
+    def _pool_field(self, tx0: int, ty0: int, tx1: int, ty1: int, threads: int) -> NearestPointField:
+        """:meth:`_field` of every particle's window of global tiles [tx0, tx1) x [ty0, ty1), read
+        from the tiles: the matcher's occupancy as one byte per cell, the return sums only at the
+        occupied cells (the same field, without copying every channel of the window)."""
+        p: ParticleFilterParams = self.params  # type: ignore[assignment]
+        occ = self.maps.positive(tx0, ty0, tx1, ty1, MLO)
+        pi, iy, ix = np.nonzero(occ)
+        vals = None
+        if p.subcell:
+            chans = slice(NHIT, (SVY if p.sameSide else SY) + 1)
+            vals = self.maps.values(pi, iy + ty0 * TILE, ix + tx0 * TILE, chans)
+        near = points_field(occ, pi, iy, ix, vals, threads)
+        return NearestPointField(near, org_of(tx0, ty0, p.delta), p.delta, sided=p.sameSide and p.subcell)
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
@@ -612,43 +683,66 @@ class ParticleFilterSlam(Slam):
         return np.minimum(np.searchsorted(np.cumsum(w), u), n - 1)
 
     def _update_maps(self, hits: np.ndarray, rays: np.ndarray, row: int) -> None:
-        """Integrate the scan into every particle's map at its pose; extend the trajectories."""
+        """Integrate the scan into every particle's map at its pose; extend the trajectories.
+
+        Writes go straight to the particles' tiles (each written tile made private first), not
+        through a dense copy of the window."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         res = p.delta
         n = len(self.poses)
         tx0, ty0, tx1, ty1 = self._window(rays, 0.3)
-        cache = getattr(self, "_win_cache", None)
-        if cache is not None and all(
-            a <= b for a, b in zip(cache[1][:2], (tx0, ty0), strict=True)
-        ) and all(a >= b for a, b in zip(cache[1][2:], (tx1, ty1), strict=True)):
-            win, (tx0, ty0, tx1, ty1) = cache[0], cache[1]
-        else:
-            self.maps.ensure(tx0, ty0, tx1, ty1)
-            win = self.maps.gather(tx0, ty0, tx1, ty1)
-        self._win_cache = None
-        org = np.array([tx0 * TILE * res, ty0 * TILE * res])
-        nch, hh, ww = win.shape[1:]
+        bounds = getattr(self, "_win_bounds", None)
+        if bounds is not None and bounds[0] <= tx0 and bounds[1] <= ty0 and bounds[2] >= tx1 and bounds[3] >= ty1:
+            tx0, ty0, tx1, ty1 = bounds  # the matcher's window: cells are measured from its corner
+        self._win_bounds = None
+        self.maps.ensure(tx0, ty0, tx1, ty1)
+        org = org_of(tx0, ty0, res)
+        hh, ww = (ty1 - ty0) * TILE, (tx1 - tx0) * TILE
         free = ray_samples(rays, res)
-
         nty, ntx = hh // TILE, ww // TILE
-        t = np.zeros((n, nty, ntx), dtype=bool)
-        prow = np.arange(n)[:, None]
+        shift = TILE.bit_length() - 1  # TILE is a power of two: cell // TILE, cell % TILE as bit ops
+        row0 = (np.arange(n) * nty)[:, None]
+        c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
 
-        def cells(local: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            """Flat index of channel 0 in ``win`` and the x, y within the cell (cell units)."""
-            c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
-            fx = (self.poses[:, 0, None] + c * local[:, 0] - s * local[:, 1] - org[0]) / res
-            fy = (self.poses[:, 1, None] + s * local[:, 0] + c * local[:, 1] - org[1]) / res
-            ix = np.clip(np.floor(fx).astype(np.int64), 0, ww - 1)
-            iy = np.clip(np.floor(fy).astype(np.int64), 0, hh - 1)
-            t[np.broadcast_to(prow, ix.shape), iy // TILE, ix // TILE] = True  # touched tiles
-            flat = ((prow * nch * hh + iy) * ww + ix).reshape(-1)
-            return flat, np.clip(fx - ix, 0.0, 1.0).reshape(-1), np.clip(fy - iy, 0.0, 1.0).reshape(-1)
+        def axis(base: np.ndarray, a: np.ndarray, u: np.ndarray, b: np.ndarray, v: np.ndarray, o: float,
+                 size: int) -> tuple[np.ndarray, np.ndarray]:
+            """(P, k) window cell index along one axis, ``floor((base + a u - b v - o) / res)``
+            clipped to [0, size), and that coordinate in cell units (in place, one buffer)."""
+            f = a * u
+            f += base
+            f -= b * v
+            f -= o
+            f /= res
+            i = np.floor(f).astype(np.int64)
+            np.clip(i, 0, size - 1, out=i)
+            return i, f
 
-        (fi, _, _), (oi, ox, oy) = cells(free), cells(hits)
-        ang = np.arctan2(hits[:, 1], hits[:, 0])[None, :] + self.poses[:, 2:3]  # world beam directions
-        flat = win.reshape(-1)
-        plane = hh * ww
+        def cells(local: np.ndarray, frac: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+            """Window tile (P*nty*ntx flat) and cell within it (TILE*TILE flat) of robot-frame points
+            ``local`` at every particle's pose; with ``frac``, the x, y within the cell (cell units)."""
+            ix, fx = axis(self.poses[:, 0, None], c, local[:, 0], s, local[:, 1], org[0], ww)
+            iy, fy = axis(self.poses[:, 1, None], s, local[:, 0], -c, local[:, 1], org[1], hh)
+            key = ((row0 + (iy >> shift)) * ntx + (ix >> shift)).reshape(-1)
+            inner = (((iy & (TILE - 1)) << shift) | (ix & (TILE - 1))).reshape(-1)
+            if not frac:
+                return key, inner, None, None
+            fx -= ix
+            fy -= iy
+            return key, inner, np.clip(fx, 0.0, 1.0, out=fx).reshape(-1), np.clip(fy, 0.0, 1.0, out=fy).reshape(-1)
+
+        fkey, finner, _, _ = cells(free, False)
+        okey, oinner, ox, oy = cells(hits, True)
+        # the tiles written (free and return cells), made private to their particle
+        touched = np.zeros(n * nty * ntx, dtype=bool)
+        touched[fkey] = True
+        touched[okey] = True
+        tp, tty, ttx = np.unravel_index(np.flatnonzero(touched), (n, nty, ntx))
+        self.maps.own(tp, tty + (ty0 - self.maps.ty0), ttx + (tx0 - self.maps.tx0))
+        pool = self.maps.pool
+        wslot = self.maps._sub(tx0, ty0, tx1, ty1).reshape(-1) * (pool.shape[1] * TILE * TILE)
+        fi, oi = wslot[fkey] + finner, wslot[okey] + oinner  # flat pool index of channel 0
+        flat = pool.reshape(-1)
+        plane = TILE * TILE
         for ch, miss in ((LO, p.free_logodds), (MLO, p.match_free_logodds)):
             f, o = fi + ch * plane, oi + ch * plane
             before = flat[o]
@@ -658,9 +752,9 @@ class ParticleFilterSlam(Slam):
         np.add.at(flat, oi + SX * plane, ox)
         np.add.at(flat, oi + SY * plane, oy)
         if p.sameSide:
+            ang = np.arctan2(hits[:, 1], hits[:, 0])[None, :] + self.poses[:, 2:3]  # world beam directions
             np.add.at(flat, oi + SVX * plane, np.cos(ang).reshape(-1))
             np.add.at(flat, oi + SVY * plane, np.sin(ang).reshape(-1))
-        self.maps.scatter(win, t, tx0, ty0)
         # trajectory nodes
         self.node_pose.append(self.poses.copy())
         self.node_parent.append(self.node.copy())
@@ -777,5 +871,5 @@ class ParticleFilterSlam(Slam):
 
     def occupancy_grid(self) -> OccupancyGrid:
         res = self.params.delta  # type: ignore[attr-defined]
-        arr, (cx, cy) = self.maps.dense(self.best())
-        return OccupancyGrid(arr[LO].astype(float), res, (cx * res, cy * res))
+        arr, (cx, cy) = self.maps.dense(self.best(), slice(LO, LO + 1))
+        return OccupancyGrid(arr[0].astype(float), res, (cx * res, cy * res))
