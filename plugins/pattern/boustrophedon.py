@@ -140,15 +140,29 @@ SPUR_GAP_LOSS = np.array([
 ])
 
 
-def spur_fraction_for(angle_deg: np.ndarray, budget: np.ndarray) -> np.ndarray:
-    """The shortest spur fraction (of :data:`SPUR_FRACTIONS`) whose gap loss at that wall angle
-    (:data:`SPUR_GAP_LOSS`, interpolated; past 70 degrees the full spur) is within ``budget``
-    (swath widths squared), per gap."""
+def pooled_spur_fractions(angle_deg: np.ndarray, reach: np.ndarray, unit_loss: np.ndarray,
+                          budget: float) -> np.ndarray:
+    """Spur fractions (of :data:`SPUR_FRACTIONS`) for spurs of one cell that together leave at most
+    ``budget`` (m^2) unswept at the least spur length: each spur's length is its fraction of
+    ``reach`` (the way to the neighbouring line's end, out and back), what it leaves is its gap's
+    :data:`SPUR_GAP_LOSS` times ``unit_loss`` (m^2 per swath squared of table). One price per
+    square metre (Lagrange) for the whole cell: a steep wall's long spurs are cut back before a
+    square wall's short ones."""
     a = np.clip(np.asarray(angle_deg, dtype=float), 0.0, SPUR_ANGLES_DEG[-1])
-    loss = np.stack([np.interp(a, SPUR_ANGLES_DEG, SPUR_GAP_LOSS[:, k]) for k in range(len(SPUR_FRACTIONS))], axis=1)
-    ok = loss <= np.asarray(budget, dtype=float)[:, None] + 1e-12
-    frac = SPUR_FRACTIONS[np.argmax(ok, axis=1)]  # the last column (0 loss) always qualifies
-    return np.where(np.asarray(angle_deg) > SPUR_ANGLES_DEG[-1], SPUR_FRACTIONS[-1], frac)
+    loss = np.stack([np.interp(a, SPUR_ANGLES_DEG, SPUR_GAP_LOSS[:, k]) for k in range(len(SPUR_FRACTIONS))],
+                    axis=1) * unit_loss[:, None]
+    length = 2.0 * SPUR_FRACTIONS[None, :] * reach[:, None]
+    steep = np.asarray(angle_deg) > SPUR_ANGLES_DEG[-1]
+    full = np.full(len(a), SPUR_FRACTIONS[-1])
+    if budget <= 0 or not len(a):
+        return full
+    scale = float(np.median(reach)) / max(float(np.median(unit_loss)), 1e-300)
+    for price in scale * np.geomspace(1e-3, 1e4, 57):  # cheapest first: the first within budget wins
+        k = np.argmin(length + price * loss, axis=1)
+        k[steep] = len(SPUR_FRACTIONS) - 1
+        if loss[np.arange(len(a)), k].sum() <= budget:
+            return SPUR_FRACTIONS[k]
+    return full
 
 
 #: an edge is followed only if it borders this fraction of its side (of its walls), along the sweeps
@@ -632,10 +646,10 @@ class Boustrophedon(PatternPlanner):
         The spur at end ``e`` of line ``i`` runs toward the same end of the neighbouring line, up to
         ``spur_fraction`` of the way: along the wall, whatever angle the lines meet it at, so the two
         spurs of neighbouring lines sweep the strip the boustrophedon turn leaves out. With a
-        ``slack`` (a share of the area between the two lines), each pair of spurs is as short as
-        :func:`spur_fraction_for` says leaves at most that much of its gap unswept: the last tenths
-        of a spur sweep hundredths of a swath squared. Spurs leaving the inner area are shortened
-        by halves, then dropped.
+        ``slack`` (a share of the area between the lines), the spurs are as short as
+        :func:`pooled_spur_fractions` finds leaves at most that share of the cell unswept: the last
+        tenths of a spur sweep hundredths of a swath squared. Spurs leaving the inner area are
+        shortened by halves, then dropped.
         """
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan)
@@ -658,8 +672,13 @@ class Boustrophedon(PatternPlanner):
             across = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
             ln = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
             between = (ln[where[:, 0]] + ln[where[:, 3]]) / 2.0 * across  # area between the two lines
-            fracs = np.minimum(f, spur_fraction_for(np.degrees(np.arctan2(along, across)),
-                                                    slack * between / width**2))
+            # a gap has a spur from both of its lines and a variant uses half the candidates: a
+            # candidate's share of what the cell leaves is a quarter of its gap's loss, and the area
+            # between two lines is counted by four candidates
+            fracs = np.minimum(f, pooled_spur_fractions(np.degrees(np.arctan2(along, across)),
+                                                        np.hypot(d[:, 0], d[:, 1]),
+                                                        across * width / 4.0,
+                                                        slack * between.sum() / 4.0))
         todo = fracs > 0
         for scale in (1.0, 0.5, 0.25):
             if not todo.any():

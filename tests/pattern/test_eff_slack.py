@@ -14,9 +14,10 @@ from covplan.metrics import coverage_figures
 from covplan_plugins.pattern.boustrophedon import (
     SPUR_ANGLES_DEG,
     SPUR_FRACTIONS,
+    SPUR_GAP_LOSS,
     Boustrophedon,
     BoustrophedonParams,
-    spur_fraction_for,
+    pooled_spur_fractions,
     sweep_offsets,
 )
 
@@ -68,14 +69,32 @@ def test_a_hair_thin_strip_gets_no_line_of_its_own():
     assert len(sweep_offsets(0.0, 10.05, width, width, slack=0.001)) == 11  # a 0.5 % strip is swept
 
 
-def test_spur_fraction_for_is_monotone_in_budget_and_angle():
-    angles = np.array([0.0, 15.0, 35.0, 55.0, 70.0, 80.0])
-    budgets = np.array([0.0, 0.005, 0.02, 0.1, 1.0])
-    f = np.array([[spur_fraction_for(np.array([a]), np.array([b]))[0] for b in budgets] for a in angles])
-    assert np.all(np.diff(f, axis=1) <= 0)  # more budget, shorter spurs
-    assert np.all(np.diff(f, axis=0) >= 0)  # a steeper wall needs longer ones
-    assert np.all(f[:, 0] == SPUR_FRACTIONS[-1]) and f[-1].min() == SPUR_FRACTIONS[-1]  # no budget / past the table
-    assert angles[-2] == SPUR_ANGLES_DEG[-1] and math.isclose(f[0, -1], 0.0)
+def _pooled(angles, reach, budget):
+    unit = np.ones(len(angles))
+    f = pooled_spur_fractions(np.asarray(angles, dtype=float), np.asarray(reach, dtype=float), unit, budget)
+    k = np.searchsorted(SPUR_FRACTIONS, f)
+    rows = np.array([np.interp(a, SPUR_ANGLES_DEG, SPUR_GAP_LOSS[:, j]) for a, j in zip(angles, k, strict=True)])
+    return f, float((2 * f * np.asarray(reach)).sum()), float(rows.sum())
+
+
+def test_pooled_spurs_stay_within_budget_and_cut_the_costly_ones_first():
+    rng = np.random.default_rng(3)
+    angles = rng.uniform(0, 65, 40)
+    reach = 1.0 / np.cos(np.radians(angles))  # a leaning wall: the way to the next line's end is longer
+    lengths, losses = [], []
+    for budget in (0.0, 0.05, 0.2, 1.0, 5.0):
+        f, length, loss = _pooled(angles, reach, budget)
+        assert loss <= budget + 1e-9
+        lengths.append(length)
+        losses.append(loss)
+    assert np.all(np.diff(lengths) <= 1e-9) and lengths[-1] < lengths[0]  # more slack, less spur
+    assert lengths[0] == pytest.approx(2 * SPUR_FRACTIONS[-1] * reach.sum())  # no slack: full spurs
+    # two gaps that lose alike if cut back, one spur reaching three times as far: it is cut first
+    f, _, _ = _pooled([20.0, 20.0], [1.0, 3.0], 0.03)
+    assert f[1] < f[0]
+    # past the table's steepest angle the spur stays whole
+    f, _, _ = _pooled([80.0, 0.0], [1.0, 1.0], 10.0)
+    assert f[0] == SPUR_FRACTIONS[-1] and math.isclose(f[1], 0.0)
 
 
 def test_cell_cost_keeps_a_room_one_cell():
