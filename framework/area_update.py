@@ -13,6 +13,7 @@ Frontier vertices (free next to unknown) are not evidence against the map and co
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -171,6 +172,15 @@ def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:
     return float(np.mean(sweep_lengths)) * coverage_width / 2.0
 
 
+@functools.lru_cache(maxsize=8)
+def _wall_band(mission_area: Polygon, band: float):
+    """The mission map's walls grown by ``band``, prepared: built once per (area, band), not once
+    per map refresh (the online loop asks several times a second)."""
+    walls = mission_area.boundary.buffer(band)
+    shapely.prepare(walls)
+    return walls
+
+
 def unmapped_occupied(grid: OccupancyGrid, mission_area: Polygon | None, band: float | None = None,
                       states: np.ndarray | None = None) -> np.ndarray:
     """Occupied cells the mission map does not explain: farther than ``band`` from its walls.
@@ -186,9 +196,10 @@ def unmapped_occupied(grid: OccupancyGrid, mission_area: Polygon | None, band: f
     iy, ix = np.nonzero(occ)
     xs = grid.origin[0] + (ix + 0.5) * grid.resolution
     ys = grid.origin[1] + (iy + 0.5) * grid.resolution
-    walls = mission_area.boundary.buffer(band)
-    shapely.prepare(walls)
+    walls = _wall_band(mission_area, band)
     explained = shapely.contains_xy(walls, xs, ys)
+    if not shapely.is_prepared(mission_area):
+        shapely.prepare(mission_area)  # in place, harmless: the area's geometry is unchanged
     outside = ~shapely.contains_xy(mission_area, xs, ys)
     out = occ.copy()
     out[iy[explained | outside], ix[explained | outside]] = False

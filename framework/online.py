@@ -282,24 +282,41 @@ class CoverageLoop:
         self._guarded_since = -math.inf
         return v, w
 
-    def _clearance(self):
-        """(grid, metres from each cell to the nearest occupied cell of the SLAM map that the
-        mission map does not explain), or None. The mapped walls are guarded against exactly, with
-        the map's own edges (:meth:`_guard_blocks`): the SLAM grid blurs them by a cell or so."""
+    def _unmapped(self):
+        """(grid, mask, tree) of the SLAM map's occupied cells that the mission map does not
+        explain (see :func:`~covplan.area_update.unmapped_occupied`), with a k-d tree over their
+        (ix, iy) indices (None when there are none); once per map refresh. The mapped walls are
+        guarded against exactly, with the map's own edges: the SLAM grid blurs them by a cell or so."""
         grid, states = self._map()
         if grid is None or states is None:
             return None
-        cached = getattr(self, "_clear_cache", None)
+        cached = getattr(self, "_unmapped_cache", None)
         if cached is None or cached[0] is not states:
-            from scipy import ndimage
+            from scipy.spatial import cKDTree
 
             from covplan.area_update import unmapped_occupied
 
             occ = unmapped_occupied(grid, self.plan.area, states=states)
-            dist = ndimage.distance_transform_edt(~occ) * grid.resolution if occ.any() else None
-            cached = (states, grid, dist)
-            self._clear_cache = cached
-        return None if cached[2] is None else (cached[1], cached[2])
+            iy, ix = np.nonzero(occ)
+            tree = cKDTree(np.column_stack([ix, iy])) if len(ix) else None
+            cached = (states, grid, occ, tree)
+            self._unmapped_cache = cached
+        return cached[1:]
+
+    def _clearance(self, points: np.ndarray) -> np.ndarray | None:
+        """Metres from the cell of each of ``points`` to the nearest unmapped occupied cell (the
+        Euclidean distance transform of the map at those cells), or None when there is none or a
+        point lies off the grid."""
+        um = self._unmapped()
+        if um is None or um[2] is None:
+            return None
+        grid, occ, tree = um
+        c = grid.world_to_cell(points)
+        h, w = occ.shape
+        if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
+            return None
+        d, _ = tree.query(c)
+        return d * grid.resolution
 
     def _guard_blocks(self, v: float) -> bool:
         """True when driving on would bring the centre within the robot radius of a wall of the
@@ -322,15 +339,10 @@ class CoverageLoop:
             here, there = distance_to_edges(self._all_walls, ahead(self.follow_pose()))
             if there < radius and there < here:
                 return True
-        cl = self._clearance()
-        if cl is None:
+        dist = self._clearance(ahead(self.follow_pose()))
+        if dist is None:
             return False
-        grid, dist = cl
-        c = grid.world_to_cell(ahead(self.follow_pose()))
-        h, w = dist.shape
-        if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
-            return False
-        here, there = dist[c[:, 1], c[:, 0]]
+        here, there = dist
         return bool(there < radius and there < here)
 
     def _on_guard(self, now: float) -> None:
@@ -811,11 +823,10 @@ class CoverageLoop:
         progress = getattr(self.controller, "progress", None)
         if progress is None or not len(self._route_path):
             return False
-        grid, states = self._map()
-        if grid is None:
+        um = self._unmapped()
+        if um is None:
             return False
-        from covplan.area_update import unmapped_occupied
-
+        grid, occ, _ = um
         path = self._route_path
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         s = np.concatenate(([0.0], np.cumsum(seg)))
@@ -824,20 +835,17 @@ class CoverageLoop:
             return False
         samples = np.arange(lo, min(hi, s[-1]), grid.resolution)
         pts = np.column_stack([np.interp(samples, s, path[:, 0]), np.interp(samples, s, path[:, 1])])
-        occ = unmapped_occupied(grid, self.plan.area, states=states)
-        # the footprint, in cells
+        # the footprint, in cells: the most occupied samples under any one offset of it
         r = int(math.ceil(self.mission.robot.radius / grid.resolution))
-        cells = grid.world_to_cell(pts)
+        dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+        disc = (dx * dx + dy * dy) <= r * r
+        offsets = np.column_stack([dx[disc], dy[disc]])
+        c = grid.world_to_cell(pts)[:, None, :] + offsets[None, :, :]
         h, w = occ.shape
-        hits = 0
-        for dx in range(-r, r + 1):
-            for dy in range(-r, r + 1):
-                if dx * dx + dy * dy > r * r:
-                    continue
-                c = cells + np.array([dx, dy])
-                ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
-                hits = max(hits, int(occ[c[ok, 1], c[ok, 0]].sum()))
-        return hits >= 2
+        ok = (c[..., 0] >= 0) & (c[..., 0] < w) & (c[..., 1] >= 0) & (c[..., 1] < h)
+        hit = np.zeros(ok.shape, dtype=bool)
+        hit[ok] = occ[c[..., 1][ok], c[..., 0][ok]]
+        return int(hit.sum(axis=0).max()) >= 2
 
     def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False) -> bool:
         """Re-plan what is left to cover and can be reached, from the current pose.
