@@ -25,7 +25,7 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    classic_tsp and in_order; and the BCD sweep's growth with n (fixed angle, and ``auto``) against
    n log n.
 
-    .venv/bin/python benchmarks/bench_decomposition.py [--quick] [--no-peers] [--json out.json]
+    .venv/bin/python benchmarks/bench_decomposition.py [--quick] [--no-peers] [--areas SUBSTR ...] [--json out.json]
 """
 
 from __future__ import annotations
@@ -270,6 +270,8 @@ def bench_plans(args, registry) -> list[dict]:
     if args.quick:
         areas = [(f, a) for f, a in areas if "heidelberg_room" not in f or f.endswith("104-s")]
     areas += [(f"random_{n}_h{h}", random_area(n, h, seed=n + h)) for n, h in SYNTHETIC]
+    if args.areas:
+        areas = [(f, a) for f, a in areas if any(s in f for s in args.areas)]
     peers = [] if args.no_peers else PEERS
     missing = {p: peer_available(p) for p in peers}
     results = []
@@ -314,6 +316,35 @@ def summary(results: list[dict]) -> None:
                 wins += 1
         med = statistics.median(r["efficiency"] for r in ok) if ok else math.nan
         print(f"{p:<24} {len(ok):>4} {len(rs) - len(ok):>6} {bar:>8} {med:>10.3f} {wins:>8}")
+    covplan_vs_peers(by_area)
+
+
+def meets_bar(r: dict) -> bool:
+    return "error" not in r and r["coverage_ratio"] >= 0.995 and r["outside_ratio"] <= 0.01
+
+
+def covplan_vs_peers(by_area: dict[str, dict[str, dict]]) -> None:
+    """covplan's best row per area against the best peer: on how many areas it is the most efficient,
+    and on how many it is so with a row that meets the bar; the areas it is not, with the gap."""
+    best = bar_best = 0
+    behind = []
+    for area, rs in by_area.items():
+        ours = [r for p, r in rs.items() if p.startswith("covplan") and "error" not in r]
+        theirs = [r["efficiency"] for p, r in rs.items() if not p.startswith("covplan") and "error" not in r]
+        if not ours:
+            continue
+        peer = min(theirs) if theirs else math.inf
+        mine = min(r["efficiency"] for r in ours)
+        mine_bar = min((r["efficiency"] for r in ours if meets_bar(r)), default=math.inf)
+        best += mine <= peer + 1e-12
+        bar_best += mine_bar <= peer + 1e-12
+        if mine_bar > peer + 1e-12:
+            behind.append((area, mine_bar, peer))
+    print(f"\ncovplan (its best row) vs the peers: best efficiency on {best} of {len(by_area)} areas, "
+          f"{bar_best} with a row that meets the bar")
+    for area, mine, peer in behind:
+        gap = f"{100 * (mine / peer - 1):+.1f} %" if math.isfinite(mine) else "no row meets the bar"
+        print(f"  {area.split(':')[-1][:34]:<34} covplan {mine:7.3f}  peer {peer:7.3f}  {gap}")
 
 
 # ----- time targets -------------------------------------------------------------------------------
@@ -401,6 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="one Heidelberg room, no 8000/16000-vertex sweeps")
     ap.add_argument("--no-peers", action="store_true", help="skip trajgenpy and coverage-path-planner")
+    ap.add_argument("--areas", nargs="+", metavar="SUBSTR", help="only the areas whose id contains one of these")
     ap.add_argument("--stitching", default=None, help="covplan stitching plugin (default modified_tsp if installed)")
     ap.add_argument("--tsp-max-cells", type=int, default=2000, help="above this many cells, stitch in_order")
     ap.add_argument("--no-merged", action="store_true", help="skip the merge_concavity rows")
