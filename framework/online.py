@@ -224,6 +224,7 @@ class CoverageLoop:
     def begin(self) -> None:
         """Reset SLAM and the controller, open the trajectory file (robot already connected)."""
         self.slam.reset(self.start, self.mission.seed)
+        self._senses, self._pose_at = 0, -1
         self.controller.reset(self.plan.path)
         self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None)
         self.t0 = self.robot.now()
@@ -258,9 +259,16 @@ class CoverageLoop:
         self.supervise()
         return self.stop_reason()
 
+    def slam_pose(self) -> Pose2D:
+        """The SLAM pose, read once per :meth:`sense` (only that changes it; a particle filter
+        composes it from its best particle on every read)."""
+        if self._pose_at != self._senses:
+            self._pose, self._pose_at = self.slam.pose, self._senses
+        return self._pose
+
     def follow_pose(self) -> Pose2D:
         """The SLAM pose, shifted by the wall reference: what the follower steers by."""
-        e = self.slam.pose
+        e = self.slam_pose()
         fix = getattr(self, "_wall_fix", None)
         if fix is None or not fix.any():
             return e
@@ -355,7 +363,7 @@ class CoverageLoop:
         if now - self._guarded_since < self.guard_patience:
             return
         self._guarded_since = -math.inf
-        e = self.slam.pose
+        e = self.slam_pose()
         k = self._current_segment()
         kind = self._route[k].kind if 0 <= k < len(self._route) else None
         f = self.follow_pose()
@@ -398,6 +406,7 @@ class CoverageLoop:
         if scan is not None and scan.t - self._last_correct >= self.online.scan_period - 1e-9:
             self.slam.correct(scan)
             self._last_correct = scan.t
+        self._senses += 1
         self._update_wall_fix(scan)
 
     def _update_wall_fix(self, scan) -> None:
@@ -416,7 +425,7 @@ class CoverageLoop:
                 step += self.wall_gain * (fx.offset - float(step @ fx.normal)) * fx.normal
             self._wall_fix += step
             if fixes:
-                e = self.slam.pose
+                e = self.slam_pose()
                 self._wall_fix_anchor = (np.array([e.x, e.y]), self._wall_fix.copy())
                 self._wall_fix_count += 1
                 n = float(np.linalg.norm(self._wall_fix))
@@ -424,7 +433,7 @@ class CoverageLoop:
                 self._wall_fix_sum += n
                 return
         if self._wall_fix_anchor is not None:
-            e = self.slam.pose
+            e = self.slam_pose()
             where, fix = self._wall_fix_anchor
             away = float(np.hypot(e.x - where[0], e.y - where[1]))
             self._wall_fix = fix * math.exp(-away / self.wall_fade_distance)
@@ -442,7 +451,7 @@ class CoverageLoop:
     def on_bump(self, left: bool = True, right: bool = True) -> None:
         """Count the bump; schedule a back-off and a turn away from the bumped side."""
         self.bumps += 1
-        e, tp = self.slam.pose, self.robot.true_pose()
+        e, tp = self.slam_pose(), self.robot.true_pose()
         k = self._current_segment()
         self.bump_log.append({
             "t": self.robot.now() - self.t0, "est": [e.x, e.y, e.theta],
@@ -487,7 +496,7 @@ class CoverageLoop:
     def _record(self, v: float, w: float) -> None:
         t = self.robot.now() - self.t0
         tp = self.robot.true_pose()
-        e = self.slam.pose
+        e = self.slam_pose()
         nan = math.nan
         row = (
             t,
