@@ -31,6 +31,12 @@ class BoustrophedonParams(Options):
         "a cell that the paper's Eq. 4 leaves out, so that a decomposition weighs the cell change a "
         "merge saves",
     )
+    pack_lines: bool = Field(
+        True,
+        description="lines exactly sweep_spacing apart from the side with the longer outer line, the "
+        "leftover gap at the shorter one (instead of evenly spread): the same coverage, shorter lines "
+        "where a cell tapers",
+    )
     coverage_slack: float = Field(
         0.001,
         ge=0,
@@ -104,6 +110,23 @@ def sweep_offsets(lo: float, hi: float, spacing: float, width: float, slack: flo
         inset = (width + strip) / 2.0
         return np.linspace(lo + inset, hi - inset, n - 1)
     return np.linspace(lo + width / 2.0, hi - width / 2.0, n)
+
+
+def packed_offsets(ring: np.ndarray, lo: float, hi: float, spacing: float, width: float) -> np.ndarray:
+    """:func:`sweep_offsets`' lines (three or more), but exactly ``spacing`` apart from the side whose
+    outer line is the longer, the one closer gap (what a whole number of spacings leaves over) at
+    the other: the same coverage, and where the cell tapers the line that sweeps the leftover is
+    the short one (evenly spread lines all move toward the short side, each a little longer).
+    Chords of a convex cell are concave across it, so the leftover belongs at an end."""
+    n = int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
+    even = np.linspace(lo + width / 2.0, hi - width / 2.0, n)
+    ends = line_spans(ring, even[[0, -1]])
+    chords = np.where(np.isfinite(ends).all(axis=1), ends[:, 1] - ends[:, 0], 0.0)
+    steps = lo + width / 2.0 + spacing * np.arange(n - 1)
+    ys = np.append(steps, hi - width / 2.0)
+    if chords[1] > chords[0]:  # the long side on top: pack from there down
+        ys = (lo + hi) - ys[::-1]
+    return ys
 
 
 def dropped_strip(span: float, spacing: float, width: float) -> float:
@@ -410,6 +433,8 @@ class Boustrophedon(PatternPlanner):
         ys = sweep_offsets(lo, hi, spacing, width, 0.0 if sides else slack)
         n_full = 1 if hi - lo <= width + 1e-12 else int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
         dropped = dropped_strip(hi - lo, spacing, width) / (hi - lo) if len(ys) < n_full else 0.0
+        if self.params.pack_lines and follow_sides and not sides and len(ys) >= 3 and len(ys) == n_full:
+            ys = packed_offsets(ring, lo, hi, spacing, width)
         if sides and len(ys) >= 2:
             # the inner lines stay where they are unless a tilted outer line leaves more than a
             # spacing to its neighbour somewhere; then they are spread again up to it

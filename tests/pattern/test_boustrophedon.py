@@ -157,7 +157,8 @@ def test_a_sliver_between_two_cells_is_covered_when_shared_sides_are_followed():
         return coverage_figures(path, area, width)["coverage_ratio"]
 
     assert cover() >= 0.995
-    assert cover() > cover(follow_shared_sides=False) + 0.002
+    # against evenly spread straight lines (packed ones put their leftover gap elsewhere)
+    assert cover() > cover(follow_shared_sides=False, pack_lines=False) + 0.002
 
 
 def test_a_shared_side_the_sweeps_meet_is_not_followed():

@@ -117,3 +117,20 @@ def test_cell_cost_keeps_a_room_one_cell():
     (n0, len0, cov0), (n1, len1, cov1) = out.values()
     assert (n0, n1) == (2, 1)
     assert len1 < 0.95 * len0 and cov1 > cov0
+
+
+def test_packed_lines_put_the_leftover_where_the_cell_is_short():
+    """A trapezoid 10.6 swaths high tapering from 40 to 6: eleven lines either way, all at most a
+    spacing apart; packed from its base, the leftover is swept by the short top lines, and the
+    lines are shorter."""
+    width = 1.0
+    tri = Polygon([(0, 0), (40, 0), (26, 10.6), (20, 10.6)])
+    packed = Boustrophedon(BoustrophedonParams(coverage_slack=0.0)).pattern(tri, width, width, 0, tri)
+    even = Boustrophedon(BoustrophedonParams(coverage_slack=0.0, pack_lines=False)).pattern(tri, width, width, 0, tri)
+    assert len(packed.lines) == len(even.lines) == 11
+    ys = np.array([ln[0, 1] for ln in packed.lines])
+    assert np.diff(ys).max() <= width + 1e-9
+    assert np.allclose(np.diff(ys)[:-1], width)  # exactly the spacing from the base up
+    assert packed.sweep_length < even.sweep_length - 2.0
+    cover = [coverage_figures(p.variant(0), tri, width)["coverage_ratio"] for p in (packed, even)]
+    assert cover[0] >= cover[1] - 1e-3
