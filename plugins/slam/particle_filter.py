@@ -8,14 +8,17 @@ at 5 cm fit in memory.
 Per processed scan (after ``linearUpdate`` m or ``angularUpdate`` rad of travel):
 
 1. every particle's pose is predicted by the odometry (motion noise ``srr/srt/str/stt``);
-2. the local window of every particle's map is gathered into one (P, H, W) array and turned into a
-   likelihood field (``cv2.distanceTransform`` of the occupied cells);
+2. the matcher's occupancy in a local window of every particle's map is read from the tiles into
+   one (P, H, W) byte array and turned into a likelihood field (``cv2.distanceTransformWithLabels``:
+   per cell, the mean return of the nearest occupied cell; the return sums are read only at the
+   occupied cells);
 3. improved proposal: hill-climbing scan matching of each particle against its own map from its
    predicted pose (all particles at once, optionally coarse-to-fine), then ``K`` poses around the
    match are scored by likelihood x motion prior; their Gaussian is sampled and its normaliser
    multiplies the weight;
 4. selective resampling when N_eff = 1 / sum(w^2) < ``resampleThreshold`` * N;
-5. every particle integrates the scan into its map at its new pose (vectorised ray sampling).
+5. every particle integrates the scan into its map at its new pose (vectorised ray sampling),
+   writing straight into its tiles: a tile it shares is copied first, no dense window is built.
 """
 
 from __future__ import annotations
