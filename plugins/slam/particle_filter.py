@@ -344,9 +344,16 @@ def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int =
     and its mean beam direction, from ``sums`` (n, 5, H, W: the number of returns, the sums of
     their x and y within the cell, cell units, and of their beam directions; 3 layers: any
     direction; ``None``: cell centres, any direction)."""
-    pi, iy, ix = np.nonzero(occupied)
+    pi, iy, ix = nonzero3(occupied)
     vals = None if sums is None else sums.transpose(0, 2, 3, 1)[pi, iy, ix]
     return points_field(occupied, pi, iy, ix, vals, threads)
+
+
+def nonzero3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 3-D array (same order), from the flat indices: several times faster."""
+    _, h, w = a.shape
+    pi, rest = np.divmod(np.flatnonzero(a), h * w)
+    return (pi, *np.divmod(rest, w))
 
 
 def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None) -> np.ndarray:
@@ -375,19 +382,21 @@ def points_field(occupied: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.nd
     out = np.empty((n, h, w, c), dtype=np.float32)
     packed = out.view(item)[..., 0]  # (n, H, W) view of out
     src = pts.view(item)[:, 0]
-    empty = np.array([FAR_POINT, FAR_POINT, 0.0, 0.0][:c], dtype=np.float32).view(item)[0]
+    empty = np.array([FAR_POINT, FAR_POINT, 0.0, 0.0][:c], dtype=np.float32).view(item)
     stop = np.cumsum(np.bincount(pi, minlength=n))
     inv = (~occupied).view(np.uint8)  # 1 where free: cv2 measures to the zero pixels
 
     def one(i: int) -> None:
         a, b = (stop[i - 1] if i else 0), stop[i]
         if a == b:
-            packed[i] = empty
+            packed[i] = empty[0]
             return
         _, lab = cv2.distanceTransformWithLabels(
             np.ascontiguousarray(inv[i]), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
         )
-        np.take(src[a:b], lab - 1, out=packed[i])
+        # labels count from 1: item 0 is a placeholder; every label is valid, so "clip" only
+        # spares take its buffered (much slower) path
+        np.take(np.concatenate((empty, src[a:b])), lab, out=packed[i], mode="clip")
 
     if threads > 1 and n > 1:
         from concurrent.futures import ThreadPoolExecutor
@@ -667,7 +676,7 @@ class ParticleFilterSlam(Slam):
         occupied cells (the same field, without copying every channel of the window)."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         occ = self.maps.positive(tx0, ty0, tx1, ty1, MLO)
-        pi, iy, ix = np.nonzero(occ)
+        pi, iy, ix = nonzero3(occ)
         vals = None
         if p.subcell:
             chans = slice(NHIT, (SVY if p.sameSide else SY) + 1)
