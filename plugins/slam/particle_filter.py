@@ -319,20 +319,38 @@ class NearestPointField:
         ox = ((x[..., 0] - self.origin[0]) * inv).astype(np.float32)[..., None]
         oy = ((x[..., 1] - self.origin[1]) * inv).astype(np.float32)[..., None]
         p32 = pts.astype(np.float32, copy=False)
-        px, py = p32[:, None, :, 0], p32[:, None, :, 1]
-        fx = ox + c * px - s * py
-        fy = oy + s * px + c * py
+        px = np.ascontiguousarray(p32[..., 0])[:, None, :]
+        py = np.ascontiguousarray(p32[..., 1])[:, None, :]
+        # fx = ox + c px - s py, fy = oy + s px + c py, evaluated in that order, in place
+        fx = c * px
+        fx += ox
+        fx -= s * py
+        fy = s * px
+        fy += oy
+        fy += c * py
         ix, iy = fx.astype(np.int64), fy.astype(np.int64)  # truncation: floor where inside
-        inside = (fx >= 0) & (ix < self.w) & (fy >= 0) & (iy < self.h)
+        inside = fx >= 0
+        inside &= ix < self.w
+        inside &= fy >= 0
+        inside &= iy < self.h
         np.clip(ix, 0, self.w - 1, out=ix)
         np.clip(iy, 0, self.h - 1, out=iy)
-        flat = (fidx[:, None, None] * self.h + iy) * self.w + ix
-        q = self.packed.take(flat).view(np.float32).reshape(*flat.shape, self.cols)
-        dx, dy = fx - q[..., 0], fy - q[..., 1]
-        d = np.sqrt(dx * dx + dy * dy) * np.float32(self.res)
+        iy += fidx[:, None, None] * self.h  # the flat cell index, in iy
+        iy *= self.w
+        iy += ix
+        q = self.packed.take(iy).view(np.float32).reshape(*iy.shape, self.cols)
         if self.sided:
             inside &= (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
-        return np.where(inside, np.minimum(d, self.far), self.far)
+        fx -= q[..., 0]
+        fx *= fx
+        fy -= q[..., 1]
+        fy *= fy
+        fx += fy
+        d = np.sqrt(fx, out=fx)
+        d *= np.float32(self.res)
+        np.minimum(d, self.far, out=d)
+        d[~inside] = self.far
+        return d
 
 
 FAR_POINT = 1e6  # the nearest occupied point of a map with none
