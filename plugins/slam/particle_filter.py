@@ -743,7 +743,9 @@ class ParticleFilterSlam(Slam):
             f -= b * v
             f -= o
             f /= res
-            i = np.floor(f).astype(np.int64)
+            # truncation is floor for f >= 0, and a negative f clips to 0 either way; int32 halves
+            # the memory the index arithmetic streams through (windows are far below 2^31 cells)
+            i = f.astype(np.int32)
             np.clip(i, 0, size - 1, out=i)
             return i, f
 
