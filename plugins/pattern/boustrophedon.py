@@ -252,6 +252,50 @@ def outer_side_line(
     return chord
 
 
+#: :func:`merge_flat_runs`: the largest turn (degrees) and bulge (swath widths) of a merged run
+FLAT_TURN_DEG = 3.0
+FLAT_BULGE = 0.1
+
+
+def merge_flat_runs(ring: np.ndarray, walls: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """A convex ring (n, 2) with runs of nearly collinear edges (each turn at most
+    :data:`FLAT_TURN_DEG`, no vertex more than :data:`FLAT_BULGE` swaths outside the run's chord)
+    replaced by their chords, and which of the new edges are walls (a chord is a wall where any of
+    its edges is): the side an outer line may follow, within a tenth of a swath of the real one.
+    The merged ring lies inside the original (convexity)."""
+    n = len(ring)
+    if n < 4:
+        return ring, walls
+    d = np.roll(ring, -1, axis=0) - ring
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs((heading - np.roll(heading, 1) + np.pi) % (2 * np.pi) - np.pi)  # at each vertex
+    flat = np.degrees(turn) <= FLAT_TURN_DEG
+    if flat.all() or not flat.any():
+        return ring, walls
+    start = int(np.flatnonzero(~flat)[0])  # walk from a vertex that stays
+    keep, wall_out = [start], []
+    run_wall = bool(walls[start])
+    for step in range(1, n + 1):
+        j = (start + step) % n
+        a = ring[keep[-1]]
+        # would dropping vertex j (joining keep[-1] to j + 1) bulge the run too much?
+        nxt = ring[(j + 1) % n]
+        chord = nxt - a
+        length = float(np.hypot(*chord))
+        inner = ring[[(keep[-1] + k) % n for k in range(1, (j - keep[-1]) % n + 1)]]
+        bulge = np.abs((inner[:, 0] - a[0]) * chord[1] - (inner[:, 1] - a[1]) * chord[0]) / max(length, 1e-12)
+        if j != start and flat[j] and bulge.max() <= FLAT_BULGE * width:
+            run_wall |= bool(walls[j])
+            continue
+        if j == start:
+            wall_out.append(run_wall)
+            break
+        wall_out.append(run_wall)
+        keep.append(j)
+        run_wall = bool(walls[j])
+    return ring[keep], np.array(wall_out, dtype=bool)
+
+
 def run_into_tails(ring: np.ndarray, line: np.ndarray, width: float) -> np.ndarray:
     """A horizontal outer line (2, 2) of the sweep frame run on to the ring's extreme x at either
     end where all of the ring beyond that end lies within the line's swath.
@@ -419,6 +463,12 @@ class Boustrophedon(PatternPlanner):
             walls = None if area is None else wall_edges(hull, self._boundary(area))
             for top in (False, True):
                 chord = outer_side_line(ring, top, width, max_tilt, followable=walls)
+                if chord is None and walls is not None:
+                    # a side bent by a hair where a wall meets a shared edge (or at a facet) is
+                    # followed as the one straight edge it nearly is
+                    flat, flat_walls = merge_flat_runs(ring, walls, width)
+                    if len(flat) < len(ring):
+                        chord = outer_side_line(flat, top, width, max_tilt, followable=flat_walls)
                 if chord is None and walls is not None and self.params.follow_shared_sides:
                     # a shared side that drops more than four spacings across the sweeps meets their
                     # ends, which run on past it, as the neighbour's do: nothing to follow there
