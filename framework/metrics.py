@@ -31,6 +31,9 @@ def swath(path: np.ndarray, width: float):
     which = np.repeat(np.arange(len(cut) - 1), np.diff(cut) + 1)
     # quad_segs as the method's default (the vectorised function's is 8)
     pieces = shapely.buffer(shapely.linestrings(p[rows], indices=which), width / 2.0, quad_segs=16, cap_style="flat")
+    bad = ~shapely.is_valid(pieces)
+    if bad.any():  # GEOS can return a self-intersecting buffer of a long zigzag piece
+        pieces[bad] = shapely.make_valid(pieces[bad])
     joints = shapely.buffer(shapely.points(p[cut[1:-1]]), width / 2.0, quad_segs=16)
     return shapely.union_all(np.concatenate([pieces, joints]))
 
