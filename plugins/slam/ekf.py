@@ -72,6 +72,31 @@ def _pose_ekf_class() -> type:
                 self.x[1, 0] += s * d[0] + c * d[1]
                 self.x[2, 0] = wrap_angle(th + d[2])
 
+            def update(self, z, HJacobian, Hx, R=None, args=(), hx_args=(), residual=np.subtract):
+                """filterpy's update with the covariance as ``P - K (H P)``, symmetrised.
+
+                Equal to filterpy's Joseph form ``(I-KH) P (I-KH)' + K R K'`` for the optimal
+                gain, but O(n^2 m) for m measurements instead of O(n^3): with a few hundred
+                landmarks the Joseph form's two n x n products were most of a run's time.
+                """
+                if z is None:
+                    return super().update(z, HJacobian, Hx, R, args, hx_args, residual)
+                args = args if isinstance(args, tuple) else (args,)
+                hx_args = hx_args if isinstance(hx_args, tuple) else (hx_args,)
+                R = self.R if R is None else (np.eye(self.dim_z) * R if np.isscalar(R) else R)
+                H = HJacobian(self.x, *args)
+                PHT = self.P @ H.T
+                self.S = H @ PHT + R
+                self.SI = np.linalg.inv(self.S)
+                self.K = PHT @ self.SI
+                self.y = residual(z, Hx(self.x, *hx_args))
+                self.x = self.x + self.K @ self.y
+                P = self.P - self.K @ PHT.T
+                self.P = (P + P.T) * 0.5
+                self._log_likelihood = self._likelihood = self._mahalanobis = None
+                self.z = np.array(z, copy=True)
+                self.x_post, self.P_post = self.x.copy(), self.P.copy()
+
             def resize(self, dim_x: int) -> None:
                 """Grow the state (new entries zero) keeping x and P."""
                 old = self.dim_x
