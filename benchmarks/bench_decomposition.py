@@ -11,7 +11,8 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    efficiency = length_ratio / coverage_ratio. Swath = path buffered by half the width, flat caps.
    covplan plans with the registry's boustrophedon pattern, ``--stitching`` (default
    modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit; each
-   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells; ``--no-merged`` skips).
+   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells), and bcd with
+   ``cells: monotone_merged`` (``--no-merged`` skips these non-default rows).
    Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
    cells are joined in its order, each swept path entered at its nearer end, by covplan's
    visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
@@ -56,8 +57,10 @@ from covplan.plugins import default_registry  # noqa: E402
 
 SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
 METHODS = [("bcd", {}), ("msa_ear_clip", {})]
-#: the nearly convex merge (off by default): what it buys on jagged walls, next to the defaults
-MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02})]
+#: options off by default, next to the defaults: the nearly convex merge, and BCD's merged monotone
+#: cells (what they buy on jagged walls)
+MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02}),
+          ("bcd", {"cells": "monotone_merged"})]
 PEERS = ["trajgenpy", "coverage-path-planner"]
 PEER_TIMEOUT_S = 300
 
@@ -435,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--areas", nargs="+", metavar="SUBSTR", help="only the areas whose id contains one of these")
     ap.add_argument("--stitching", default=None, help="covplan stitching plugin (default modified_tsp if installed)")
     ap.add_argument("--tsp-max-cells", type=int, default=2000, help="above this many cells, stitch in_order")
-    ap.add_argument("--no-merged", action="store_true", help="skip the merge_concavity rows")
+    ap.add_argument("--no-merged", action="store_true", help="skip the non-default option rows (merge_concavity, monotone_merged)")
     ap.add_argument("--skip-plans", action="store_true")
     ap.add_argument("--skip-times", action="store_true")
     ap.add_argument("--json", type=Path, help="write every figure to this file")

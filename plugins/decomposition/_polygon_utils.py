@@ -320,6 +320,7 @@ def greedy_merge(
     cost: Callable[[list[int]], float],
     slack: float = 0.0,
     max_concavity: float = 0.0,
+    accept: Callable[[list[int], list[int], list[int]], bool] | None = None,
 ) -> list[list[int]]:
     """Merge adjacent convex cells while the union is convex and the MSA criterion (paper Eq. 4)
     says it does not lengthen the coverage: l(A) + l(B) - l(A u B) >= -slack. Best saving first.
@@ -330,6 +331,9 @@ def greedy_merge(
     reflex vertex and hundreds of cells thinner than a swath, each swept by a line of its own.
     Such cells are still exact pieces of the partition; a pattern over the hull clipped to the
     cell loses at most that depth at the walls.
+
+    ``accept`` (a test of the glued cycle and its two parts) replaces the convexity tests: any two neighbours whose
+    union it accepts may merge (BCD's monotone cells: the union stays monotone across the slices).
 
     ``cells`` are CCW cycles of point ids; the result keeps the creation order (a merged cell takes
     the place of the earlier of its two parts).
@@ -343,6 +347,9 @@ def greedy_merge(
             owner[(c[k], c[(k + 1) % len(c)])] = i
 
     def joined(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:
+        if accept is not None:
+            m = glue(a, b, u, v)
+            return m if m is not None and accept(m, a, b) else None
         if max_concavity <= 0:
             return merged_convex(a, b, u, v, pts)
         # nearly convex parts: the union's hull grows, so its depth is measured afresh

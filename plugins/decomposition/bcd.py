@@ -63,6 +63,7 @@ from covplan_plugins.decomposition._polygon_utils import (
     oriented_rings,
     to_frame,
 )
+from covplan_plugins.pattern.boustrophedon import Boustrophedon, reversals
 
 
 class BCDParams(Options):
@@ -73,11 +74,14 @@ class BCDParams(Options):
             "direction with the fewest estimated turns over all cells"
         ),
     )
-    cells: Literal["convex", "monotone"] = Field(
+    cells: Literal["convex", "monotone", "monotone_merged"] = Field(
         "convex",
         description=(
             "'convex' (default): also slice at reflex vertices, then merge neighbours while convex and "
-            "the MSA cost does not grow; 'monotone': Choset's cells, swept well only along the slices"
+            "the MSA cost does not grow; 'monotone': Choset's cells, swept well only along the slices; "
+            "'monotone_merged': Choset's cells, neighbours merged while the union stays monotone "
+            "across the slices (up to jags of 5 % of a swath) with no notch a turn could cross "
+            "(fewest cells on a jagged outline; the pattern sweeps such a cell along a monotone direction)"
         ),
     )
     max_candidates: int = Field(
@@ -94,6 +98,70 @@ class BCDParams(Options):
             "vertex: hundreds of cells thinner than a swath"
         ),
     )
+
+
+def x_monotone(cycle: list[int], pts: np.ndarray, tol: float = 0.0) -> bool:
+    """Does every vertical line meet the cycle's polygon (sweep frame) in one segment, up to jags
+    of ``tol`` in x? (Its boundary turns back in x twice by more than ``tol``.)"""
+    return reversals(pts[cycle, 0], tol) <= 2
+
+
+def chain_notch(cycle: list[int], pts: np.ndarray, reach: float) -> float:
+    """The deepest notch of an x-monotone cycle (sweep frame) at the scale of ``reach``: for each
+    vertex, how far it lies inside the chord of its own chain (floor or ceiling) between the
+    points ``reach`` to its left and right (clamped to the chain), measured across the chord. A boustrophedon turn along the slices joins line ends
+    about a spacing apart by a straight segment: a notch deeper than the ends' inset puts it
+    across the wall, a step in a chain (a cut left where a cell beside a hole was merged) the same."""
+    q = pts[cycle]
+    n = len(q)
+    by_x = np.lexsort((q[:, 1], q[:, 0]))  # x, then y
+    lo_x, hi_x = q[by_x[0], 0], q[by_x[-1], 0]
+    left, right = by_x[q[by_x, 0] == lo_x], by_x[q[by_x, 0] == hi_x]
+    # CCW: the floor runs from the lowest leftmost vertex forward to the lowest rightmost one,
+    # the ceiling from the highest rightmost back to the highest leftmost (vertical end sides in neither)
+    f0, f1, c0, c1 = int(left[0]), int(right[0]), int(right[-1]), int(left[-1])
+    k_floor = [(f0 + k) % n for k in range((f1 - f0) % n + 1)]
+    k_ceil = [(c0 + k) % n for k in range((c1 - c0) % n + 1)][::-1]
+    worst = 0.0
+    for ks, sign in ((k_floor, 1.0), (k_ceil, -1.0)):
+        c = q[ks]
+        x, y = c[:, 0], c[:, 1]
+        order = np.argsort(x, kind="stable")
+        xs, ys = x[order], y[order]
+        ya, yb = np.interp(x - reach, xs, ys), np.interp(x + reach, xs, ys)
+        xa, xb = np.maximum(x - reach, xs[0]), np.minimum(x + reach, xs[-1])
+        run = np.maximum(xb - xa, 1e-300)
+        t = np.clip((x - xa) / run, 0.0, 1.0)
+        # the vertex's distance across the chord (not in y: a steep chain's jitter is not a notch)
+        depth = sign * (y - (ya + t * (yb - ya))) * run / np.hypot(run, yb - ya)
+        worst = max(worst, float(np.max(depth)))
+    return worst
+
+
+def merge_monotone(cells: list[list[int]], pts: np.ndarray, reach: float, max_notch: float,
+                   jag: float = 0.0) -> list[list[int]]:
+    """Neighbouring monotone cells (sweep frame) merged while the union stays monotone across the
+    slices, smallest first: the boustrophedon pattern sweeps a monotone cell along the slices
+    with one segment per line, so a cut the sweep events made where the union needs none (a
+    wall's jitter at a split or merge, the cell beside a hole's first vertex) only adds a cell
+    change."""
+    areas = {i: abs(_cyc_area(c, pts)) for i, c in enumerate(cells)}
+    scale = max(areas.values(), default=1.0) or 1.0
+
+    def cost(ids: list[int]) -> float:  # merging always saves the same; smaller parts first
+        return 1.0 + abs(_cyc_area(ids, pts)) / scale * 1e-3
+
+    def accept(m: list[int], _a: list[int], _b: list[int]) -> bool:
+        if not x_monotone(m, pts, jag):
+            return False
+        return chain_notch(m, pts, reach) <= max_notch
+
+    return greedy_merge(cells, pts, cost, accept=accept)
+
+
+def _cyc_area(cycle: list[int], pts: np.ndarray) -> float:
+    q = pts[cycle]
+    return 0.5 * float(np.dot(q[:, 0], np.roll(q[:, 1], -1)) - np.dot(np.roll(q[:, 0], -1), q[:, 1]))
 
 
 class _Open:
@@ -315,6 +383,9 @@ class BCD(Decomposer):
         convex = self.params.cells == "convex"
         pts, cells, c, s = self._sweep_at(p, prv, nxt, angle, convex)
         world = self._world(p, pts, c, s)
+        if self.params.cells == "monotone_merged":
+            w = context.coverage_width
+            cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, Boustrophedon.monotone_jag * w)
         if convex:
             pattern, spacing, width = context.pattern, context.spacing, context.coverage_width
 

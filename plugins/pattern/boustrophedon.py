@@ -374,6 +374,77 @@ def convex_corners(area: Polygon, inset: float, width: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2, 2))
 
 
+def non_convex(cell: Polygon) -> bool:
+    """Is the cell truly non-convex (its hull larger by more than rounding: a convex decomposition's
+    cells can miss their hull by 1e-13 of its area)?"""
+    hull = cell.convex_hull.area
+    return hull - cell.area > 1e-9 * hull
+
+
+def reversals(values: np.ndarray, tol: float = 0.0) -> int:
+    """How many times a cyclic sequence turns back by more than ``tol`` (hysteresis: a jag of at
+    most ``tol`` is not a turn): 2 for a ring monotone across the lines this measures against."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 3:
+        return 0
+    eps = max(tol, 1e-9 * max(float(np.ptp(v)), 1e-300))
+    v = np.roll(v, -int(np.argmin(v))).tolist() + [float(v.min())]
+    count, up, ext = 0, True, v[0]
+    for x in v[1:]:
+        if up:
+            if x > ext:
+                ext = x
+            elif x < ext - eps:
+                count, up, ext = count + 1, False, x
+        elif x < ext:
+            ext = x
+        elif x > ext + eps:
+            count, up, ext = count + 1, True, x
+    return count + (0 if up else 1)
+
+
+def y_extrema(ring: np.ndarray, angle: float, tol: float = 0.0) -> int:
+    """How many times the ring (n, 2) turns back across lines along ``angle`` by more than ``tol``
+    (its local extrema across them): 2 when every such line meets the polygon in one segment
+    (monotone; with ``tol``, up to jags of that depth)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return reversals(ring[:, 1] * c - ring[:, 0] * s, tol)
+
+
+def monotone_direction(ring: np.ndarray, preferred: float, tol: float = 0.0, max_candidates: int = 16) -> float:
+    """A sweep direction for a non-convex cell (CCW ring (n, 2)) in which each sweep line meets
+    it in one segment: ``preferred`` (the hull's MSA direction) when the cell is monotone across
+    it, else the narrowest such direction among the cell's edge directions (longest total first:
+    a BCD cell's slices are edges of it); failing those, the same up to jags of ``tol``;
+    ``preferred`` when none is.
+
+    Lines clipped to a cell that is not monotone across them keep one piece each and lose the
+    rest; across a monotone cell they lose nothing, and the turns follow its two chains."""
+    d = np.roll(ring, -1, axis=0) - ring
+    length = np.hypot(d[:, 0], d[:, 1])
+    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
+    key = np.round(ang / 1e-9).astype(np.int64)
+    uniq, inv = np.unique(key, return_inverse=True)
+    total = np.bincount(inv.ravel(), weights=length)
+    rep = np.zeros(len(uniq))
+    rep[inv.ravel()] = ang
+    candidates = [float(rep[k]) for k in np.argsort(-total, kind="stable")[:max_candidates]]
+    for t in sorted({0.0, tol}):
+        if y_extrema(ring, preferred, t) <= 2:
+            return preferred
+        best, best_span = None, math.inf
+        for a in candidates:
+            if y_extrema(ring, a, t) > 2:
+                continue
+            c, s = math.cos(a), math.sin(a)
+            span = float(np.ptp(ring[:, 1] * c - ring[:, 0] * s))
+            if span < best_span - 1e-12:
+                best, best_span = a, span
+        if best is not None:
+            return best
+    return preferred
+
+
 def _longest_piece(pieces: list[LineString], direction: np.ndarray) -> np.ndarray:
     """The end points (2, 2) of the longest of ``pieces``, ordered along ``direction``."""
     c = np.asarray(max(pieces, key=lambda p: p.length).coords)[[0, -1]]
@@ -432,10 +503,16 @@ class Boustrophedon(PatternPlanner):
 
         return self._per_area(area, ("boundary",), build)
 
-    def _angle(self, cell: Polygon) -> float:
+    #: a non-convex cell counts as monotone across the sweeps up to jags this deep (swath widths)
+    monotone_jag = 0.05
+
+    def _angle(self, cell: Polygon, width: float = 0.0) -> float:
         if self.params.angle_deg is not None:
             return math.radians(self.params.angle_deg)
-        return msa_direction(cell)[1]
+        angle = msa_direction(cell)[1]
+        if not non_convex(cell):
+            return angle
+        return monotone_direction(ring_ccw(cell), angle, self.monotone_jag * width)
 
     def _raw_lines(
         self,
@@ -453,7 +530,7 @@ class Boustrophedon(PatternPlanner):
         edge nearly parallel to it (:func:`outer_side_line`): the swath then touches that side along
         its whole length instead of leaving a thin wedge the width of the side's slope.
         """
-        angle = self._angle(cell)
+        angle = self._angle(cell, width)
         hull = ring_ccw(cell.convex_hull)
         ring = rotate_points(hull, -angle)
         lo, hi = ring[:, 1].min(), ring[:, 1].max()
@@ -572,7 +649,11 @@ class Boustrophedon(PatternPlanner):
     ) -> CellPattern:
         slack = self.params.coverage_slack if area is not None else 0.0
         angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
-        if not cell.equals(cell.convex_hull):
+        concave = non_convex(cell)
+        if concave:
+            # a line across a jag of a nearly monotone cell is kept whole
+            raw = self._clip_to(raw, cell, bridge=cell.buffer(self.monotone_jag * width))
+        elif not cell.equals(cell.convex_hull):
             raw = self._clip_to(raw, cell)
         if area is not None and self.params.overlap_edges > 0 and len(raw):
             # run on past edges shared with other cells, so that the flat-capped swaths of two cells
@@ -590,9 +671,10 @@ class Boustrophedon(PatternPlanner):
             # trim line ends at walls: half a swath (never less than the robot's clearance)
             inset = max(width / 2.0, clearance)
             lines, kept = self._clip_lines(raw, area, inset, clearance)
-            if not len(lines) and clearance > 0:
-                # a cell everywhere narrower than a swath at the walls: run where the robot fits
-                inset = clearance
+            if not len(lines) and (clearance > 0 or concave):
+                # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
+                # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
+                inset = max(clearance, 0.1 * width)
                 lines, kept = self._clip_lines(raw, area, inset, clearance)
             inner = self._inner(area, inset * (1 - self.wall_tolerance))
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
@@ -600,7 +682,42 @@ class Boustrophedon(PatternPlanner):
                 spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
+            if len(lines) >= 2 and concave:
+                lines, spurs = self._safe_turns(lines, spurs, self._inner(area, inset / 10.0), width)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
+
+    @staticmethod
+    def _safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Line ends pulled back, a quarter swath at a time, where the straight turn joining them
+        to a neighbouring line's same end would leave ``region`` (the area shrunk by a tenth of
+        the inset): in a non-convex cell a wall between two lines' ends (a notch, a step, a hole's
+        corner) can stand across it. Either variant may join an end to either neighbour, so both
+        gaps at each end are checked; the spurs of a moved end are dropped."""
+        lines = lines.copy()
+        n = len(lines)
+        length = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+        base = lines.copy()
+        pulled = np.zeros((n, 2))
+        step = width / 4.0
+        for _ in range(12):
+            gaps = np.array([(i, e) for i in range(n - 1) for e in (0, 1)], dtype=int)
+            segs = shapely.linestrings(np.stack([lines[gaps[:, 0], gaps[:, 1]], lines[gaps[:, 0] + 1, gaps[:, 1]]], axis=1))
+            bad = gaps[~shapely.covers(region, segs)]
+            if not len(bad):
+                break
+            for i, e in bad:
+                for j in (i, i + 1):
+                    if pulled[j, e] + step < length[j] - pulled[j, 1 - e] - 1e-9:
+                        pulled[j, e] += step
+            u = (base[:, 1] - base[:, 0]) / np.maximum(length, 1e-12)[:, None]
+            lines[:, 0] = base[:, 0] + pulled[:, 0, None] * u
+            lines[:, 1] = base[:, 1] - pulled[:, 1, None] * u
+        if spurs is not None:
+            moved = pulled > 0
+            spurs = spurs.copy()
+            spurs[moved] = np.nan
+        return lines, spurs
 
     def _wall_band(self, area: Polygon, width: float):
         """The part of ``area`` within 0.75 swath of its boundary (prepared, cached)."""
