@@ -54,6 +54,11 @@ class PlanningError(CovplanError):
     """The planner could not produce a route (e.g. a transit with no collision-free link)."""
 
 
+class NothingToCover(PlanningError):
+    """Every cell was left out by the caller's ``keep_cell`` (an online re-plan with the area
+    already covered): not a failure of the planner."""
+
+
 class RobotFault(CovplanError):
     """The robot stopped because of a fault (bump, wheel drop, lost connection, serial error)."""
 

@@ -43,7 +43,7 @@ from typing import IO, Any
 import numpy as np
 from shapely.geometry import Polygon
 
-from covplan.errors import CovplanError, RobotFault
+from covplan.errors import CovplanError, NothingToCover, RobotFault
 from covplan.interfaces import Controller, Robot, Slam
 from covplan.mission import Mission
 from covplan.outputs import write_metrics
@@ -610,6 +610,7 @@ class CoverageLoop:
         self._last_area_update = self.robot.now()
         self._last_block_check = -math.inf
         self._last_replan = -math.inf
+        self._last_replan_failed = False  # then even an urgent re-plan waits replan_min_interval
         self._prev_est = np.array([self.start.x, self.start.y])
         from covplan.area_update import map_edges
 
@@ -865,7 +866,8 @@ class CoverageLoop:
         now = self.robot.now()
         if not self.online.replan or len(self.replans) >= self.online.max_replans:
             return False
-        if now - self._last_replan < (1.0 if urgent else self.online.replan_min_interval):
+        wait = 1.0 if urgent and not self._last_replan_failed else self.online.replan_min_interval
+        if now - self._last_replan < wait:
             return False
         self._last_replan = now
         from covplan.planner import instantiate, plan_area
@@ -907,6 +909,8 @@ class CoverageLoop:
             segments.append(Segment("transit", link))
             segments.extend(sub.segments)
             planned = len(sub.cells)
+        except NothingToCover:
+            pass  # all covered: the route ends here (an empty route finishes the run)
         except CovplanError as exc:
             failed.append(str(exc))
         pieces = [g for g in getattr(left, "geoms", [left]) if g.area >= width * width]
@@ -927,9 +931,11 @@ class CoverageLoop:
         if failed and len(self._route_path):
             # no new route: keep driving the current one rather than stop with area left to cover
             record["action"] = "kept the current route"
+            self._last_replan_failed = True
             self.replans.append(record)
             self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}) failed ({failed[0]}): kept the current route")
             return False
+        self._last_replan_failed = False
         self.replans.append(record)
         self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
         if self.online.return_to_start:

@@ -12,7 +12,7 @@ from shapely.geometry import Point, Polygon
 from shapely.ops import nearest_points
 
 from covplan.area import PreparedArea, prepare_area
-from covplan.errors import GeometryError, MissionError, PlanningError
+from covplan.errors import GeometryError, MissionError, NothingToCover, PlanningError
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
 from covplan.metrics import plan_metrics
 from covplan.mission import Mission, load_mission
@@ -89,7 +89,7 @@ def plan_area(
     if keep_cell is not None:  # e.g. an online re-plan: only cells still worth sweeping
         cells = [c for c in cells if keep_cell(c)]
         if not cells:
-            raise PlanningError("no cell is left to cover")
+            raise NothingToCover("no cell is left to cover")
     patterns: list[CellPattern] = []
     kept: list[Polygon] = []
     unswept: list[Polygon] = []

@@ -314,3 +314,46 @@ def test_delta_a_shift_never_brings_a_sweep_within_the_guard_of_a_wall(registry)
     assert free.covers(LineString([[1, 0.25], [4, 0.25]]))  # as planned
     assert not free.covers(LineString([[1, 0.20], [4, 0.20]]))  # 5 cm toward the wall
     assert Polygon(ROOM).exterior.distance(free.exterior) >= r + loop.guard_lookahead
+
+
+def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monkeypatch):
+    """A re-plan that cannot plan (here: every online re-plan raises) must not leave the robot
+    without a route: it drives the one it has, and the next try waits replan_min_interval."""
+    import covplan.planner
+    from covplan.errors import PlanningError
+
+    real = covplan.planner.plan_area
+
+    def failing(*args, **kwargs):
+        if kwargs.get("keep_cell") is not None:  # the online re-plan, not the offline plan
+            raise PlanningError("no transit link (test)")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(covplan.planner, "plan_area", failing)
+    box = [[2.0, 1.2], [3.2, 1.2], [3.2, 2.3], [2.0, 2.3]]
+    d = _mission("s2-fail", {"polygon": ROOM}, {"polygon": ROOM, "holes": [box]}, epsilon_th=0.5)
+    _, result = _run(tmp_path, registry, d)
+    m = result.metrics
+    replans = json.loads((tmp_path / "replans.json").read_text())
+    assert replans and all(r.get("action") == "kept the current route" for r in replans)
+    times = [r["t"] for r in replans]
+    assert all(b - a >= 5.0 - 1e-6 for a, b in zip(times, times[1:], strict=False))  # backed off
+    assert m["stop_reason"] == "finished" and m["collisions"] == 0
+    # the original route was driven to its end (its legs into the box skipped by the guard); an
+    # emptied route would have stopped the run at the first re-plan, early on, with little covered
+    assert times[0] < 0.25 * m["duration_s"] and m["coverage_ratio_actual"] >= 0.6
+
+
+def test_a_replan_with_nothing_left_ends_the_route(registry):
+    from covplan.online import CoverageLoop
+
+    mission = load_mission(_mission("done", {"polygon": ROOM}), registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    loop.build()
+    loop._configure_robot()
+    loop.begin()
+    loop.coverage.sweep(np.array([-1.0, 1.75]), np.array([6.0, 1.75]), t=0.0)  # pretend all is covered
+    loop.coverage.covered_polygon = lambda: Polygon(ROOM).buffer(1.0)
+    assert loop.replan("test", urgent=True)
+    assert len(loop._route_path) <= 2  # no route left: the run finishes
+    assert "failures" not in loop.replans[-1]
