@@ -30,6 +30,18 @@ two spacings of slack on the MSA criterion (the cell change a merge saves is a t
 cell and into the next): at 0.02 the same polygon gives 42 cells and a path 1.6 times the bound,
 coverage 0.9996 -> 0.9976 (benchmarks/bench_decomposition.py has the rows).
 
+``cells: monotone_merged`` keeps Choset's monotone cells instead (slicing also where a reflex wall
+corner turns by more than ``reflex_cut_deg``, 30 degrees: a room's corner, not a jag) and merges
+neighbours while the union stays monotone across the slices, up to jags of 5 % of a swath, and no
+vertex of its floor or ceiling lies more than a quarter swath inside the chord a spacing either
+side (a notch, or the step a hole's first vertex leaves, that a boustrophedon turn would cross).
+Such cells are **monotone, not convex**; the boustrophedon pattern sweeps a non-convex cell along
+a direction it is monotone across and pulls back line ends whose turn would leave the area. On a
+jagged outline this gives a handful of cells where ``convex`` gives hundreds (random_1000_h0: 4
+cells, path 1.08 times the lower bound, coverage 0.9956). Off by default: around holes its cells
+leave wedges at the holes' sides (random_1000_h20 coverage 0.985), and on some real areas a wall
+bent by a hair leaves its outer line short (heidelberg_corridors 0.92).
+
 ``angle_deg: auto`` tries the area's edge directions (the longest total length first, at most
 ``max_candidates``), sweeps each (monotone cells), estimates the plan's turns from the cells' MSA
 widths (lines - 1 per cell, as the boustrophedon pattern counts lines, plus one per cell change)
@@ -178,10 +190,13 @@ class SweepError(RuntimeError):
     """The sweep met a configuration it cannot order (only on invalid or touching rings)."""
 
 
-def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False) -> tuple[np.ndarray, list[list[int]]]:
+def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False,
+          reflex_cut_deg: float = 0.0) -> tuple[np.ndarray, list[list[int]]]:
     """BCD of rings given as vertices ``p`` (n, 2) with ring neighbours ``prv``/``nxt`` (interior on
     the left of every edge), slices vertical. Returns (points, cells as CCW cycles of point ids):
-    the first n points are ``p``, the rest slice points."""
+    the first n points are ``p``, the rest slice points. ``convex`` also slices at every reflex
+    middle vertex, ``reflex_cut_deg`` > 0 at those where the boundary turns by more than that."""
+    cut_cos = math.cos(math.radians(reflex_cut_deg)) if reflex_cut_deg > 0 else math.inf
     n = len(p)
     X = p[:, 0].tolist()
     Y = p[:, 1].tolist()
@@ -285,7 +300,8 @@ def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False)
         else:  # middle
             e_in, e_out = (a, v) if a_left else (v, a)
             c, is_floor = owner.pop(e_in)
-            if convex and turn < 0:  # reflex middle vertex: slice here too
+            if turn < 0 and (convex or (cut_cos < math.inf and _turns_more(X, Y, a, v, b, cut_cos))):
+                # reflex middle vertex: slice here too
                 k = active.index(c)
                 if is_floor:
                     t = slice_point(c.ceil, v)
@@ -310,6 +326,13 @@ def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False)
     pts = np.vstack([p, np.asarray(extra, dtype=float).reshape(-1, 2)])
     scale = float(np.ptp(p[:, 0]) + np.ptp(p[:, 1])) ** 2 if n else 1.0
     return pts, finish_cells(closed, pts, 1e-15 * scale)
+
+
+def _turns_more(X: list[float], Y: list[float], a: int, v: int, b: int, cut_cos: float) -> bool:
+    """Does the boundary a -> v -> b turn at v by more than the angle whose cosine is ``cut_cos``?"""
+    ux, uy, wx, wy = X[v] - X[a], Y[v] - Y[a], X[b] - X[v], Y[b] - Y[v]
+    nu, nw = math.hypot(ux, uy), math.hypot(wx, wy)
+    return nu > 0 and nw > 0 and (ux * wx + uy * wy) < cut_cos * nu * nw
 
 
 def _flatten(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -344,6 +367,10 @@ class BCD(Decomposer):
     description = "Boustrophedon Cellular Decomposition: sweep-line events; convex cells (or Choset's monotone ones)"
     Params = BCDParams
 
+    #: ``monotone_merged`` also slices where a reflex wall corner turns by more than this (a room's
+    #: corner, not a jag): a Choset cell bent round one is swept by turns across it
+    reflex_cut_deg = 30.0
+
     def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
         rings = oriented_rings(area)
         if not rings:
@@ -357,17 +384,18 @@ class BCD(Decomposer):
 
     # ----- the decomposition at one angle ------------------------------------------------------
 
-    def _sweep_at(self, p, prv, nxt, angle: float, convex: bool) -> tuple[np.ndarray, list[list[int]], float, float]:
+    def _sweep_at(self, p, prv, nxt, angle: float, convex: bool,
+                  reflex_cut_deg: float = 0.0) -> tuple[np.ndarray, list[list[int]], float, float]:
         """Sweep with the slices along ``angle``; the frame turns ``angle`` to +y."""
         c, s = exact_rotation(angle - math.pi / 2.0)
         q = to_frame(p, c, s)
         try:
-            pts, cells = sweep(q, prv, nxt, convex)
+            pts, cells = sweep(q, prv, nxt, convex, reflex_cut_deg)
         except SweepError:
             # only touching rings get here: a slightly different direction orders them
             c, s = math.cos(angle - math.pi / 2.0 + 1e-7), math.sin(angle - math.pi / 2.0 + 1e-7)
             q = to_frame(p, c, s)
-            pts, cells = sweep(q, prv, nxt, convex)
+            pts, cells = sweep(q, prv, nxt, convex, reflex_cut_deg)
         return pts, cells, c, s
 
     def _world(self, p: np.ndarray, pts: np.ndarray, c: float, s: float) -> np.ndarray:
@@ -381,9 +409,10 @@ class BCD(Decomposer):
 
     def _cells(self, p, prv, nxt, angle: float, context: PlanContext) -> list[Polygon]:
         convex = self.params.cells == "convex"
-        pts, cells, c, s = self._sweep_at(p, prv, nxt, angle, convex)
+        merged = self.params.cells == "monotone_merged"
+        pts, cells, c, s = self._sweep_at(p, prv, nxt, angle, convex, self.reflex_cut_deg if merged else 0.0)
         world = self._world(p, pts, c, s)
-        if self.params.cells == "monotone_merged":
+        if merged:
             w = context.coverage_width
             cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, Boustrophedon.monotone_jag * w)
         if convex:

@@ -689,34 +689,39 @@ class Boustrophedon(PatternPlanner):
     @staticmethod
     def _safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float
                     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Line ends pulled back, a quarter swath at a time, where the straight turn joining them
-        to a neighbouring line's same end would leave ``region`` (the area shrunk by a tenth of
-        the inset): in a non-convex cell a wall between two lines' ends (a notch, a step, a hole's
-        corner) can stand across it. Either variant may join an end to either neighbour, so both
-        gaps at each end are checked; the spurs of a moved end are dropped."""
+        """Line ends pulled back, a quarter swath at a time (for three swaths, then by 15 % of
+        what is left), where the
+        straight turn joining them to a neighbouring line's same end would leave ``region`` (the
+        area shrunk by a tenth of the inset): in a non-convex cell a wall between two lines' ends
+        (a notch, a step, a hole's corner) can stand across it. Either variant may join an end to
+        either neighbour, so both gaps at each end are checked. A line pulled back to nothing is
+        dropped; the spurs of a moved end are dropped."""
         lines = lines.copy()
-        n = len(lines)
-        length = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
-        base = lines.copy()
-        pulled = np.zeros((n, 2))
-        step = width / 4.0
-        for _ in range(12):
+        spurs = None if spurs is None else spurs.copy()
+        for rnd in range(60):
+            n = len(lines)
+            if n < 2:
+                break
             gaps = np.array([(i, e) for i in range(n - 1) for e in (0, 1)], dtype=int)
-            segs = shapely.linestrings(np.stack([lines[gaps[:, 0], gaps[:, 1]], lines[gaps[:, 0] + 1, gaps[:, 1]]], axis=1))
+            segs = shapely.linestrings(np.stack([lines[gaps[:, 0], gaps[:, 1]],
+                                                 lines[gaps[:, 0] + 1, gaps[:, 1]]], axis=1))
             bad = gaps[~shapely.covers(region, segs)]
             if not len(bad):
                 break
+            d = lines[:, 1] - lines[:, 0]
+            length = np.hypot(d[:, 0], d[:, 1])
+            u = d / np.maximum(length, 1e-12)[:, None]
+            pull = np.zeros((n, 2))
             for i, e in bad:
                 for j in (i, i + 1):
-                    if pulled[j, e] + step < length[j] - pulled[j, 1 - e] - 1e-9:
-                        pulled[j, e] += step
-            u = (base[:, 1] - base[:, 0]) / np.maximum(length, 1e-12)[:, None]
-            lines[:, 0] = base[:, 0] + pulled[:, 0, None] * u
-            lines[:, 1] = base[:, 1] - pulled[:, 1, None] * u
-        if spurs is not None:
-            moved = pulled > 0
-            spurs = spurs.copy()
-            spurs[moved] = np.nan
+                    pull[j, e] = width / 4.0 if rnd < 12 else max(width / 4.0, 0.15 * length[j])
+            gone = pull.sum(axis=1) >= length - 1e-9
+            lines[:, 0] += pull[:, 0, None] * u
+            lines[:, 1] -= pull[:, 1, None] * u
+            if spurs is not None:
+                spurs[pull > 0] = np.nan
+                spurs = spurs[~gone]
+            lines = lines[~gone]
         return lines, spurs
 
     def _wall_band(self, area: Polygon, width: float):
