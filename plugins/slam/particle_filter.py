@@ -83,7 +83,14 @@ class ParticleFilterParams(Options):
     subcell: bool = Field(True, description="match endpoints to the mean return of the nearest occupied cell")
     sameSide: bool = Field(
         False, description="match an endpoint only to a cell hit from the same side: a thin wall's far face "
-        "is not matched to its near face (off: one closed-loop s5 run was worse with it, unexplained)",
+        "is not matched to its near face (off: one closed-loop s5 run was worse with it: a wall first seen "
+        "at a grazing angle has a mean beam direction along it, so later grazing beams read as the far side)",
+    )
+    freeSide: bool = Field(
+        False, description="match an endpoint only to an occupied cell its beam reaches from the cell's "
+        "observed-free side (the free cells within 2 cells of it, in the matcher's map): a thick wall's far "
+        "face is not matched to its mapped near face, also at grazing angles (a cell free all round or "
+        "nowhere matches any beam; overrides sameSide's beam directions)",
     )
 
     model_config = {"extra": "forbid", "populate_by_name": True}
@@ -132,9 +139,16 @@ class TilePool:
     def positive(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int, channel: int) -> np.ndarray:
         """(P, H, W) bool window of ``channel > 0``: one channel compared on the tiles, so only a
         byte per cell is rearranged (not every channel's float, as :meth:`gather` does)."""
+        return self.compare(tx_lo, ty_lo, tx_hi, ty_hi, channel, (np.greater,))[0]
+
+    def compare(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int, channel: int,
+                ops: tuple[np.ufunc, ...]) -> list[np.ndarray]:
+        """(P, H, W) bool windows of ``op(channel, 0)`` for each of ``ops`` (``np.greater``, ...):
+        the channel is read from the tiles once; only bytes are rearranged."""
         sub = self._sub(tx_lo, ty_lo, tx_hi, ty_hi)
         p, nty, ntx = sub.shape
-        return (self.pool[sub, channel] > 0.0).transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE)
+        vals = self.pool[sub, channel]
+        return [op(vals, 0.0).transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE) for op in ops]
 
     def values(self, pi: np.ndarray, cy: np.ndarray, cx: np.ndarray, channels: slice) -> np.ndarray:
         """(k, C') values of ``channels`` at the global cells (``cx``, ``cy``) of particles ``pi``
@@ -254,9 +268,10 @@ class DistanceField:
         self.res = res
         self.far = far
 
-    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray) -> np.ndarray:
+    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray, sided: bool = True) -> np.ndarray:
         """Distances (m) of robot-frame ``pts`` (n, m, 2) seen from poses ``x`` (n, k, 3) in the
-        fields ``fidx`` (n,): (n, k, m). Points outside the window are ``far``."""
+        fields ``fidx`` (n,): (n, k, m). Points outside the window are ``far`` (``sided``: no
+        side test here, accepted for :class:`NearestPointField`'s signature)."""
         c, s = np.cos(x[..., 2])[..., None], np.sin(x[..., 2])[..., None]
         px, py = pts[:, None, :, 0], pts[:, None, :, 1]
         ix = np.floor((x[..., 0, None] + c * px - s * py - self.origin[0]) / self.res).astype(np.int64)
@@ -294,7 +309,8 @@ class NearestPointField:
 
     def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True) -> None:
         """``near`` (n, H, W, 4 or 2): x and y of the nearest occupied point (``FAR_POINT`` where a
-        map has none) and the mean direction of the beams that hit it (zero: any side). ``sided``
+        map has none) and the direction a beam reaching it from its proper side travels along (the
+        mean direction of the beams that hit it, or :func:`free_sides`; zero: any side). ``sided``
         False: the directions are all zero, so only x and y are kept and looked up."""
         self.n, self.h, self.w, c = near.shape
         self.sided = sided
@@ -309,10 +325,11 @@ class NearestPointField:
         self.res = res
         self.far = far
 
-    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray) -> np.ndarray:
-        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside and where
-        the nearest occupied cell was hit from the other side (the beam's direction against the
-        cell's mean beam direction): the far face of a thin wall never matches its near face."""
+    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray, sided: bool = True) -> np.ndarray:
+        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside and
+        (``sided``, unless ``sided=False`` is passed) where the beam reaches the nearest occupied
+        cell from its other side (the beam's direction against the cell's): the far face of a
+        thick wall never matches its near face."""
         inv = 1.0 / self.res
         c = (np.cos(x[..., 2]) * inv).astype(np.float32)[..., None]
         s = (np.sin(x[..., 2]) * inv).astype(np.float32)[..., None]
@@ -339,7 +356,7 @@ class NearestPointField:
         iy *= self.w
         iy += ix
         q = self.packed.take(iy).view(np.float32).reshape(*iy.shape, self.cols)
-        if self.sided:
+        if self.sided and sided:
             inside &= (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
         fx -= q[..., 0]
         fx *= fx
@@ -374,27 +391,58 @@ def nonzero3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return (pi, *np.divmod(rest, w))
 
 
-def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None) -> np.ndarray:
+def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None,
+                 sides: np.ndarray | None = None) -> np.ndarray:
     """(k, 2 or 4) float32 columns of occupied cells (``ix``, ``iy``): the mean return (cell
     units) from ``vals`` (k, 3 or 5: returns, sums of x and y, of the beam directions) or the cell
-    centre (``vals`` None), and the beam direction sums when ``vals`` has them."""
+    centre (``vals`` None), then the cell's side directions: ``sides`` (k, 2) if given, else the
+    beam direction sums when ``vals`` has them."""
     if vals is None:
-        return np.column_stack((ix + 0.5, iy + 0.5)).astype(np.float32)
-    cnt = np.maximum(vals[:, 0], 1.0)
-    cols = [ix + vals[:, 1] / cnt, iy + vals[:, 2] / cnt]
-    if vals.shape[1] >= 5:
+        cols = [ix + 0.5, iy + 0.5]
+    else:
+        cnt = np.maximum(vals[:, 0], 1.0)
+        cols = [ix + vals[:, 1] / cnt, iy + vals[:, 2] / cnt]
+    if sides is not None:
+        cols += [sides[:, 0], sides[:, 1]]
+    elif vals is not None and vals.shape[1] >= 5:
         cols += [vals[:, 3], vals[:, 4]]
     return np.column_stack(cols).astype(np.float32)
 
 
+SIDE_RADIUS = 2  # cells: the neighbourhood of an occupied cell whose free cells give its free side
+_SIDE_OFF = np.array([(dy, dx) for dy in range(-SIDE_RADIUS, SIDE_RADIUS + 1)
+                      for dx in range(-SIDE_RADIUS, SIDE_RADIUS + 1) if dy or dx])
+_SIDE_UNIT = (_SIDE_OFF[:, ::-1] / np.hypot(_SIDE_OFF[:, 0], _SIDE_OFF[:, 1])[:, None]).astype(np.float32)
+
+
+def free_sides(free: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
+    """(k, 2) float32 (x, y) per cell (``pi``, ``iy``, ``ix``) of maps ``free`` (n, H, W bool,
+    observed free): minus the sum of the unit vectors to the free cells within ``SIDE_RADIUS``,
+    the way a beam travels when it reaches the cell from its free side. It does not depend on the
+    beams' angles (a wall first seen grazing still has its free side across it); zero where the
+    cell is free all round or nowhere."""
+    n, h, w = free.shape
+    yy = iy[:, None] + _SIDE_OFF[:, 0]
+    xx = ix[:, None] + _SIDE_OFF[:, 1]
+    ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+    np.clip(yy, 0, h - 1, out=yy)
+    np.clip(xx, 0, w - 1, out=xx)
+    yy += (pi * h)[:, None]
+    yy *= w
+    yy += xx
+    ok &= free.reshape(-1).take(yy)
+    return -(ok.astype(np.float32) @ _SIDE_UNIT)
+
+
 def points_field(occupied: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray,
-                 vals: np.ndarray | None, threads: int = 2) -> np.ndarray:
+                 vals: np.ndarray | None, threads: int = 2, sides: np.ndarray | None = None) -> np.ndarray:
     """:func:`nearest_points` from the occupied cells (``pi``, ``iy``, ``ix``: ``np.nonzero`` of
-    ``occupied``, raster order per map) and their channel values ``vals`` (k, 3 or 5, or None).
+    ``occupied``, raster order per map), their channel values ``vals`` (k, 3 or 5, or None) and
+    side directions ``sides`` (k, 2, or None: from ``vals``).
     ``cv2.distanceTransformWithLabels`` finds the nearest cell (its pixel labels number the zero
     pixels in raster order); each cell's columns are then taken as one opaque item."""
     n, h, w = occupied.shape
-    pts = _cell_points(iy, ix, vals)
+    pts = _cell_points(iy, ix, vals, sides)
     c = pts.shape[1]
     item = f"V{4 * c}"
     out = np.empty((n, h, w, c), dtype=np.float32)
@@ -630,7 +678,9 @@ class ParticleFilterSlam(Slam):
         matched = score > p.minimumScore
 
         def lookup(xx: np.ndarray) -> np.ndarray:
-            return field.lookup(xx, np.broadcast_to(pts, (n, *pts.shape[1:])), fidx)
+            # every beam: a beam the side test refused would cost its particle the largest
+            # penalty, and particles would be resampled several times as often (s5 replay)
+            return field.lookup(xx, np.broadcast_to(pts, (n, *pts.shape[1:])), fidx, sided=False)
 
         # ----- proposal: Gaussian from K poses around the match (likelihood x motion prior) -----
         gx = np.arange(-p.llsamplerange, p.llsamplerange + 1e-12, p.llsamplestep)
@@ -684,23 +734,31 @@ class ParticleFilterSlam(Slam):
         """The matcher's likelihood field of windows ``win`` (P, C, H, W): the nearest cell that is
         occupied in the matcher's log-odds, measured to its mean return (``subcell``) or centre."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
-        sums = win[:, NHIT : (SVY if p.sameSide else SY) + 1] if p.subcell else None
-        return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta,
-                                 sided=p.sameSide and p.subcell)
+        if not p.freeSide:
+            sums = win[:, NHIT : (SVY if p.sameSide else SY) + 1] if p.subcell else None
+            return NearestPointField(nearest_points(win[:, MLO] > 0.0, sums, threads), origin, p.delta,
+                                     sided=p.sameSide and p.subcell)
+        occ = win[:, MLO] > 0.0
+        pi, iy, ix = nonzero3(occ)
+        vals = win[:, NHIT : SY + 1].transpose(0, 2, 3, 1)[pi, iy, ix] if p.subcell else None
+        sides = free_sides(win[:, MLO] < 0.0, pi, iy, ix)
+        return NearestPointField(points_field(occ, pi, iy, ix, vals, threads, sides), origin, p.delta)
 
     def _pool_field(self, tx0: int, ty0: int, tx1: int, ty1: int, threads: int) -> NearestPointField:
         """:meth:`_field` of every particle's window of global tiles [tx0, tx1) x [ty0, ty1), read
         from the tiles: the matcher's occupancy as one byte per cell, the return sums only at the
         occupied cells (the same field, without copying every channel of the window)."""
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
-        occ = self.maps.positive(tx0, ty0, tx1, ty1, MLO)
+        occ, *free = self.maps.compare(tx0, ty0, tx1, ty1, MLO, (np.greater, np.less) if p.freeSide else (np.greater,))
         pi, iy, ix = nonzero3(occ)
+        sides = free_sides(free[0], pi, iy, ix) if p.freeSide else None
         vals = None
         if p.subcell:
-            chans = slice(NHIT, (SVY if p.sameSide else SY) + 1)
+            chans = slice(NHIT, (SVY if p.sameSide and not p.freeSide else SY) + 1)
             vals = self.maps.values(pi, iy + ty0 * TILE, ix + tx0 * TILE, chans)
-        near = points_field(occ, pi, iy, ix, vals, threads)
-        return NearestPointField(near, org_of(tx0, ty0, p.delta), p.delta, sided=p.sameSide and p.subcell)
+        near = points_field(occ, pi, iy, ix, vals, threads, sides)
+        return NearestPointField(near, org_of(tx0, ty0, p.delta), p.delta,
+                                 sided=p.freeSide or (p.sameSide and p.subcell))
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]

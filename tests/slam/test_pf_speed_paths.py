@@ -17,6 +17,7 @@ from covplan_plugins.slam.particle_filter import (
     ParticleFilterParams,
     ParticleFilterSlam,
     TilePool,
+    free_sides,
     match_scans,
     org_of,
 )
@@ -95,7 +96,8 @@ def test_tile_writes_match_single_particle_maps_across_a_resample() -> None:
         np.testing.assert_allclose(got[3:], want[3:], atol=1e-5)
 
 
-@pytest.mark.parametrize("opts", [{}, {"sameSide": True}, {"subcell": False}])
+@pytest.mark.parametrize("opts", [{}, {"sameSide": True}, {"subcell": False}, {"freeSide": True},
+                                  {"freeSide": True, "subcell": False}])
 def test_field_from_the_tiles_equals_the_field_of_the_dense_window(opts: dict) -> None:
     rng = np.random.default_rng(1)
     slam = ParticleFilterSlam(ParticleFilterParams(particles=5, linearUpdate=0.5, **opts))
@@ -112,7 +114,7 @@ def test_field_from_the_tiles_equals_the_field_of_the_dense_window(opts: dict) -
     slam.maps.ensure(*bounds)
     fast = slam._pool_field(*bounds, threads=2)
     dense = slam._field(slam.maps.gather(*bounds), org_of(bounds[0], bounds[1], slam.params.delta), 1)
-    assert fast.sided == dense.sided == bool(opts.get("sameSide"))
+    assert fast.sided == dense.sided == bool(opts.get("freeSide") or opts.get("sameSide", False) and opts.get("subcell", True))
     assert fast.packed.tobytes() == dense.packed.tobytes()
 
 
@@ -141,11 +143,31 @@ def test_packed_lookup_equals_a_plain_nearest_point_lookup() -> None:
         inside = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
         q = near[fidx[:, None, None], np.clip(fy, 0, h - 1).astype(int), np.clip(fx, 0, w - 1).astype(int)]
         want = np.minimum(np.hypot(fx - q[..., 0], fy - q[..., 1]) * res, field.far)
+        any_side = np.where(inside, want, field.far)
         if sided:
             inside &= (gx - x[..., 0, None]) * q[..., 2] + (gy - x[..., 1, None]) * q[..., 3] >= 0
         want = np.where(inside, want, field.far)
         np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(field.lookup(x, pts, fidx, sided=False), any_side, rtol=1e-4, atol=1e-4)
         assert (got[2] == field.far).all()  # no occupied cell in map 2
+
+
+def test_free_sides_point_away_from_the_free_neighbours() -> None:
+    """A cell's side is minus the sum of the unit vectors to the free cells within 2 cells: a wall
+    cell with free cells only to its west reads east (the way a beam from the free side goes);
+    free all round reads zero, so it matches beams from anywhere; the window's edge clips."""
+    free = np.zeros((2, 9, 9), dtype=bool)
+    free[0, :, :3] = True  # map 0: free west of x = 3
+    free[1] = True  # map 1: free everywhere
+    pi, iy, ix = np.array([0, 1, 0]), np.array([4, 4, 0]), np.array([3, 4, 0])
+    sides = free_sides(free, pi, iy, ix)
+    assert sides[0, 0] > 1.0 and abs(sides[0, 1]) < 1e-6
+    assert np.abs(sides[1]).max() < 1e-5
+    # (0, 0): its free cells (x 1, 2 at y 0 .. 2; x 0 at y 1, 2) all lie to its east and north
+    assert sides[2, 0] < 0.0 and sides[2, 1] < 0.0
+    off = [(dy, dx) for dy in range(3) for dx in range(3) if (dy or dx) and dx < 3]
+    want = -sum(np.array([dx, dy]) / math.hypot(dx, dy) for dy, dx in off)
+    np.testing.assert_allclose(sides[2], want, rtol=1e-6)
 
 
 def test_matching_a_batch_equals_matching_each_pose_alone() -> None:
