@@ -401,13 +401,32 @@ class CoverageLoop:
 
     def sense(self) -> None:
         """Odometry into ``slam.predict``; the newest scan into ``slam.correct`` when due."""
-        self.slam.predict(self.robot.read_odometry())
+        before = self.slam_pose()
+        odometry = self.robot.read_odometry()
+        self.slam.predict(odometry)
         scan = self.robot.read_scan()
         if scan is not None and scan.t - self._last_correct >= self.online.scan_period - 1e-9:
             self.slam.correct(scan)
             self._last_correct = scan.t
         self._senses += 1
+        self._absorb_slam_jump(before, odometry)
         self._update_wall_fix(scan)
+
+    def _absorb_slam_jump(self, before: Pose2D, odometry) -> None:
+        """Across the walls the wall reference is measuring, a jump of the SLAM pose (its motion
+        beyond the odometry's) is taken out of the shift, so the pose the follower steers by stays
+        where the walls put it: a particle filter re-weighting by 7 cm across a corridor would
+        otherwise swing the robot toward the wall until the next scans correct the shift back."""
+        if self._wall_normals is None or odometry is None:
+            return
+        d = odometry.delta
+        c, s = math.cos(before.theta), math.sin(before.theta)
+        now = self.slam_pose()
+        jump = np.array([now.x - (before.x + c * d.x - s * d.y), now.y - (before.y + s * d.x + c * d.y)])
+        taken = self._wall_normals @ jump
+        self._wall_fix -= taken
+        if self._wall_fix_anchor is not None:
+            self._wall_fix_anchor[1][:] -= taken
 
     def _update_wall_fix(self, scan) -> None:
         """The wall reference (see ``wall_reference``): update from ``scan``, or fade it out."""
@@ -424,6 +443,8 @@ class CoverageLoop:
             for fx in fixes:  # one scalar update across each wall seen
                 step += self.wall_gain * (fx.offset - float(step @ fx.normal)) * fx.normal
             self._wall_fix += step
+            # the directions measured: a projector onto the normals of the walls seen
+            self._wall_normals = _span_projector([fx.normal for fx in fixes]) if fixes else None
             if fixes:
                 e = self.slam_pose()
                 self._wall_fix_anchor = (np.array([e.x, e.y]), self._wall_fix.copy())
@@ -618,6 +639,7 @@ class CoverageLoop:
         self._all_walls = map_edges(self.plan.area)
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
+        self._wall_normals: np.ndarray | None = None
         self._wall_fix_count, self._wall_fix_max, self._wall_fix_sum = 0, 0.0, 0.0
         self._set_route(list(self.plan.segments), reset=False)
         if self.online.return_to_start:
@@ -1140,6 +1162,15 @@ def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: f
     r = 0.17 if radius is None else radius
     opened = grown.buffer(-r, join_style="mitre").buffer(r, join_style="mitre").intersection(grown)
     return (reachable_component(opened, here) or grown) if not opened.is_empty else grown
+
+
+def _span_projector(normals: list[np.ndarray]) -> np.ndarray:
+    """The 2 x 2 orthogonal projector onto the span of ``normals`` (unit vectors): n n' for
+    parallel walls, the identity once two walls more than ~50 deg apart are seen."""
+    a = np.asarray(normals, dtype=float).reshape(-1, 2)
+    u, sv, _ = np.linalg.svd(a.T @ a)
+    keep = sv > 0.2 * sv[0]
+    return (u[:, keep] @ u[:, keep].T) if keep.any() else np.zeros((2, 2))
 
 
 def _dedupe(path: np.ndarray) -> np.ndarray:

@@ -357,3 +357,54 @@ def test_a_replan_with_nothing_left_ends_the_route(registry):
     assert loop.replan("test", urgent=True)
     assert len(loop._route_path) <= 2  # no route left: the run finishes
     assert "failures" not in loop.replans[-1]
+
+
+class _Jumping:
+    """Dead reckoning that jumps 0.12 m across the corridor at t = 15 s and stays there: a
+    particle filter re-weighting onto another hypothesis."""
+
+    @classmethod
+    def make(cls):
+        from covplan.types import Pose2D
+        from covplan_plugins.slam.odometry import OdometrySlam
+
+        class JumpingSlam(OdometrySlam):
+            name = "jumping_odometry"
+
+            def correct(self, scan):
+                super().correct(scan)
+                if scan.t >= 15.0 and not getattr(self, "_jumped", False):
+                    self._jumped = True
+                    p = self.pose
+                    self._pose = Pose2D(p.x, p.y + 0.12, p.theta)
+
+        return JumpingSlam
+
+
+def test_wall_reference_absorbs_a_slam_jump_across_the_walls(registry):
+    """The shift across a wall measured by the scans must not let a SLAM jump across that wall
+    reach the follower: it steers by where the walls put it."""
+    from covplan.online import CoverageLoop
+    from covplan.registry import Registry
+
+    jumping = _Jumping.make()
+    reg = Registry()
+    for e in registry.entries():
+        reg.add(e.kind, e.cls)
+    reg.add("slam", jumping)
+    corridor = [[0, 0], [12, 0], [12, 2], [0, 2]]
+    d = _mission("corridor-jump", {"polygon": corridor}, max_duration=40)
+    d["slam"] = "jumping_odometry"
+    mission = load_mission(d, reg)
+    loop = CoverageLoop(mission, plan_mission(mission, reg), None, figures=False, registry=reg)
+    loop.build()
+    loop._configure_robot()
+    worst = 0.0
+    with loop.robot:
+        loop.begin()
+        while loop.robot.now() < 30.0 and loop.step() is None:
+            if loop.robot.now() > 14.0:
+                t, f = loop.robot.true_pose(), loop.follow_pose()
+                worst = max(worst, abs(f.y - t.y))
+    assert loop.slam.pose.y - loop.robot.true_pose().y > 0.1  # the SLAM did jump and stayed off
+    assert worst < 0.03
