@@ -87,10 +87,10 @@ class ParticleFilterParams(Options):
         "at a grazing angle has a mean beam direction along it, so later grazing beams read as the far side)",
     )
     freeSide: bool = Field(
-        False, description="match an endpoint only to an occupied cell its beam reaches from the cell's "
-        "observed-free side (the free cells within 2 cells of it, in the matcher's map): a thick wall's far "
-        "face is not matched to its mapped near face, also at grazing angles (a cell free all round or "
-        "nowhere matches any beam; overrides sameSide's beam directions)",
+        False, description="the scan matcher matches an endpoint only to an occupied cell its beam reaches "
+        "from the cell's observed-free side (the matcher map's free cells 2 and 3 cells from it along each "
+        "axis): a thick wall's far face is not matched to its mapped near face, also at grazing angles (a "
+        "cell free on both sides or none matches any beam; overrides sameSide's beam directions)",
     )
 
     model_config = {"extra": "forbid", "populate_by_name": True}
@@ -409,29 +409,39 @@ def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None,
     return np.column_stack(cols).astype(np.float32)
 
 
-SIDE_RADIUS = 2  # cells: the neighbourhood of an occupied cell whose free cells give its free side
-_SIDE_OFF = np.array([(dy, dx) for dy in range(-SIDE_RADIUS, SIDE_RADIUS + 1)
-                      for dx in range(-SIDE_RADIUS, SIDE_RADIUS + 1) if dy or dx])
-_SIDE_UNIT = (_SIDE_OFF[:, ::-1] / np.hypot(_SIDE_OFF[:, 0], _SIDE_OFF[:, 1])[:, None]).astype(np.float32)
+SIDE_REACH = 3  # cells: an occupied cell's free side is read in the (2 r + 1)^2 square around it
 
 
 def free_sides(free: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
     """(k, 2) float32 (x, y) per cell (``pi``, ``iy``, ``ix``) of maps ``free`` (n, H, W bool,
-    observed free): minus the sum of the unit vectors to the free cells within ``SIDE_RADIUS``,
-    the way a beam travels when it reaches the cell from its free side. It does not depend on the
-    beams' angles (a wall first seen grazing still has its free side across it); zero where the
-    cell is free all round or nowhere."""
+    observed free): the way a beam travels when it reaches the cell from its free side. In the
+    square of ``SIDE_REACH`` cells around the cell, the free cells of its west half minus those of
+    its east half, and of its south half minus its north half (integral images: four box sums).
+    It does not depend on the beams' angles (a wall first seen grazing still has its free side
+    across it), and the free gaps grazing rays leave in a wall's band of returns barely tip it;
+    zero where the cell is free on both sides or none (it then matches any beam). Cells beyond
+    the window are not free."""
     n, h, w = free.shape
-    yy = iy[:, None] + _SIDE_OFF[:, 0]
-    xx = ix[:, None] + _SIDE_OFF[:, 1]
-    ok = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
-    np.clip(yy, 0, h - 1, out=yy)
-    np.clip(xx, 0, w - 1, out=xx)
-    yy += (pi * h)[:, None]
-    yy *= w
-    yy += xx
-    ok &= free.reshape(-1).take(yy)
-    return -(ok.astype(np.float32) @ _SIDE_UNIT)
+    r = SIDE_REACH
+    hh, ww = h + 2 * r + 1, w + 2 * r + 1
+    acc = np.zeros((n, hh, ww), dtype=np.int32)  # acc[:, y, x]: free cells above and left of (y, x)
+    pad = np.zeros((h + 2 * r, w + 2 * r), dtype=np.uint8)
+    for i in range(n):
+        pad[r:-r, r:-r] = free[i]
+        cv2.integral(pad, acc[i], sdepth=cv2.CV_32S)
+    flat = acc.reshape(-1)
+    base = (pi * hh + iy + r) * ww + ix + r  # (y, x) of the padded map
+
+    def at(dy: int, dx: int) -> np.ndarray:
+        return flat.take(base + (dy * ww + dx))
+
+    lo, hi = -r, r + 1  # rows / columns [y - r, y + r]
+    top, bot = at(lo, lo), at(hi, lo)
+    west = at(hi, 0) - at(lo, 0) - bot + top
+    east = at(hi, hi) - at(lo, hi) - at(hi, 1) + at(lo, 1)
+    south = at(0, hi) - at(lo, hi) - at(0, lo) + top
+    north = at(hi, hi) - at(1, hi) - bot + at(1, lo)
+    return np.column_stack((west - east, south - north)).astype(np.float32)
 
 
 def points_field(occupied: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray,

@@ -12,6 +12,7 @@ import pytest
 from covplan.types import Odometry, Pose2D, Scan
 from covplan_plugins.slam.particle_filter import (
     FAR_POINT,
+    SIDE_REACH,
     TILE,
     NearestPointField,
     ParticleFilterParams,
@@ -152,22 +153,27 @@ def test_packed_lookup_equals_a_plain_nearest_point_lookup() -> None:
         assert (got[2] == field.far).all()  # no occupied cell in map 2
 
 
-def test_free_sides_point_away_from_the_free_neighbours() -> None:
-    """A cell's side is minus the sum of the unit vectors to the free cells within 2 cells: a wall
-    cell with free cells only to its west reads east (the way a beam from the free side goes);
-    free all round reads zero, so it matches beams from anywhere; the window's edge clips."""
-    free = np.zeros((2, 9, 9), dtype=bool)
-    free[0, :, :3] = True  # map 0: free west of x = 3
-    free[1] = True  # map 1: free everywhere
-    pi, iy, ix = np.array([0, 1, 0]), np.array([4, 4, 0]), np.array([3, 4, 0])
-    sides = free_sides(free, pi, iy, ix)
-    assert sides[0, 0] > 1.0 and abs(sides[0, 1]) < 1e-6
-    assert np.abs(sides[1]).max() < 1e-5
-    # (0, 0): its free cells (x 1, 2 at y 0 .. 2; x 0 at y 1, 2) all lie to its east and north
-    assert sides[2, 0] < 0.0 and sides[2, 1] < 0.0
-    off = [(dy, dx) for dy in range(3) for dx in range(3) if (dy or dx) and dx < 3]
-    want = -sum(np.array([dx, dy]) / math.hypot(dx, dy) for dy, dx in off)
-    np.testing.assert_allclose(sides[2], want, rtol=1e-6)
+def test_free_sides_count_the_free_cells_of_each_half_square() -> None:
+    """A cell's side is (free cells of the west half of the 7 x 7 square around it minus the east
+    half, south half minus north half): per cell against a plain count, beyond the window not
+    free; a wall cell with free cells only to its west reads east (the way a beam from its free
+    side goes), free all round reads zero (it matches any beam)."""
+    rng = np.random.default_rng(3)
+    free = rng.random((2, 12, 13)) < 0.5
+    pi, iy, ix = np.nonzero(np.ones_like(free))
+    got = free_sides(free, pi, iy, ix)
+    r = SIDE_REACH
+    fp = np.pad(free, ((0, 0), (r, r), (r, r)))
+    for k in range(len(pi)):
+        p, y, x = pi[k], iy[k] + r, ix[k] + r
+        west, east = fp[p, y - r : y + r + 1, x - r : x].sum(), fp[p, y - r : y + r + 1, x + 1 : x + r + 1].sum()
+        south, north = fp[p, y - r : y, x - r : x + r + 1].sum(), fp[p, y + 1 : y + r + 1, x - r : x + r + 1].sum()
+        assert got[k].tolist() == [west - east, south - north]
+    wall = np.zeros((1, 9, 9), dtype=bool)
+    wall[0, :, :4] = True  # free west of x = 4
+    one = free_sides(wall, np.array([0]), np.array([4]), np.array([4]))[0]
+    assert one[0] > 0 and one[1] == 0
+    assert free_sides(np.ones((1, 9, 9), dtype=bool), np.array([0]), np.array([4]), np.array([4])).tolist() == [[0, 0]]
 
 
 def test_matching_a_batch_equals_matching_each_pose_alone() -> None:

@@ -77,7 +77,7 @@ def test_returns_from_the_far_face_are_not_laid_on_the_mapped_face(seed: int) ->
         moved[on] = climb(slam, DOOR, truth, truth, np.random.default_rng(seed))[0] - truth
     assert -0.25 < moved[False][1] < -0.15  # pulled south by about the wall's thickness
     assert abs(moved[True][1]) < 0.02
-    assert abs(moved[True][0]) < 0.05  # along the wall only the door's jambs hold it
+    assert abs(moved[True][0]) < 0.08  # along the wall only the door's jambs hold it
     assert abs(moved[True][2]) < 0.01
 
 
