@@ -24,6 +24,7 @@ from covplan.planner import check_partition, plan_area
 
 DECOMPOSITIONS = [
     ("bcd", {}),
+    ("bcd", {"merge_concavity": 0.0}),
     ("bcd", {"cells": "monotone"}),
     ("bcd", {"angle_deg": 0.0}),
     ("bcd", {"angle_deg": 37.0}),
@@ -75,7 +76,9 @@ def plan(registry, area: Polygon, name: str, opts: dict, width: float, start=Non
     )
 
 
-def assert_partition(area: Polygon, cells: list[Polygon], name: str, opts: dict) -> None:
+def assert_partition(area: Polygon, cells: list[Polygon], name: str, opts: dict, width: float | None = None) -> None:
+    """The partition invariant; convex cells where the options promise them, and (given the
+    coverage ``width``) bcd's nearly convex ones within ``merge_concavity`` swaths of their hull."""
     assert cells, "no cells"
     for c in cells:
         assert isinstance(c, Polygon) and c.is_valid and not c.interiors and c.area > 0, c.wkt[:200]
@@ -90,9 +93,16 @@ def assert_partition(area: Polygon, cells: list[Polygon], name: str, opts: dict)
     for i, j in zip(*tree.query(cells, predicate="intersects"), strict=True):
         if i < j:
             assert cells[i].intersection(cells[j]).area <= 1e-9 * area.area + 1e-12
+    entry_default = 0.0 if name == "msa_ear_clip" else 0.02  # bcd merges nearly convex cells by default
+    frac = opts.get("merge_concavity", entry_default)
     if name == "msa_ear_clip" or opts.get("cells", "convex") == "convex":
-        bad = [c.wkt[:120] for c in cells if not is_convex(c)]
-        assert not bad, f"non-convex cells: {bad[:3]}"
+        if frac == 0:
+            bad = [c.wkt[:120] for c in cells if not is_convex(c)]
+            assert not bad, f"non-convex cells: {bad[:3]}"
+        elif width is not None:
+            for c in cells:
+                depth = max(c.convex_hull.exterior.distance(Point(q)) for q in c.exterior.coords)
+                assert depth <= frac * width * (1 + 1e-9) + 1e-12, c.wkt[:120]
 
 
 def assert_monotone(cell: Polygon, angle: float, samples: int = 41) -> None:
@@ -125,9 +135,9 @@ def assert_monotone(cell: Polygon, angle: float, samples: int = 41) -> None:
 @pytest.mark.parametrize("area_name", sorted(WIDE_AREAS) + sorted(DEGENERATE_AREAS))
 def test_partition_fixed_shapes(plugins, area_name, dec):
     area = {**WIDE_AREAS, **DEGENERATE_AREAS}[area_name]
-    scale = math.sqrt(area.area)
-    cells = decomposer(plugins, *dec).decompose(area, context(plugins, area, max(scale / 40, 1e-3)))
-    assert_partition(area, cells, *dec)
+    width = max(math.sqrt(area.area) / 40, 1e-3)
+    cells = decomposer(plugins, *dec).decompose(area, context(plugins, area, width))
+    assert_partition(area, cells, *dec, width=width)
 
 
 @pytest.mark.parametrize("dec", DECOMPOSITIONS, ids=_id)
@@ -135,8 +145,9 @@ def test_partition_fixed_shapes(plugins, area_name, dec):
 def test_partition_random_polygons(plugins, key, dec):
     n, h, seed = RANDOM[key]
     area = random_area(n, h, seed)
-    cells = decomposer(plugins, *dec).decompose(area, context(plugins, area, max(0.5, math.sqrt(area.area) / 40)))
-    assert_partition(area, cells, *dec)
+    width = max(0.5, math.sqrt(area.area) / 40)
+    cells = decomposer(plugins, *dec).decompose(area, context(plugins, area, width))
+    assert_partition(area, cells, *dec, width=width)
 
 
 @pytest.mark.parametrize("angle_deg", [0.0, 90.0, 37.0, 45.0, 123.4])
@@ -290,7 +301,7 @@ def test_real_areas_decompose(plugins, dec):
         width = max(0.5, math.sqrt(area.area) / 40)
         try:
             cells = decomposer(plugins, *dec).decompose(area, context(plugins, area, width))
-            assert_partition(area, cells, *dec)
+            assert_partition(area, cells, *dec, width=width)
         except Exception as exc:  # collect them all, then fail naming each
             failures.append(f"{fid}: {type(exc).__name__}: {str(exc)[:200]}")
     assert not failures, "\n".join(failures)

@@ -113,10 +113,10 @@ def test_merged_cells_partition_and_stay_nearly_convex(registry, name, shape):
 @pytest.mark.parametrize("name", ["bcd", "msa_ear_clip"])
 def test_jagged_walls_give_far_fewer_cells(registry, name):
     """1000 jittered vertices: exact convexity cuts at every reflex vertex; 2 % of a swath of
-    slack on convexity removes most cuts. The default stays exactly convex."""
+    slack on convexity removes most cuts (bcd's default; msa_ear_clip's default stays exactly convex)."""
     area = random_area(1000, 0, 3)
     width = max(0.5, math.sqrt(area.area) / 40)
-    exact = _decompose(registry, name, area, width)
+    exact = _decompose(registry, name, area, width, merge_concavity=0.0)
     merged = _decompose(registry, name, area, width, merge_concavity=0.02)
     assert all(is_convex(c) for c in exact)
     assert len(merged) < 0.5 * len(exact), (len(merged), len(exact))
