@@ -11,9 +11,8 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    efficiency = length_ratio / coverage_ratio. Swath = path buffered by half the width, flat caps.
    covplan plans with the registry's boustrophedon pattern, ``--stitching`` (default
    modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit; each
-   bcd also with ``merge_concavity: 0`` (exact convex cells; its default is 0.02), msa_ear_clip with
-   ``merge_concavity: 0.02`` (nearly convex cells), and bcd with ``cells: monotone_merged``
-   (``--no-merged`` skips these non-default rows).
+   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells), and bcd with
+   ``cells: monotone_merged`` (``--no-merged`` skips these non-default rows).
    Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
    cells are joined in its order, each swept path entered at its nearer end, by covplan's
    visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
@@ -58,10 +57,9 @@ from covplan.plugins import default_registry  # noqa: E402
 
 SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
 METHODS = [("bcd", {}), ("msa_ear_clip", {})]
-#: other settings next to the defaults: bcd's exact convex cells (its default merges nearly convex
-#: ones, merge_concavity 0.02), msa_ear_clip's nearly convex merge (off by default), and bcd's merged
-#: monotone cells (what they buy on jagged walls)
-MERGED = [("bcd", {"merge_concavity": 0.0}), ("msa_ear_clip", {"merge_concavity": 0.02}),
+#: options off by default, next to the defaults: the nearly convex merge, and bcd's merged monotone
+#: cells (what they buy on jagged walls)
+MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02}),
           ("bcd", {"cells": "monotone_merged"})]
 PEERS = ["trajgenpy", "coverage-path-planner"]
 PEER_TIMEOUT_S = 300

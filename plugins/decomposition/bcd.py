@@ -24,15 +24,17 @@ cost (paper Eq. 4) does not grow. The cuts are still all parallel: a uni-directi
 A jagged wall (a scanned room, a noisy map, a finely sampled curve) has a reflex vertex every few
 centimetres, and exact convexity needs a cut at each: hundreds of cells thinner than a swath, each
 swept by a line of its own (the benchmark's random_1000_h0: 499 cells, a path 9.3 times the
-lower bound). ``merge_concavity`` (a fraction of the coverage width; 0.02 by default, 0 for exact
-convex cells) then merges neighbours further while the union stays within that distance of its
-convex hull, with two spacings of slack on the MSA criterion (the cell change a merge saves is a
-transit out of one cell and into the next): the same polygon gives 45 cells and a path 1.6 times
-the bound, coverage 0.9997 -> 0.9978 (benchmarks/bench_decomposition.py has the rows). So the
-default cells are **nearly convex** (within 2 % of a swath of their hull, up to a few centimetres).
-The boustrophedon pattern keeps such a cell's path inside the area: it pulls back the line ends
-whose straight turn would cross a wall notch. On the benchmark's 48 areas the default meets the
-coverage bar on the same areas as exact convexity, never with a longer path relative to coverage.
+lower bound). ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by
+default) then merges neighbours further while the union stays within that distance of its convex
+hull, with two spacings of slack on the MSA criterion (the cell change a merge saves is a transit
+out of one cell and into the next): at 0.02 the same polygon gives 45 cells and a path 1.6 times
+the bound, coverage 0.9997 -> 0.9978 (benchmarks/bench_decomposition.py has the rows). Such cells
+are **nearly convex** (within that distance of their hull); the boustrophedon pattern keeps their
+path inside the area by pulling back the line ends whose straight turn would cross a wall notch.
+On the benchmark's 48 areas 0.02 meets the coverage bar on the same areas as exact convexity and
+never lengthens the path relative to coverage, but it is off by default: the merge is about
+quadratic in the cells (a jagged 1000-vertex polygon decomposes in 0.85 s instead of 0.02 s, 2000
+vertices in 3 s, 4000 in 9 s: exact convexity grows as n log n).
 
 ``cells: monotone_merged`` keeps Choset's monotone cells instead (slicing also where a reflex wall
 corner turns by more than ``reflex_cut_deg``, 30 degrees: a room's corner, not a jag) and merges
@@ -104,14 +106,14 @@ class BCDParams(Options):
         24, ge=1, description="for 'auto': how many edge directions (longest total length first) are tried"
     )
     merge_concavity: float = Field(
-        0.02,
+        0.0,
         ge=0,
         le=0.5,
         description=(
             "for 'convex': also merge neighbours whose union is nearly convex, its boundary within this "
             "fraction of the coverage width of its convex hull, with two sweep spacings of slack on the MSA "
-            "criterion (default 0.02; 0: exactly convex cells). A jagged wall otherwise leaves a cut at every "
-            "reflex vertex: hundreds of cells thinner than a swath"
+            "criterion (0: exactly convex cells). A jagged wall otherwise leaves a cut at every reflex "
+            "vertex: hundreds of cells thinner than a swath"
         ),
     )
 
@@ -365,8 +367,7 @@ class BCD(Decomposer):
     at the critical ones. Choset's cells (``cells: monotone``) are monotone with respect to the
     sweep (each slice-parallel line meets a cell in one segment) but **not necessarily convex**;
     the default ``cells: convex`` also slices at reflex vertices and merges the pieces back into
-    convex cells under the MSA cost, then into nearly convex ones (``merge_concavity``, 2 % of a
-    swath by default; 0: exactly convex)."""
+    convex cells under the MSA cost (and with ``merge_concavity`` > 0 into nearly convex ones)."""
 
     name = "bcd"
     description = "Boustrophedon Cellular Decomposition: sweep-line events; convex cells (or Choset's monotone ones)"

@@ -24,7 +24,7 @@ from covplan.planner import check_partition, plan_area
 
 DECOMPOSITIONS = [
     ("bcd", {}),
-    ("bcd", {"merge_concavity": 0.0}),
+    ("bcd", {"merge_concavity": 0.02}),
     ("bcd", {"cells": "monotone"}),
     ("bcd", {"angle_deg": 0.0}),
     ("bcd", {"angle_deg": 37.0}),
@@ -93,8 +93,7 @@ def assert_partition(area: Polygon, cells: list[Polygon], name: str, opts: dict,
     for i, j in zip(*tree.query(cells, predicate="intersects"), strict=True):
         if i < j:
             assert cells[i].intersection(cells[j]).area <= 1e-9 * area.area + 1e-12
-    entry_default = 0.0 if name == "msa_ear_clip" else 0.02  # bcd merges nearly convex cells by default
-    frac = opts.get("merge_concavity", entry_default)
+    frac = opts.get("merge_concavity", 0.0)
     if name == "msa_ear_clip" or opts.get("cells", "convex") == "convex":
         if frac == 0:
             bad = [c.wkt[:120] for c in cells if not is_convex(c)]

@@ -8,11 +8,13 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from decomp_shapes import DEGENERATE_AREAS, WIDE_AREAS, random_area, real_areas
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 from covplan.geometry import is_convex
 from covplan.interfaces import PlanContext
+from covplan.planner import plan_area
 from covplan.testing import check_partition
 from covplan_plugins.decomposition._polygon_utils import concavity, glue, greedy_merge
 
@@ -113,10 +115,10 @@ def test_merged_cells_partition_and_stay_nearly_convex(registry, name, shape):
 @pytest.mark.parametrize("name", ["bcd", "msa_ear_clip"])
 def test_jagged_walls_give_far_fewer_cells(registry, name):
     """1000 jittered vertices: exact convexity cuts at every reflex vertex; 2 % of a swath of
-    slack on convexity removes most cuts (bcd's default; msa_ear_clip's default stays exactly convex)."""
+    slack on convexity removes most cuts. The default stays exactly convex."""
     area = random_area(1000, 0, 3)
     width = max(0.5, math.sqrt(area.area) / 40)
-    exact = _decompose(registry, name, area, width, merge_concavity=0.0)
+    exact = _decompose(registry, name, area, width)
     merged = _decompose(registry, name, area, width, merge_concavity=0.02)
     assert all(is_convex(c) for c in exact)
     assert len(merged) < 0.5 * len(exact), (len(merged), len(exact))
@@ -132,3 +134,38 @@ def test_merged_cells_on_the_real_areas(registry, name):
         cells = _decompose(registry, name, area, width, merge_concavity=0.05)
         check_partition(area, cells)
         assert all(_depth(c) <= 0.05 * width * (1 + 1e-9) + 1e-12 for c in cells), fid
+
+
+def _assert_path_inside(p, label: str) -> None:
+    free = p.area.buffer(1e-6)
+    shapely.prepare(free)
+    for k, seg in enumerate(p.segments):
+        if len(seg.points) > 1:
+            assert free.covers(LineString(seg.points)), f"{label}: {seg.kind} segment {k} leaves the area"
+
+
+def _plan(registry, area: Polygon, name: str, width: float, **opts):
+    e = registry.get("decomposition", name)
+    return plan_area(area, np.asarray(area.exterior.coords[0], dtype=float), decomposer=e.cls(e.cls.Params(**opts)),
+                     pattern=registry.get("pattern", "boustrophedon").cls(),
+                     stitcher=registry.get("stitching", "in_order").cls(),
+                     transit=registry.get("transit", "visibility").cls(), spacing=width, width=width)
+
+
+@pytest.mark.parametrize("name", ["bcd", "msa_ear_clip"])
+@pytest.mark.parametrize("shape", ["random_1000_0", "random_1000_20", "random_100_5"])
+def test_nearly_convex_cells_keep_the_path_inside(registry, name, shape):
+    """A nearly convex cell's straight turns could cross a wall notch; the pattern pulls such ends
+    back, so the whole path stays within 1e-6 m of the area."""
+    area = SHAPES[shape]
+    p = _plan(registry, area, name, max(0.5, math.sqrt(area.area) / 40), merge_concavity=0.02)
+    _assert_path_inside(p, shape)
+
+
+def test_nearly_convex_cells_keep_the_path_inside_on_the_real_areas(registry):
+    areas = real_areas()
+    if not areas:
+        pytest.skip("../shared/data/areas not found (set COVPLAN_SHARED_DATA)")
+    for fid, area in areas:
+        _assert_path_inside(_plan(registry, area, "bcd", max(0.5, math.sqrt(area.area) / 40),
+                                  merge_concavity=0.02), fid)

@@ -55,8 +55,8 @@ def test_jagged_outline_gives_a_handful_of_cells(registry):
     area = RANDOM["random_1000_0"]
     ctx = context(registry, area, _width(area))
     merged = decomposer(registry, "bcd", OPTS).decompose(area, ctx)
-    convex = decomposer(registry, "bcd", {"merge_concavity": 0.0}).decompose(area, ctx)
-    nearly = decomposer(registry, "bcd", {}).decompose(area, ctx)
+    convex = decomposer(registry, "bcd", {}).decompose(area, ctx)
+    nearly = decomposer(registry, "bcd", {"merge_concavity": 0.02}).decompose(area, ctx)
     monotone = decomposer(registry, "bcd", {"cells": "monotone"}).decompose(area, ctx)
     assert len(merged) < 0.05 * len(convex), (len(merged), len(convex))
     assert len(merged) < min(len(monotone), len(nearly)), (len(merged), len(monotone), len(nearly))
