@@ -19,6 +19,16 @@ Per processed scan (after ``linearUpdate`` m or ``angularUpdate`` rad of travel)
 4. selective resampling when N_eff = 1 / sum(w^2) < ``resampleThreshold`` * N;
 5. every particle integrates the scan into its map at its new pose (vectorised ray sampling),
    writing straight into its tiles: a tile it shares is copied first, no dense window is built.
+
+A thick wall mapped from one side only (s5's 0.2 m wall between the rooms, seen from room 2)
+pulls the matcher by its thickness: the near face's returns fit the mapped far face. ``freeSide``
+gives every occupied cell the side its observed-free cells are on (:func:`free_sides`) and the
+matcher counts a return only from that side; GMapping's free-cell test (the cell sqrt(2) cells
+before the endpoint must not be occupied) does not see it, the wall's inside being unknown, and
+a strict or "observed" version of it still lets grazing beams through (the cell before them lies
+in the wall's band of returns). The proposal's likelihood keeps every beam. It is off by default:
+the wrong match at s5's door also held the heading to room 1's long face; without it room 2 is
+mapped about 1.5 deg rotated in one closed-loop run (see ``freeSide``).
 """
 
 from __future__ import annotations
@@ -90,7 +100,9 @@ class ParticleFilterParams(Options):
         False, description="the scan matcher matches an endpoint only to an occupied cell its beam reaches "
         "from the cell's observed-free side (the matcher map's free cells 2 and 3 cells from it along each "
         "axis): a thick wall's far face is not matched to its mapped near face, also at grazing angles (a "
-        "cell free on both sides or none matches any beam; overrides sameSide's beam directions)",
+        "cell free on both sides or none matches any beam; overrides sameSide's beam directions). Off: on "
+        "s5 it removes the 0.2 m jump at the door, but room 2 is then mapped from a heading that the "
+        "mapped room-1 face no longer holds (one closed-loop run: ATE 0.20 m vs 0.15 m)",
     )
 
     model_config = {"extra": "forbid", "populate_by_name": True}
