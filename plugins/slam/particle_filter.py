@@ -27,8 +27,8 @@ matcher counts a return only from that side; GMapping's free-cell test (the cell
 before the endpoint must not be occupied) does not see it, the wall's inside being unknown, and
 a strict or "observed" version of it still lets grazing beams through (the cell before them lies
 in the wall's band of returns). The proposal's likelihood keeps every beam. It is off by default:
-the wrong match at s5's door also held the heading to room 1's long face; without it room 2 is
-mapped about 1.5 deg rotated in one closed-loop run (see ``freeSide``).
+the wrong match at s5's door also held the heading to room 1's long face; without it room 2 was
+mapped about 1.5 deg rotated in the closed-loop run of the mission's seed (see ``freeSide``).
 """
 
 from __future__ import annotations
@@ -101,8 +101,9 @@ class ParticleFilterParams(Options):
         "from the cell's observed-free side (the matcher map's free cells 2 and 3 cells from it along each "
         "axis): a thick wall's far face is not matched to its mapped near face, also at grazing angles (a "
         "cell free on both sides or none matches any beam; overrides sameSide's beam directions). Off: on "
-        "s5 it removes the 0.2 m jump at the door, but room 2 is then mapped from a heading that the "
-        "mapped room-1 face no longer holds (one closed-loop run: ATE 0.20 m vs 0.15 m)",
+        "s5 it removes the 0.2 m jump at the door, but room 2 is then mapped from a heading the room-1 "
+        "face no longer holds (closed loop, mission seeds 15/16/17: ATE 0.205/0.073/0.098 m vs "
+        "0.149/0.142/0.140 off; seed 15 with 2 collisions vs 1)",
     )
 
     model_config = {"extra": "forbid", "populate_by_name": True}
