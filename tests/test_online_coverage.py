@@ -129,59 +129,39 @@ def test_wall_fixes_measure_the_error_across_a_wall_whatever_the_heading_error()
     assert not [f for f in cluttered if f.normal[0] < -0.99 and abs(f.offset) < 0.05]
 
 
-class _Biased:
-    """Dead reckoning in a frame off by a fixed vector: pose and map both shifted (a SLAM
-    estimate with a bias, consistent with its own map)."""
+def _offset_dead_reckoning(name: str, dx: float = 0.0, dy: float = 0.0, dtheta_deg: float = 0.0):
+    """Dead reckoning started off the true start pose: its pose and map agree with each other,
+    but not with the mission map. An offset (dx, dy) is a SLAM estimate with a bias; a heading
+    offset turns the whole frame about the start, so the error grows with the distance from it
+    (a SLAM map built a little rotated, as a long corridor leaves it)."""
+    from covplan.types import Pose2D
+    from covplan_plugins.slam.odometry import OdometrySlam
 
-    bias = (0.05, 0.05)
+    class OffsetSlam(OdometrySlam):
+        def reset(self, initial_pose, seed):
+            p = initial_pose
+            super().reset(Pose2D(p.x + dx, p.y + dy, p.theta + np.radians(dtheta_deg)), seed)
 
-    @classmethod
-    def make(cls):
-        from covplan.types import Pose2D
-        from covplan_plugins.slam.odometry import OdometrySlam
-
-        class BiasedSlam(OdometrySlam):
-            name = "biased_odometry"
-
-            def reset(self, initial_pose, seed):
-                p = initial_pose
-                super().reset(Pose2D(p.x + cls.bias[0], p.y + cls.bias[1], p.theta), seed)
-
-        return BiasedSlam
+    OffsetSlam.name = name
+    return OffsetSlam
 
 
-class _Rotated:
-    """Dead reckoning whose frame is turned about the start (its initial heading is off): pose and
-    map agree with each other, but drift from the mission map in proportion to the distance from
-    the start: a SLAM map built a little rotated, as a long corridor leaves it."""
+def _registry_with(registry, slam_cls):
+    """A copy of ``registry`` with one more SLAM plugin."""
+    from covplan.registry import Registry
 
-    degrees = 1.5
-
-    @classmethod
-    def make(cls):
-        from covplan.types import Pose2D
-        from covplan_plugins.slam.odometry import OdometrySlam
-
-        class RotatedSlam(OdometrySlam):
-            name = "rotated_odometry"
-
-            def reset(self, initial_pose, seed):
-                p = initial_pose
-                super().reset(Pose2D(p.x, p.y, p.theta + np.radians(cls.degrees)), seed)
-
-        return RotatedSlam
+    reg = Registry()
+    for e in registry.entries():
+        reg.add(e.kind, e.cls)
+    reg.add("slam", slam_cls)
+    return reg
 
 
 @pytest.mark.parametrize("wall_reference", [False, True])
 def test_wall_reference_tracks_an_error_growing_past_its_gate(tmp_path, registry, wall_reference):
     """1.5 deg about the start is 0.3 m across the corridor 12 m on, past the 0.12 m gate of the
     wall fits: the reference follows it only if each scan is gated around the corrected pose."""
-    from covplan.registry import Registry
-
-    reg = Registry()
-    for e in registry.entries():
-        reg.add(e.kind, e.cls)
-    reg.add("slam", _Rotated.make())
+    reg = _registry_with(registry, _offset_dead_reckoning("rotated_odometry", dtheta_deg=1.5))
     corridor = [[0, 0], [12, 0], [12, 2], [0, 2]]
     d = _mission("corridor-rotated", {"polygon": corridor}, wall_reference=wall_reference, max_duration=600)
     d["slam"] = "rotated_odometry"
@@ -200,12 +180,7 @@ def test_wall_reference_tracks_an_error_growing_past_its_gate(tmp_path, registry
 
 @pytest.mark.parametrize("wall_reference", [False, True])
 def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, registry, wall_reference):
-    from covplan.registry import Registry
-
-    reg = Registry()
-    for e in registry.entries():
-        reg.add(e.kind, e.cls)
-    reg.add("slam", _Biased.make())
+    reg = _registry_with(registry, _offset_dead_reckoning("biased_odometry", 0.05, 0.05))
     room = [[0, 0], [4, 0], [4, 2.5], [0, 2.5]]
     d = _mission("s1-biased", {"polygon": room}, wall_reference=wall_reference)
     d["slam"] = "biased_odometry"
@@ -385,13 +360,8 @@ def test_wall_reference_absorbs_a_slam_jump_across_the_walls(registry):
     """The shift across a wall measured by the scans must not let a SLAM jump across that wall
     reach the follower: it steers by where the walls put it."""
     from covplan.online import CoverageLoop
-    from covplan.registry import Registry
 
-    jumping = _Jumping.make()
-    reg = Registry()
-    for e in registry.entries():
-        reg.add(e.kind, e.cls)
-    reg.add("slam", jumping)
+    reg = _registry_with(registry, _Jumping.make())
     corridor = [[0, 0], [12, 0], [12, 2], [0, 2]]
     d = _mission("corridor-jump", {"polygon": corridor}, max_duration=40)
     d["slam"] = "jumping_odometry"
