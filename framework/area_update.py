@@ -130,8 +130,7 @@ def area_error(grid: OccupancyGrid, mission_area: Polygon, robot_xy: np.ndarray,
         if dist_occ is None:
             return np.zeros(len(v), dtype=bool)
         c = grid.world_to_cell(v)
-        h, w = dist_occ.shape
-        ok = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+        ok = grid.in_grid(c)
         out = np.zeros(len(v), dtype=bool)
         out[ok] = dist_occ[c[ok, 1], c[ok, 0]] <= 2.5 * res
         return out
@@ -173,12 +172,14 @@ def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:
 
 
 @functools.lru_cache(maxsize=8)
-def _wall_band(mission_area: Polygon, band: float):
-    """The mission map's walls grown by ``band``, prepared: built once per (area, band), not once
-    per map refresh (the online loop asks several times a second)."""
+def _mission_regions(mission_area: Polygon, band: float):
+    """(the mission map's walls grown by ``band``, a copy of the area), both prepared: built once
+    per (area, band), not once per map refresh (the online loop asks several times a second);
+    the caller's area itself is left unprepared."""
     walls = mission_area.boundary.buffer(band)
-    shapely.prepare(walls)
-    return walls
+    inside = shapely.from_wkb(shapely.to_wkb(mission_area))
+    shapely.prepare([walls, inside])
+    return walls, inside
 
 
 def unmapped_occupied(grid: OccupancyGrid, mission_area: Polygon | None, band: float | None = None,
@@ -196,11 +197,9 @@ def unmapped_occupied(grid: OccupancyGrid, mission_area: Polygon | None, band: f
     iy, ix = np.nonzero(occ)
     xs = grid.origin[0] + (ix + 0.5) * grid.resolution
     ys = grid.origin[1] + (iy + 0.5) * grid.resolution
-    walls = _wall_band(mission_area, band)
+    walls, inside = _mission_regions(mission_area, band)
     explained = shapely.contains_xy(walls, xs, ys)
-    if not shapely.is_prepared(mission_area):
-        shapely.prepare(mission_area)  # in place, harmless: the area's geometry is unchanged
-    outside = ~shapely.contains_xy(mission_area, xs, ys)
+    outside = ~shapely.contains_xy(inside, xs, ys)
     out = occ.copy()
     out[iy[explained | outside], ix[explained | outside]] = False
     return out

@@ -53,6 +53,11 @@ class OccupancyGrid:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         return np.floor((xy - np.asarray(self.origin)) / self.resolution).astype(np.int64)
 
+    def in_grid(self, cells: np.ndarray) -> np.ndarray:
+        """Which integer (ix, iy) cells (any leading shape, last axis 2) lie on the grid."""
+        h, w = self.shape
+        return (cells[..., 0] >= 0) & (cells[..., 0] < w) & (cells[..., 1] >= 0) & (cells[..., 1] < h)
+
     def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
         """World x (w,) and y (h,) of the cell centres."""
         h, w = self.shape

@@ -150,8 +150,8 @@ class CoverageLoop:
     #: wall reference (``online.wall_reference``): each scan measures the robot's distance to the
     #: mapped walls within ``wall_reach`` m; the pose the follower steers by (and the coverage grid
     #: sweeps with) is the SLAM pose shifted by the filtered difference (``wall_gain`` per scan).
-    #: Where no wall is seen the last shift fades with the distance driven (1/e per
-    #: ``wall_fade_distance`` m away from where a wall was last seen): a SLAM map's error changes with the place, not the time
+    #: Where no wall is seen the last shift fades with the distance from where a wall was last
+    #: seen (1/e per ``wall_fade_distance`` m): a SLAM map's error changes with the place, not time
     wall_gain = 0.5
     wall_reach = 2.0
     wall_fade_distance = 3.0
@@ -318,10 +318,9 @@ class CoverageLoop:
         um = self._unmapped()
         if um is None or um[2] is None:
             return None
-        grid, occ, tree = um
+        grid, _, tree = um
         c = grid.world_to_cell(points)
-        h, w = occ.shape
-        if not ((c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)).all():
+        if not grid.in_grid(c).all():
             return None
         d, _ = tree.query(c)
         return d * grid.resolution
@@ -419,10 +418,8 @@ class CoverageLoop:
         otherwise swing the robot toward the wall until the next scans correct the shift back."""
         if self._wall_normals is None or odometry is None:
             return
-        d = odometry.delta
-        c, s = math.cos(before.theta), math.sin(before.theta)
-        now = self.slam_pose()
-        jump = np.array([now.x - (before.x + c * d.x - s * d.y), now.y - (before.y + s * d.x + c * d.y)])
+        predicted, now = before.compose(odometry.delta), self.slam_pose()
+        jump = np.array([now.x - predicted.x, now.y - predicted.y])
         taken = self._wall_normals @ jump
         self._wall_fix -= taken
         if self._wall_fix_anchor is not None:
@@ -472,11 +469,11 @@ class CoverageLoop:
     def on_bump(self, left: bool = True, right: bool = True) -> None:
         """Count the bump; schedule a back-off and a turn away from the bumped side."""
         self.bumps += 1
-        e, tp = self.slam_pose(), self.robot.true_pose()
+        e, f, tp = self.slam_pose(), self.follow_pose(), self.robot.true_pose()
         k = self._current_segment()
         self.bump_log.append({
             "t": self.robot.now() - self.t0, "est": [e.x, e.y, e.theta],
-            "follow": [float(v) for v in (self.follow_pose().x, self.follow_pose().y)],
+            "follow": [f.x, f.y],
             "true": [tp.x, tp.y, tp.theta] if tp is not None else None,
             "segment": k, "kind": self._route[k].kind if 0 <= k < len(self._route) else None,
             "left": bool(left), "right": bool(right)})
@@ -873,8 +870,7 @@ class CoverageLoop:
         disc = (dx * dx + dy * dy) <= r * r
         offsets = np.column_stack([dx[disc], dy[disc]])
         c = grid.world_to_cell(pts)[:, None, :] + offsets[None, :, :]
-        h, w = occ.shape
-        ok = (c[..., 0] >= 0) & (c[..., 0] < w) & (c[..., 1] >= 0) & (c[..., 1] < h)
+        ok = grid.in_grid(c)
         hit = np.zeros(ok.shape, dtype=bool)
         hit[ok] = occ[c[..., 1][ok], c[..., 0][ok]]
         return int(hit.sum(axis=0).max()) >= 2
