@@ -80,8 +80,7 @@ def main() -> None:
     files = sorted((REPO / "missions" / "sim").glob("s*.yaml"))
     if args.scenario:
         files = [f for f in files if any(f.name.startswith(p) for p in args.scenario)]
-    cols = COLS
-    print(f"{'scenario':<24} {'slam':<16} " + " ".join(f"{c[:14]:>14}" for c in cols) + f" {'x real time':>12}")
+    print(f"{'scenario':<24} {'slam':<16} " + " ".join(f"{c[:14]:>14}" for c in COLS) + f" {'x real time':>12}")
     rows = []
     for f in files:
         for slam in args.slam:
@@ -90,7 +89,7 @@ def main() -> None:
                 row = _run_one(f, slam, slam_set, seed, args)
                 label = f.stem if seed is None else f"{f.stem}@{seed}"
                 vals = " ".join(
-                    f"{row.get(c):>14.4f}" if isinstance(row.get(c), float) else f"{row.get(c)!s:>14}" for c in cols
+                    f"{row.get(c):>14.4f}" if isinstance(row.get(c), float) else f"{row.get(c)!s:>14}" for c in COLS
                 )
                 print(f"{label:<24} {slam:<16} {vals} {row['realtime_factor']:>12.1f}", flush=True)
                 rows.append(row)
