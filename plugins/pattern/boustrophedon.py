@@ -70,29 +70,27 @@ class BoustrophedonParams(Options):
 def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """For a convex ring in a frame where lines are horizontal: (len(ys), 2) x-extent at each y.
 
-    Rows where the line misses the ring are NaN. Vectorised over edges and lines.
+    Rows where the line misses the ring are NaN. Vectorised over edges and lines (``fmin`` /
+    ``fmax`` reductions skip the NaNs of the edges a line misses: :func:`numpy.nanmin` without
+    its all-NaN warning).
     """
-    a = ring
-    b = np.roll(ring, -1, axis=0)
-    y0, y1 = a[:, 1][None, :], b[:, 1][None, :]
-    x0, x1 = a[:, 0][None, :], b[:, 0][None, :]
+    b = np.concatenate((ring[1:], ring[:1]))
+    y0, y1 = ring[:, 1][None, :], b[:, 1][None, :]
+    x0, x1 = ring[:, 0][None, :], b[:, 0][None, :]
     y = ys[:, None]
     lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
     hit = (y >= lo) & (y <= hi) & (hi > lo)
     with np.errstate(invalid="ignore", divide="ignore"):
         t = (y - y0) / (y1 - y0)
     x = np.where(hit, x0 + t * (x1 - x0), np.nan)
-    # horizontal edges lying on the line contribute both end points
-    flat = (np.abs(y0 - y1) <= 1e-12) & (np.abs(y - y0) <= 1e-12)
-    xa = np.where(flat, np.minimum(x0, x1), np.nan)
-    xb = np.where(flat, np.maximum(x0, x1), np.nan)
-    allx = np.concatenate([x, xa, xb], axis=1)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            return np.column_stack((np.nanmin(allx, axis=1), np.nanmax(allx, axis=1)))
+    left, right = np.fmin.reduce(x, axis=1), np.fmax.reduce(x, axis=1)
+    level = np.abs(y0 - y1) <= 1e-12
+    if level.any():
+        # horizontal edges lying on the line contribute both end points
+        flat = level & (np.abs(y - y0) <= 1e-12)
+        left = np.fmin(left, np.fmin.reduce(np.where(flat, np.minimum(x0, x1), np.nan), axis=1))
+        right = np.fmax(right, np.fmax.reduce(np.where(flat, np.maximum(x0, x1), np.nan), axis=1))
+    return np.column_stack((left, right))
 
 
 def sweep_offsets(lo: float, hi: float, spacing: float, width: float, slack: float = 0.0) -> np.ndarray:
@@ -374,6 +372,17 @@ def convex_corners(area: Polygon, inset: float, width: float) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 2, 2))
 
 
+def near_lines(region, lines: np.ndarray, reach: float = 0.0):
+    """``region`` clipped to the bounding box of ``lines`` (n, 2, 2) grown by ``reach`` plus a
+    margin: an overlay of the lines (extended by up to ``reach``) with it gives what one with the
+    whole region would (the box's sides lie away from every line), without the cost of the
+    region's every edge, per line (a 1000-vertex area: most of a cell's pattern time)."""
+    pts = lines.reshape(-1, 2)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    m = reach + 0.05 * float(np.max(hi - lo)) + 1e-6 * max(1.0, float(np.abs(pts).max()))
+    return shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
+
+
 def non_convex(cell: Polygon) -> bool:
     """Is the cell truly non-convex (its hull larger by more than rounding: a convex decomposition's
     cells can miss their hull by 1e-13 of its area)?"""
@@ -626,11 +635,12 @@ class Boustrophedon(PatternPlanner):
         grazes the corner, where keeping the longest piece would leave the rest of the line
         unswept."""
         bridge = self._inner(area, clearance)
-        lines, kept = self._clip_to(raw, self._inner(area, inset), return_index=True, bridge=bridge)
+        lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset), raw), return_index=True,
+                                    bridge=bridge)
         missing = np.setdiff1d(np.arange(len(raw)), kept)
         if len(missing):
-            more, idx = self._clip_to(raw[missing], self._inner(area, inset * (1 - self.wall_tolerance)),
-                                      return_index=True, bridge=bridge)
+            region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance)), raw[missing])
+            more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge)
             if len(more):
                 kept = np.concatenate([kept, missing[idx]])
                 lines = np.concatenate([lines, more]) if len(lines) else more
@@ -744,15 +754,18 @@ class Boustrophedon(PatternPlanner):
         band = self._wall_band(area, width)
         out = raw.copy()
         reach = self.params.corner_run_on * width
+        local = None
         for i in sorted({0, len(raw) - 1}):
             a, b = raw[i]
             d = (b - a) / max(float(np.hypot(*(b - a))), 1e-12)
             if not shapely.covers(band, shapely.points(a + (b - a) / 2.0)):
                 continue  # not a line along a wall
+            if local is None:
+                local = near_lines(band, raw, reach)
             for end, sign in ((0, -1.0), (1, 1.0)):
                 base = raw[i, end]
                 tip = base + sign * reach * d
-                piece = shapely.intersection(LineString([base, tip]), band)
+                piece = shapely.intersection(LineString([base, tip]), local)
                 pieces = [g for g in getattr(piece, "geoms", [piece]) if isinstance(g, LineString) and not g.is_empty]
                 starting = [g for g in pieces if g.distance(shapely.points(base)) <= 1e-9 * max(1.0, reach)]
                 if not starting:
@@ -811,28 +824,46 @@ class Boustrophedon(PatternPlanner):
         The corner's deepest reachable point (half a swath from both walls) counts as reached
         when the pattern passes within a quarter swath of it; otherwise the nearest free spur
         slot on the outer side of the first or last line whose straight way there is clear gets
-        it. Neighbouring cells may both reach for a corner they share: that overlap is small."""
+        it. Neighbouring cells may both reach for a corner they share: that overlap is small.
+        The distances and clear ways are tested for all corners at once (only which slots are
+        still free depends on the corners before)."""
         corners = self._corners(area, inset, width)
         if not len(corners):
             return spurs
-        near = shapely.distance(cell, shapely.points(corners[:, 0])) <= width
-        if not near.any():
+        # a corner more than a swath outside the cell's bounding box is more than a swath from it
+        x0, y0, x1, y1 = cell.bounds
+        m = 1.01 * width
+        cx, cy = corners[:, 0, 0], corners[:, 0, 1]
+        cand = np.flatnonzero((cx >= x0 - m) & (cx <= x1 + m) & (cy >= y0 - m) & (cy <= y1 + m))
+        near = cand[shapely.distance(cell, shapely.points(corners[cand, 0])) <= width]
+        if not len(near):
             return spurs
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
         segs = [ln for ln in lines] + [np.stack([lines[i, e], spurs[i, e, sd]])
                                         for i, e, sd in np.argwhere(np.isfinite(spurs[..., 0]))]
         path = shapely.multilinestrings([np.asarray(sg) for sg in segs])
-        for q in corners[near, 1]:
-            if path.distance(shapely.points(q)) <= width / 4.0:
-                continue
-            slots = [(i, e, sd) for i, sd in ((0, 0), (n - 1, 1)) for e in (0, 1) if np.isnan(spurs[i, e, sd]).any()]
-            slots.sort(key=lambda t: float(np.hypot(*(lines[t[0], t[1]] - q))))
-            for i, e, sd in slots:
-                if float(np.hypot(*(lines[i, e] - q))) > 3.0 * width:
+        qs = corners[near, 1]
+        qs = qs[shapely.distance(path, shapely.points(qs)) > width / 4.0]
+        if not len(qs):
+            return spurs
+        slots = np.array([(0, 0, 0), (0, 1, 0), (n - 1, 0, 1), (n - 1, 1, 1)])  # (line, end, side)
+        ends = lines[slots[:, 0], slots[:, 1]]
+        d = ends[None, :, :] - qs[:, None, :]
+        dist = np.hypot(d[..., 0], d[..., 1])  # (corners, slots)
+        reach = dist <= 3.0 * width
+        clear = np.zeros_like(reach)
+        k, j = np.nonzero(reach)
+        if len(k):
+            clear[k, j] = shapely.covers(inner, shapely.linestrings(np.stack([ends[j], qs[k]], axis=1)))
+        free = np.isnan(spurs[slots[:, 0], slots[:, 1], slots[:, 2]]).any(axis=1)
+        for k in np.flatnonzero(clear.any(axis=1)):  # the nearest free slot within reach, if clear
+            for j in np.argsort(dist[k], kind="stable"):
+                if not reach[k, j]:
                     break
-                if shapely.covers(inner, LineString([lines[i, e], q])):
-                    spurs[i, e, sd] = q
+                if free[j] and clear[k, j]:
+                    spurs[tuple(slots[j])] = qs[k]
+                    free[j] = False
                     break
         return spurs
 
