@@ -304,12 +304,12 @@ def run_into_tails(ring: np.ndarray, line: np.ndarray, width: float) -> np.ndarr
     y = line[0, 1]
     out = line.copy()
     xs, ys = ring[:, 0], ring[:, 1]
+    a, b = ring, np.concatenate((ring[1:], ring[:1]))
     for end, beyond, extreme in ((0, xs < line[0, 0], xs.min()), (1, xs > line[1, 0], xs.max())):
         if not beyond.any():
             continue
         # the ring beyond x = x_end: its vertices there and where its edges cross that x
         x_end = line[end, 0]
-        a, b = ring, np.roll(ring, -1, axis=0)
         crosses = (a[:, 0] - x_end) * (b[:, 0] - x_end) < 0
         t = (x_end - a[crosses, 0]) / (b[crosses, 0] - a[crosses, 0])
         y_cross = a[crosses, 1] + t * (b[crosses, 1] - a[crosses, 1])
@@ -602,13 +602,31 @@ class Boustrophedon(PatternPlanner):
         Without that term two triangles can undercut the square they make by centimetres (Heidelberg
         room 107: 42.45 m against 42.63 m) while the drawn patterns differ by a tenth (46.5 m against
         42.3 m: the triangles' lines meet every wall at 45 degrees) and the cell change is a transit."""
-        _, lines, _ = self._raw_lines(cell, spacing, width, follow_sides=False)
+        lines = self._plain_lines(cell, spacing, width)
         if len(lines) == 0:
             return 0.0
         sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()
         ends = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[:-1, 1], lines[:-1, 0])
         starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
         return float(sweep + np.linalg.norm(starts - ends, axis=1).sum() + self.params.cell_cost * spacing)
+
+    def _plain_lines(self, cell: Polygon, spacing: float, width: float) -> np.ndarray:
+        """The lines (n, 2, 2) :meth:`_raw_lines` draws without following sides (``follow_sides``
+        False, no ``area``), the same arithmetic with one hull less: what :meth:`cost` measures,
+        which a decomposition asks for every candidate cell."""
+        hull = cell.convex_hull
+        if self.params.angle_deg is not None:
+            angle = math.radians(self.params.angle_deg)
+        else:
+            angle = msa_direction(cell)[1]
+            if hull.area - cell.area > 1e-9 * hull.area:  # non_convex(cell)
+                angle = monotone_direction(ring_ccw(cell), angle, self.monotone_jag * width)
+        ring = rotate_points(ring_ccw(hull), -angle)
+        ys = sweep_offsets(ring[:, 1].min(), ring[:, 1].max(), spacing, width)
+        spans = line_spans(ring, ys)
+        ok = np.isfinite(spans).all(axis=1) & (np.abs(spans[:, 1] - spans[:, 0]) > 1e-9)
+        local = np.stack([np.column_stack((spans[ok, 0], ys[ok])), np.column_stack((spans[ok, 1], ys[ok]))], axis=1)
+        return rotate_points(local.reshape(-1, 2), angle).reshape(-1, 2, 2)
 
     #: a line may come this much (as a fraction of the inset) closer to a wall than the inset:
     #: a nearly parallel wall would otherwise drop a whole line for a millimetre
@@ -637,7 +655,9 @@ class Boustrophedon(PatternPlanner):
         bridge = self._inner(area, clearance)
         lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset), raw), return_index=True,
                                     bridge=bridge)
-        missing = np.setdiff1d(np.arange(len(raw)), kept)
+        lost = np.ones(len(raw), dtype=bool)
+        lost[kept] = False
+        missing = np.flatnonzero(lost)
         if len(missing):
             region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance)), raw[missing])
             more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge)
