@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 import shapely
@@ -57,6 +58,15 @@ class BoustrophedonParams(Options):
     )
     follow_shared_sides: bool = Field(
         True, description="where no wall side is followed, follow an edge shared with another cell"
+    )
+    line_grid: Literal["cell", "shared"] = Field(
+        "cell",
+        description="'cell': each cell spreads its own lines, inset half a swath from each of its sides; "
+        "'shared': one grid of lines for the whole area (offsets half a swath in from the area's extreme "
+        "plus whole spacings, in the direction angle_deg or, unset, that of the cell's longest edge shared "
+        "with another cell: a BCD's slices), each cell sweeping the grid lines it holds, inset lines only "
+        "at walls: stacked cells no longer double the lines along their shared sides. For uni-directional "
+        "decompositions (bcd)",
     )
     follow_side_deg: float = Field(
         15.0,
@@ -133,6 +143,58 @@ def dropped_strip(span: float, spacing: float, width: float) -> float:
         return math.inf
     n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
     return span - width - (n - 2) * spacing
+
+
+def grid_offsets(lo: float, hi: float, phase: float, spacing: float, width: float, sides: tuple[str, str],
+                 next_out: tuple[float, float], tol: float, slack: float = 0.0) -> np.ndarray:
+    """Line positions across a cell spanning [lo, hi] on the shared grid ``phase + k * spacing``:
+    the grid lines in [lo - tol, hi - tol) (a line on a side shared by two cells is the upper one's).
+
+    ``sides`` (bottom, top) are "shared" (slices: the neighbour's lines continue the grid), "wall"
+    or "mixed" (a slice continued by a wall). At a wall, grid lines within half a swath of it go
+    (the wall would trim them); at a wall or a mixed side a line half a swath in is added where the
+    nearest grid line at least that far in (or, past a shared side, ``next_out``: the neighbour's
+    first) leaves a strip along it wider than ``slack`` of the span; a mixed side keeps its nearer
+    grid line, which sweeps the shared part for the neighbour. A cell between walls at most a swath
+    apart gets one line in its middle, as :func:`sweep_offsets` gives it."""
+    if sides == ("wall", "wall") and hi - lo <= width + 1e-12:
+        return np.array([(lo + hi) / 2.0])
+    k = np.arange(math.floor((lo - phase) / spacing) - 1, math.ceil((hi - phase) / spacing) + 2)
+    ys = phase + spacing * k
+    ys = ys[(ys >= lo - tol) & (ys < hi - tol)]
+    extra = []
+    for kind, side, sign, beyond in ((sides[0], lo, 1.0, next_out[1]), (sides[1], hi, -1.0, next_out[0])):
+        if kind == "shared":
+            continue
+        inset = side + sign * min(width / 2.0, (hi - lo) / 2.0)
+        deep = sign * (ys - inset) >= -tol
+        if kind == "wall":
+            ys = ys[deep]
+            deep = deep[deep]
+        near = (ys[deep].min() if sign > 0 else ys[deep].max()) if deep.any() else beyond
+        if sign * (near - inset) > max(tol, slack * (hi - lo)):
+            extra.append(inset)
+    return np.unique(np.concatenate([ys, extra])) if extra else ys
+
+
+def wall_side_chord(ring: np.ndarray, top: bool, width: float, max_tilt: float, walls: np.ndarray,
+                    min_length: float) -> np.ndarray | None:
+    """The longest wall edge (``walls``) on one side of a convex CCW ring in the sweep frame (the
+    upper chain for ``top``), at least ``min_length`` long and tilted from the lines by more than
+    nothing and at most ``max_tilt``, offset half a swath inward: (2, 2), left to right. Unlike
+    :func:`outer_side_line` it is not clipped to the ring: a sliver between a slice and a nearly
+    parallel wall is thinner than half a swath, and the line sweeping its wall runs beside it."""
+    d = np.roll(ring, -1, axis=0) - ring
+    length = np.hypot(d[:, 0], d[:, 1])
+    on_side = (d[:, 0] < 0) if top else (d[:, 0] > 0)
+    tilt = np.arctan2(np.abs(d[:, 1]), np.abs(d[:, 0]))
+    ok = on_side & walls & (tilt > 1e-9) & (tilt <= max_tilt) & (length >= min_length)
+    if not ok.any():
+        return None
+    k = int(np.flatnonzero(ok)[np.argmax(length[ok])])
+    normal = np.array([-d[k, 1], d[k, 0]]) / length[k]  # inward: left of a CCW edge
+    chord = np.array([ring[k], ring[k] + d[k]]) + width / 2.0 * normal
+    return chord[np.argsort(chord[:, 0])]
 
 
 def ring_ccw(poly: Polygon) -> np.ndarray:
@@ -539,6 +601,8 @@ class Boustrophedon(PatternPlanner):
         edge nearly parallel to it (:func:`outer_side_line`): the swath then touches that side along
         its whole length instead of leaving a thin wedge the width of the side's slope.
         """
+        if self.params.line_grid == "shared" and area is not None and follow_sides:
+            return self._grid_lines(cell, spacing, width, area, slack)[:3]
         angle = self._angle(cell, width)
         hull = ring_ccw(cell.convex_hull)
         ring = rotate_points(hull, -angle)
@@ -593,6 +657,131 @@ class Boustrophedon(PatternPlanner):
                 local[k] = run_into_tails(ring, local[k], width)
         world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
         return angle, world, dropped
+
+    #: the shared grid's direction, taken from a cell's edge, is rounded to this (radians), so that
+    #: every cell of a BCD (whose slices' world coordinates carry rounding) finds the same one
+    grid_angle_quantum = 1e-9
+
+    def _grid_angle(self, cell: Polygon, area: Polygon, width: float) -> float:
+        """The shared grid's direction: ``angle_deg``, else that of the cell's longest edge shared
+        with another cell (every such edge of a BCD cell is a slice), modulo 180 degrees; a cell of
+        walls only (the whole area) sweeps in its own direction."""
+        if self.params.angle_deg is not None:
+            return math.radians(self.params.angle_deg)
+        ring = ring_ccw(cell)
+        d = np.roll(ring, -1, axis=0) - ring
+        length = np.hypot(d[:, 0], d[:, 1])
+        length[wall_edges(ring, self._boundary(area))] = 0.0
+        if not length.max() > 0:
+            return self._angle(cell, width)
+        k = int(np.argmax(length))
+        q = self.grid_angle_quantum
+        a = round((math.atan2(d[k, 1], d[k, 0]) % math.pi) / q) * q
+        return 0.0 if a >= math.pi - q / 2 else a
+
+    def _grid_phase(self, area: Polygon, angle: float, width: float) -> tuple[float, float]:
+        """(the shared grid's first offset: half a swath above the area's lowest point across the
+        lines, the tolerance of offsets: 1e-7 of the area's size) in the frame turned by -angle."""
+
+        def build():
+            ext = rotate_points(ring_coords(area), -angle)
+            size = float(np.ptp(ext, axis=0).max())
+            return float(ext[:, 1].min()) + width / 2.0, 1e-7 * max(size, 1e-300)
+
+        return self._per_area(area, ("grid", angle, width), build)
+
+    def _grid_lines(self, cell: Polygon, spacing: float, width: float, area: Polygon, slack: float
+                    ) -> tuple[float, np.ndarray, float, tuple[float, float]]:
+        """:meth:`_raw_lines` on the shared grid (``line_grid: shared``): the grid lines across the
+        cell's hull, clipped to it, and inset lines at its wall sides (:func:`grid_offsets`). A side
+        is shared where it is made of edges along the lines that are no walls (slices), mixed where
+        such a slice is continued by a wall edge, else a wall (a vertex, a wall edge). Also the
+        offsets of the neighbours' nearest grid lines past the shared or mixed sides (bottom, top;
+        NaN at walls) in the frame turned by -angle, for :meth:`_ghost_spurs`."""
+        angle = self._grid_angle(cell, area, width)
+        phase, tol = self._grid_phase(area, angle, width)
+        ring = rotate_points(ring_ccw(cell.convex_hull), -angle)
+        lo, hi = ring[:, 1].min(), ring[:, 1].max()
+        own = ring_ccw(cell)
+        f = rotate_points(own, -angle)
+        g = np.roll(f, -1, axis=0)
+        shared = ~wall_edges(own, self._boundary(area))
+        kinds = []
+        for side in (lo, hi):
+            on = (np.abs(f[:, 1] - side) <= 10 * tol) & (np.abs(g[:, 1] - side) <= 10 * tol)
+            on &= np.abs(g[:, 0] - f[:, 0]) > tol
+            kinds.append("wall" if not (on & shared).any() else "shared" if shared[on].all() else "mixed")
+        walls = [k != "shared" for k in kinds]
+        # the neighbours' first grid lines beyond shared sides (below lo, above hi)
+        k_lo = math.ceil((lo - tol - phase) / spacing) - 1
+        k_hi = math.ceil((hi - tol - phase) / spacing)
+        beyond = (phase + k_lo * spacing, phase + k_hi * spacing)
+        ys = grid_offsets(lo, hi, phase, spacing, width, (kinds[0], kinds[1]),
+                          (beyond[0] if not walls[0] else -math.inf, beyond[1] if not walls[1] else math.inf),
+                          tol, slack)
+        spans = line_spans(ring, ys)
+        local = np.stack([np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1)
+        ok = np.isfinite(local).all(axis=(1, 2)) & (np.abs(local[:, 1, 0] - local[:, 0, 0]) > 1e-9)
+        if ok.any():
+            outer = [int(np.flatnonzero(ok)[0]), int(np.flatnonzero(ok)[-1])]
+            for k, wall in sorted(set(zip(outer, walls, strict=True))):
+                if wall:
+                    local[k] = run_into_tails(ring, local[k], width)
+        local = local[ok]
+        max_tilt = math.radians(self.params.follow_side_deg)
+        if max_tilt > 0:
+            # a wall nearly along the lines: a line follows it half a swath in (the grid lines
+            # cross it at a shallow angle, or, beside a sliver cell, miss it)
+            hull_walls = wall_edges(rotate_points(ring, angle), self._boundary(area))
+            for top in (False, True):
+                chord = wall_side_chord(ring, top, width, max_tilt, hull_walls, spacing if len(local) else 0.0)
+                if chord is None:
+                    continue
+                if kinds[top] != "shared":  # the chord replaces a straight inset line
+                    inset = (hi - min(width / 2.0, (hi - lo) / 2.0)) if top else (lo + min(width / 2.0, (hi - lo) / 2.0))
+                    local = local[np.abs(local[:, 0, 1] - inset) > tol]
+                local = np.concatenate([local, chord[None]]) if top else np.concatenate([chord[None], local])
+        world = rotate_points(local.reshape(-1, 2), angle).reshape(-1, 2, 2)
+        ghosts = (math.nan if walls[0] and kinds[0] == "wall" else beyond[0],
+                  math.nan if walls[1] and kinds[1] == "wall" else beyond[1])
+        return angle, world, 0.0, ghosts
+
+    #: ghost spurs go at most this far toward the neighbour's line end: a quarter of the way leaves
+    #: a square wall's gap 0.011 swaths squared unswept (:data:`SPUR_GAP_LOSS`), half 0, for twice the path
+    ghost_spur_fraction = 0.25
+
+    def _ghost_spurs(self, lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None,
+                     ghosts: tuple[float, float], angle: float, inner, spacing: float) -> np.ndarray:
+        """Spurs from the wall ends of a cell's first and last lines toward where the neighbour's
+        nearest grid line past a shared side ends (``ghosts``: its offsets, bottom and top, in the
+        frame turned by -angle): the strip along a wall between two cells' lines has no turn, and
+        where the wall meets the lines at a shallow angle it is long. ``spur_fraction`` of the way
+        (the neighbour's spur does the rest), the longest of a few shorter ones that stays in
+        ``inner`` where that one leaves it (the wall bends between the two ends)."""
+        n = len(lines)
+        spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
+        f = min(self.params.spur_fraction, self.ghost_spur_fraction)
+        reach = 25.0 * spacing  # how far along the lines the ghost's end is looked for
+        for i, side, y in ((0, 0, ghosts[0]), (n - 1, 1, ghosts[1])):
+            if not math.isfinite(y) or f <= 0:
+                continue
+            for e in (0, 1):
+                if not trimmed[i, e] or np.isfinite(spurs[i, e, side]).all():
+                    continue
+                base = lines[i, e]
+                px = rotate_points(base[None, :], -angle)[0, 0]
+                probe = rotate_points(np.array([[px - reach, y], [px + reach, y]]), angle)
+                cross = shapely.intersection(shapely.boundary(near_lines(inner, probe[None])), LineString(probe))
+                pts = shapely.get_coordinates(cross)
+                if not len(pts):
+                    continue
+                toward = pts[int(np.argmin(np.hypot(*(pts - base).T)))]
+                scales = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1])
+                tips = base + (scales * f)[:, None] * (toward - base)
+                fits = shapely.covers(inner, shapely.linestrings(np.stack([np.broadcast_to(base, tips.shape), tips], axis=1)))
+                if fits.any():
+                    spurs[i, e, side] = tips[int(np.argmax(fits))]
+        return spurs
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """Sweep plus turn length of the plain MSA pattern over the cell's hull (paper Eq. 4's
@@ -678,7 +867,11 @@ class Boustrophedon(PatternPlanner):
         clearance: float = 0.0,
     ) -> CellPattern:
         slack = self.params.coverage_slack if area is not None else 0.0
-        angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
+        ghosts: tuple[float, float] | None = None
+        if self.params.line_grid == "shared" and area is not None:
+            angle, raw, dropped, ghosts = self._grid_lines(cell, spacing, width, area, slack)
+        else:
+            angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
         concave = non_convex(cell)
         if concave:
             # a line across a jag of a nearly monotone cell is kept whole
@@ -710,6 +903,8 @@ class Boustrophedon(PatternPlanner):
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
+            if self.params.spurs and ghosts is not None and trimmed.any():
+                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing)
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
             if len(lines) >= 2 and concave:
