@@ -197,6 +197,25 @@ def wall_side_chord(ring: np.ndarray, top: bool, width: float, max_tilt: float, 
     return chord[np.argsort(chord[:, 0])]
 
 
+def along_ring(rings: list, a: np.ndarray, b: np.ndarray, fractions: np.ndarray, tol: float) -> np.ndarray | None:
+    """Points (k, 2) at ``fractions`` of the way from ``a`` to ``b`` along the nearest of ``rings``
+    (both within ``tol`` of it, the shorter way round, not more than twice as far as straight);
+    None otherwise."""
+    pa, pb = shapely.points(a), shapely.points(b)
+    dist = shapely.distance(np.array(rings, dtype=object), pa)
+    ring = rings[int(np.argmin(dist))]
+    if dist.min() > tol or ring.distance(pb) > tol:
+        return None
+    total = ring.length
+    sa, sb = ring.project(pa), ring.project(pb)
+    d = sb - sa
+    if abs(d) > total / 2:
+        d -= math.copysign(total, d)
+    if abs(d) > 2.0 * float(np.hypot(*(b - a))):
+        return None
+    return shapely.get_coordinates(shapely.line_interpolate_point(ring, np.mod(sa + fractions * d, total)))
+
+
 def ring_ccw(poly: Polygon) -> np.ndarray:
     """The exterior ring of ``poly`` counter-clockwise, without the closing point, (n, 2)."""
     ring = ring_coords(poly)
@@ -751,7 +770,8 @@ class Boustrophedon(PatternPlanner):
     ghost_spur_fraction = 0.25
 
     def _ghost_spurs(self, lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None,
-                     ghosts: tuple[float, float], angle: float, inner, spacing: float) -> np.ndarray:
+                     ghosts: tuple[float, float], angle: float, inner, spacing: float, area: Polygon
+                     ) -> np.ndarray:
         """Spurs from the wall ends of a cell's first and last lines toward where the neighbour's
         nearest grid line past a shared side ends (``ghosts``: its offsets, bottom and top, in the
         frame turned by -angle): the strip along a wall between two cells' lines has no turn, and
@@ -776,12 +796,28 @@ class Boustrophedon(PatternPlanner):
                 if not len(pts):
                     continue
                 toward = pts[int(np.argmin(np.hypot(*(pts - base).T)))]
-                scales = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1])
-                tips = base + (scales * f)[:, None] * (toward - base)
+                scales = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1]) * f
+                tips = base + scales[:, None] * (toward - base)
                 fits = shapely.covers(inner, shapely.linestrings(np.stack([np.broadcast_to(base, tips.shape), tips], axis=1)))
+                if not fits[0]:
+                    # the wall bends in between (a reflex corner): points as far along inner's edge
+                    around = along_ring(self._rings(area, inner), base, toward, scales, 0.05 * spacing)
+                    if around is not None:
+                        ok = shapely.covers(inner, shapely.linestrings(
+                            np.stack([np.broadcast_to(base, around.shape), around], axis=1)))
+                        if ok.any() and (not fits.any() or np.argmax(ok) < np.argmax(fits)):
+                            tips, fits = around, ok
                 if fits.any():
                     spurs[i, e, side] = tips[int(np.argmax(fits))]
         return spurs
+
+    def _rings(self, area: Polygon, region) -> list:
+        """The boundary rings of ``region`` (one of this area's cached inner regions), cached."""
+
+        def build():
+            return [r for g in shapely.get_parts(region) for r in (g.exterior, *g.interiors)]
+
+        return self._per_area(area, ("rings", id(region)), build)
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """Sweep plus turn length of the plain MSA pattern over the cell's hull (paper Eq. 4's
@@ -885,7 +921,9 @@ class Boustrophedon(PatternPlanner):
             d = raw[:, 1] - raw[:, 0]
             d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
             ext = np.stack([raw[:, 0] - e * d, raw[:, 1] + e * d], axis=1)
-            raw = self._clip_to(ext, cell.buffer(e, join_style="mitre", mitre_limit=2.0))
+            # on the shared grid a line following a wall may run up to half a swath beside the cell
+            reach = max(e, 0.51 * width) if ghosts is not None else e
+            raw = self._clip_to(ext, cell.buffer(reach, join_style="mitre", mitre_limit=2.0))
         if area is not None and self.params.corner_run_on > 0 and len(raw):
             raw = self._run_on_along_walls(raw, area, width)
         lines = raw
@@ -904,7 +942,7 @@ class Boustrophedon(PatternPlanner):
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
             if self.params.spurs and ghosts is not None and trimmed.any():
-                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing)
+                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing, area)
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
             if len(lines) >= 2 and concave:
