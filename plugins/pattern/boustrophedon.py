@@ -429,10 +429,11 @@ def wall_edges(ring: np.ndarray, boundary) -> np.ndarray:
     return near.reshape(3, -1).all(axis=0)
 
 
-def convex_corners(area: Polygon, inset: float, width: float) -> np.ndarray:
+def convex_corners(area: Polygon, inset: float, width: float, min_turn_deg: float = 0.0) -> np.ndarray:
     """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners (of its free
     space, holes included): the point ``inset`` from both walls, on the bisector; corners whose
-    point lies more than three swaths deep (very acute ones) are left out."""
+    point lies more than three swaths deep (very acute ones), or where the wall turns by less than
+    ``min_turn_deg`` (a jagged wall's jitter), are left out."""
     out = []
     free_left = orient(area, 1.0)  # exterior CCW, holes CW: the free space left of every edge
     for ring in [free_left.exterior, *free_left.interiors]:
@@ -448,6 +449,8 @@ def convex_corners(area: Polygon, inset: float, width: float) -> np.ndarray:
         half_sin = np.sqrt(np.clip((1 - np.einsum("ij,ij->i", -u, v)) / 2, 1e-12, 1))  # sin(theta/2)
         depth = inset / half_sin
         keep = convex & (depth <= 3.0 * width)
+        if min_turn_deg > 0:
+            keep &= np.einsum("ij,ij->i", u, v) <= math.cos(math.radians(min_turn_deg))
         q = pts + bis * depth[:, None]
         out.append(np.stack([pts[keep], q[keep]], axis=1))
     return np.concatenate(out) if out else np.zeros((0, 2, 2))
@@ -765,6 +768,11 @@ class Boustrophedon(PatternPlanner):
                   math.nan if walls[1] and kinds[1] == "wall" else beyond[1])
         return angle, world, 0.0, ghosts
 
+    #: on the shared grid, corner spurs only into corners where the wall turns by at least this
+    #: (degrees): a jagged wall's jitter corners leave hundredths of a swath squared each, and a
+    #: spur into each of them costs random_1000_h20 a third of its lower bound
+    grid_corner_turn_deg = 15.0
+
     #: ghost spurs go at most this far toward the neighbour's line end: a quarter of the way leaves
     #: a square wall's gap 0.011 swaths squared unswept (:data:`SPUR_GAP_LOSS`), half 0, for twice the path
     ghost_spur_fraction = 0.25
@@ -944,7 +952,8 @@ class Boustrophedon(PatternPlanner):
             if self.params.spurs and ghosts is not None and trimmed.any():
                 spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing, area)
             if self.params.spurs and len(lines):
-                spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner)
+                spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
+                                           0.0 if ghosts is None else self.grid_corner_turn_deg)
             if len(lines) >= 2 and concave:
                 lines, spurs = self._safe_turns(lines, spurs, self._inner(area, inset / 10.0), width)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
@@ -1064,13 +1073,14 @@ class Boustrophedon(PatternPlanner):
         ok = np.isfinite(out).all(axis=(1, 2))
         return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
 
-    def _corners(self, area: Polygon, inset: float, width: float) -> np.ndarray:
+    def _corners(self, area: Polygon, inset: float, width: float, min_turn_deg: float = 0.0) -> np.ndarray:
         """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners: the
         point half a swath (``inset``) from both walls, on the bisector; cached per area."""
-        return self._per_area(area, ("corners", inset, width), lambda: convex_corners(area, inset, width))
+        return self._per_area(area, ("corners", inset, width, min_turn_deg),
+                              lambda: convex_corners(area, inset, width, min_turn_deg))
 
     def _corner_spurs(self, cell: Polygon, lines: np.ndarray, spurs: np.ndarray | None, area: Polygon,
-                      inset: float, width: float, inner) -> np.ndarray | None:
+                      inset: float, width: float, inner, min_turn_deg: float = 0.0) -> np.ndarray | None:
         """Spurs from the outermost lines' ends into the area's corners near the cell that no
         line or spur comes near: where two walls meet, only a path into the corner sweeps it.
 
@@ -1080,7 +1090,7 @@ class Boustrophedon(PatternPlanner):
         it. Neighbouring cells may both reach for a corner they share: that overlap is small.
         The distances and clear ways are tested for all corners at once (only which slots are
         still free depends on the corners before)."""
-        corners = self._corners(area, inset, width)
+        corners = self._corners(area, inset, width, min_turn_deg)
         if not len(corners):
             return spurs
         # a corner more than a swath outside the cell's bounding box is more than a swath from it
