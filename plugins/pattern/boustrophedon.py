@@ -564,7 +564,17 @@ class Boustrophedon(PatternPlanner):
     ``coverage_slack`` spends a small share of each cell's area on length: a line for a strip
     thinner than that share of the cell's width is dropped, and spurs stop where the rest of the way
     sweeps almost nothing (their last quarter sweeps hundredths of a swath squared per gap for a
-    whole swath of path: on a 20 x 10 swath room, 0.05 % of the area for 4 % of the path)."""
+    whole swath of path: on a 20 x 10 swath room, 0.05 % of the area for 4 % of the path).
+
+    ``line_grid: shared`` (off by default) is for uni-directional decompositions (bcd): cells
+    stacked across the sweeps otherwise each round their line count up and sweep the strip along
+    every shared side twice (random_100_h5 at the benchmark's 2.2 m swath: 97 lines for 68 cells,
+    sweeps 1.50 times the lower bound). On one grid every cell sweeps the grid lines it holds, an
+    inset line only at its walls, a line along a wall nearly parallel to the sweeps (even one
+    beside a sliver cell) and spurs toward the neighbour's line ends across shared sides (the wall
+    strip between two cells' lines has no turn): random_100_h5 62-78 lines, sweeps 0.97, efficiency
+    1.663 -> 1.23 with coverage 0.995. Lines are parallel to the slices, so a cell narrower than a
+    spacing may hold none (its neighbours' lines sweep it) and is left out of the plan."""
 
     name = "boustrophedon"
     description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
