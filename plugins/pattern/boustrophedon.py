@@ -634,7 +634,9 @@ class Boustrophedon(PatternPlanner):
         its whole length instead of leaving a thin wedge the width of the side's slope.
         """
         if self.params.line_grid == "shared" and area is not None and follow_sides:
-            return self._grid_lines(cell, spacing, width, area, slack)[:3]
+            grid = self._grid_lines(cell, spacing, width, area, slack)
+            if grid is not None:
+                return grid[:3]
         angle = self._angle(cell, width)
         hull = ring_ccw(cell.convex_hull)
         ring = rotate_points(hull, -angle)
@@ -694,18 +696,18 @@ class Boustrophedon(PatternPlanner):
     #: every cell of a BCD (whose slices' world coordinates carry rounding) finds the same one
     grid_angle_quantum = 1e-9
 
-    def _grid_angle(self, cell: Polygon, area: Polygon, width: float) -> float:
+    def _grid_angle(self, cell: Polygon, area: Polygon) -> float | None:
         """The shared grid's direction: ``angle_deg``, else that of the cell's longest edge shared
-        with another cell (every such edge of a BCD cell is a slice), modulo 180 degrees; a cell of
-        walls only (the whole area) sweeps in its own direction."""
-        if self.params.angle_deg is not None:
-            return math.radians(self.params.angle_deg)
+        with another cell (every such edge of a BCD cell is a slice), modulo 180 degrees. None for
+        a cell of walls only (the whole area): it has no neighbour to share lines with."""
         ring = ring_ccw(cell)
         d = np.roll(ring, -1, axis=0) - ring
         length = np.hypot(d[:, 0], d[:, 1])
         length[wall_edges(ring, self._boundary(area))] = 0.0
         if not length.max() > 0:
-            return self._angle(cell, width)
+            return None
+        if self.params.angle_deg is not None:
+            return math.radians(self.params.angle_deg)
         k = int(np.argmax(length))
         q = self.grid_angle_quantum
         a = round((math.atan2(d[k, 1], d[k, 0]) % math.pi) / q) * q
@@ -723,14 +725,17 @@ class Boustrophedon(PatternPlanner):
         return self._per_area(area, ("grid", angle, width), build)
 
     def _grid_lines(self, cell: Polygon, spacing: float, width: float, area: Polygon, slack: float
-                    ) -> tuple[float, np.ndarray, float, tuple[float, float]]:
+                    ) -> tuple[float, np.ndarray, float, tuple[float, float]] | None:
         """:meth:`_raw_lines` on the shared grid (``line_grid: shared``): the grid lines across the
         cell's hull, clipped to it, and inset lines at its wall sides (:func:`grid_offsets`). A side
         is shared where it is made of edges along the lines that are no walls (slices), mixed where
         such a slice is continued by a wall edge, else a wall (a vertex, a wall edge). Also the
         offsets of the neighbours' nearest grid lines past the shared or mixed sides (bottom, top;
-        NaN at walls) in the frame turned by -angle, for :meth:`_ghost_spurs`."""
-        angle = self._grid_angle(cell, area, width)
+        NaN at walls) in the frame turned by -angle, for :meth:`_ghost_spurs`. None for a cell
+        without neighbours (:meth:`_grid_angle`): it spreads its own lines."""
+        angle = self._grid_angle(cell, area)
+        if angle is None:
+            return None
         phase, tol = self._grid_phase(area, angle, width)
         ring = rotate_points(ring_ccw(cell.convex_hull), -angle)
         lo, hi = ring[:, 1].min(), ring[:, 1].max()
@@ -922,8 +927,10 @@ class Boustrophedon(PatternPlanner):
     ) -> CellPattern:
         slack = self.params.coverage_slack if area is not None else 0.0
         ghosts: tuple[float, float] | None = None
-        if self.params.line_grid == "shared" and area is not None:
-            angle, raw, dropped, ghosts = self._grid_lines(cell, spacing, width, area, slack)
+        grid = self._grid_lines(cell, spacing, width, area, slack) if (
+            self.params.line_grid == "shared" and area is not None) else None
+        if grid is not None:
+            angle, raw, dropped, ghosts = grid
         else:
             angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
         concave = non_convex(cell)

@@ -40,6 +40,14 @@ def test_stacked_cells_get_the_lines_of_the_whole_room(angle_deg):
     assert own > whole
 
 
+def test_a_cell_without_neighbours_spreads_its_own_lines():
+    area = Polygon([(0, 0), (18, 0), (14, 9), (3, 11)])
+    own = Boustrophedon().pattern(area, 1.0, 1.0, 0, area)
+    grid = shared().pattern(area, 1.0, 1.0, 0, area)
+    assert grid.angle == own.angle
+    assert np.array_equal(np.array(grid.lines), np.array(own.lines))
+
+
 def test_stacked_cells_sweep_one_grid_spacing_apart():
     ys = np.sort(np.concatenate([ln[:, :, 1].ravel() for ln in lines_of(shared(0.0), BANDS, ROOM, 1.0)]))
     levels = np.unique(np.round(ys, 9))
