@@ -11,8 +11,9 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    efficiency = length_ratio / coverage_ratio. Swath = path buffered by half the width, flat caps.
    covplan plans with the registry's boustrophedon pattern, ``--stitching`` (default
    modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit; each
-   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells), and bcd with
-   ``cells: monotone_merged`` (``--no-merged`` skips these non-default rows).
+   decomposition also with ``merge_concavity: 0.02`` (nearly convex cells), bcd with
+   ``cells: monotone_merged``, and bcd (default and monotone_merged cells) with the pattern's
+   ``line_grid: shared`` (``--no-merged`` skips these non-default rows).
    Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
    cells are joined in its order, each swept path entered at its nearer end, by covplan's
    visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
@@ -57,10 +58,12 @@ from covplan.plugins import default_registry  # noqa: E402
 
 SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
 METHODS = [("bcd", {}), ("msa_ear_clip", {})]
-#: options off by default, next to the defaults: the nearly convex merge, and bcd's merged monotone
-#: cells (what they buy on jagged walls)
+#: options off by default, next to the defaults: the nearly convex merge, bcd's merged monotone
+#: cells (what they buy on jagged walls) and the boustrophedon's shared line grid on bcd's cells. A
+#: row's options are the decomposition's, except "pattern": the boustrophedon's (:func:`split_opts`)
 MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02}),
-          ("bcd", {"cells": "monotone_merged"})]
+          ("bcd", {"cells": "monotone_merged"}), ("bcd", {"pattern": {"line_grid": "shared"}}),
+          ("bcd", {"cells": "monotone_merged", "pattern": {"line_grid": "shared"}})]
 PEERS = ["trajgenpy", "coverage-path-planner"]
 PEER_TIMEOUT_S = 300
 
@@ -112,10 +115,30 @@ def path_figures(path: np.ndarray, area: Polygon, width: float) -> dict:
 # ----- covplan ----------------------------------------------------------------------------------
 
 
+def split_opts(opts: dict) -> tuple[dict, dict]:
+    """A row's options: (the decomposition's, the boustrophedon pattern's: its "pattern" dict)."""
+    dec = dict(opts)
+    return dec, dict(dec.pop("pattern", {}))
+
+
+def row_tag(name: str, opts: dict) -> str:
+    """A row's label: the decomposition, its options, then the pattern's (``pattern.line_grid=shared``)."""
+    dec, pat = split_opts(opts)
+    return (name + "".join(f":{k}={v}" for k, v in dec.items())
+            + "".join(f":pattern.{k}={v}" for k, v in pat.items()))
+
+
+def make_pattern(registry, pattern_opts: dict):
+    """The registry's boustrophedon with these options."""
+    cls = registry.get("pattern", "boustrophedon").cls
+    return cls(cls.Params(**pattern_opts))
+
+
 def run_covplan(registry, area: Polygon, width: float, name: str, opts: dict, stitching: str) -> dict:
     entry = registry.get("decomposition", name)
+    opts, pattern_opts = split_opts(opts)
     start = np.asarray(area.exterior.coords[0], dtype=float)
-    pattern = registry.get("pattern", "boustrophedon").cls()
+    pattern = make_pattern(registry, pattern_opts)
     ctx = PlanContext(start=start, spacing=width, coverage_width=width, seed=0, pattern=pattern)
     t = time.process_time()
     cells = entry.cls(entry.cls.Params(**opts)).decompose(area, ctx)
@@ -125,7 +148,7 @@ def run_covplan(registry, area: Polygon, width: float, name: str, opts: dict, st
         area,
         start,
         decomposer=entry.cls(entry.cls.Params(**opts)),
-        pattern=registry.get("pattern", "boustrophedon").cls(),
+        pattern=make_pattern(registry, pattern_opts),
         stitcher=registry.get("stitching", stitching).cls(),
         transit=registry.get("transit", "visibility").cls(),
         spacing=width,
@@ -244,7 +267,7 @@ def peer_available(peer: str) -> str | None:
 
 # ----- tables -----------------------------------------------------------------------------------
 
-COLS = "{:<34} {:<22} {:>8} {:>8} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7}"
+COLS = "{:<34} {:<58} {:>8} {:>8} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>7}"
 
 
 def header() -> str:
@@ -254,7 +277,7 @@ def header() -> str:
 
 def row(label: str, who: str, r: dict) -> str:
     if "error" in r:
-        return f"{label:<34} {who:<22} {r['error']}"
+        return f"{label:<34} {who:<58} {r['error']}"
 
     def f(k, fmt):
         return format(r[k], fmt) if k in r and r[k] is not None else "-"
@@ -283,7 +306,7 @@ def bench_plans(args, registry) -> list[dict]:
         width = width_for(area)
         label = f"{fid.split(':')[-1][:22]} ({n_vertices(area)}/{len(area.interiors)}, {width:.2f})"
         for name, opts in METHODS + ([] if args.no_merged else MERGED):
-            tag = name + "".join(f":{k}={v}" for k, v in opts.items())
+            tag = row_tag(name, opts)
             try:
                 r = run_covplan(registry, area, width, name, opts, args.stitching)
                 if r["n_cells"] > args.tsp_max_cells and args.stitching != "in_order":
@@ -307,7 +330,8 @@ def summary(results: list[dict]) -> None:
         by_area.setdefault(r["area"], {})[r["planner"].split(" (")[0]] = r
     planners = sorted({p for rs in by_area.values() for p in rs})
     print("\nsummary over", len(by_area), "areas (bar: coverage >= 0.995 and outside <= 0.01)")
-    print(f"{'planner':<24} {'ok':>4} {'errors':>6} {'bar met':>8} {'median eff':>10} {'best eff':>8}")
+    wide = max([24, *map(len, planners)])
+    print(f"{'planner':<{wide}} {'ok':>4} {'errors':>6} {'bar met':>8} {'median eff':>10} {'best eff':>8}")
     for p in planners:
         rs = [rs[p] for rs in by_area.values() if p in rs]
         ok = [r for r in rs if "error" not in r]
@@ -318,7 +342,7 @@ def summary(results: list[dict]) -> None:
             if p in cand and cand[p] <= min(cand.values()) + 1e-12:
                 wins += 1
         med = statistics.median(r["efficiency"] for r in ok) if ok else math.nan
-        print(f"{p:<24} {len(ok):>4} {len(rs) - len(ok):>6} {bar:>8} {med:>10.3f} {wins:>8}")
+        print(f"{p:<{wide}} {len(ok):>4} {len(rs) - len(ok):>6} {bar:>8} {med:>10.3f} {wins:>8}")
     covplan_vs_peers(by_area)
 
 
@@ -383,17 +407,18 @@ def bench_times(args, registry) -> dict:
                                 ("1000 vertices + 20 holes", random_area(1000, 20, seed=7), 2.0)]:
         width = width_for(area)
         start = np.asarray(area.exterior.coords[0], dtype=float)
-        for name, opts in METHODS + ([] if args.no_merged else MERGED):
+        for name, row_opts in METHODS + ([] if args.no_merged else MERGED):
             entry = registry.get("decomposition", name)
-            tag = name + "".join(f":{k}={v}" for k, v in opts.items())
-            pattern = registry.get("pattern", "boustrophedon").cls()
+            tag = row_tag(name, row_opts)
+            opts, pattern_opts = split_opts(row_opts)
+            pattern = make_pattern(registry, pattern_opts)
             ctx = PlanContext(start=start, spacing=width, coverage_width=width, seed=0, pattern=pattern)
             dec = _cpu(lambda e=entry, c=ctx, a=area, o=opts: e.cls(e.cls.Params(**o)).decompose(a, c))
-            for st in TIME_STITCHERS if not opts else ["modified_tsp"]:
+            for st in TIME_STITCHERS if not row_opts else ["modified_tsp"]:
 
-                def whole(e=entry, a=area, s=start, w=width, o=opts, st=st, score=False):
+                def whole(e=entry, a=area, s=start, w=width, o=opts, po=pattern_opts, st=st, score=False):
                     return plan_area(a, s, decomposer=e.cls(e.cls.Params(**o)),
-                                     pattern=registry.get("pattern", "boustrophedon").cls(),
+                                     pattern=make_pattern(registry, po),
                                      stitcher=registry.get("stitching", st).cls(),
                                      transit=registry.get("transit", "visibility").cls(), spacing=w, width=w,
                                      score=score)
@@ -402,7 +427,7 @@ def bench_times(args, registry) -> dict:
                 plan = whole(score=True)
                 scored = _cpu(lambda f=whole: f(score=True), 1) - tot
                 verdict = "ok" if tot < target else ("decomposition ok, the rest is not" if dec < target else "MISSED")
-                print(f"  {label:<25} {tag:<30} {st:<13} decomposition {dec:6.3f} s  plan {tot:6.3f} s "
+                print(f"  {label:<25} {tag:<50} {st:<13} decomposition {dec:6.3f} s  plan {tot:6.3f} s "
                       f"({wall:6.3f} s)  score +{max(scored, 0.0):5.3f} s  cells {len(plan.cells):4d}  "
                       f"len_r {plan.metrics['length_ratio']:6.3f}  cover {plan.metrics['coverage_ratio']:.4f}  "
                       f"target {target:g} s: {verdict}", flush=True)
