@@ -143,13 +143,15 @@ def plan_area(
 
 
 def unswept_note(cells: list[Polygon], area: Polygon) -> str:
-    """What the plan leaves out: cells the pattern found no line in (narrower than the robot fits
-    between their walls), so that a user sees the gap in numbers rather than only in the figure."""
+    """What the plan leaves out: cells the pattern found no line of their own in (narrower than the
+    robot fits between their walls, or, on a shared line grid, swept by their neighbours' lines), so
+    that a user sees the gap in numbers rather than only in the figure."""
     lost = sum(c.area for c in cells)
     where = ", ".join(f"({c.centroid.x:.2f}, {c.centroid.y:.2f})" for c in cells[:3])
     more = f" and {len(cells) - 3} more" if len(cells) > 3 else ""
-    return (f"{len(cells)} cell(s) with no sweep line (too narrow for the robot between walls) left "
-            f"unswept: {lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
+    return (f"{len(cells)} cell(s) with no sweep line of their own (narrower than the robot fits between "
+            f"walls, or, on a shared line grid, swept by their neighbours' lines) left out of the plan: "
+            f"{lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
 
 
 def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:
