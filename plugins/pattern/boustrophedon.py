@@ -197,23 +197,50 @@ def wall_side_chord(ring: np.ndarray, top: bool, width: float, max_tilt: float, 
     return chord[np.argsort(chord[:, 0])]
 
 
-def along_ring(rings: list, a: np.ndarray, b: np.ndarray, fractions: np.ndarray, tol: float) -> np.ndarray | None:
-    """Points (k, 2) at ``fractions`` of the way from ``a`` to ``b`` along the nearest of ``rings``
-    (both within ``tol`` of it, the shorter way round, not more than twice as far as straight);
-    None otherwise."""
-    pa, pb = shapely.points(a), shapely.points(b)
+def walk_ring(rings: list, base: np.ndarray, angle: float, sign: float, y_stop: float, max_len: float,
+              tol: float) -> np.ndarray | None:
+    """The way along the nearest of ``rings`` from ``base`` (within ``tol`` of it) on which the
+    offset across lines along ``angle`` moves by ``sign``: its vertices while it keeps moving so, up
+    to ``max_len`` along it, ending where it reaches the offset ``y_stop`` or turns back: (k, 2)
+    world points, the furthest last; None where neither way moves so (or no ring is near).
+
+    A line ending at a wall that meets the lines at a shallow angle stops far short of where the
+    wall turns; the wedge between is swept by a spur along the wall's inset ring, not one aimed
+    across the cell."""
+    pa = shapely.points(base)
     dist = shapely.distance(np.array(rings, dtype=object), pa)
-    ring = rings[int(np.argmin(dist))]
-    if dist.min() > tol or ring.distance(pb) > tol:
+    k = int(np.argmin(dist))
+    if dist[k] > tol:
         return None
-    total = ring.length
-    sa, sb = ring.project(pa), ring.project(pb)
-    d = sb - sa
-    if abs(d) > total / 2:
-        d -= math.copysign(total, d)
-    if abs(d) > 2.0 * float(np.hypot(*(b - a))):
-        return None
-    return shapely.get_coordinates(shapely.line_interpolate_point(ring, np.mod(sa + fractions * d, total)))
+    ring = rings[k]
+    v = shapely.get_coordinates(ring)[:-1]
+    m = len(v)
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.vstack([v, v[:1]]), axis=0).T))])
+    e = int(np.clip(np.searchsorted(cum, ring.project(pa), side="right") - 1, 0, m - 1))  # on v[e] -> v[e + 1]
+    y0 = float(rotate_points(base[None, :], -angle)[0, 1])
+    best, best_gain = None, 0.0
+    for idx in ((e + 1 + np.arange(m)) % m, (e - np.arange(m)) % m):
+        pts = np.vstack([base[None, :], v[idx]])
+        run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        n = int(np.searchsorted(run, max_len, side="right"))  # vertices within max_len along it
+        if n < len(pts):
+            t = (max_len - run[n - 1]) / max(run[n] - run[n - 1], 1e-300)
+            pts = np.vstack([pts[:n], pts[n - 1] + t * (pts[n] - pts[n - 1])])
+        y = rotate_points(pts, -angle)[:, 1]
+        dy = sign * np.diff(y)
+        if not len(dy) or dy[0] <= 0:
+            continue
+        back = np.flatnonzero(dy < -1e-9)
+        end = int(back[0]) if len(back) else len(dy)
+        pts, y = pts[: end + 1], y[: end + 1]
+        past = np.flatnonzero(sign * (y - y_stop) >= 0)
+        if len(past):
+            j = int(past[0])
+            t = (y_stop - y[j - 1]) / (y[j] - y[j - 1])
+            pts, y = np.vstack([pts[:j], pts[j - 1] + t * (pts[j] - pts[j - 1])]), np.append(y[:j], y_stop)
+        if len(pts) >= 2 and sign * (y[-1] - y0) > best_gain:
+            best, best_gain = pts[1:], sign * (y[-1] - y0)
+    return best
 
 
 def ring_ccw(poly: Polygon) -> np.ndarray:
@@ -786,52 +813,74 @@ class Boustrophedon(PatternPlanner):
     #: on the shared grid, corner spurs only into corners where the wall turns by at least this
     #: (degrees): a jagged wall's jitter corners leave hundredths of a swath squared each, and a
     #: spur into each of them costs random_1000_h20 a third of its lower bound
-    grid_corner_turn_deg = 15.0
+    grid_corner_turn_deg = 45.0
 
-    #: ghost spurs go at most this far toward the neighbour's line end: a quarter of the way leaves
-    #: a square wall's gap 0.011 swaths squared unswept (:data:`SPUR_GAP_LOSS`), half 0, for twice the path
-    ghost_spur_fraction = 0.25
+    #: ghost spurs walk along the wall's inset ring until halfway (of the offsets) to the
+    #: neighbour's line (its spur does the other half, as the two halves of a turn), at most
+    #: :attr:`ghost_spur_reach` spacings along it. A quarter of the way straight toward the
+    #: neighbour's line end (the spurs' rule inside a cell) leaves the long wedge where a wall
+    #: meets the lines at a shallow angle: random_1000_h20 at the bench width, coverage 0.9925
+    #: -> 0.9953 (length ratio 1.558 -> 1.641)
+    ghost_spur_fraction = 0.5
+    ghost_spur_reach = 4.0
+    #: the share of ``coverage_slack`` the ghost spurs may leave unswept
+    ghost_spur_slack = 0.1
 
     def _ghost_spurs(self, lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None,
-                     ghosts: tuple[float, float], angle: float, inner, spacing: float, area: Polygon
-                     ) -> np.ndarray:
-        """Spurs from the wall ends of a cell's first and last lines toward where the neighbour's
-        nearest grid line past a shared side ends (``ghosts``: its offsets, bottom and top, in the
-        frame turned by -angle): the strip along a wall between two cells' lines has no turn, and
-        where the wall meets the lines at a shallow angle it is long. ``spur_fraction`` of the way
-        (the neighbour's spur does the rest), the longest of a few shorter ones that stays in
-        ``inner`` where that one leaves it (the wall bends between the two ends)."""
+                     ghosts: tuple[float, float], angle: float, inner, spacing: float, width: float,
+                     area: Polygon, slack: float = 0.0) -> np.ndarray:
+        """Spurs from the wall ends of a cell's first and last lines toward the neighbour's nearest
+        grid line past a shared side (``ghosts``: its offsets, bottom and top, in the frame turned
+        by -angle): the strip along a wall between two cells' lines has no turn, and where the wall
+        meets the lines at a shallow angle it is long. Each runs along the edge of ``inner`` (the
+        area shrunk by the inset: :func:`walk_ring`) toward the neighbour's offset, to the furthest
+        point of that way it reaches in a straight line inside ``inner``. With a ``slack`` (a share
+        of the area between the cell's lines and the neighbours'), as far as
+        :func:`pooled_spur_fractions` finds the gaps' share of the budget allows (a wall square to
+        the lines needs a quarter of the way, a shallow one half)."""
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
         f = min(self.params.spur_fraction, self.ghost_spur_fraction)
-        reach = 25.0 * spacing  # how far along the lines the ghost's end is looked for
+        if f <= 0:
+            return spurs
+        rings = self._rings(area, inner)
+        todo = []  # (line, end, side, offset of the line, of the neighbour's)
         for i, side, y in ((0, 0, ghosts[0]), (n - 1, 1, ghosts[1])):
-            if not math.isfinite(y) or f <= 0:
+            if not math.isfinite(y):
                 continue
             for e in (0, 1):
-                if not trimmed[i, e] or np.isfinite(spurs[i, e, side]).all():
-                    continue
-                base = lines[i, e]
-                px = rotate_points(base[None, :], -angle)[0, 0]
-                probe = rotate_points(np.array([[px - reach, y], [px + reach, y]]), angle)
-                cross = shapely.intersection(shapely.boundary(near_lines(inner, probe[None])), LineString(probe))
-                pts = shapely.get_coordinates(cross)
-                if not len(pts):
-                    continue
-                toward = pts[int(np.argmin(np.hypot(*(pts - base).T)))]
-                scales = np.array([1.0, 0.8, 0.6, 0.45, 0.3, 0.2, 0.1]) * f
-                tips = base + scales[:, None] * (toward - base)
-                fits = shapely.covers(inner, shapely.linestrings(np.stack([np.broadcast_to(base, tips.shape), tips], axis=1)))
-                if not fits[0]:
-                    # the wall bends in between (a reflex corner): points as far along inner's edge
-                    around = along_ring(self._rings(area, inner), base, toward, scales, 0.05 * spacing)
-                    if around is not None:
-                        ok = shapely.covers(inner, shapely.linestrings(
-                            np.stack([np.broadcast_to(base, around.shape), around], axis=1)))
-                        if ok.any() and (not fits.any() or np.argmax(ok) < np.argmax(fits)):
-                            tips, fits = around, ok
-                if fits.any():
-                    spurs[i, e, side] = tips[int(np.argmax(fits))]
+                if trimmed[i, e] and not np.isfinite(spurs[i, e, side]).all():
+                    todo.append((i, e, side, float(rotate_points(lines[i, e][None, :], -angle)[0, 1]), y))
+        if not todo:
+            return spurs
+
+        def walk(i: int, e: int, side: int, y_line: float, y: float, frac: float) -> np.ndarray | None:
+            way = walk_ring(rings, lines[i, e], angle, 1.0 if side else -1.0, y_line + frac * (y - y_line),
+                            self.ghost_spur_reach * spacing, 0.05 * spacing)
+            if way is None:
+                return None
+            fits = shapely.covers(inner, shapely.linestrings(
+                np.stack([np.broadcast_to(lines[i, e], way.shape), way], axis=1)))
+            return way[int(np.flatnonzero(fits)[-1])] if fits.any() else None
+
+        tips = [walk(*t, f) for t in todo]
+        if slack > 0 and any(tp is not None for tp in tips):
+            got = [k for k, tp in enumerate(tips) if tp is not None]
+            d = np.array([rotate_points((tips[k] - lines[todo[k][0], todo[k][1]])[None, :], -angle)[0] for k in got])
+            across = np.array([abs(todo[k][4] - todo[k][3]) for k in got])
+            length = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+            between = np.array([length[todo[k][0]] for k in got]) * across
+            fracs = pooled_spur_fractions(np.degrees(np.arctan2(np.abs(d[:, 0]), np.abs(d[:, 1]))),
+                                          2.0 * np.hypot(d[:, 0], d[:, 1]) * SPUR_FRACTIONS[-1] / f,
+                                          across * width / 4.0, slack * between.sum() / 4.0)
+            for k, fr in zip(got, fracs, strict=True):
+                if fr <= 0:
+                    tips[k] = None
+                elif fr < f - 1e-12:
+                    tips[k] = walk(*todo[k], fr)
+        for (i, e, side, _, _), tp in zip(todo, tips, strict=True):
+            if tp is not None:
+                spurs[i, e, side] = tp
         return spurs
 
     def _rings(self, area: Polygon, region) -> list:
@@ -880,18 +929,26 @@ class Boustrophedon(PatternPlanner):
     #: a nearly parallel wall would otherwise drop a whole line for a millimetre
     wall_tolerance = 0.02
 
-    def _inner(self, area: Polygon, inset: float):
-        """The area shrunk by ``inset`` (prepared, cached per area and inset): where the path may run."""
+    def _inner(self, area: Polygon, inset: float, rounded: bool = False):
+        """The area shrunk by ``inset`` (prepared, cached per area and inset): where the path may run.
+
+        Mitred (a hole's sharp corner keeps the path up to ten insets off), or ``rounded`` (exactly
+        the inset from every wall point; the shared grid: a line ending near a hole's corner has no
+        turn of its own sweeping the band its early end leaves along the hole)."""
 
         def build():
             scale = max(1.0, max(abs(c) for c in area.bounds))
-            inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
+            if rounded:
+                inner = area.buffer(-inset + 1e-7 * scale, quad_segs=4)
+            else:
+                inner = area.buffer(-inset + 1e-7 * scale, join_style="mitre", mitre_limit=10.0)
             shapely.prepare(inner)
             return inner
 
-        return self._per_area(area, ("inner", inset), build)
+        return self._per_area(area, ("inner", inset, rounded), build)
 
-    def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float, clearance: float = 0.0):
+    def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float, clearance: float = 0.0,
+                    rounded: bool = False):
         """Lines clipped to the area shrunk by ``inset``; a line that misses it entirely is
         clipped with ``wall_tolerance`` slack instead (a nearly parallel wall must not drop it).
 
@@ -899,15 +956,15 @@ class Boustrophedon(PatternPlanner):
         comes within ``inset`` of its middle) is kept whole from its first piece to its last where
         the robot still fits along it (the area shrunk by ``clearance``): only the swath's edge
         grazes the corner, where keeping the longest piece would leave the rest of the line
-        unswept."""
-        bridge = self._inner(area, clearance)
-        lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset), raw), return_index=True,
+        unswept. ``rounded``: :meth:`_inner`'s."""
+        bridge = self._inner(area, clearance, rounded)
+        lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset, rounded), raw), return_index=True,
                                     bridge=bridge)
         lost = np.ones(len(raw), dtype=bool)
         lost[kept] = False
         missing = np.flatnonzero(lost)
         if len(missing):
-            region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance)), raw[missing])
+            region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance), rounded), raw[missing])
             more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge)
             if len(more):
                 kept = np.concatenate([kept, missing[idx]])
@@ -956,23 +1013,25 @@ class Boustrophedon(PatternPlanner):
         if area is not None and len(raw):
             # trim line ends at walls: half a swath (never less than the robot's clearance)
             inset = max(width / 2.0, clearance)
-            lines, kept = self._clip_lines(raw, area, inset, clearance)
+            rounded = ghosts is not None
+            lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
             if not len(lines) and (clearance > 0 or concave):
                 # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
                 # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
                 inset = max(clearance, 0.1 * width)
-                lines, kept = self._clip_lines(raw, area, inset, clearance)
-            inner = self._inner(area, inset * (1 - self.wall_tolerance))
+                lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
+            inner = self._inner(area, inset * (1 - self.wall_tolerance), rounded)
             trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
             if self.params.spurs and ghosts is not None and trimmed.any():
-                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing, area)
+                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing, width, area,
+                                          self.ghost_spur_slack * max(0.0, slack - dropped))
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
                                            0.0 if ghosts is None else self.grid_corner_turn_deg)
             if len(lines) >= 2 and concave:
-                lines, spurs = self._safe_turns(lines, spurs, self._inner(area, inset / 10.0), width)
+                lines, spurs = self._safe_turns(lines, spurs, self._inner(area, inset / 10.0, rounded), width)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod
