@@ -150,8 +150,11 @@ def grid_offsets(lo: float, hi: float, phase: float, spacing: float, width: floa
     """Line positions across a cell spanning [lo, hi] on the shared grid ``phase + k * spacing``:
     the grid lines in [lo - tol, hi - tol) (a line on a side shared by two cells is the upper one's).
 
-    ``sides`` (bottom, top) are "shared" (slices: the neighbour's lines continue the grid), "wall"
-    or "mixed" (a slice continued by a wall). At a wall, grid lines within half a swath of it go
+    ``sides`` (bottom, top) are "shared" (slices: the neighbour's lines continue the grid), "wall",
+    "mixed" (a slice continued by a wall) or "dip" (a non-convex cell's wall dipping past a slice
+    of that side by less than half a swath: the grid lines stay, as the neighbour across the slice
+    relies on them, and a line half a swath in is added only where the nearest leaves a strip along
+    the dip wider than ``slack`` of the span). At a wall, grid lines within half a swath of it go
     (the wall would trim them); at a wall or a mixed side a line half a swath in is added where the
     nearest grid line at least that far in (or, past a shared side, ``next_out``: the neighbour's
     first) leaves a strip along it wider than ``slack`` of the span; a mixed side keeps its nearer
@@ -167,6 +170,12 @@ def grid_offsets(lo: float, hi: float, phase: float, spacing: float, width: floa
         if kind == "shared":
             continue
         inset = side + sign * min(width / 2.0, (hi - lo) / 2.0)
+        if kind == "dip":
+            held = sign * (ys - side) >= -tol
+            near = (ys[held].min() if sign > 0 else ys[held].max()) if held.any() else beyond
+            if sign * (near - inset) > max(tol, slack * (hi - lo)):
+                extra.append(inset)
+            continue
         deep = sign * (ys - inset) >= -tol
         if kind == "wall":
             ys = ys[deep]
@@ -771,10 +780,16 @@ class Boustrophedon(PatternPlanner):
         g = np.roll(f, -1, axis=0)
         shared = ~wall_edges(own, self._boundary(area))
         kinds = []
-        for side in (lo, hi):
+        slices = shared & (np.abs(g[:, 1] - f[:, 1]) <= 10 * tol) & (np.abs(g[:, 0] - f[:, 0]) > tol)
+        concave = non_convex(cell)
+        for side, sign in ((lo, 1.0), (hi, -1.0)):
             on = (np.abs(f[:, 1] - side) <= 10 * tol) & (np.abs(g[:, 1] - side) <= 10 * tol)
             on &= np.abs(g[:, 0] - f[:, 0]) > tol
-            kinds.append("wall" if not (on & shared).any() else "shared" if shared[on].all() else "mixed")
+            kind = "wall" if not (on & shared).any() else "shared" if shared[on].all() else "mixed"
+            depth = sign * (f[:, 1] - side)
+            if kind == "wall" and concave and (slices & (depth <= width / 2.0 + tol)).any():
+                kind = "dip"  # a wall dipping past a slice within half a swath: the neighbour relies on the grid
+            kinds.append(kind)
         walls = [k != "shared" for k in kinds]
         # the neighbours' first grid lines beyond shared sides (below lo, above hi)
         k_lo = math.ceil((lo - tol - phase) / spacing) - 1
@@ -1031,11 +1046,15 @@ class Boustrophedon(PatternPlanner):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
                                            0.0 if ghosts is None else self.grid_corner_turn_deg)
             if len(lines) >= 2 and concave:
-                lines, spurs = self._safe_turns(lines, spurs, self._inner(area, inset / 10.0, rounded), width)
+                region = self._inner(area, inset / 10.0, rounded)
+                if ghosts is None:
+                    lines, spurs = self._safe_turns(lines, spurs, region, width)
+                else:
+                    lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=True)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod
-    def _safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float
+    def _safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float, reach_back: bool = False
                     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Line ends pulled back, a quarter swath at a time (for three swaths, then by 15 % of
         what is left), where the
@@ -1043,8 +1062,11 @@ class Boustrophedon(PatternPlanner):
         area shrunk by a tenth of the inset): in a non-convex cell a wall between two lines' ends
         (a notch, a step, a hole's corner) can stand across it. Either variant may join an end to
         either neighbour, so both gaps at each end are checked. A line pulled back to nothing is
-        dropped; the spurs of a moved end are dropped."""
+        dropped; the spurs of a moved end are dropped, or with ``reach_back`` (the shared grid, where
+        no neighbour's lines sweep what the pulled line leaves) replaced by one back along the line to
+        where it ended (either side: whichever the variant leaves free)."""
         lines = lines.copy()
+        start = lines.copy()
         spurs = None if spurs is None else spurs.copy()
         for rnd in range(60):
             n = len(lines)
@@ -1069,7 +1091,11 @@ class Boustrophedon(PatternPlanner):
             if spurs is not None:
                 spurs[pull > 0] = np.nan
                 spurs = spurs[~gone]
-            lines = lines[~gone]
+            lines, start = lines[~gone], start[~gone]
+        moved = np.hypot(*(lines - start).transpose(2, 0, 1)) > 1e-9
+        if reach_back and moved.any():
+            spurs = np.full((len(lines), 2, 2, 2), np.nan) if spurs is None else spurs
+            spurs[moved] = start[moved][:, None, :]
         return lines, spurs
 
     def _wall_band(self, area: Polygon, width: float):

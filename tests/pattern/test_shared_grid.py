@@ -119,7 +119,7 @@ def random_areas():
 @pytest.mark.parametrize("bcd_opts", [{}, {"cells": "monotone_merged"}])
 def test_random_areas_with_holes_meet_the_bar(registry, name, bcd_opts):
     """Coverage >= 0.995, outside <= 0.01 with the shared grid (at a 1 m swath on these 100 m
-    areas; at the benchmark's 2.2 m the shallow walls' wedges still cost random_100_h5 0.6 %)."""
+    areas; the benchmark's widths: test_shared_grid_walls.py)."""
     area = random_areas()[name]
     p = plan(area, 1.0, bcd_opts, shared(), registry)
     f = coverage_figures(p.path, area, 1.0)

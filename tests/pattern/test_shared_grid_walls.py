@@ -15,7 +15,12 @@ from shapely.geometry import LinearRing, LineString, Polygon
 
 from covplan.metrics import coverage_figures
 from covplan.planner import plan_area
-from covplan_plugins.pattern.boustrophedon import Boustrophedon, BoustrophedonParams, walk_ring
+from covplan_plugins.pattern.boustrophedon import (
+    Boustrophedon,
+    BoustrophedonParams,
+    grid_offsets,
+    walk_ring,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
 from decomp_shapes import random_area, width_for  # noqa: E402
@@ -81,3 +86,27 @@ def test_a_jagged_area_with_holes_meets_the_bar_at_the_bench_width(registry, n, 
     assert f["outside_ratio"] <= 0.01
     assert math.isfinite(p.metrics["length_ratio"])
     assert float(shapely.distance(area, shapely.points(p.path)).max()) <= 1e-6
+
+
+def test_a_pulled_back_line_end_keeps_a_spur_to_where_it_ended():
+    """A hole's corner between two lines' ends blocks their turn: the ends are pulled back until
+    it clears; on the shared grid (``reach_back``) a spur runs back along the line to its old end,
+    which no neighbour's line would sweep."""
+    region = Polygon(shapely.box(0, 0, 10, 4).exterior.coords, [shapely.box(8.8, 1.3, 9.8, 1.7).exterior.coords])
+    lines = np.array([[[0.5, 1.0], [9.5, 1.0]], [[0.5, 2.0], [9.5, 2.0]]])
+    plain, spurs = Boustrophedon._safe_turns(lines, None, region, 1.0)
+    assert plain[:, 1, 0].max() < 8.8 and spurs is None
+    kept, spurs = Boustrophedon._safe_turns(lines, None, region, 1.0, reach_back=True)
+    assert np.allclose(kept, plain)
+    assert np.allclose(spurs[:, 1], np.repeat(lines[:, 1][:, None, :], 2, axis=1))  # both sides
+    assert np.isnan(spurs[:, 0]).all()  # the unmoved ends get none
+
+
+def test_a_dip_keeps_the_grid_line_the_neighbour_relies_on():
+    """A non-convex cell whose wall dips a little below the slice it shares with a neighbour: the
+    grid line the neighbour leaves to it stays (its swath reaches the dip), no extra inset line;
+    a dip deeper than the grid line's swath reaches gets its inset line too."""
+    ys = grid_offsets(29.694, 32.905, 0.0, 1.0, 1.0, ("dip", "shared"), (-math.inf, 33.0), 1e-9)
+    assert np.allclose(ys, [30.0, 31.0, 32.0])
+    ys = grid_offsets(29.3, 32.905, 0.0, 1.0, 1.0, ("dip", "shared"), (-math.inf, 33.0), 1e-9)
+    assert np.allclose(ys, [29.8, 30.0, 31.0, 32.0])
