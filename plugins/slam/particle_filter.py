@@ -38,7 +38,7 @@ from collections import deque
 
 import cv2
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from covplan.grid import OccupancyGrid
 from covplan.interfaces import Options, Slam
@@ -106,7 +106,20 @@ class ParticleFilterParams(Options):
         "0.149/0.142/0.140 off; seed 15 with 2 collisions vs 1)",
     )
 
+    wallAlong: float = Field(
+        0.0, ge=0, le=3, description="with freeSide: an endpoint's distance is measured to the wall through "
+        "its nearest cell's mean return (across the cell's free side), counting only what lies beyond this "
+        "many cells along it, instead of to the mean return itself (0: the point)",
+    )
+
     model_config = {"extra": "forbid", "populate_by_name": True}
+
+    @model_validator(mode="after")
+    def _wall_along_needs_sides(self) -> ParticleFilterParams:
+        if self.wallAlong > 0 and not (self.freeSide and self.subcell):
+            raise ValueError("wallAlong needs freeSide: true and subcell: true (the wall through a cell's "
+                             "mean return runs across the cell's free side)")
+        return self
 
 
 class TilePool:
@@ -320,7 +333,8 @@ class NearestPointField:
     that point, so neither the endpoint nor the wall is rounded to a cell centre: a wall on a cell
     boundary, hit on both sides of it, reads where it is instead of half a cell off."""
 
-    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True) -> None:
+    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True,
+                 along: float | None = None) -> None:
         """``near`` (n, H, W, 4 or 2): x and y of the nearest occupied point (``FAR_POINT`` where a
         map has none) and the direction a beam reaching it from its proper side travels along (the
         mean direction of the beams that hit it, or :func:`free_sides`; zero: any side). ``sided``
@@ -337,6 +351,7 @@ class NearestPointField:
         self.origin = np.asarray(origin, dtype=float)
         self.res = res
         self.far = far
+        self.along = along
 
     def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray, sided: bool = True) -> np.ndarray:
         """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside and
@@ -372,10 +387,29 @@ class NearestPointField:
         if self.sided and sided:
             inside &= (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
         fx -= q[..., 0]
-        fx *= fx
         fy -= q[..., 1]
-        fy *= fy
-        fx += fy
+        if self.along is not None:
+            # the wall through the cell's mean return, across its side direction: only what lies
+            # beyond ``along`` cells along it counts, so the grid's spacing of the mean returns
+            # along a wall does not add to the distance (a cell without a side: the point)
+            nx, ny = q[..., 2], q[..., 3]
+            norm = np.sqrt(nx * nx + ny * ny)
+            np.maximum(norm, np.float32(1e-12), out=norm)
+            da = (fy * nx - fx * ny) / norm
+            fx *= fx
+            fy *= fy
+            fx += fy
+            fx -= da * da
+            np.abs(da, out=da)
+            da -= np.float32(self.along)
+            np.maximum(da, 0.0, out=da)
+            da *= da
+            fx += da
+            np.maximum(fx, 0.0, out=fx)
+        else:
+            fx *= fx
+            fy *= fy
+            fx += fy
         d = np.sqrt(fx, out=fx)
         d *= np.float32(self.res)
         np.minimum(d, self.far, out=d)
@@ -765,7 +799,8 @@ class ParticleFilterSlam(Slam):
         pi, iy, ix = nonzero3(occ)
         vals = win[:, NHIT : SY + 1].transpose(0, 2, 3, 1)[pi, iy, ix] if p.subcell else None
         sides = free_sides(win[:, MLO] < 0.0, pi, iy, ix)
-        return NearestPointField(points_field(occ, pi, iy, ix, vals, threads, sides), origin, p.delta)
+        return NearestPointField(points_field(occ, pi, iy, ix, vals, threads, sides), origin, p.delta,
+                                 along=p.wallAlong if p.subcell and p.wallAlong > 0 else None)
 
     def _pool_field(self, tx0: int, ty0: int, tx1: int, ty1: int, threads: int) -> NearestPointField:
         """:meth:`_field` of every particle's window of global tiles [tx0, tx1) x [ty0, ty1), read
@@ -781,7 +816,8 @@ class ParticleFilterSlam(Slam):
             vals = self.maps.values(pi, iy + ty0 * TILE, ix + tx0 * TILE, chans)
         near = points_field(occ, pi, iy, ix, vals, threads, sides)
         return NearestPointField(near, org_of(tx0, ty0, p.delta), p.delta,
-                                 sided=p.freeSide or (p.sameSide and p.subcell))
+                                 sided=p.freeSide or (p.sameSide and p.subcell),
+                                 along=p.wallAlong if p.freeSide and p.subcell and p.wallAlong > 0 else None)
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
