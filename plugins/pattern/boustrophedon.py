@@ -607,10 +607,12 @@ class Boustrophedon(PatternPlanner):
     every shared side twice (random_100_h5 at the benchmark's 2.2 m swath: 97 lines for 68 cells,
     sweeps 1.50 times the lower bound). On one grid every cell sweeps the grid lines it holds, an
     inset line only at its walls, a line along a wall nearly parallel to the sweeps (even one
-    beside a sliver cell) and spurs toward the neighbour's line ends across shared sides (the wall
-    strip between two cells' lines has no turn): random_100_h5 62-78 lines, sweeps 0.97, efficiency
-    1.663 -> 1.23 with coverage 0.995. Lines are parallel to the slices, so a cell narrower than a
-    spacing may hold none (its neighbours' lines sweep it) and is left out of the plan."""
+    beside a sliver cell) and spurs along the wall toward the neighbour's offset across shared sides
+    (the wall strip between two cells' lines has no turn), the path kept the inset from every wall
+    point (rounded, not mitred at a hole's corners): random_100_h5 62-78 lines, sweeps 0.97,
+    efficiency 1.663 -> 1.22 with coverage 0.998; random_1000_h20 (650 cells, 188 holding a line)
+    1.51 with 0.996. Lines are parallel to the slices, so a cell narrower than a spacing may hold
+    none (its neighbours' lines sweep it) and is left out of the plan."""
 
     name = "boustrophedon"
     description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
@@ -826,30 +828,36 @@ class Boustrophedon(PatternPlanner):
         return angle, world, 0.0, ghosts
 
     #: on the shared grid, corner spurs only into corners where the wall turns by at least this
-    #: (degrees): a jagged wall's jitter corners leave hundredths of a swath squared each, and a
-    #: spur into each of them costs random_1000_h20 a third of its lower bound
+    #: (degrees): a jagged wall's corners leave hundredths of a swath squared each, and a spur into
+    #: each of them cost random_1000_h20 (bench width) 0.15 of its lower bound for 0.04 % of its area
     grid_corner_turn_deg = 45.0
 
-    #: ghost spurs walk along the wall's inset ring until halfway (of the offsets) to the
+    #: ghost spurs walk along the wall's inset ring up to this fraction of the offsets to the
     #: neighbour's line (its spur does the other half, as the two halves of a turn), at most
     #: :attr:`ghost_spur_reach` spacings along it. A quarter of the way straight toward the
-    #: neighbour's line end (the spurs' rule inside a cell) leaves the long wedge where a wall
-    #: meets the lines at a shallow angle: random_1000_h20 at the bench width, coverage 0.9925
-    #: -> 0.9953 (length ratio 1.558 -> 1.641)
+    #: neighbour's line end (the spurs' rule inside a cell) left the long wedge where a wall meets
+    #: the lines at a shallow angle, and missed the way round a hole's corner
     ghost_spur_fraction = 0.5
-    ghost_spur_reach = 4.0
-    #: the share of ``coverage_slack`` the ghost spurs may leave unswept
-    ghost_spur_slack = 0.1
+    ghost_spur_reach = 2.0
+    #: the multiple of ``coverage_slack`` the ghost spurs of a cell may leave unswept of the area
+    #: between its outer lines and the neighbours' (:func:`pooled_spur_fractions`): at 1.5,
+    #: random_1000_h20 / random_100_h5 at the bench width cover 0.9958 / 0.9979 at length ratios
+    #: 1.504 / 1.217; at 0.1, 0.9971 / 0.9985 at 1.571 / 1.254
+    ghost_spur_slack = 1.5
+    #: a ghost spur may come this share of the inset closer to a wall than the lines: a straight spur
+    #: along a ring bending round a hole's corner cuts the corner's arc (its swath grazes the hole)
+    ghost_spur_graze = 0.1
 
     def _ghost_spurs(self, lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None,
-                     ghosts: tuple[float, float], angle: float, inner, spacing: float, width: float,
-                     area: Polygon, slack: float = 0.0) -> np.ndarray:
+                     ghosts: tuple[float, float], angle: float, inner, inset: float, spacing: float,
+                     width: float, area: Polygon, slack: float = 0.0) -> np.ndarray:
         """Spurs from the wall ends of a cell's first and last lines toward the neighbour's nearest
         grid line past a shared side (``ghosts``: its offsets, bottom and top, in the frame turned
         by -angle): the strip along a wall between two cells' lines has no turn, and where the wall
         meets the lines at a shallow angle it is long. Each runs along the edge of ``inner`` (the
         area shrunk by the inset: :func:`walk_ring`) toward the neighbour's offset, to the furthest
-        point of that way it reaches in a straight line inside ``inner``. With a ``slack`` (a share
+        point of that way it reaches in a straight line inside the area shrunk by the inset less
+        :attr:`ghost_spur_graze` of it. With a ``slack`` (a share
         of the area between the cell's lines and the neighbours'), as far as
         :func:`pooled_spur_fractions` finds the gaps' share of the budget allows (a wall square to
         the lines needs a quarter of the way, a shallow one half)."""
@@ -859,6 +867,8 @@ class Boustrophedon(PatternPlanner):
         if f <= 0:
             return spurs
         rings = self._rings(area, inner)
+        # a straight spur along a ring that bends round a hole's corner cuts the corner's arc
+        loose = self._inner(area, inset * (1.0 - self.ghost_spur_graze), True) if self.ghost_spur_graze > 0 else inner
         todo = []  # (line, end, side, offset of the line, of the neighbour's)
         for i, side, y in ((0, 0, ghosts[0]), (n - 1, 1, ghosts[1])):
             if not math.isfinite(y):
@@ -874,7 +884,7 @@ class Boustrophedon(PatternPlanner):
                             self.ghost_spur_reach * spacing, 0.05 * spacing)
             if way is None:
                 return None
-            fits = shapely.covers(inner, shapely.linestrings(
+            fits = shapely.covers(loose, shapely.linestrings(
                 np.stack([np.broadcast_to(lines[i, e], way.shape), way], axis=1)))
             return way[int(np.flatnonzero(fits)[-1])] if fits.any() else None
 
@@ -1040,7 +1050,7 @@ class Boustrophedon(PatternPlanner):
             if self.params.spurs and trimmed.any():
                 spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
             if self.params.spurs and ghosts is not None and trimmed.any():
-                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, spacing, width, area,
+                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, inset, spacing, width, area,
                                           self.ghost_spur_slack * max(0.0, slack - dropped))
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
