@@ -847,6 +847,9 @@ class Boustrophedon(PatternPlanner):
     #: a ghost spur may come this share of the inset closer to a wall than the lines: a straight spur
     #: along a ring bending round a hole's corner cuts the corner's arc (its swath grazes the hole)
     ghost_spur_graze = 0.1
+    #: the walk also sweeps a cell's own gaps where the straight spur toward the neighbouring line
+    #: leaves the area (a jag of the wall in the way)
+    ghost_walk_inside = True
 
     def _ghost_spurs(self, lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None,
                      ghosts: tuple[float, float], angle: float, inner, inset: float, spacing: float,
@@ -870,12 +873,20 @@ class Boustrophedon(PatternPlanner):
         # a straight spur along a ring that bends round a hole's corner cuts the corner's arc
         loose = self._inner(area, inset * (1.0 - self.ghost_spur_graze), True) if self.ghost_spur_graze > 0 else inner
         todo = []  # (line, end, side, offset of the line, of the neighbour's)
+        ys = rotate_points(lines.reshape(-1, 2), -angle)[:, 1].reshape(n, 2)  # each end's offset
         for i, side, y in ((0, 0, ghosts[0]), (n - 1, 1, ghosts[1])):
             if not math.isfinite(y):
                 continue
             for e in (0, 1):
                 if trimmed[i, e] and not np.isfinite(spurs[i, e, side]).all():
-                    todo.append((i, e, side, float(rotate_points(lines[i, e][None, :], -angle)[0, 1]), y))
+                    todo.append((i, e, side, float(ys[i, e]), y))
+        if self.ghost_walk_inside:
+            # the cell's own gaps where :meth:`_spurs` found no straight spur (a jag of the wall
+            # in the way): the same walk toward the neighbouring line's end offset
+            for i, e in np.argwhere(trimmed):
+                for side, j in ((0, i - 1), (1, i + 1)):
+                    if 0 <= j < n and not np.isfinite(spurs[i, e, side]).all():
+                        todo.append((int(i), int(e), side, float(ys[i, e]), float(ys[j, e])))
         if not todo:
             return spurs
 

@@ -110,3 +110,22 @@ def test_a_dip_keeps_the_grid_line_the_neighbour_relies_on():
     assert np.allclose(ys, [30.0, 31.0, 32.0])
     ys = grid_offsets(29.3, 32.905, 0.0, 1.0, 1.0, ("dip", "shared"), (-math.inf, 33.0), 1e-9)
     assert np.allclose(ys, [29.8, 30.0, 31.0, 32.0])
+
+
+def test_a_jag_between_two_line_ends_is_walked_round():
+    """A bump of the wall between two lines' ends blocks the straight spur from one toward the
+    other; on the shared grid a spur walks round it along the inset ring instead."""
+    area = Polygon([(0, 0), (10, 0), (10, 1.3), (9.75, 1.5), (10, 1.7), (10, 3), (0, 3)])
+    pat = Boustrophedon(BoustrophedonParams(line_grid="shared"))
+    raw = np.array([[[0.0, 1.0], [10.0, 1.0]], [[0.0, 2.0], [10.0, 2.0]]])
+    lines, kept = pat._clip_lines(raw, area, 0.5, 0.0, True)
+    inner = pat._inner(area, 0.5 * (1 - pat.wall_tolerance), True)
+    trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
+    straight = pat._spurs(lines, trimmed, 1.0, 1.0, inner, 0.0)
+    assert np.isnan(straight[:, 1]).all()  # at the right ends: the bump is in the way
+    spurs = pat._ghost_spurs(lines, trimmed, straight, (math.nan, math.nan), 0.0, inner, 0.5, 1.0, 1.0, area)
+    up, down = spurs[0, 1, 1], spurs[1, 1, 0]
+    assert 1.0 < up[1] <= 1.5 and 1.5 <= down[1] < 2.0  # each toward the other line, at most halfway
+    assert up[0] < lines[0, 1, 0] and down[0] < lines[1, 1, 0]  # round the bump, not through it
+    for tip, base in ((up, lines[0, 1]), (down, lines[1, 1])):
+        assert area.buffer(-0.4).covers(LineString([base, tip]))
