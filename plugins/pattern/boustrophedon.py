@@ -830,7 +830,7 @@ class Boustrophedon(PatternPlanner):
     #: on the shared grid, corner spurs only into corners where the wall turns by at least this
     #: (degrees): a jagged wall's corners leave hundredths of a swath squared each, and a spur into
     #: each of them cost random_1000_h20 (bench width) 0.15 of its lower bound for 0.04 % of its area
-    grid_corner_turn_deg = 45.0
+    grid_corner_turn_deg = 80.0
 
     #: ghost spurs walk along the wall's inset ring up to this fraction of the offsets to the
     #: neighbour's line (its spur does the other half, as the two halves of a turn), at most
