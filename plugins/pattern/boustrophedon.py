@@ -828,8 +828,9 @@ class Boustrophedon(PatternPlanner):
         return angle, world, 0.0, ghosts
 
     #: on the shared grid, corner spurs only into corners where the wall turns by at least this
-    #: (degrees): a jagged wall's corners leave hundredths of a swath squared each, and a spur into
-    #: each of them cost random_1000_h20 (bench width) 0.15 of its lower bound for 0.04 % of its area
+    #: (degrees; a room's right-angled corner turns by 90): a blunter corner leaves hundredths of a
+    #: swath squared, and spurs into those of a jagged wall (turning by 15 degrees or more) cost
+    #: random_1000_h20 (bench width) 0.18 of its lower bound for 0.05 % of its area
     grid_corner_turn_deg = 80.0
 
     #: ghost spurs walk along the wall's inset ring up to this fraction of the offsets to the
