@@ -70,10 +70,11 @@ def test_stacked_cells_sweep_the_wedge_at_a_shallow_wall():
     assert float(shapely.distance(area, shapely.points(path)).max()) <= 1e-6
 
 
-@pytest.mark.parametrize("n, holes", [(1000, 20)])
+@pytest.mark.parametrize("n, holes", [(100, 5), (1000, 20)])
 def test_a_jagged_area_with_holes_meets_the_bar_at_the_bench_width(registry, n, holes):
-    """The benchmark's random_1000_h20 (bcd's cells, most of them too thin to hold a grid line of
-    their own) at its width max(0.5, sqrt(area) / 40): coverage >= 0.995, outside <= 0.01."""
+    """The benchmark's random_100_h5 and random_1000_h20 (bcd's cells, most of the latter's too
+    thin to hold a grid line of their own) at its width max(0.5, sqrt(area) / 40): coverage >=
+    0.995, outside <= 0.01."""
     area = random_area(n, holes, seed=n + holes)
     w = width_for(area)
     bcd = registry.get("decomposition", "bcd").cls
