@@ -26,9 +26,16 @@ gives every occupied cell the side its observed-free cells are on (:func:`free_s
 matcher counts a return only from that side; GMapping's free-cell test (the cell sqrt(2) cells
 before the endpoint must not be occupied) does not see it, the wall's inside being unknown, and
 a strict or "observed" version of it still lets grazing beams through (the cell before them lies
-in the wall's band of returns). The proposal's likelihood keeps every beam. It is off by default:
-the wrong match at s5's door also held the heading to room 1's long face; without it room 2 was
-mapped about 1.5 deg rotated in the closed-loop run of the mission's seed (see ``freeSide``).
+in the wall's band of returns). The proposal's likelihood keeps every beam.
+
+``wallAlong`` measures an endpoint to the wall through its nearest cell's mean return (across the
+cell's free side) rather than to the mean return itself: along a wall the mean returns lie a cell
+apart, and far returns, a beam spacing apart, otherwise fix the heading by that quantisation. With
+distances that precise the likelihood can be sharp (``ogain`` 1), so the proposal's draws add
+little noise to the maps. s5's mission sets both with ``freeSide`` and 0.1 m / 0.1 rad updates
+(closed loop, seeds 15/16/17: ATE 0.027/0.027/0.014 m; 0.149/0.142/0.140 with GMapping's
+defaults). All three stay off by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither
+help nor hurt (0.034 m, 0.40 deg against 0.030 m, 0.37 deg).
 """
 
 from __future__ import annotations
@@ -100,10 +107,10 @@ class ParticleFilterParams(Options):
         False, description="the scan matcher matches an endpoint only to an occupied cell its beam reaches "
         "from the cell's observed-free side (the matcher map's free cells 2 and 3 cells from it along each "
         "axis): a thick wall's far face is not matched to its mapped near face, also at grazing angles (a "
-        "cell free on both sides or none matches any beam; overrides sameSide's beam directions). Off: on "
-        "s5 it removes the 0.2 m jump at the door, but room 2 is then mapped from a heading the room-1 "
-        "face no longer holds (closed loop, mission seeds 15/16/17: ATE 0.205/0.073/0.098 m vs "
-        "0.149/0.142/0.140 off; seed 15 with 2 collisions vs 1)",
+        "cell free on both sides or none matches any beam; overrides sameSide's beam directions). Alone, "
+        "with GMapping's update thresholds, it removes s5's 0.2 m jump at the door but room 2 can be mapped "
+        "from a heading the room-1 face no longer holds (closed loop, seeds 15/16/17: ATE 0.205/0.073/0.098 "
+        "m vs 0.149/0.142/0.140 off); with wallAlong, ogain 1 and 0.1 m / 0.1 rad updates: 0.027/0.027/0.014",
     )
 
     wallAlong: float = Field(
