@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -74,6 +75,14 @@ class BoustrophedonParams(Options):
         le=45,
         description="the outermost line on a side runs parallel to that side's edge when it is within this "
         "angle of the sweep direction (a nearly parallel wall otherwise leaves a wedge uncovered); 0: never",
+    )
+    corner_cuts: bool = Field(
+        True,
+        description="where a turn joins two line ends along a straight wall, a spur pointing away from "
+        "the turn is swept by a diagonal from up to half a swath before the line's end to the spur's "
+        "tip instead of out and back: the turn's swath sweeps what the line's last half swath did, so "
+        "the swath is a superset for less length (checked per spur: every point the cut piece swept "
+        "stays within half a swath of the diagonal or the turn, the diagonal inside the inset area)",
     )
 
 
@@ -585,6 +594,114 @@ def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
     return bool(shapely.intersects(LineString(s), LineString(t)))
 
 
+def _seg_dist(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (m, 2) to the segment a-b."""
+    d = b - a
+    t = np.clip(((pts - a) @ d) / max(float(d @ d), 1e-24), 0.0, 1.0)
+    return np.hypot(*(pts - (a + t[:, None] * d)).T)
+
+
+def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner) -> np.ndarray:
+    """For each spur ``spurs[i, e, side]``: how far back along line ``i`` from its end ``e`` the
+    path may leave it for a diagonal to the spur's tip when that end is joined by a turn to the
+    neighbour on the other side (``side`` 0: line ``i + 1``), instead of visiting the tip and
+    returning (0: no cut). A cut needs the spur tip, the line end and the turn's far end on one
+    straight line (the turn then passes the end: its swath sweeps the end's disc and, within
+    half a swath of the turn, the line's last piece on the turn's side); the piece's swath on the
+    spur's side must lie within half a swath of the diagonal, and the diagonal inside ``inner``.
+    Tried at 1/2, 3/8, 1/4 and 1/8 of a swath; shape (n, 2, 2)."""
+    n = len(lines)
+    depth = np.zeros((n, 2, 2))
+    if n < 2 or spurs is None:
+        return depth
+    h = width / 2.0
+    tol = 1e-9 * (1.0 + width)
+    for i, e, side in np.argwhere(~np.isnan(spurs[:, :, :, 0])):
+        j = i + 1 if side == 0 else i - 1
+        if not 0 <= j < n:
+            continue
+        p, s, t = lines[i, e], spurs[i, e, side], lines[j, e]
+        ln = float(np.hypot(*(lines[i, 1] - lines[i, 0])))
+        ds, dt = s - p, t - p
+        ls, lt = float(np.hypot(*ds)), float(np.hypot(*dt))
+        if ls < 1e-9 * width or lt < 1e-9 * width or ln < 1e-9:
+            continue
+        if abs(ds[0] * dt[1] - ds[1] * dt[0]) > 1e-6 * width * lt or ds @ dt >= 0:
+            continue
+        u = (lines[i, 1 - e] - p) / ln
+        nrm = np.array([-u[1], u[0]])
+        if nrm @ dt < 0:
+            nrm = -nrm
+        for f in (0.5, 0.375, 0.25, 0.125):
+            a = f * width
+            if a > 0.45 * ln:
+                continue
+            q = p + a * u
+            turn_side = np.stack([q, p, q + h * nrm, p + h * nrm])
+            spur_side = np.stack([q, p, q - h * nrm, p - h * nrm])
+            if (_seg_dist(turn_side, s, t) > h + tol).any() or (_seg_dist(spur_side, q, s) > h + tol).any():
+                continue
+            if not inner.covers(LineString([q, s])):
+                continue
+            depth[i, e, side] = a
+            break
+    return depth
+
+
+@dataclass
+class CutCellPattern(CellPattern):
+    """A :class:`CellPattern` whose spurs next to turns are swept by corner cuts
+    (:func:`corner_cut_depths`): the path leaves the line ``cuts[i, e, side]`` before its end for
+    the spur's tip and goes on along the turn, rather than out to the tip and back."""
+
+    cuts: np.ndarray | None = None
+
+    def variant_segments(self, k: int):
+        if self.cuts is None or not (self.cuts > 0).any():
+            return super().variant_segments(k)
+        trav = self._traversal(k)
+        out: list = []
+        turn: list[np.ndarray] = []
+        for pos, (i, fwd) in enumerate(trav):
+            e_in, e_out = (0, 1) if fwd else (1, 0)
+            line = self.lines[i]
+            u = line[e_out] - line[e_in]
+            u = u / max(float(np.hypot(*u)), 1e-12)
+            prev_i = trav[pos - 1][0] if pos > 0 else None
+            next_i = trav[pos + 1][0] if pos + 1 < len(trav) else None
+            start, end = line[e_in], line[e_out]
+            lead: list[np.ndarray] = [line[e_in]]
+            for side in self._spur_sides(i, prev_i, next_i):
+                sp = self._spur(i, e_in, side)
+                if sp is None:
+                    continue
+                c = self.cuts[i, e_in, side] if prev_i is not None else 0.0
+                if c > 0:
+                    start = line[e_in] + c * u
+                    lead = [sp, start]
+                else:
+                    lead.extend([sp, line[e_in]])
+            turn.extend(lead)
+            tail: list[np.ndarray] = []
+            for side in self._spur_sides(i, next_i, prev_i):
+                sp = self._spur(i, e_out, side)
+                if sp is None:
+                    continue
+                c = self.cuts[i, e_out, side] if next_i is not None else 0.0
+                if c > 0:
+                    end = line[e_out] - c * u
+                    tail = [sp]
+                else:
+                    tail.extend([sp, line[e_out]])
+            if len(turn) > 1:
+                out.append(("turn", np.asarray(turn)))
+            out.append(("sweep", np.asarray([start, end])))
+            turn = [end, *tail]
+        if len(turn) > 1:
+            out.append(("turn", np.asarray(turn)))
+        return out
+
+
 class Boustrophedon(PatternPlanner):
     """Back-and-forth sweeps parallel to the cell's MSA edge (paper Eq. 3), spaced at most the
     sweep spacing apart, outermost lines inset by half a swath; ends trimmed half a swath short of
@@ -1073,6 +1190,10 @@ class Boustrophedon(PatternPlanner):
                     lines, spurs = self._safe_turns(lines, spurs, region, width)
                 else:
                     lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=True)
+        if self.params.corner_cuts and spurs is not None and area is not None and len(lines) >= 2:
+            cuts = corner_cut_depths(lines, spurs, width, inner)
+            if (cuts > 0).any():
+                return CutCellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod
