@@ -70,11 +70,14 @@ class BoustrophedonParams(Options):
         "decompositions (bcd)",
     )
     follow_side_deg: float = Field(
-        15.0,
+        10.0,
         ge=0,
         le=45,
         description="the outermost line on a side runs parallel to that side's edge when it is within this "
-        "angle of the sweep direction (a nearly parallel wall otherwise leaves a wedge uncovered); 0: never",
+        "angle of the sweep direction (a nearly parallel wall otherwise leaves a wedge uncovered); 0: never. "
+        "Above 10 degrees the tilted line costs more than the spurs that sweep the wedge instead (bench "
+        "width, 15 -> 10: random_1000_h20 shared grid 1.486 -> 1.371, f2c_test_2_cell_1 msa_ear_clip "
+        "1.058 -> 1.040 with coverage 0.9959 -> 0.9975; 5 loses the bar on random_100_h0 and random_1000_h20)",
     )
     corner_cuts: bool = Field(
         True,
