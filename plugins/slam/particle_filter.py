@@ -32,9 +32,9 @@ in the wall's band of returns). The proposal's likelihood keeps every beam.
 cell's free side) rather than to the mean return itself: along a wall the mean returns lie a cell
 apart, and far returns, a beam spacing apart, otherwise fix the heading by that quantisation. With
 distances that precise the likelihood can be sharp (``ogain`` 1), so the proposal's draws add
-little noise to the maps. s5's mission sets both with ``freeSide`` and 0.1 m / 0.1 rad updates
-(closed loop, seeds 15/16/17: ATE 0.027/0.027/0.014 m; 0.149/0.142/0.140 with GMapping's
-defaults). All three stay off by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither
+little noise to the maps. The simulation missions set both with ``freeSide`` and 0.1 m / 0.1 rad
+updates (closed loop, s5 seeds 15/16/17: ATE 0.027/0.027/0.014 m, 0.149/0.142/0.140 with
+GMapping's defaults; s1-s4: 0.012-0.014 m, 0.019-0.074 m with the defaults). All three stay off by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither
 help nor hurt (0.034 m, 0.40 deg against 0.030 m, 0.37 deg).
 """
 
