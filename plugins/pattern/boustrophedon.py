@@ -79,6 +79,16 @@ class BoustrophedonParams(Options):
         "width, 15 -> 10: random_1000_h20 shared grid 1.486 -> 1.371, f2c_test_2_cell_1 msa_ear_clip "
         "1.058 -> 1.040 with coverage 0.9959 -> 0.9975; 5 loses the bar on random_100_h0 and random_1000_h20)",
     )
+    sliver_width: float = Field(
+        0.25,
+        ge=0,
+        le=1,
+        description="a cell narrower than this many swath widths (its MSA width, as far as overlap_edges' "
+        "run-on) and under half a swath squared gets no lines (line_grid 'cell'): neighbours' lines "
+        "running on past the shared edges sweep it, and a visit to it can cost a long transit "
+        "(heidelberg_corridors' 0.06 m junction slivers: 29 m, efficiency 1.469 -> 1.286); at worst it "
+        "leaves half a swath squared unswept; 0: never",
+    )
     corner_cuts: bool = Field(
         True,
         description="where a turn joins two line ends along a straight wall, a spur pointing away from "
@@ -764,6 +774,18 @@ class Boustrophedon(PatternPlanner):
 
         return self._per_area(area, ("boundary",), build)
 
+    #: a sliver (``sliver_width``) is left out only if its area is under this many swaths squared,
+    #: in an area of more than ``sliver_area_min`` swaths squared (one holding cells wider than it)
+    sliver_area = 0.5
+    sliver_area_min = 10.0
+
+    def _sliver(self, cell: Polygon, area: Polygon, width: float) -> bool:
+        """A cell left to its neighbours' run-on lines (``sliver_width``): per-cell grid only (the
+        shared grid leaves out the cells that hold no grid line), narrow and of a small area."""
+        w = self.params.sliver_width * width
+        return (self.params.line_grid == "cell" and w > 0 and cell.area < self.sliver_area * width**2
+                and area.area > self.sliver_area_min * width**2 and msa_direction(cell)[0] < w)
+
     #: a non-convex cell counts as monotone across the sweeps up to jags this deep (swath widths)
     monotone_jag = 0.05
 
@@ -1140,6 +1162,8 @@ class Boustrophedon(PatternPlanner):
         clearance: float = 0.0,
     ) -> CellPattern:
         slack = self.params.coverage_slack if area is not None else 0.0
+        if area is not None and self._sliver(cell, area, width):
+            return CellPattern(index, cell, self._angle(cell, width), [], None)
         ghosts: tuple[float, float] | None = None
         grid = self._grid_lines(cell, spacing, width, area, slack) if (
             self.params.line_grid == "shared" and area is not None) else None
