@@ -101,6 +101,10 @@ class CellPattern:
     ``spurs[i, e, side]`` (optional, NaN where absent) is a point the path visits and returns from
     at end ``e`` of line ``i``, on the side of the previous (``side`` 0) or next (1) line: it sweeps
     the corner a flat-capped swath would miss where a line ends short of a wall.
+
+    ``cuts[i, e, side]`` (optional, 0 where absent) turns the spur at a turn's end into a corner
+    cut: the path leaves line ``i`` that far before end ``e`` for the spur's tip and goes on along
+    the turn, rather than out to the tip and back.
     """
 
     index: int
@@ -108,6 +112,7 @@ class CellPattern:
     angle: float
     lines: list[np.ndarray]
     spurs: np.ndarray | None = None
+    cuts: np.ndarray | None = None
 
     def _traversal(self, k: int) -> list[tuple[int, bool]]:
         """(line index, forward?) in the order variant ``k`` sweeps them."""
@@ -139,25 +144,38 @@ class CellPattern:
         turn: list[np.ndarray] = []
         for pos, (i, fwd) in enumerate(trav):
             e_in, e_out = (0, 1) if fwd else (1, 0)
-            line = self.lines[i]
             prev_i = trav[pos - 1][0] if pos > 0 else None
             next_i = trav[pos + 1][0] if pos + 1 < len(trav) else None
-            turn.append(line[e_in])
-            for side in self._spur_sides(i, prev_i, next_i):
-                sp = self._spur(i, e_in, side)
-                if sp is not None:
-                    turn.extend([sp, line[e_in]])
+            start, lead, cut = self._line_end(i, e_in, e_out, prev_i, next_i)
+            turn.extend([*lead, start] if cut else [start, *lead])
             if len(turn) > 1:
                 out.append(("turn", np.asarray(turn)))
-            out.append(("sweep", np.asarray([line[e_in], line[e_out]])))
-            turn = [line[e_out]]
-            for side in self._spur_sides(i, next_i, prev_i):
-                sp = self._spur(i, e_out, side)
-                if sp is not None:
-                    turn.extend([sp, line[e_out]])
+            end, tail, _ = self._line_end(i, e_out, e_in, next_i, prev_i)
+            out.append(("sweep", np.asarray([start, end])))
+            turn = [end, *tail]
         if len(turn) > 1:
             out.append(("turn", np.asarray(turn)))
         return out
+
+    def _line_end(self, i: int, e: int, other: int, connected: int | None, beyond: int | None
+                  ) -> tuple[np.ndarray, list[np.ndarray], bool]:
+        """Where the sweep of line ``i`` ends at its end ``e`` (joined to line ``connected``), the
+        points the path visits from there outward (each spur and back), and whether a corner cut
+        took the spur: the sweep then ends that far back along the line and the path goes from
+        the spur's tip straight on along the turn."""
+        line = self.lines[i]
+        point, extra, cut = line[e], [], False
+        for side in self._spur_sides(i, connected, beyond):
+            sp = self._spur(i, e, side)
+            if sp is None:
+                continue
+            c = self.cuts[i, e, side] if self.cuts is not None and connected is not None else 0.0
+            if c > 0:
+                u = (line[e] - line[other]) / max(float(np.hypot(*(line[e] - line[other]))), 1e-12)
+                point, extra, cut = line[e] - c * u, [sp], True
+            else:
+                extra.extend([sp, line[e]])
+        return point, extra, cut
 
     def _spur_sides(self, i: int, connected: int | None, other: int | None) -> tuple[int, ...]:
         """Sides needing a spur at the end of line ``i`` joined to line ``connected`` (or free)."""

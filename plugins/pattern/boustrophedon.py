@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -661,60 +660,6 @@ def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner)
     return depth
 
 
-@dataclass
-class CutCellPattern(CellPattern):
-    """A :class:`CellPattern` whose spurs next to turns are swept by corner cuts
-    (:func:`corner_cut_depths`): the path leaves the line ``cuts[i, e, side]`` before its end for
-    the spur's tip and goes on along the turn, rather than out to the tip and back."""
-
-    cuts: np.ndarray | None = None
-
-    def variant_segments(self, k: int):
-        if self.cuts is None or not (self.cuts > 0).any():
-            return super().variant_segments(k)
-        trav = self._traversal(k)
-        out: list = []
-        turn: list[np.ndarray] = []
-        for pos, (i, fwd) in enumerate(trav):
-            e_in, e_out = (0, 1) if fwd else (1, 0)
-            line = self.lines[i]
-            u = line[e_out] - line[e_in]
-            u = u / max(float(np.hypot(*u)), 1e-12)
-            prev_i = trav[pos - 1][0] if pos > 0 else None
-            next_i = trav[pos + 1][0] if pos + 1 < len(trav) else None
-            start, end = line[e_in], line[e_out]
-            lead: list[np.ndarray] = [line[e_in]]
-            for side in self._spur_sides(i, prev_i, next_i):
-                sp = self._spur(i, e_in, side)
-                if sp is None:
-                    continue
-                c = self.cuts[i, e_in, side] if prev_i is not None else 0.0
-                if c > 0:
-                    start = line[e_in] + c * u
-                    lead = [sp, start]
-                else:
-                    lead.extend([sp, line[e_in]])
-            turn.extend(lead)
-            tail: list[np.ndarray] = []
-            for side in self._spur_sides(i, next_i, prev_i):
-                sp = self._spur(i, e_out, side)
-                if sp is None:
-                    continue
-                c = self.cuts[i, e_out, side] if next_i is not None else 0.0
-                if c > 0:
-                    end = line[e_out] - c * u
-                    tail = [sp]
-                else:
-                    tail.extend([sp, line[e_out]])
-            if len(turn) > 1:
-                out.append(("turn", np.asarray(turn)))
-            out.append(("sweep", np.asarray([start, end])))
-            turn = [end, *tail]
-        if len(turn) > 1:
-            out.append(("turn", np.asarray(turn)))
-        return out
-
-
 class Boustrophedon(PatternPlanner):
     """Back-and-forth sweeps parallel to the cell's MSA edge (paper Eq. 3), spaced at most the
     sweep spacing apart, outermost lines inset by half a swath; ends trimmed half a swath short of
@@ -1220,7 +1165,7 @@ class Boustrophedon(PatternPlanner):
         if self.params.corner_cuts and spurs is not None and area is not None and len(lines) >= 2:
             cuts = corner_cut_depths(lines, spurs, width, inner)
             if (cuts > 0).any():
-                return CutCellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
+                return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
 
     @staticmethod

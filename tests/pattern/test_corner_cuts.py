@@ -12,7 +12,6 @@ from covplan.metrics import coverage_figures, swath
 from covplan_plugins.pattern.boustrophedon import (
     Boustrophedon,
     BoustrophedonParams,
-    CutCellPattern,
     corner_cut_depths,
 )
 
@@ -52,7 +51,7 @@ def test_a_room_saves_most_of_its_spurs_length():
     """A 4 x 4.25 m room at 0.5 m: lines along the long side, a spur beside every turn."""
     cell, width = CELLS["room"], 0.5
     plain, cut = _pattern(cell, width, corner_cuts=False), _pattern(cell, width)
-    assert isinstance(cut, CutCellPattern) and not isinstance(plain, CutCellPattern)
+    assert cut.cuts is not None and (cut.cuts > 0).any() and plain.cuts is None
     old, new = polyline_length(plain.variant(0)), polyline_length(cut.variant(0))
     spurs = int((~np.isnan(cut.spurs[..., 0])).sum())
     assert spurs >= len(cut.lines)
