@@ -34,8 +34,9 @@ apart, and far returns, a beam spacing apart, otherwise fix the heading by that 
 distances that precise the likelihood can be sharp (``ogain`` 1), so the proposal's draws add
 little noise to the maps. The simulation missions set both with ``freeSide`` and 0.1 m / 0.1 rad
 updates (closed loop, s5 seeds 15/16/17: ATE 0.027/0.027/0.014 m, 0.149/0.142/0.140 with
-GMapping's defaults; s1-s4: 0.012-0.014 m, 0.019-0.074 m with the defaults). All three stay off by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither
-help nor hurt (0.034 m, 0.40 deg against 0.030 m, 0.37 deg).
+GMapping's defaults; s1-s4: 0.012-0.014 m, 0.019-0.074 m with the defaults). All three stay off
+by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither help nor hurt (0.034 m,
+0.40 deg against 0.030 m, 0.37 deg).
 """
 
 from __future__ import annotations
@@ -807,7 +808,7 @@ class ParticleFilterSlam(Slam):
         vals = win[:, NHIT : SY + 1].transpose(0, 2, 3, 1)[pi, iy, ix] if p.subcell else None
         sides = free_sides(win[:, MLO] < 0.0, pi, iy, ix)
         return NearestPointField(points_field(occ, pi, iy, ix, vals, threads, sides), origin, p.delta,
-                                 along=p.wallAlong if p.subcell and p.wallAlong > 0 else None)
+                                 along=p.wallAlong or None)
 
     def _pool_field(self, tx0: int, ty0: int, tx1: int, ty1: int, threads: int) -> NearestPointField:
         """:meth:`_field` of every particle's window of global tiles [tx0, tx1) x [ty0, ty1), read
@@ -824,7 +825,7 @@ class ParticleFilterSlam(Slam):
         near = points_field(occ, pi, iy, ix, vals, threads, sides)
         return NearestPointField(near, org_of(tx0, ty0, p.delta), p.delta,
                                  sided=p.freeSide or (p.sameSide and p.subcell),
-                                 along=p.wallAlong if p.freeSide and p.subcell and p.wallAlong > 0 else None)
+                                 along=p.wallAlong or None)
 
     def _stages(self) -> list[tuple[float, float, float, int]]:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
