@@ -101,3 +101,21 @@ def heading_changes(p: np.ndarray, threshold_deg: float = 10.0) -> int:
     h = np.arctan2(d[:, 1], d[:, 0])
     dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
     return int(np.sum(dh > math.radians(threshold_deg)))
+
+
+def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
+    """The area (m^2) of the symmetric difference between the cells' union and ``area``.
+
+    GEOS's floating-point overlay can drop a hole from the union of many cells that meet around
+    it (random_1000_h20's monotone cells lost a 5.2 m^2 hole, no cell covering it), so a
+    mismatch above ``rel_tol`` of the area is measured again with snap rounding on a grid of
+    1e-11 of the area's extent, which is robust; the smaller of the two is returned.
+    """
+    cells = list(cells)
+    diff = float(shapely.union_all(cells).symmetric_difference(area).area)
+    if diff <= rel_tol * area.area:
+        return diff
+    x0, y0, x1, y1 = area.bounds
+    grid = 1e-11 * max(x1 - x0, y1 - y0, abs(x0), abs(y0), abs(x1), abs(y1))
+    snapped = shapely.union_all(cells, grid_size=grid)
+    return min(diff, float(snapped.symmetric_difference(area).area))

@@ -13,6 +13,7 @@ from shapely.ops import nearest_points
 
 from covplan.area import PreparedArea, prepare_area
 from covplan.errors import GeometryError, MissionError, NothingToCover, PlanningError
+from covplan.geometry import partition_mismatch
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
 from covplan.metrics import plan_metrics
 from covplan.mission import Mission, load_mission
@@ -47,12 +48,12 @@ def start_point(mission: Mission, area: Polygon) -> np.ndarray:
 def check_partition(area: Polygon, cells: list[Polygon], rel_tol: float = 1e-9) -> None:
     """Raise PlanningError unless the cells' union is the area and their interiors are disjoint."""
     total = sum(c.area for c in cells)
-    union = shapely.union_all(cells)
     a = area.area
-    if abs(union.symmetric_difference(area).area) > max(rel_tol * a, 1e-12) * 10 or abs(total - a) > 1e-6 * a:
+    diff = partition_mismatch(area, cells, rel_tol)
+    if diff > max(rel_tol * a, 1e-12) * 10 or abs(total - a) > 1e-6 * a:
         raise PlanningError(
             f"the decomposition does not partition the area: cells sum to {total:.6f} m^2, "
-            f"union differs from the area by {union.symmetric_difference(area).area:.3g} m^2 (area {a:.6f})"
+            f"union differs from the area by {diff:.3g} m^2 (area {a:.6f})"
         )
 
 

@@ -8,10 +8,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import shapely
 from shapely.geometry import LineString, Polygon
 
-from covplan.geometry import is_convex
+from covplan.geometry import is_convex, partition_mismatch
 from covplan.interfaces import Decomposer, PlanContext, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 
@@ -22,8 +21,7 @@ def check_partition(area: Polygon, cells: Sequence[Polygon], rel_tol: float = 1e
     for i, c in enumerate(cells):
         assert isinstance(c, Polygon) and c.is_valid and c.area > 0, f"cell {i} is not a valid polygon with area"
     a = area.area
-    union = shapely.union_all(list(cells))
-    diff = union.symmetric_difference(area).area
+    diff = partition_mismatch(area, cells, rel_tol)
     assert diff <= rel_tol * a * 10 + 1e-12, f"union differs from the area by {diff:.3g} m^2 (area {a:.6g})"
     total = sum(c.area for c in cells)
     assert abs(total - a) <= max(rel_tol * a * 10, 1e-9), f"cells sum to {total:.9g} m^2, area is {a:.9g}: overlap"

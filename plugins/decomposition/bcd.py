@@ -157,20 +157,22 @@ def chain_notch(cycle: list[int], pts: np.ndarray, reach: float) -> float:
 
 
 def merge_monotone(cells: list[list[int]], pts: np.ndarray, reach: float, max_notch: float,
-                   jag: float = 0.0) -> list[list[int]]:
+                   jag: float = 0.0, keep_cut: np.ndarray | None = None) -> list[list[int]]:
     """Neighbouring monotone cells (sweep frame) merged while the union stays monotone across the
     slices, smallest first: the boustrophedon pattern sweeps a monotone cell along the slices
     with one segment per line, so a cut the sweep events made where the union needs none (a
     wall's jitter at a split or merge, the cell beside a hole's first vertex) only adds a cell
-    change."""
+    change. A slice through a point flagged in ``keep_cut`` (a steep wall edge's end) stays."""
     areas = {i: abs(_cyc_area(c, pts)) for i, c in enumerate(cells)}
     scale = max(areas.values(), default=1.0) or 1.0
 
     def cost(ids: list[int]) -> float:  # merging always saves the same; smaller parts first
         return 1.0 + abs(_cyc_area(ids, pts)) / scale * 1e-3
 
-    def accept(m: list[int], _a: list[int], _b: list[int]) -> bool:
+    def accept(m: list[int], a: list[int], b: list[int]) -> bool:
         if not x_monotone(m, pts, jag):
+            return False
+        if keep_cut is not None and keep_cut[list(set(a) & set(b))].any():
             return False
         return chain_notch(m, pts, reach) <= max_notch
 
@@ -420,7 +422,8 @@ class BCD(Decomposer):
         world = self._world(p, pts, c, s)
         if merged:
             w = context.coverage_width
-            cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, Boustrophedon.monotone_jag * w)
+            cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, Boustrophedon.monotone_jag * w,
+                                   self._steep_vertices(pts, nxt, context.spacing))
         if convex:
             pattern, spacing, width = context.pattern, context.spacing, context.coverage_width
 
@@ -438,6 +441,30 @@ class BCD(Decomposer):
                 cells = greedy_merge(cells, world, cost, 2 * context.spacing, max_concavity=tol)
         cells = order_cells(cells, world, np.asarray(context.start, dtype=float).reshape(2))
         return [Polygon(world[cyc]) for cyc in cells]
+
+    #: ``monotone_merged`` keeps the slices at both ends of a wall edge within this angle of the
+    #: slices (degrees; the pattern's ``follow_side_deg``) and at least ``steep_min_len`` spacings
+    #: long: inside a merged cell such an edge lies beside a line that passes it and leaves a wedge
+    #: up to a swath wide (a hole's side), as a cell's side the pattern follows it. Over the bench's
+    #: 48 areas at its width (both monotone_merged rows) the bar is met on 88 rows instead of 84;
+    #: random_100_h5 shared grid 1.154 (coverage 0.9947) -> 1.139 (0.9957), random_1000_h20 1.230
+    #: (0.9921) -> 1.207 (0.9925)
+    steep_cut_deg = 10.0
+    steep_min_len = 0.5
+
+    def _steep_vertices(self, pts: np.ndarray, nxt: np.ndarray, spacing: float) -> np.ndarray:
+        """Which points (sweep frame, the area's vertices first) end a steep wall edge
+        (:attr:`steep_cut_deg`): merges across a slice through one are refused."""
+        keep = np.zeros(len(pts), dtype=bool)
+        if self.steep_cut_deg <= 0:
+            return keep
+        n = len(nxt)
+        d = pts[nxt] - pts[:n]
+        steep = (np.abs(d[:, 0]) <= math.tan(math.radians(self.steep_cut_deg)) * np.abs(d[:, 1])) & (
+            np.hypot(d[:, 0], d[:, 1]) >= self.steep_min_len * spacing)
+        keep[np.flatnonzero(steep)] = True
+        keep[nxt[steep]] = True
+        return keep
 
     # ----- the automatic direction ------------------------------------------------------------
 

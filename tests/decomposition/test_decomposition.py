@@ -85,8 +85,6 @@ def assert_partition(area: Polygon, cells: list[Polygon], name: str, opts: dict,
     check_partition(area, cells)  # union == area (1e-9 relative), areas sum to the area
     total = sum(c.area for c in cells)
     assert abs(total - area.area) <= 1e-9 * area.area + 1e-12
-    union = shapely.union_all(cells)
-    assert union.symmetric_difference(area).area <= 1e-9 * area.area + 1e-12
     # pairwise interiors disjoint: with the sums equal, any overlap would leave a hole elsewhere;
     # check directly on neighbours too (cheap with an STRtree)
     tree = shapely.STRtree(cells)
