@@ -13,7 +13,8 @@ with the pip peers ``trajgenpy`` (ETH polygon_coverage_planning's BCD + sweeps) 
    modified_tsp, in_order above ``--tsp-max-cells`` cells) and the visibility transit; each
    decomposition also with ``merge_concavity: 0.02`` (nearly convex cells), bcd with
    ``cells: monotone_merged``, and bcd (default and monotone_merged cells) with the pattern's
-   ``line_grid: shared`` (``--no-merged`` skips these non-default rows).
+   ``line_grid: shared``, and those two shared-grid rows with the pattern's gap spurs up to
+   coverage 0.996 (``gap_spurs_to``) (``--no-merged`` skips these non-default rows).
    Peers run in a child process each (a crash or a hang is reported, not fatal): trajgenpy's
    cells are joined in its order, each swept path entered at its nearer end, by covplan's
    visibility transit; coverage-path-planner plans its whole route itself (lines pattern at the
@@ -58,12 +59,16 @@ from covplan.plugins import default_registry  # noqa: E402
 
 SYNTHETIC = [(10, 0), (10, 1), (100, 0), (100, 5), (1000, 0), (1000, 20)]
 METHODS = [("bcd", {}), ("msa_ear_clip", {})]
+#: the gap spurs' coverage target in the rows that set one: the bar (0.995) and a margin
+GAP_TARGET = 0.996
 #: options off by default, next to the defaults: the nearly convex merge, bcd's merged monotone
 #: cells (what they buy on jagged walls) and the boustrophedon's shared line grid on bcd's cells. A
 #: row's options are the decomposition's, except "pattern": the boustrophedon's (:func:`split_opts`)
 MERGED = [("bcd", {"merge_concavity": 0.02}), ("msa_ear_clip", {"merge_concavity": 0.02}),
           ("bcd", {"cells": "monotone_merged"}), ("bcd", {"pattern": {"line_grid": "shared"}}),
-          ("bcd", {"cells": "monotone_merged", "pattern": {"line_grid": "shared"}})]
+          ("bcd", {"cells": "monotone_merged", "pattern": {"line_grid": "shared"}}),
+          ("bcd", {"pattern": {"line_grid": "shared", "gap_spurs_to": GAP_TARGET}}),
+          ("bcd", {"cells": "monotone_merged", "pattern": {"line_grid": "shared", "gap_spurs_to": GAP_TARGET}})]
 PEERS = ["trajgenpy", "coverage-path-planner"]
 PEER_TIMEOUT_S = 300
 

@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 from shapely.geometry import Polygon
 
-from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Visit
+from covplan.types import CellPattern, Health, Odometry, Pose2D, Scan, Segment, Visit
 
 if TYPE_CHECKING:
     from covplan.grid import OccupancyGrid
@@ -83,6 +83,13 @@ class PatternPlanner(Plugin):
         edge shared with another cell, never over a wall, and the path keeps ``clearance`` (the
         robot's radius) from walls.
         """
+
+    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0
+                 ) -> list[Segment]:
+        """A last pass over the whole stitched route (default: none): what no single cell's
+        pattern sees, such as the gaps between cells' sweeps, measured on the route's swath. The
+        result must start and end where ``segments`` do and stay ``clearance`` inside ``area``."""
+        return segments
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """The length of the cell's pattern (sweeps plus turns); used by merge criteria."""

@@ -134,6 +134,7 @@ def plan_area(
         for kind, pts in pat.variant_segments(v.variant):
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
+    segments = pattern.touch_up(segments, area, width, clearance)
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=lineless + notes)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}

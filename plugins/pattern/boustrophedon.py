@@ -13,7 +13,8 @@ from shapely.geometry.polygon import orient
 
 from covplan.geometry import msa_direction, ring_coords, rotate_points
 from covplan.interfaces import Options, PatternPlanner
-from covplan.types import CellPattern
+from covplan.types import CellPattern, Segment
+from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
 
 
 class BoustrophedonParams(Options):
@@ -87,6 +88,16 @@ class BoustrophedonParams(Options):
         "running on past the shared edges sweep it, and a visit to it can cost a long transit "
         "(heidelberg_corridors' 0.06 m junction slivers: 29 m, efficiency 1.469 -> 1.286); at worst it "
         "leaves half a swath squared unswept; 0: never",
+    )
+    gap_spurs_to: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="coverage the whole route must reach: after stitching, out-and-back spurs from the "
+        "route into the largest pieces its swath left unswept (the wedges beside walls nearly along the "
+        "sweeps, the strips between cells at a hole's side), the most area per metre first, until the "
+        "coverage ratio reaches this (e.g. 0.996); None: off. A spur sweeps at most half a swath per "
+        "metre, so this lengthens the path relative to coverage: for a coverage a mission requires",
     )
     corner_cuts: bool = Field(
         True,
@@ -1167,6 +1178,25 @@ class Boustrophedon(PatternPlanner):
             if (cuts > 0).any():
                 return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
         return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
+
+    #: gap spurs: pieces under this many swaths squared are left; a spur is at most this many
+    #: swaths long and runs this share of a half swath off the walls (its swath grazes them)
+    gap_spur_min_piece = 0.02
+    gap_spur_reach = 4.0
+    gap_spur_graze = 0.1
+
+    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0
+                 ) -> list[Segment]:
+        """Gap spurs (``gap_spurs_to``): see :mod:`covplan_plugins.pattern.gap_spurs`."""
+        target = self.params.gap_spurs_to
+        if target is None or not segments:
+            return segments
+        inset = max(width / 2.0, clearance)
+        inner = self._inner(area, inset, True)
+        loose = self._inner(area, max(clearance, inset * (1.0 - self.gap_spur_graze)), True)
+        spurs = choose_gap_spurs(segments, area, inner, loose, width, target,
+                                 self.gap_spur_min_piece * width**2, self.gap_spur_reach * width)
+        return insert_spurs(segments, spurs)
 
     @staticmethod
     def _safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float, reach_back: bool = False
