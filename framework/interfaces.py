@@ -84,11 +84,13 @@ class PatternPlanner(Plugin):
         robot's radius) from walls.
         """
 
-    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0
-                 ) -> list[Segment]:
+    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0,
+                 region: Polygon | None = None) -> list[Segment]:
         """A last pass over the whole stitched route (default: none): what no single cell's
-        pattern sees, such as the gaps between cells' sweeps, measured on the route's swath. The
-        result must start and end where ``segments`` do and stay ``clearance`` inside ``area``."""
+        pattern sees, such as the gaps between cells' sweeps, measured on the route's swath.
+        ``region`` is what the route is to cover (default the area: a re-plan that left out
+        cells already covered passes the cells it kept). The result must start and end where
+        ``segments`` do and stay ``clearance`` inside ``area``."""
         return segments
 
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:

@@ -134,7 +134,9 @@ def plan_area(
         for kind, pts in pat.variant_segments(v.variant):
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
-    segments = pattern.touch_up(segments, area, width, clearance)
+    # what the route is to cover: a re-plan's kept cells, else the area
+    region = area if keep_cell is None else shapely.union_all(cells)
+    segments = pattern.touch_up(segments, area, width, clearance, region)
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=lineless + notes)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}

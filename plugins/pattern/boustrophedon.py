@@ -1185,16 +1185,17 @@ class Boustrophedon(PatternPlanner):
     gap_spur_reach = 4.0
     gap_spur_graze = 0.1
 
-    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0
-                 ) -> list[Segment]:
-        """Gap spurs (``gap_spurs_to``): see :mod:`covplan_plugins.pattern.gap_spurs`."""
+    def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0,
+                 region: Polygon | None = None) -> list[Segment]:
+        """Gap spurs (``gap_spurs_to``) into ``region`` (default the area): see
+        :mod:`covplan_plugins.pattern.gap_spurs`."""
         target = self.params.gap_spurs_to
         if target is None or not segments:
             return segments
         inset = max(width / 2.0, clearance)
         inner = self._inner(area, inset, True)
         loose = self._inner(area, max(clearance, inset * (1.0 - self.gap_spur_graze)), True)
-        spurs = choose_gap_spurs(segments, area, inner, loose, width, target,
+        spurs = choose_gap_spurs(segments, area if region is None else region, inner, loose, width, target,
                                  self.gap_spur_min_piece * width**2, self.gap_spur_reach * width)
         return insert_spurs(segments, spurs)
 

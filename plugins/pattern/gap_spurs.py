@@ -153,17 +153,17 @@ def best_spur(piece: Polygon, inner, loose, a, b, tree, width: float, max_reach:
     return Spur(int(idx[bi[k]]), float(t[bi[k]]), bases[bi[k]].copy(), tips[ti[k]].copy(), float(gain[k]))
 
 
-def choose_gap_spurs(segments: list[Segment], area: Polygon, inner, loose, width: float, target: float,
+def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, width: float, target: float,
                      min_piece: float, max_reach: float) -> list[Spur]:
-    """Spurs, best unswept area per metre first, until the route's coverage of ``area`` reaches
-    ``target`` (or no piece of at least ``min_piece`` m^2 has a spur). ``inner``: where tips may
-    lie (the area shrunk by half a swath); ``loose``: where a spur may run. The pieces are scored
-    largest first, as many as hold thrice the area still needed."""
+    """Spurs, best unswept area per metre first, until the route's coverage of ``region`` (what
+    it is to cover) reaches ``target`` (or no piece of at least ``min_piece`` m^2 has a spur).
+    ``inner``: where tips may lie (the area shrunk by half a swath); ``loose``: where a spur may
+    run. The pieces are scored largest first, as many as hold thrice the area still needed."""
     a, b, _ = route_edges(segments)
     if not len(a):
         return []
-    unswept = Unswept(area.difference(swath(np.vstack([a, b[-1:]]), width)))
-    need = target * area.area - (area.area - unswept.area)
+    unswept = Unswept(region.difference(swath(np.vstack([a, b[-1:]]), width)))
+    need = target * region.area - (region.area - unswept.area)
     if need <= 0:
         return []
     tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))

@@ -121,3 +121,30 @@ def test_the_bench_random_areas_reach_the_target_on_merged_monotone_cells(regist
     assert f["coverage_ratio"] >= 0.996
     assert f["outside_ratio"] <= 0.005
     assert area.buffer(1e-6).covers(LineString(p.path))
+
+
+def test_a_replan_spurs_only_into_the_cells_it_kept(registry, monkeypatch):
+    """With ``keep_cell`` (an online re-plan leaving out what is covered) the spurs chase the kept
+    cells' gaps, never the dropped cells."""
+    area = room_with_tilted_hole()
+    monkeypatch.setattr(BCD, "steep_cut_deg", 0.0)
+
+    def left_half(cell: Polygon) -> bool:
+        return cell.centroid.x < 20.0
+
+    def run(**pattern):
+        return plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
+                         pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", **pattern)),
+                         stitcher=registry.get("stitching", "modified_tsp").cls(),
+                         transit=registry.get("transit", "visibility").cls(), spacing=WIDTH, width=WIDTH,
+                         keep_cell=left_half)
+
+    before, after = run(), run(gap_spurs_to=0.999)
+    kept = shapely.union_all(after.cells)
+    assert before.cells and all(c.centroid.x < 20.0 for c in after.cells)
+    spurs = [s for s in after.segments if len(s.points) == 3 and np.allclose(s.points[0], s.points[2])]
+    assert spurs
+    for s in spurs:
+        assert kept.buffer(WIDTH).covers(shapely.Point(s.points[1]))
+    cov = coverage_figures(after.path, kept, WIDTH)["coverage_ratio"]
+    assert cov > coverage_figures(before.path, kept, WIDTH)["coverage_ratio"]
