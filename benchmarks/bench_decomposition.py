@@ -296,6 +296,13 @@ def n_vertices(area: Polygon) -> int:
     return len(area.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in area.interiors)
 
 
+def reachable_share(area: Polygon, width: float) -> float:
+    """The share of the area a swath-wide disc inside it reaches (the area opened by half the
+    width): under 1 where passages are narrower than the swath, which the coverage bar exempts."""
+    opened = area.buffer(-width / 2.0).buffer(width / 2.0)
+    return float(opened.area / area.area) if area.area > 0 else 0.0
+
+
 def bench_plans(args, registry) -> list[dict]:
     areas = [(fid, a) for fid, a in real_areas()]
     if args.quick:
@@ -309,6 +316,7 @@ def bench_plans(args, registry) -> list[dict]:
     print(header())
     for fid, area in areas:
         width = width_for(area)
+        reach = reachable_share(area, width)
         label = f"{fid.split(':')[-1][:22]} ({n_vertices(area)}/{len(area.interiors)}, {width:.2f})"
         for name, opts in METHODS + ([] if args.no_merged else MERGED):
             tag = row_tag(name, opts)
@@ -320,7 +328,7 @@ def bench_plans(args, registry) -> list[dict]:
             except Exception as exc:  # noqa: BLE001
                 r = {"error": f"{type(exc).__name__}: {str(exc)[:80]}"}
             print(row(label, "covplan " + tag, r), flush=True)
-            results.append({"area": fid, "planner": "covplan " + tag, "width": width, **r})
+            results.append({"area": fid, "planner": "covplan " + tag, "width": width, "reachable": reach, **r})
         for peer in peers:
             r = {"error": missing[peer]} if missing[peer] else run_peer(peer, area, width)
             print(row(label, peer, r), flush=True)
@@ -371,11 +379,13 @@ def covplan_vs_peers(by_area: dict[str, dict[str, dict]]) -> None:
         best += mine <= peer + 1e-12
         bar_best += mine_bar <= peer + 1e-12
         if mine_bar > peer + 1e-12:
-            behind.append((area, mine_bar, peer))
+            behind.append((area, mine_bar, peer, min(r.get("reachable", 1.0) for r in ours)))
     print(f"\ncovplan (its best row) vs the peers: best efficiency on {best} of {len(by_area)} areas, "
           f"{bar_best} with a row that meets the bar")
-    for area, mine, peer in behind:
+    for area, mine, peer, reach in behind:
         gap = f"{100 * (mine / peer - 1):+.1f} %" if math.isfinite(mine) else "no row meets the bar"
+        if reach < 0.995:
+            gap += f" (passages narrower than the swath: a swath-wide disc reaches {100 * reach:.1f} % of it)"
         print(f"  {area.split(':')[-1][:34]:<34} covplan {mine:7.3f}  peer {peer:7.3f}  {gap}")
 
 

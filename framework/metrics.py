@@ -13,8 +13,9 @@ from covplan.types import Plan
 SWATH_PIECE = 32
 
 
-def swath(path: np.ndarray, width: float):
-    """The area swept by a path: the polyline buffered by half the width, flat caps.
+def swath(path: np.ndarray, width: float, quad_segs: int = 16):
+    """The area swept by a path: the polyline buffered by half the width, flat caps (arcs of
+    ``quad_segs`` segments per quarter circle: fewer give a quicker estimate, never larger).
 
     Buffered in pieces of :data:`SWATH_PIECE` segments with a disc at every joint (the round
     join there) and united: the same region as one buffer of the whole polyline, to the arcs'
@@ -23,18 +24,18 @@ def swath(path: np.ndarray, width: float):
     """
     p = np.asarray(path, dtype=float)
     if len(p) < 2:
-        return Point(p[0]).buffer(width / 2.0)
+        return Point(p[0]).buffer(width / 2.0, quad_segs=quad_segs)
     if len(p) <= SWATH_PIECE + 1:
-        return LineString(p).buffer(width / 2.0, cap_style="flat")
+        return LineString(p).buffer(width / 2.0, quad_segs=quad_segs, cap_style="flat")
     cut = np.r_[np.arange(0, len(p) - 1, SWATH_PIECE), len(p) - 1]
     rows = np.concatenate([np.arange(a, b + 1) for a, b in zip(cut[:-1], cut[1:], strict=True)])
     which = np.repeat(np.arange(len(cut) - 1), np.diff(cut) + 1)
     # quad_segs as the method's default (the vectorised function's is 8)
-    pieces = shapely.buffer(shapely.linestrings(p[rows], indices=which), width / 2.0, quad_segs=16, cap_style="flat")
+    pieces = shapely.buffer(shapely.linestrings(p[rows], indices=which), width / 2.0, quad_segs=quad_segs, cap_style="flat")
     bad = ~shapely.is_valid(pieces)
     if bad.any():  # GEOS can return a self-intersecting buffer of a long zigzag piece
         pieces[bad] = shapely.make_valid(pieces[bad])
-    joints = shapely.buffer(shapely.points(p[cut[1:-1]]), width / 2.0, quad_segs=16)
+    joints = shapely.buffer(shapely.points(p[cut[1:-1]]), width / 2.0, quad_segs=quad_segs)
     return shapely.union_all(np.concatenate([pieces, joints]))
 
 

@@ -162,7 +162,8 @@ def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, wid
     a, b, _ = route_edges(segments)
     if not len(a):
         return []
-    unswept = Unswept(region.difference(swath(np.vstack([a, b[-1:]]), width)))
+    # arcs of 4 segments a quarter: the estimate is quicker and never over the metric's swath
+    unswept = Unswept(region.difference(swath(np.vstack([a, b[-1:]]), width, quad_segs=4)))
     need = target * region.area - (region.area - unswept.area)
     if need <= 0:
         return []
@@ -219,7 +220,7 @@ def insert_spurs(segments: list[Segment], spurs: list[Spur], kind: str = "turn")
             out.append(seg)
             continue
         p = np.asarray(seg.points, dtype=float)
-        start = 0
+        first, start = len(out), 0
         head = [p[0]]
         for j, _t, s in sorted(by_seg[k], key=lambda x: (x[0], x[1])):
             head.extend(p[start + 1: j + 1])
@@ -230,7 +231,8 @@ def insert_spurs(segments: list[Segment], spurs: list[Spur], kind: str = "turn")
             head = [s.base]
         head.extend(p[start + 1:])
         out.append(Segment(seg.kind, np.array(head), seg.cell))
-    return [s for s in (_dedup(x) for x in out) if len(s.points) >= 2]
+        out[first:] = [x for x in (_dedup(x) for x in out[first:]) if len(x.points) >= 2]
+    return out
 
 
 def _dedup(seg: Segment) -> Segment:
