@@ -156,6 +156,9 @@ def validate_polygon(poly: Polygon) -> None:
         if poly.area <= 0:
             raise GeometryError("the area has zero area (collinear or repeated vertices)")
         return
+    _check_ring_area("the boundary", poly.exterior)
+    for i, r in enumerate(poly.interiors):
+        _check_ring_area(f"hole {i}", r)
     reason = explain_validity(poly)
     outer = Polygon(poly.exterior)
     if not outer.is_valid:
@@ -172,16 +175,45 @@ def validate_polygon(poly: Polygon) -> None:
     for i, h in enumerate(holes):
         if not h.is_valid:
             raise GeometryError(f"hole {i} is not a simple polygon: {explain_validity(h)}")
-        if h.area <= 0:
-            raise GeometryError(f"hole {i} has zero area")
         if not outer.contains(h):
             kind = "outside" if not outer.intersects(h) else "not entirely inside"
-            raise GeometryError(f"hole {i} is {kind} the boundary; set area.repair: true to clip it")
+            raise GeometryError(
+                f"hole {i} is {kind} the boundary ({_outside_part(h, outer)}); set area.repair: true to clip it"
+            )
     for i in range(len(holes)):
         for j in range(i + 1, len(holes)):
-            if holes[i].intersection(holes[j]).area > 0 or holes[i].crosses(holes[j]):
-                raise GeometryError(f"holes {i} and {j} overlap; merge them or set area.repair: true")
+            common = holes[i].intersection(holes[j])
+            if common.area > 0:
+                q = common.representative_point()
+                raise GeometryError(
+                    f"holes {i} and {j} overlap (around ({q.x:g}, {q.y:g}), {common.area:g} m^2); "
+                    "merge them or set area.repair: true"
+                )
     raise GeometryError(f"the area is not a valid polygon: {reason}; set area.repair: true to fix it")
+
+
+def _check_ring_area(name: str, ring) -> None:
+    """Reject a ring whose vertices are all collinear or repeated: GEOS calls that a
+    self-intersection, which sends the user looking for crossing edges that are not there."""
+    pts = np.unique(np.asarray(ring.coords)[:-1], axis=0)
+    scale = max(1.0, float(np.ptp(pts, axis=0).max()))
+    if len(pts) < 3 or shapely.MultiPoint(pts).convex_hull.area <= 1e-12 * scale**2:
+        a, b = pts[0], pts[-1]  # sorted lexicographically: the two ends of the line
+        raise GeometryError(
+            f"{name} has zero area: its {len(ring.coords) - 1} vertices are collinear or repeated "
+            f"(from ({a[0]:g}, {a[1]:g}) to ({b[0]:g}, {b[1]:g}))"
+        )
+
+
+def _outside_part(hole: Polygon, outer: Polygon) -> str:
+    """Where a hole leaves the boundary: its first vertex outside, else a point of the part outside."""
+    pts = np.asarray(hole.exterior.coords)[:-1]
+    out = np.flatnonzero(~shapely.covers(outer, shapely.points(pts)))
+    if len(out):
+        k = int(out[0])
+        return f"its vertex {k} ({pts[k, 0]:g}, {pts[k, 1]:g}) lies outside"
+    q = hole.difference(outer).representative_point()
+    return f"it crosses the boundary around ({q.x:g}, {q.y:g})"
 
 
 def _problem_point(reason: str) -> Point | None:
@@ -195,19 +227,25 @@ def repair_polygon(poly: Polygon) -> tuple[Polygon, list[str]]:
     """``make_valid`` and keep the largest polygon; returns it and what changed."""
     notes = []
     outer = Polygon(poly.exterior)
+    # the area before: the valid reading of the boundary (a bow-tie's two lobes), minus nothing
+    before = poly.area if poly.is_valid else (outer.area if outer.is_valid else make_valid(outer).area)
+    kept = ""
     if not outer.is_valid:
-        outer = _largest(make_valid(outer))
+        pieces = make_valid(outer)
+        outer = _largest(pieces)
+        n_pieces = len(getattr(pieces, "geoms", [pieces]))
+        if n_pieces > 1:
+            kept = f"; the boundary fell into {n_pieces} pieces, kept the largest"
     holes = [_largest(make_valid(Polygon(r))) for r in poly.interiors]
     holes = [h for h in holes if h.area > 0]
     fixed = outer
     if holes:
         fixed = outer.difference(shapely.union_all(holes))
     fixed = _largest(fixed)
-    before, after = poly.area if poly.is_valid else Polygon(poly.exterior).buffer(0).area, fixed.area
     notes.append(
-        f"repaired: {explain_validity(poly)}; area {before:.3f} -> {after:.3f} m^2, "
+        f"repaired: {explain_validity(poly)}; area {before:.3f} -> {fixed.area:.3f} m^2, "
         f"{len(poly.exterior.coords) - 1} -> {len(fixed.exterior.coords) - 1} boundary vertices, "
-        f"{len(poly.interiors)} -> {len(fixed.interiors)} holes"
+        f"{len(poly.interiors)} -> {len(fixed.interiors)} holes{kept}"
     )
     return fixed, notes
 
