@@ -1167,12 +1167,11 @@ class Boustrophedon(PatternPlanner):
             if self.params.spurs and len(lines):
                 spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
                                            0.0 if ghosts is None else self.grid_corner_turn_deg)
-            if len(lines) >= 2 and concave:
+            if len(lines) >= 2:
+                # a non-convex cell's notch, or, in a convex one, a wall that lines run on past a
+                # shared edge end on both sides of (a map's thin obstacle spike), can stand across a turn
                 region = self._inner(area, inset / 10.0, rounded)
-                if ghosts is None:
-                    lines, spurs = self._safe_turns(lines, spurs, region, width)
-                else:
-                    lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=True)
+                lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=ghosts is not None)
         if self.params.corner_cuts and spurs is not None and area is not None and len(lines) >= 2:
             cuts = corner_cut_depths(lines, spurs, width, inner)
             if (cuts > 0).any():

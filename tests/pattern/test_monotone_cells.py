@@ -71,7 +71,7 @@ def test_turns_across_a_notch_are_pulled_back_inside(k):
 def test_without_the_pull_back_a_turn_crosses_the_slot(monkeypatch):
     """The check above is not vacuous: with the ends left where the walls trim them, a turn of
     some variant leaves the room."""
-    monkeypatch.setattr(Boustrophedon, "_safe_turns", staticmethod(lambda lines, spurs, region, width: (lines, spurs)))
+    monkeypatch.setattr(Boustrophedon, "_safe_turns", staticmethod(lambda lines, spurs, region, width, reach_back=False: (lines, spurs)))
     pattern = Boustrophedon(Boustrophedon.Params(angle_deg=90.0)).pattern(SLOT, 0.5, 0.5, 0, SLOT)
     free = SLOT.buffer(1e-6)
     assert not all(free.covers(LineString(pattern.variant(k))) for k in range(4))

@@ -1,0 +1,40 @@
+"""Every real building map in ../shared/data/maps (ROS map_server YAML + PGM/PNG) plans without
+error with both decompositions, from the default start (the largest free component): noisy
+specks, ray-shaped spikes, grey walls read as unknown and furniture as holes included. The
+planner checks the partition itself; here the route stays in the area and the map's holes
+survive. About 2 minutes in all (intel, 3535 vertices and 302 holes, takes 25 s per plan)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from shapely.geometry import LineString
+
+import covplan
+
+REPO = Path(__file__).resolve().parents[2]
+MAPS = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "maps"
+MAP_FILES = sorted(MAPS.glob("*/*.yaml")) if MAPS.is_dir() else []
+#: maps with furniture or pillars inside the free space: their polygons must keep holes
+WITH_HOLES = {"gdc_1n", "gdc_3ne", "intel", "willow", "nav2_tb3_sandbox", "nav2_depot"}
+
+
+@pytest.mark.skipif(not MAP_FILES, reason=f"no maps at {MAPS} (../shared/data/maps is absent)")
+@pytest.mark.parametrize("decomposition", ["bcd", "msa_ear_clip"])
+@pytest.mark.parametrize("map_file", MAP_FILES, ids=lambda p: p.parent.name)
+def test_a_real_map_plans(map_file: Path, decomposition: str) -> None:
+    mission = {"name": map_file.parent.name, "seed": 1, "area": {"file": str(map_file)},
+               "robot": {"plugin": "simulated", "coverage_width": 0.5},
+               "decomposition": {"plugin": decomposition}, "stitching": {"plugin": "modified_tsp"},
+               "transit": {"plugin": "visibility"}, "slam": {"plugin": "odometry"}}
+    plan = covplan.plan(mission)
+    area = plan.area
+    assert area.is_valid and area.area > 10.0
+    if map_file.parent.name in WITH_HOLES:
+        assert len(area.interiors) >= 5
+    assert plan.cells and len(plan.visits) == len(plan.patterns)
+    assert area.buffer(1e-6).covers(LineString(plan.path))
+    # narrow gaps between furniture leave some of a noisy map unswept, but not most of it
+    assert plan.metrics["coverage_ratio"] > 0.85
