@@ -266,10 +266,47 @@ def normalise(poly: Polygon) -> Polygon:
 def simplify(poly: Polygon, tolerance: float) -> Polygon:
     """Topology-preserving Douglas-Peucker; collinear vertices always go."""
     out = shapely.simplify(poly, max(tolerance, 1e-9), preserve_topology=True)
+    if isinstance(out, Polygon) and len(out.interiors) == len(poly.interiors):
+        out = _keep_ring_origins(poly, out, tolerance)
     out = _largest(out) if not isinstance(out, Polygon) else out
     if not out.is_valid:
         out = _largest(make_valid(out))
     return normalise(out)
+
+
+def _keep_ring_origins(raw: Polygon, out: Polygon, tolerance: float) -> Polygon:
+    """Put back each ring's first vertex where GEOS (>= 3.12) dropped it out of tolerance.
+
+    GEOS removes a ring's first vertex when it lies within the tolerance of the chord between its
+    simplified neighbours, without re-checking the vertices already removed beside it: those then
+    lie up to twice the tolerance off (0.17 m at 0.10 m on the shared maps). With the first vertex
+    back, the ring is Douglas-Peucker's with a fixed origin, every input vertex within tolerance.
+    """
+    rings = []
+    changed = False
+    for r_raw, r_out in zip([raw.exterior, *raw.interiors], [out.exterior, *out.interiors], strict=True):
+        a = np.asarray(r_raw.coords)[:-1]
+        b = np.asarray(r_out.coords)[:-1]
+        if (b == a[0]).all(axis=1).any():  # the first vertex is still there: nothing to undo
+            rings.append(b)
+            continue
+        kept = np.isin(a[:, 0] + 1j * a[:, 1], b[:, 0] + 1j * b[:, 1])
+        if not kept[0] and kept.sum() >= 2 and kept.sum() == len(b):  # kept: a subsequence of a
+            after = int(np.argmax(kept))
+            before = len(a) - 1 - int(np.argmax(kept[::-1]))
+            span = np.vstack([a[before:], a[: after + 1]])
+            p, q = a[before], a[after]
+            pq = q - p
+            t = np.clip((span - p) @ pq / max(float(pq @ pq), 1e-300), 0.0, 1.0)
+            if np.hypot(*(span - p - t[:, None] * pq).T).max() > tolerance:
+                kept[0] = True
+                b = a[kept]
+                changed = True
+        rings.append(b)
+    if not changed:
+        return out
+    fixed = Polygon(rings[0], rings[1:])
+    return fixed if fixed.is_valid else out
 
 
 def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> PreparedArea:

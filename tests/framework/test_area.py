@@ -286,23 +286,26 @@ def test_simplification_keeps_a_hole_5cm_from_the_boundary_off_it():
         assert poly.exterior.is_ccw and not poly.interiors[0].is_ccw
 
 
-@pytest.mark.xfail(
-    shapely.geos_version >= (3, 12, 0),
-    strict=True,
-    reason="GEOS >= 3.12 (libgeos/geos#773) drops a polygon ring's first vertex when it lies within "
-    "the tolerance of its neighbours' chord without re-checking the vertices removed beside it, "
-    "which then lie up to twice the tolerance off; covplan.area.simplify does not undo that yet",
-)
-def test_simplification_makes_fewer_vertices_and_stays_within_the_tolerance():
+def _noisy_circle(rng: np.random.Generator, radius: float, n: int) -> np.ndarray:
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    r = radius + rng.uniform(-0.04, 0.04, n)  # noise under the tolerance
+    return np.c_[r * np.cos(t), r * np.sin(t)]
+
+
+def test_simplification_keeps_every_input_vertex_within_the_tolerance():
+    # Douglas-Peucker's bound, also at each ring's first vertex (GEOS >= 3.12 drops it there
+    # without re-checking its neighbours: 0.16 m off at 0.10 m on this ring, unless undone)
     rng = np.random.default_rng(3)
-    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
-    r = 10.0 + rng.uniform(-0.04, 0.04, t.size)  # a noisy circle: noise under the tolerance
-    ring = np.c_[r * np.cos(t), r * np.sin(t)]
-    raw = Polygon(ring)
-    poly = simplify(raw, 0.1)
-    assert poly.is_valid and len(poly.exterior.coords) < len(ring) // 2
-    # every input vertex within the tolerance of the result's boundary (Hausdorff of DP)
-    assert float(shapely.distance(poly.exterior, shapely.points(ring)).max()) <= 0.1 + 1e-9
+    outer, hole = _noisy_circle(rng, 10.0, 400), _noisy_circle(rng, 3.0, 150)
+    raw = Polygon(outer, [hole])
+    for tol in (0.1, 0.05):
+        poly = simplify(raw, tol)
+        assert poly.is_valid and len(poly.interiors) == 1
+        assert len(poly.exterior.coords) < len(outer) // 2 and len(poly.interiors[0].coords) < len(hole)
+        for ring, simplified in ((outer, poly.exterior), (hole, poly.interiors[0])):
+            assert float(shapely.distance(simplified, shapely.points(ring)).max()) <= tol + 1e-12
+        # and only input vertices: Douglas-Peucker never moves one
+        assert _vertices(poly.exterior) <= {(round(x, 9), round(y, 9)) for x, y in outer}
 
 
 def test_zero_tolerance_keeps_every_vertex():
