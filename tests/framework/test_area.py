@@ -216,7 +216,8 @@ def test_repair_fixes_a_bowtie_and_says_what_changed():
     poly = prepared.polygon
     assert poly.is_valid and poly.exterior.is_ccw
     assert poly.area == pytest.approx(BOWTIE_LOBE, rel=1e-9)  # one lobe is kept
-    assert Polygon(BOWTIE).buffer(0).union(Polygon(BOWTIE[::-1]).buffer(0)).covers(poly)
+    lobes = [Polygon([(0, 0), (2, 1.5), (0, 3)]), Polygon([(4, 0), (4, 3), (2, 1.5)])]
+    assert any(poly.symmetric_difference(lobe).area < 1e-9 for lobe in lobes)
     note = next(n for n in prepared.notes if n.startswith("repaired"))
     assert "Self-intersection" in note
     before, after = _area_change(note)
