@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -197,9 +198,15 @@ def prepare(mission: Mission) -> PreparedArea:
         if isinstance(exc, MissionError) and exc.file is not None:
             raise
         key = "polygon" if mission.area.polygon is not None else "file"
-        loc = ("area", key)
+        loc: tuple = ("area", key)
         detail = exc.message if isinstance(exc, MissionError) else str(exc)
-        field = exc.field if isinstance(exc, MissionError) and exc.field else f"area.{key}"
+        field = f"area.{key}"
+        hole = re.match(r"holes? (\d+)", detail)
+        if key == "polygon" and mission.area.holes and hole:
+            # a hole's problem at its own entry: "hole 0 is outside ...", "holes 0 and 2 overlap"
+            loc, field = ("area", "holes", int(hole.group(1))), f"area.holes[{hole.group(1)}]"
+        if isinstance(exc, MissionError) and exc.field:
+            field = exc.field
         raise MissionError(detail, file=mission.source, line=mission.line_of(loc), field=field) from None
 
 

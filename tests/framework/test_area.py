@@ -197,8 +197,8 @@ def test_mission_file_with_a_degenerate_polygon_reports_file_line_and_field(tmp_
 
 def test_mission_file_with_a_hole_outside_reports_the_area_and_the_hole(tmp_path, registry):
     err, _ = _mission_error(tmp_path, registry, SQUARE, [[(20, 20), (22, 20), (22, 22)]])
-    # the hole's problem is located at the area (polygon or holes line), with the hole named
-    assert err.line in (4, 5) and err.field in ("area.polygon", "area.holes")
+    # the hole's problem is located at its own entry, with the hole named
+    assert err.line == 5 and err.field == "area.holes[0]"
     assert "hole 0 is outside the boundary" in err.message and "(20, 20)" in err.message
 
 
