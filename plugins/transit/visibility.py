@@ -32,14 +32,23 @@ from shapely.geometry import Polygon
 
 from covplan.errors import PlanningError
 from covplan.interfaces import Options, TransitPlanner
+from covplan_plugins.transit._blocked import OutsideRaster
 
 _CHUNK = 200_000  # segments per vectorised covers() call (bounds memory)
 _BLOCK = 1 << 20  # pair-matrix elements per block of the vectorised tangent tests
+_RASTER_MIN_SEGMENTS = 50_000  # a batch this large builds the raster's quick "no" (~25 ms) ...
+_RASTER_USE_SEGMENTS = 256  # ... which then serves batches of at least this many
 
 
 class VisibilityParams(Options):
     tolerance: float = Field(
         1e-7, gt=0, description="buffer of the area for the segment tests, as a fraction of its coordinate scale"
+    )
+    raster: bool = Field(
+        True,
+        description="once a batch of 50 000 segments is tested, reject segments through a pixel wholly "
+        "outside the area before the exact test (the same graph, fewer GEOS calls: the intel map's "
+        "540 000 vertex pairs, prepare 6.9 -> 1.0 s)",
     )
 
 
@@ -125,6 +134,7 @@ class Visibility(TransitPlanner):
         tol = self.params.tolerance * scale
         self._free = area.buffer(tol, join_style="mitre")
         shapely.prepare(self._free)
+        self._raster: OutsideRaster | None = None
         self._v, self._prv, self._nxt = reflex_vertices(area)
         m = len(self._v)
         x0, y0, x1, y1 = area.bounds
@@ -150,11 +160,18 @@ class Visibility(TransitPlanner):
         return len(self._graph[0]) // 2
 
     def _segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Vectorised: does each segment a[i]-b[i] lie in the (buffered) area?"""
+        """Vectorised: does each segment a[i]-b[i] lie in the (buffered) area? Segments through a
+        pixel wholly outside it (:class:`OutsideRaster`, on large areas) are not; the rest get
+        the exact test."""
         out = np.zeros(len(a), dtype=bool)
-        for s in range(0, len(a), _CHUNK):
-            seg = np.stack([a[s : s + _CHUNK], b[s : s + _CHUNK]], axis=1)
-            out[s : s + _CHUNK] = shapely.covers(self._free, shapely.linestrings(seg))
+        todo = np.arange(len(a))
+        if self._raster is None and self.params.raster and len(a) >= _RASTER_MIN_SEGMENTS:
+            self._raster = OutsideRaster(self.area)  # built once a batch is worth it (~25 ms)
+        if self._raster is not None and len(a) >= _RASTER_USE_SEGMENTS:
+            todo = todo[~self._raster.blocked(a, b)]
+        for s in range(0, len(todo), _CHUNK):
+            k = todo[s : s + _CHUNK]
+            out[k] = shapely.covers(self._free, shapely.linestrings(np.stack([a[k], b[k]], axis=1)))
         return out
 
     def _points_to_vertices(
