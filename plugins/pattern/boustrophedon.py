@@ -617,11 +617,12 @@ def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
     return bool(shapely.intersects(LineString(s), LineString(t)))
 
 
-def _seg_dist(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances of points (m, 2) to the segment a-b."""
+def _seg_dists(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (k, m, 2) to the segments a[k]-b[k]: (k, m)."""
     d = b - a
-    t = np.clip(((pts - a) @ d) / max(float(d @ d), 1e-24), 0.0, 1.0)
-    return np.hypot(*(pts - (a + t[:, None] * d)).T)
+    dd = np.maximum(np.einsum("ki,ki->k", d, d), 1e-24)
+    t = np.clip(np.einsum("kmi,ki->km", pts - a[:, None], d) / dd[:, None], 0.0, 1.0)
+    return np.hypot(*(pts - (a[:, None] + t[..., None] * d[:, None])).transpose(2, 0, 1))
 
 
 def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner) -> np.ndarray:
@@ -632,42 +633,49 @@ def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner)
     straight line (the turn then passes the end: its swath sweeps the end's disc and, within
     half a swath of the turn, the line's last piece on the turn's side); the piece's swath on the
     spur's side must lie within half a swath of the diagonal, and the diagonal inside ``inner``.
-    Tried at 1/2, 3/8, 1/4 and 1/8 of a swath; shape (n, 2, 2)."""
+    Tried at 1/2, 3/8, 1/4 and 1/8 of a swath, every spur at once; shape (n, 2, 2)."""
     n = len(lines)
     depth = np.zeros((n, 2, 2))
     if n < 2 or spurs is None:
         return depth
     h = width / 2.0
     tol = 1e-9 * (1.0 + width)
-    for i, e, side in np.argwhere(~np.isnan(spurs[:, :, :, 0])):
-        j = i + 1 if side == 0 else i - 1
-        if not 0 <= j < n:
+    i, e, side = np.argwhere(~np.isnan(spurs[:, :, :, 0])).T
+    j = np.where(side == 0, i + 1, i - 1)
+    ok = (j >= 0) & (j < n)
+    i, e, side, j = i[ok], e[ok], side[ok], j[ok]
+    p, s, t = lines[i, e], spurs[i, e, side], lines[j, e]
+    ln = np.hypot(*(lines[i, 1] - lines[i, 0]).T)
+    ds, dt = s - p, t - p
+    ls, lt = np.hypot(*ds.T), np.hypot(*dt.T)
+    ok = (ls >= 1e-9 * width) & (lt >= 1e-9 * width) & (ln >= 1e-9)
+    ok &= np.abs(ds[:, 0] * dt[:, 1] - ds[:, 1] * dt[:, 0]) <= 1e-6 * width * lt
+    ok &= np.einsum("ki,ki->k", ds, dt) < 0
+    i, e, side, j, p, s, t, ln = i[ok], e[ok], side[ok], j[ok], p[ok], s[ok], t[ok], ln[ok]
+    if not len(i):
+        return depth
+    u = (lines[i, 1 - e] - p) / ln[:, None]
+    nrm = np.column_stack([-u[:, 1], u[:, 0]])
+    nrm[np.einsum("ki,ki->k", nrm, t - p) < 0] *= -1.0
+    todo = np.ones(len(i), dtype=bool)
+    for f in (0.5, 0.375, 0.25, 0.125):
+        a = f * width
+        k = np.flatnonzero(todo & (a <= 0.45 * ln))
+        if not len(k):
             continue
-        p, s, t = lines[i, e], spurs[i, e, side], lines[j, e]
-        ln = float(np.hypot(*(lines[i, 1] - lines[i, 0])))
-        ds, dt = s - p, t - p
-        ls, lt = float(np.hypot(*ds)), float(np.hypot(*dt))
-        if ls < 1e-9 * width or lt < 1e-9 * width or ln < 1e-9:
+        q = p[k] + a * u[k]
+        hn = h * nrm[k]
+        turn_side = np.stack([q, p[k], q + hn, p[k] + hn], axis=1)
+        spur_side = np.stack([q, p[k], q - hn, p[k] - hn], axis=1)
+        fits = ((_seg_dists(turn_side, s[k], t[k]) <= h + tol).all(axis=1)
+                & (_seg_dists(spur_side, q, s[k]) <= h + tol).all(axis=1))
+        k, q = k[fits], q[fits]
+        if not len(k):
             continue
-        if abs(ds[0] * dt[1] - ds[1] * dt[0]) > 1e-6 * width * lt or ds @ dt >= 0:
-            continue
-        u = (lines[i, 1 - e] - p) / ln
-        nrm = np.array([-u[1], u[0]])
-        if nrm @ dt < 0:
-            nrm = -nrm
-        for f in (0.5, 0.375, 0.25, 0.125):
-            a = f * width
-            if a > 0.45 * ln:
-                continue
-            q = p + a * u
-            turn_side = np.stack([q, p, q + h * nrm, p + h * nrm])
-            spur_side = np.stack([q, p, q - h * nrm, p - h * nrm])
-            if (_seg_dist(turn_side, s, t) > h + tol).any() or (_seg_dist(spur_side, q, s) > h + tol).any():
-                continue
-            if not inner.covers(LineString([q, s])):
-                continue
-            depth[i, e, side] = a
-            break
+        inside = shapely.covers(inner, shapely.linestrings(np.stack([q, s[k]], axis=1)))
+        k = k[inside]
+        depth[i[k], e[k], side[k]] = a
+        todo[k] = False
     return depth
 
 
