@@ -105,6 +105,31 @@ class Unswept:
         return before - float(shapely.area(self.parts[pi]).sum())
 
 
+#: candidates kept after the sampled score (then those inside the area: the exact score's)
+ROUGH_KEEP = 32
+EXACT_KEEP = 8
+#: points sampled in a piece for the first score
+SAMPLES = 150
+
+
+def sampled_gains(piece: Polygon, a: np.ndarray, b: np.ndarray, width: float) -> np.ndarray:
+    """What each spur a[k]-b[k] sweeps of ``piece``, estimated from a grid of about
+    :data:`SAMPLES` points in it: those within half a swath of the segment, times a point's share."""
+    x0, y0, x1, y1 = piece.bounds
+    step = max(np.sqrt(piece.area / SAMPLES), 0.02 * width)
+    gx, gy = np.meshgrid(np.arange(x0 + step / 2, x1, step), np.arange(y0 + step / 2, y1, step))
+    q = np.column_stack([gx.ravel(), gy.ravel()])
+    q = q[shapely.contains_xy(piece, q[:, 0], q[:, 1])]
+    if not len(q):
+        q = np.array([[piece.representative_point().x, piece.representative_point().y]])
+    d = b - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    t = np.clip(((q[None, :, :] - a[:, None, :]) * d[:, None, :]).sum(axis=2) / dd[:, None], 0.0, 1.0)
+    gap = q[None, :, :] - (a[:, None, :] + t[..., None] * d[:, None, :])
+    near = (gap * gap).sum(axis=2) <= (0.5 * width) ** 2
+    return near.sum(axis=1) * (piece.area / len(q))
+
+
 def _largest_polygon(geom) -> Polygon | None:
     polys = [g for g in shapely.get_parts(geom) if g.geom_type == "Polygon" and not g.is_empty]
     return max(polys, key=lambda g: g.area) if polys else None
@@ -141,11 +166,15 @@ def best_spur(piece: Polygon, inner, loose, a, b, tree, width: float, max_reach:
     if not ok.any():
         return None
     bi, ti, seg_a, seg_b, length = bi[ok], ti[ok], seg_a[ok], seg_b[ok], length[ok]
+    # a first score from points sampled in the piece, then the exact one for the best few
+    rough = sampled_gains(piece, seg_a, seg_b, width) / length
+    order = np.argsort(-rough, kind="stable")[:ROUGH_KEEP]
+    bi, ti, seg_a, seg_b, length = bi[order], ti[order], seg_a[order], seg_b[order], length[order]
     lines = shapely.linestrings(np.stack([seg_a, seg_b], axis=1))
     inside = shapely.covers(loose, lines)
     if not inside.any():
         return None
-    bi, ti, lines, length = bi[inside], ti[inside], lines[inside], length[inside]
+    bi, ti, lines, length = bi[inside][:EXACT_KEEP], ti[inside][:EXACT_KEEP], lines[inside][:EXACT_KEEP], length[inside][:EXACT_KEEP]
     gain = unswept.gains(spur_swath(lines, width, 4))  # 4 segments per quarter: a score
     k = int(np.argmax(gain / length))
     if not gain[k] > 0:
