@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from pathlib import Path
@@ -73,6 +74,7 @@ def plan_area(
     check: bool = True,
     keep_cell=None,
     score: bool = True,
+    start_fixed: bool = True,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
@@ -80,7 +82,10 @@ def plan_area(
     sweeps are trimmed by the pattern, transits are planned in the area shrunk by it.
     ``keep_cell`` (optional predicate) drops cells after decomposition, e.g. those already covered.
     ``score=False`` skips the metrics but the timings (the swath buffers of a long route cost as
-    much as planning it): for benchmarks that time the planning alone.
+    much as planning it): for benchmarks that time the planning alone. Where a passage narrower
+    than the robot (``clearance``) splits the space it can drive in, the plan sweeps the piece
+    the start is in (``start_fixed``: the mission or the robot's pose chose it), else the piece
+    holding the most to sweep (a default start, the area's first vertex), and leaves the rest out.
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -104,16 +109,34 @@ def plan_area(
             unswept.append(c)
     if not patterns:
         raise PlanningError("no cell is wide enough for a single sweep line")
-    lineless = [unswept_note(unswept, area)] if unswept else []
     # transits keep half a swath from walls where they can (their swath then stays inside the
     # area), and at least the robot's clearance
     free, notes = transit_space(area, patterns, max(clearance, 0.49 * width))
     if notes and clearance > 0:
         free, notes = transit_space(area, patterns, clearance)
+    separate = False
+    if notes and clearance > 0:
+        # a passage narrower than the robot splits its space: sweep the piece it can reach,
+        # rather than run every transit along the walls through passages it cannot pass
+        piece, reach, left_out = robot_space(area, patterns, clearance, start if start_fixed else None)
+        if piece is not None:
+            free, notes, separate = piece, left_out, True
+            patterns = [dataclasses.replace(patterns[i], index=k) for k, i in enumerate(reach)]
+            kept = [kept[i] for i in reach]
     transit.prepare(free, seed)
     entry = start
     pre: list[Segment] = []
-    if not free.covers(Point(start)):
+    if separate and area.covers(Point(start)) and not free.covers(Point(start)):
+        # from a start beside the piece (a wall corner, a pocket) through the area itself
+        inside = _nearest_inside(free, start)
+        hop = np.array([start, inside], dtype=float)
+        if not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop)):
+            first = type(transit)(transit.params)
+            first.prepare(area, seed)
+            hop = first.link(hop[0], hop[1])
+        pre.append(Segment("transit", hop))
+        entry = inside
+    elif not free.covers(Point(start)):
         # a start outside the free space: straight to its nearest point, nudged inside
         _, p = nearest_points(Point(start), free)
         inside = np.array([p.x, p.y])
@@ -138,6 +161,7 @@ def plan_area(
     # what the route is to cover: a re-plan's kept cells, else the area
     region = area if keep_cell is None else shapely.union_all(cells)
     segments = pattern.touch_up(segments, area, width, clearance, region)
+    lineless = [unswept_note(unswept, area)] if unswept else []
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=lineless + notes)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
@@ -178,6 +202,49 @@ def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) 
         return shrunk, []
     return area, [f"transits keep no clearance: the area shrunk by {clearance} m falls apart or leaves "
                   "pattern ends outside it (a passage narrower than the robot?)"]
+
+
+def robot_space(area: Polygon, patterns: list[CellPattern], clearance: float, start: np.ndarray | None = None
+                ) -> tuple[Polygon | None, list[int], list[str]]:
+    """Where a robot of radius ``clearance`` can go when the area shrunk by it falls apart: the
+    piece ``start`` is in or beside (within three clearances: a wall's corner), else the one
+    holding the most pattern area (every end of a pattern inside it); the indices of the patterns
+    in it, and a note on the cells beyond (None when no piece holds a pattern)."""
+    # as transit_space, 5 % of the clearance is the tolerance (a sweep end at the clearance
+    # from a hole's corner lies outside the polygonal offset's chords)
+    shrunk = area.buffer(-0.95 * clearance, quad_segs=8)
+    pieces = [g for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty]
+    if not pieces or not patterns:
+        return None, [], []
+    ends = np.array([[p for k in (0, 1, 2, 3) for p in pat.endpoints(k)] for pat in patterns])  # (n, 8, 2)
+    if start is not None and area.covers(Point(start)):
+        d = shapely.distance(np.array(pieces, dtype=object), Point(start))
+        if d.min() <= 3.0 * clearance:
+            pieces = [pieces[int(np.argmin(d))]]
+    best, best_area, best_reach = None, 0.0, []
+    for g in pieces:
+        shapely.prepare(g)
+        inside = shapely.covers(g, shapely.points(ends.reshape(-1, 2))).reshape(len(patterns), -1).all(axis=1)
+        got = float(sum(patterns[i].cell.area for i in np.flatnonzero(inside)))
+        if got > best_area:
+            best, best_area, best_reach = g, got, [int(i) for i in np.flatnonzero(inside)]
+    if best is None:
+        return None, [], []
+    n_out = len(patterns) - len(best_reach)
+    lost = sum(p.cell.area for p in patterns) - best_area
+    note = (f"the robot's space (the area shrunk by its radius, {clearance:g} m) falls apart at passages "
+            f"narrower than the robot: {n_out} cell(s) beyond them ({lost:.3g} m2, "
+            f"{100 * lost / area.area:.2g} % of the area) are left out, transits keep the clearance")
+    return best, best_reach, [note]
+
+
+def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
+    """``p`` if ``poly`` covers it, else its nearest point of ``poly`` nudged a hair inside."""
+    if poly.covers(Point(p)):
+        return np.asarray(p, dtype=float)
+    inner = poly.buffer(-1e-6)
+    _, q = nearest_points(Point(p), inner if isinstance(inner, Polygon) and not inner.is_empty else poly)
+    return np.array([q.x, q.y])
 
 
 def _check_visits(visits: list[Visit], n: int) -> None:
@@ -227,6 +294,7 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         width=mission.robot.coverage_width,
         seed=mission.seed,
         clearance=mission.robot.radius,
+        start_fixed=mission.start is not None,
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]
     plan.notes = prepared.notes + plan.notes

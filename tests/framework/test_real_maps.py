@@ -2,7 +2,8 @@
 error with both decompositions, from the default start (the largest free component): noisy
 specks, ray-shaped spikes, grey walls read as unknown and furniture as holes included. The
 planner checks the partition itself; here the route stays in the area and the map's holes
-survive. About 2 minutes in all (intel, 3535 vertices and 302 holes, takes 25 s per plan)."""
+survive, and transits keep the robot's radius from walls. About 1.5 minutes in all (intel, 3552
+vertices and 302 holes, takes 13 s per plan)."""
 
 from __future__ import annotations
 
@@ -36,5 +37,12 @@ def test_a_real_map_plans(map_file: Path, decomposition: str) -> None:
         assert len(area.interiors) >= 5
     assert plan.cells and len(plan.visits) == len(plan.patterns)
     assert area.buffer(1e-6).covers(LineString(plan.path))
+    # transits keep the robot's radius from walls (but the first, from a start on a wall): where
+    # a passage narrower than the robot splits its space, the cells beyond are left out instead
+    radius = 0.17
+    space = area.buffer(-0.9 * radius)  # 5 % the planner's tolerance, 5 % its arcs' chords
+    for seg in plan.segments[1:]:
+        if seg.kind == "transit":
+            assert space.covers(LineString(seg.points)), f"a transit grazes a wall near {seg.points[0]}"
     # narrow gaps between furniture leave some of a noisy map unswept, but not most of it
-    assert plan.metrics["coverage_ratio"] > 0.85
+    assert plan.metrics["coverage_ratio"] > 0.8
