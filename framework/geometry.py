@@ -119,3 +119,16 @@ def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
     grid = 1e-11 * max(x1 - x0, y1 - y0, abs(x0), abs(y0), abs(x1), abs(y1))
     snapped = shapely.union_all(cells, grid_size=grid)
     return min(diff, float(snapped.symmetric_difference(area).area))
+
+
+def nearest_inside(poly: Polygon, p: np.ndarray, inset: float = 1e-6) -> np.ndarray:
+    """``p`` if ``poly`` covers it, else its nearest point of ``poly`` shrunk by ``inset`` (a hair
+    inside, so that a link from there starts inside), or of ``poly`` where that shrinks to nothing."""
+    from shapely.geometry import Point
+    from shapely.ops import nearest_points
+
+    if poly.covers(Point(p)):
+        return np.asarray(p, dtype=float)
+    inner = poly.buffer(-inset)
+    _, q = nearest_points(Point(p), inner if not inner.is_empty else poly)
+    return np.array([q.x, q.y])

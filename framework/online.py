@@ -44,6 +44,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from covplan.errors import CovplanError, NothingToCover, RobotFault
+from covplan.geometry import nearest_inside
 from covplan.interfaces import Controller, Robot, Slam
 from covplan.mission import Mission
 from covplan.outputs import write_metrics
@@ -701,7 +702,7 @@ class CoverageLoop:
             space, notes = transit_space(free, [], clearance)
             if notes or not isinstance(space, Polygon) or space.is_empty:
                 continue
-            a2, b2 = _nearest_inside(space, a), _nearest_inside(space, b)
+            a2, b2 = nearest_inside(space, a, inset=1e-3), nearest_inside(space, b, inset=1e-3)
             if np.linalg.norm(a2 - a) > clearance or np.linalg.norm(b2 - b) > clearance:
                 continue  # an end in a pocket of its own: not joined by a short stub
             try:
@@ -913,7 +914,7 @@ class CoverageLoop:
             sub = plan_area(
                 # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
                 # outline of a closed door leaves notches that split the room into slivers
-                reach.simplify(self.safety_margin), _nearest_inside(reach, here),
+                reach.simplify(self.safety_margin), nearest_inside(reach, here, inset=1e-3),
                 decomposer=instantiate(self.mission, "decomposition", reg),
                 pattern=instantiate(self.mission, "pattern", reg),
                 stitcher=instantiate(self.mission, "stitching", reg),
@@ -1119,16 +1120,6 @@ def shapely_line(a: np.ndarray, b: np.ndarray):
     from shapely.geometry import LineString
 
     return LineString([a, b])
-
-
-def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
-    """``p`` if inside ``poly``, else the nearest point a hair inside it."""
-    if poly.covers(shapely_point(p)):
-        return np.asarray(p, float)
-    from shapely.ops import nearest_points
-
-    q = nearest_points(poly.buffer(-1e-3) if not poly.buffer(-1e-3).is_empty else poly, shapely_point(p))[0]
-    return np.array([q.x, q.y])
 
 
 def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: float | None = None):

@@ -11,11 +11,10 @@ from typing import Any
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
-from shapely.ops import nearest_points
 
 from covplan.area import PreparedArea, prepare_area
 from covplan.errors import GeometryError, MissionError, NothingToCover, PlanningError
-from covplan.geometry import partition_mismatch
+from covplan.geometry import nearest_inside, partition_mismatch
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
 from covplan.metrics import plan_metrics
 from covplan.mission import Mission, load_mission
@@ -128,7 +127,7 @@ def plan_area(
     pre: list[Segment] = []
     if separate and area.covers(Point(start)) and not free.covers(Point(start)):
         # from a start beside the piece (a wall corner, a pocket) through the area itself
-        inside = _nearest_inside(free, start)
+        inside = nearest_inside(free, start)
         hop = np.array([start, inside], dtype=float)
         if not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop)):
             first = type(transit)(transit.params)
@@ -137,13 +136,9 @@ def plan_area(
         pre.append(Segment("transit", hop))
         entry = inside
     elif not free.covers(Point(start)):
-        # a start outside the free space: straight to its nearest point, nudged inside
-        _, p = nearest_points(Point(start), free)
-        inside = np.array([p.x, p.y])
-        shrunk = free.buffer(-1e-6)
-        if shrunk.geom_type == "Polygon" and not shrunk.is_empty:
-            q = shrunk.exterior.interpolate(shrunk.exterior.project(Point(inside)))
-            inside = np.array([q.x, q.y])
+        # a start outside the free space: straight to its nearest point, nudged inside (on a
+        # hole's side too: a start on an obstacle)
+        inside = nearest_inside(free, start)
         pre.append(Segment("transit", np.array([start, inside])))
         entry = inside
     visits = stitcher.stitch(patterns, entry, transit)
@@ -236,15 +231,6 @@ def robot_space(area: Polygon, patterns: list[CellPattern], clearance: float, st
             f"narrower than the robot: {n_out} cell(s) beyond them ({lost:.3g} m2, "
             f"{100 * lost / area.area:.2g} % of the area) are left out, transits keep the clearance")
     return best, best_reach, [note]
-
-
-def _nearest_inside(poly: Polygon, p: np.ndarray) -> np.ndarray:
-    """``p`` if ``poly`` covers it, else its nearest point of ``poly`` nudged a hair inside."""
-    if poly.covers(Point(p)):
-        return np.asarray(p, dtype=float)
-    inner = poly.buffer(-1e-6)
-    _, q = nearest_points(Point(p), inner if isinstance(inner, Polygon) and not inner.is_empty else poly)
-    return np.array([q.x, q.y])
 
 
 def _check_visits(visits: list[Visit], n: int) -> None:

@@ -366,6 +366,18 @@ def test_boundary_start_plans_inside(start, registry):
     assert _inside(plan.area, plan.path)
 
 
+def test_start_on_an_obstacle_steps_off_its_nearest_side(registry):
+    """A start inside a hole (the robot put down on an obstacle's footprint) steps straight to
+    the hole's nearest side, not to the outer wall across the room."""
+    start = (4.2, 3.6)  # 0.6 m inside the hole's bottom side, 0.8 m from its right one
+    plan = _plan(start, registry)
+    first = plan.segments[0]
+    assert first.kind == "transit" and len(first.points) == 2
+    np.testing.assert_allclose(first.points[0], start)
+    assert np.hypot(*(first.points[1] - first.points[0])) < 0.6 + 0.5 + 1e-6  # out of the hole and its margin
+    assert _inside(plan.area, plan.path[1:])
+
+
 # ----- occupancy maps -----------------------------------------------------------------------
 
 
