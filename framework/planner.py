@@ -125,21 +125,18 @@ def plan_area(
     transit.prepare(free, seed)
     entry = start
     pre: list[Segment] = []
-    if separate and area.covers(Point(start)) and not free.covers(Point(start)):
-        # from a start beside the piece (a wall corner, a pocket) through the area itself
+    if not free.covers(Point(start)):
+        # a start outside the free space: straight to its nearest point, nudged inside (on a
+        # hole's side too: a start on an obstacle); from a start in the area beside the robot's
+        # piece (a pocket) through the area itself where the straight hop would leave it
         inside = nearest_inside(free, start)
         hop = np.array([start, inside], dtype=float)
-        if not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop)):
+        if (separate and area.covers(Point(start))
+                and not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop))):
             first = type(transit)(transit.params)
             first.prepare(area, seed)
             hop = first.link(hop[0], hop[1])
         pre.append(Segment("transit", hop))
-        entry = inside
-    elif not free.covers(Point(start)):
-        # a start outside the free space: straight to its nearest point, nudged inside (on a
-        # hole's side too: a start on an obstacle)
-        inside = nearest_inside(free, start)
-        pre.append(Segment("transit", np.array([start, inside])))
         entry = inside
     visits = stitcher.stitch(patterns, entry, transit)
     _check_visits(visits, len(patterns))
