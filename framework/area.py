@@ -18,6 +18,7 @@ from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
 
 from covplan.errors import GeometryError, MissionError
+from covplan.geometry import point_segment_distance
 
 
 @dataclass
@@ -295,10 +296,7 @@ def _keep_ring_origins(raw: Polygon, out: Polygon, tolerance: float) -> Polygon:
             after = int(np.argmax(kept))
             before = len(a) - 1 - int(np.argmax(kept[::-1]))
             span = np.vstack([a[before:], a[: after + 1]])
-            p, q = a[before], a[after]
-            pq = q - p
-            t = np.clip((span - p) @ pq / max(float(pq @ pq), 1e-300), 0.0, 1.0)
-            if np.hypot(*(span - p - t[:, None] * pq).T).max() > tolerance:
+            if point_segment_distance(span, a[before], a[after]).max() > tolerance:
                 kept[0] = True
                 b = a[kept]
                 changed = True

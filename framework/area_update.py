@@ -23,6 +23,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 from shapely.geometry import Point, Polygon
 
+from covplan.geometry import point_segment_distance
 from covplan.grid import FREE, OCCUPIED, OccupancyGrid
 
 
@@ -328,8 +329,4 @@ def wall_fixes(points: np.ndarray, pose: tuple[float, float, float], edges: np.n
 def distance_to_edges(edges: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the nearest of ``edges`` (E, 4), metres."""
     p = np.asarray(points, float).reshape(-1, 1, 2)
-    a, b = edges[None, :, :2], edges[None, :, 2:]
-    d = b - a
-    t = np.clip(((p - a) * d).sum(axis=2) / (d * d).sum(axis=2), 0.0, 1.0)
-    q = a + t[..., None] * d
-    return np.linalg.norm(p - q, axis=2).min(axis=1)
+    return point_segment_distance(p, edges[None, :, :2], edges[None, :, 2:]).min(axis=1)

@@ -132,3 +132,16 @@ def nearest_inside(poly: Polygon, p: np.ndarray, inset: float = 1e-6) -> np.ndar
     inner = poly.buffer(-inset)
     _, q = nearest_points(Point(p), inner if not inner.is_empty else poly)
     return np.array([q.x, q.y])
+
+
+def project_onto_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, q): the parameter in [0, 1] along segment a-b and the point there nearest to ``p``
+    (arrays broadcasting to (..., 2)); a zero-length segment projects onto its point."""
+    d = b - a
+    t = np.clip(((p - a) * d).sum(axis=-1) / np.maximum((d * d).sum(axis=-1), 1e-300), 0.0, 1.0)
+    return t, a + t[..., None] * d
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The distance from ``p`` to segment a-b (arrays broadcasting to (..., 2))."""
+    return np.linalg.norm(p - project_onto_segments(p, a, b)[1], axis=-1)

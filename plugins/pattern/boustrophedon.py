@@ -11,7 +11,7 @@ from pydantic import Field
 from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
-from covplan.geometry import msa_direction, ring_coords, rotate_points
+from covplan.geometry import msa_direction, point_segment_distance, ring_coords, rotate_points
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
@@ -617,14 +617,6 @@ def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
     return bool(shapely.intersects(LineString(s), LineString(t)))
 
 
-def _seg_dists(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances of points (k, m, 2) to the segments a[k]-b[k]: (k, m)."""
-    d = b - a
-    dd = np.maximum(np.einsum("ki,ki->k", d, d), 1e-24)
-    t = np.clip(np.einsum("kmi,ki->km", pts - a[:, None], d) / dd[:, None], 0.0, 1.0)
-    return np.hypot(*(pts - (a[:, None] + t[..., None] * d[:, None])).transpose(2, 0, 1))
-
-
 def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner) -> np.ndarray:
     """For each spur ``spurs[i, e, side]``: how far back along line ``i`` from its end ``e`` the
     path may leave it for a diagonal to the spur's tip when that end is joined by a turn to the
@@ -667,8 +659,8 @@ def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner)
         hn = h * nrm[k]
         turn_side = np.stack([q, p[k], q + hn, p[k] + hn], axis=1)
         spur_side = np.stack([q, p[k], q - hn, p[k] - hn], axis=1)
-        fits = ((_seg_dists(turn_side, s[k], t[k]) <= h + tol).all(axis=1)
-                & (_seg_dists(spur_side, q, s[k]) <= h + tol).all(axis=1))
+        fits = ((point_segment_distance(turn_side, s[k, None], t[k, None]) <= h + tol).all(axis=1)
+                & (point_segment_distance(spur_side, q[:, None], s[k, None]) <= h + tol).all(axis=1))
         k, q = k[fits], q[fits]
         if not len(k):
             continue

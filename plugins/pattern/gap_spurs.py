@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from covplan.geometry import point_segment_distance, project_onto_segments
 from covplan.metrics import swath
 from covplan.types import Segment
 
@@ -55,11 +56,8 @@ def route_edges(segments: list[Segment]) -> tuple[np.ndarray, np.ndarray, np.nda
 def nearest_on_edges(q: np.ndarray, a: np.ndarray, b: np.ndarray, tree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For points ``q`` (n, 2): the nearest edge's index, the parameter along it, the point."""
     idx = tree.query_nearest(shapely.points(q), return_distance=False, all_matches=False)[1]
-    ea, eb = a[idx], b[idx]
-    d = eb - ea
-    dd = np.maximum((d * d).sum(axis=1), 1e-300)
-    t = np.clip(((q - ea) * d).sum(axis=1) / dd, 0.0, 1.0)
-    return idx, t, ea + t[:, None] * d
+    t, p = project_onto_segments(q, a[idx], b[idx])
+    return idx, t, p
 
 
 def spur_swath(lines, width: float, quad_segs: int = 8):
@@ -122,11 +120,7 @@ def sampled_gains(piece: Polygon, a: np.ndarray, b: np.ndarray, width: float) ->
     q = q[shapely.contains_xy(piece, q[:, 0], q[:, 1])]
     if not len(q):
         q = np.array([[piece.representative_point().x, piece.representative_point().y]])
-    d = b - a
-    dd = np.maximum((d * d).sum(axis=1), 1e-300)
-    t = np.clip(((q[None, :, :] - a[:, None, :]) * d[:, None, :]).sum(axis=2) / dd[:, None], 0.0, 1.0)
-    gap = q[None, :, :] - (a[:, None, :] + t[..., None] * d[:, None, :])
-    near = (gap * gap).sum(axis=2) <= (0.5 * width) ** 2
+    near = point_segment_distance(q[None, :, :], a[:, None, :], b[:, None, :]) <= 0.5 * width
     return near.sum(axis=1) * (piece.area / len(q))
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from pydantic import Field
 from shapely.geometry import Polygon
 
+from covplan.geometry import point_segment_distance, project_onto_segments
 from covplan.interfaces import Options, Robot
 from covplan.types import Health, Odometry, Pose2D, Scan, wrap_angle
 
@@ -163,20 +164,14 @@ def distance_to_edges(edges: np.ndarray, x: float, y: float) -> float:
     """The distance from (x, y) to the nearest edge (inf without edges)."""
     if len(edges) == 0:
         return math.inf
-    ax, ay = edges[:, 0], edges[:, 1]
-    ex, ey = edges[:, 2] - ax, edges[:, 3] - ay
-    px, py = x - ax, y - ay
-    t = np.clip((px * ex + py * ey) / (ex * ex + ey * ey), 0.0, 1.0)
-    return float(np.sqrt(((px - t * ex) ** 2 + (py - t * ey) ** 2).min()))
+    return float(point_segment_distance(np.array([x, y]), edges[:, :2], edges[:, 2:]).min())
 
 
 def nearest_edge_point(edges: np.ndarray, x: float, y: float) -> np.ndarray:
-    ax, ay = edges[:, 0], edges[:, 1]
-    ex, ey = edges[:, 2] - ax, edges[:, 3] - ay
-    t = np.clip(((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey), 0.0, 1.0)
-    qx, qy = ax + t * ex, ay + t * ey
-    i = int(np.argmin((x - qx) ** 2 + (y - qy) ** 2))
-    return np.array([qx[i], qy[i]])
+    """The point of the nearest edge nearest to (x, y)."""
+    p = np.array([x, y])
+    q = project_onto_segments(p, edges[:, :2], edges[:, 2:])[1]
+    return q[int(np.argmin(((p - q) ** 2).sum(axis=1)))]
 
 
 def sample_odometry_motion(
