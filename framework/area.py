@@ -18,54 +18,104 @@ from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
 
 from covplan.errors import GeometryError, MissionError
+from covplan.frames import (
+    IDENTITY,
+    WGS84,
+    FrameError,
+    PlanningFrame,
+    frame_for,
+    is_geographic,
+    normalise_crs,
+)
 from covplan.geometry import point_segment_distance
 
 
 @dataclass
 class PreparedArea:
-    """The area to plan over and what was done to get it."""
+    """The area to plan over and what was done to get it.
+
+    ``polygon`` and ``start`` are in the planning frame (:attr:`frame`); ``raw`` is the area as
+    loaded, in the caller's coordinates.
+    """
 
     polygon: Polygon
     raw: Polygon
     notes: list[str] = field(default_factory=list)
     source: str = "inline"
+    frame: PlanningFrame = IDENTITY
+    start: np.ndarray | None = None
 
 
-def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> tuple[Polygon, str]:
-    """The raw polygon of an :class:`covplan.mission.AreaSpec` (not yet validated)."""
+@dataclass
+class LoadedArea:
+    """An area as read, in the caller's coordinates, with the CRS they are in (None: metres)."""
+
+    polygon: Polygon
+    source: str
+    crs: str | None = None
+
+
+def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> LoadedArea:
+    """The raw polygon of an :class:`covplan.mission.AreaSpec` (not yet validated), in the
+    caller's coordinates, and their CRS: ``area.crs``, else a GeoJSON's own (its ``crs`` member, or
+    RFC 7946 lon/lat), else None (metres)."""
+    crs = getattr(spec, "crs", None)
     if spec.polygon is not None:
-        return _polygon_from_rings(spec.polygon, spec.holes), "inline"
+        return LoadedArea(_polygon_from_rings(spec.polygon, spec.holes), "inline", crs)
     path = Path(spec.file).expanduser()
     if not path.is_absolute():
         path = base_dir / path
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
-        return polygon_from_map(path, spec, start), f"map:{path}"
+        if crs is not None and is_geographic(crs):
+            raise MissionError(f"a map_server map is in metres, so area.crs must be a projected CRS, not "
+                               f"'{crs}' (lon/lat)", field="area.crs")
+        return LoadedArea(polygon_from_map(path, spec, start), f"map:{path}", crs)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise MissionError(f"cannot read the area file {path}: {exc.strerror or exc}", field="area.file") from None
     if suffix in (".geojson", ".json"):
-        from covplan.export import is_lonlat_geojson, project_geojson_to_local
-
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as exc:
             raise MissionError(f"not valid JSON: {exc.msg}", file=path, line=exc.lineno) from None
-        if isinstance(doc, dict) and is_lonlat_geojson(doc):
-            doc, proj = project_geojson_to_local(doc)
-            return polygon_from_geojson(json.dumps(doc), spec.feature, path), f"geojson-lonlat:{path} ({proj.proj})"
-        return polygon_from_geojson(text, spec.feature, path), f"geojson:{path}"
+        poly = polygon_from_geojson(text, spec.feature, path)
+        if crs is None and isinstance(doc, dict):
+            crs = geojson_crs(doc, text, path)
+        kind = "geojson-lonlat" if crs is not None and is_geographic(crs) else "geojson"
+        return LoadedArea(poly, f"{kind}:{path}", crs)
     if suffix == ".wkt":
         try:
             geom = shapely.from_wkt(text.strip())
         except shapely.errors.GEOSException as exc:
             raise MissionError(f"not valid WKT: {exc}", file=path, field="area.file") from None
-        return _single_polygon(geom, path), f"wkt:{path}"
+        return LoadedArea(_single_polygon(geom, path), f"wkt:{path}", crs)
     raise MissionError(
         f"unknown area file type '{suffix}' (use .geojson, .json, .wkt or a map_server .yaml)",
         field="area.file",
     )
+
+
+def geojson_crs(doc: dict, text: str, path: Path | None = None) -> str | None:
+    """The CRS of a GeoJSON document: its (2008-style) ``crs`` member, else WGS84 lon/lat where
+    the coordinates read as lon/lat (RFC 7946: see :func:`covplan.export.is_lonlat_geojson`),
+    else None (metres). A ``crs`` PROJ cannot read is an error at its line."""
+    from covplan.export import declared_crs_name, is_lonlat_geojson
+
+    name = declared_crs_name(doc)
+    if name is not None:
+        try:
+            return normalise_crs(_crs84_as_epsg(name))
+        except FrameError as exc:
+            line = next((i + 1 for i, ln in enumerate(text.splitlines()) if '"crs"' in ln), None)
+            raise MissionError(str(exc), file=path, line=line, field="crs") from None
+    return WGS84 if is_lonlat_geojson(doc) else None
+
+
+def _crs84_as_epsg(name: str) -> str:
+    """OGC CRS84 (lon/lat on WGS84, the RFC 7946 CRS) as PROJ knows it."""
+    return WGS84 if name.strip().lower().endswith("crs84") else name
 
 
 def _polygon_from_rings(outer, holes) -> Polygon:
@@ -307,24 +357,76 @@ def _keep_ring_origins(raw: Polygon, out: Polygon, tolerance: float) -> Polygon:
     return fixed if fixed.is_valid else out
 
 
-def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> PreparedArea:
-    """Load, validate (or repair), orient and simplify the mission's area."""
-    raw, source = load_area(spec, base_dir, start)
+def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
+                 frame: PlanningFrame | None = None) -> PreparedArea:
+    """Load, validate (or repair), orient and simplify the mission's area, in the planning frame.
+
+    The planning frame (:func:`covplan.frames.frame_for`: lon/lat projected to metres, far
+    coordinates moved near the origin) is applied here, to the area and the start, and nowhere
+    else; ``frame`` imposes one (a simulator's world in its area's frame). Validation reads the
+    caller's coordinates, so that its messages name the vertices as the user gave them.
+    """
+    loaded = load_area(spec, base_dir, start)
+    raw, source = loaded.polygon, loaded.source
+    frame = _planning_frame(loaded, frame)
+    poly = frame.geometry_to_local(raw) if not frame.is_identity else raw
+    local_start = None if start is None else frame.to_local(np.asarray(start, dtype=float))[0]
     notes: list[str] = []
-    poly = raw
     if spec.repair and (not poly.is_valid or poly.area <= 0):
         poly, notes = repair_polygon(poly)
-    validate_polygon(poly)
+    else:
+        validate_polygon(raw)
+    if poly is not raw:
+        validate_polygon(poly)
     poly = normalise(poly)
     n_before = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
     poly = simplify(poly, spec.simplify_tolerance)
     n_after = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
     if n_after != n_before:
         notes.append(f"Douglas-Peucker ({spec.simplify_tolerance} m): {n_before} -> {n_after} vertices")
-    if source.startswith("geojson-lonlat:"):
-        notes.append("the area is lon/lat: planned in a local transverse Mercator frame (metres); "
-                     "export kml/gpx to get lon/lat back")
-    return PreparedArea(poly, raw, notes, source)
+    if frame.note():
+        notes.append(frame.note())
+    if local_start is not None and not frame.is_identity:
+        _check_start(poly, local_start, start, frame)
+    elif spec.polygon is not None and frame.crs is None:
+        notes.extend(_degrees_hint(raw))
+    return PreparedArea(poly, raw, notes, source, frame, local_start)
+
+
+def _planning_frame(loaded: LoadedArea, frame: PlanningFrame | None) -> PlanningFrame:
+    """The frame of a loaded area: its own (:func:`frame_for`), or the one imposed, which must fit."""
+    if frame is None:
+        coords = [np.asarray(r.coords) for r in (loaded.polygon.exterior, *loaded.polygon.interiors)]
+        try:
+            return frame_for(np.vstack(coords), loaded.crs)
+        except FrameError as exc:
+            raise MissionError(str(exc), field="area.crs") from None
+    if loaded.crs != frame.crs and (loaded.crs is not None or frame.geographic):
+        raise MissionError(f"this area is in {loaded.crs or 'metres (no CRS)'}, and it must be in the mission "
+                           f"area's CRS ({frame.crs or 'metres, no CRS'}): set the same 'crs'", field="crs")
+    return frame
+
+
+def _check_start(area: Polygon, local: np.ndarray, given, frame: PlanningFrame) -> None:
+    """Refuse a start far beyond the area: read in the area's CRS, it was given in another frame."""
+    minx, miny, maxx, maxy = area.bounds
+    reach = max(1000.0, 10.0 * math.hypot(maxx - minx, maxy - miny))
+    d = area.distance(Point(local))
+    if d > reach:
+        crs = frame.crs or "the area's frame"
+        raise MissionError(f"the start ({given[0]:g}, {given[1]:g}) lies {d / 1000:.3g} km from the area: "
+                           f"the start is read in the area's coordinates ({crs}), give it in them", field="start")
+
+
+def _degrees_hint(poly: Polygon) -> list[str]:
+    """A note where an inline area in metres (no CRS) reads like lon/lat degrees."""
+    minx, miny, maxx, maxy = poly.bounds
+    span = max(maxx - minx, maxy - miny)
+    far = max(abs(minx), abs(miny)) > 1.0
+    if minx >= -180 and maxx <= 180 and miny >= -90 and maxy <= 90 and 0 < span < 0.01 and far:
+        return [f"the area spans {span:.3g} m, {max(abs(minx), abs(miny)):.3g} m from the origin: if its "
+                "coordinates are lon/lat degrees, set area.crs: EPSG:4326"]
+    return []
 
 
 # ----- occupancy-grid maps ----------------------------------------------------------------

@@ -4,11 +4,12 @@ Every writer has a matching reader (``read_<fmt>``) returning the path vertices,
 be checked to round-trip. Coordinates are the plan's frame (metres) except for ``kml``/``gpx`` and
 a geographic run's ``geojson``, which are WGS84 lon/lat.
 
-Geographic areas: a GeoJSON area in lon/lat is planned in a local transverse Mercator projection
-centred on the bounding box of every coordinate of the file (:func:`local_projection_for`);
-:func:`project_geojson_to_local` is the one function both the area loader and the exporters use,
-so the frames agree. A run is geographic when ``mission.resolved.yaml`` records ``area.crs``
-(a PROJ string of the local frame) or an ``area.file`` that is GeoJSON in lon/lat.
+Geographic runs: the frames themselves are :mod:`covplan.frames` (a lon/lat area is planned in a
+local transverse Mercator, a projected one in its own CRS); a run is geographic when
+``mission.resolved.yaml`` records a projected ``area.crs`` or ``path.geojson`` records the frame
+of its metre coordinates (:func:`run_projection`). Runs written before the frame was recorded:
+a lon/lat GeoJSON ``area.file`` gives the local frame centred on the bounding box of every
+coordinate of the file (:func:`local_projection_for`).
 """
 
 from __future__ import annotations
@@ -183,42 +184,9 @@ def _transformer(proj: str, inverse: bool):
 
 def _map_coords(obj: Any, fn) -> Any:
     """A copy of a GeoJSON object with ``fn`` ((n, 2) -> (n, 2)) applied to all coordinates at once."""
-    flat: list[list[float]] = []
+    from covplan.frames import map_coords
 
-    def collect(c: Any) -> None:
-        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
-            flat.append([float(c[0]), float(c[1])])
-        elif isinstance(c, list | tuple):
-            for i in c:
-                collect(i)
-
-    def walk_collect(o: Any) -> None:
-        if isinstance(o, dict):
-            for k, v in o.items():
-                if k == "coordinates":
-                    collect(v)
-                else:
-                    walk_collect(v)
-        elif isinstance(o, list):
-            for i in o:
-                walk_collect(i)
-
-    walk_collect(obj)
-    mapped = iter(np.asarray(fn(np.asarray(flat, float).reshape(-1, 2))).tolist()) if flat else iter(())
-
-    def conv(c: Any) -> Any:
-        if isinstance(c, list | tuple) and c and isinstance(c[0], int | float):
-            return [*next(mapped), *c[2:]]
-        return [conv(i) for i in c]
-
-    def walk(o: Any) -> Any:
-        if isinstance(o, dict):
-            return {k: (conv(v) if k == "coordinates" else walk(v)) for k, v in o.items()}
-        if isinstance(o, list):
-            return [walk(i) for i in o]
-        return o
-
-    return walk(obj)
+    return map_coords(obj, fn)
 
 
 def _all_coords(obj: Any) -> Iterable[tuple[float, float]]:
@@ -240,12 +208,18 @@ def _flatten(c: Any) -> Iterable[tuple[float, float]]:
             yield from _flatten(item)
 
 
-def _declared_crs(doc: dict[str, Any]) -> str | None:
+def declared_crs_name(doc: dict[str, Any]) -> str | None:
+    """The name of a GeoJSON document's (2008-style) named ``crs`` member, as written, or None."""
     crs = doc.get("crs")
     if not isinstance(crs, dict):
         return None
     name = (crs.get("properties") or {}).get("name")
-    return str(name).lower() if name else None
+    return str(name) if name else None
+
+
+def _declared_crs(doc: dict[str, Any]) -> str | None:
+    name = declared_crs_name(doc)
+    return name.lower() if name else None
 
 
 def is_lonlat_geojson(doc: dict[str, Any]) -> bool:
@@ -286,15 +260,64 @@ def project_geojson_to_local(doc: dict[str, Any]) -> tuple[dict[str, Any], Local
     return out, proj
 
 
-def run_projection(run_dir: Path) -> tuple[LocalProjection | None, str]:
-    """The run's local geographic frame, or None with the reason it is not geographic."""
+@dataclass(frozen=True)
+class CrsProjection:
+    """A run's metric output frame in a CRS PROJ knows (the area's projected CRS, or the local
+    transverse Mercator of a lon/lat area) <-> WGS84 lon/lat."""
+
+    crs: str
+
+    @property
+    def proj(self) -> str:
+        return self.crs
+
+    def to_local(self, lonlat: np.ndarray) -> np.ndarray:
+        """(n, 2) lon/lat degrees -> (n, 2) coordinates of the frame."""
+        from covplan.frames import WGS84, transform
+
+        return transform(lonlat, WGS84, self.crs)
+
+    def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) coordinates of the frame -> (n, 2) lon/lat degrees."""
+        from covplan.frames import WGS84, transform
+
+        return transform(xy, self.crs, WGS84)
+
+
+def run_projection(run_dir: Path) -> tuple[LocalProjection | CrsProjection | None, str]:
+    """The CRS of the run's metre outputs, or None with the reason the run has none.
+
+    In order: ``area.crs`` of ``mission.resolved.yaml`` when it is a projected CRS (the outputs
+    are in it); the frame ``path.geojson`` records (``covplan_frame``: a lon/lat area's local
+    transverse Mercator); for runs written before the frame was recorded, the local frame of an
+    ``area.file`` that is GeoJSON in lon/lat.
+    """
+    from covplan.frames import FrameError, is_geographic
+
     resolved = Path(run_dir) / "mission.resolved.yaml"
     if not resolved.exists():
         return None, f"{run_dir} has no mission.resolved.yaml"
     mission = yaml.safe_load(resolved.read_text(encoding="utf-8")) or {}
     area = mission.get("area") or {}
-    if isinstance(area.get("crs"), str):
-        return LocalProjection.from_proj(area["crs"]), "area.crs"
+    crs = area.get("crs")
+    if isinstance(crs, int):
+        crs = f"EPSG:{crs}"
+    if isinstance(crs, str):
+        try:
+            geographic = is_geographic(crs)
+        except FrameError as exc:
+            return None, f"area.crs of {resolved}: {exc}"
+        if not geographic:
+            try:
+                return LocalProjection.from_proj(crs), "area.crs"
+            except ExportError:
+                return CrsProjection(crs), "area.crs"
+    recorded = _recorded_frame(Path(run_dir))
+    if recorded is not None:
+        return CrsProjection(recorded), "path.geojson covplan_frame"
+    if isinstance(crs, str):
+        return None, (f"the area is lon/lat ({crs}) but path.geojson records no local frame "
+                      "(plan it again with this version)")
     file = area.get("file")
     if not file:
         return None, "the area is an inline polygon in metres (no geographic CRS)"
@@ -312,12 +335,23 @@ def run_projection(run_dir: Path) -> tuple[LocalProjection | None, str]:
     return local_projection_for(doc), str(p)
 
 
-def _require_projection(run_dir: Path, fmt: str, route: Route) -> LocalProjection:
+def _recorded_frame(run_dir: Path) -> str | None:
+    """The output CRS ``path.geojson`` records (``covplan_frame.crs``), if any."""
+    try:
+        doc = json.loads((run_dir / "path.geojson").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    frame = doc.get("covplan_frame") if isinstance(doc, dict) else None
+    crs = frame.get("crs") if isinstance(frame, dict) else None
+    return str(crs) if crs else None
+
+
+def _require_projection(run_dir: Path, fmt: str, route: Route) -> LocalProjection | CrsProjection:
     proj, why = run_projection(run_dir)
     if proj is None:
         raise ExportError(
             f"'{fmt}' needs geographic coordinates, and this run has none: {why}. "
-            "KML and GPX hold WGS84 lon/lat only; plan an area given as GeoJSON in lon/lat "
+            "KML and GPX hold WGS84 lon/lat only; plan an area with a CRS (area.crs, or GeoJSON in lon/lat) "
             "(or use --format geojson, csv, wkt or nav2 for metric paths)"
         )
     span = float(np.ptp(route.points, axis=0).max()) if len(route.points) > 1 else 1.0
@@ -375,7 +409,7 @@ def _mission_name(run_dir: Path) -> str:
         return "covplan"
 
 
-def geojson_text(doc: dict[str, Any], proj: LocalProjection | None = None) -> str:
+def geojson_text(doc: dict[str, Any], proj: LocalProjection | CrsProjection | None = None) -> str:
     """The path FeatureCollection normalised: path, start, then segments in order; floats only.
 
     With ``proj`` every coordinate is converted to lon/lat (RFC 7946).

@@ -30,10 +30,16 @@ class _Strict(BaseModel):
 class AreaSpec(_Strict):
     """Where the area comes from (inline polygon or a file) and how it is prepared."""
 
-    polygon: list[Point] | None = Field(None, description="outer boundary vertices, metres")
+    polygon: list[Point] | None = Field(None, description="outer boundary vertices, metres (or in 'crs')")
     holes: list[list[Point]] = Field(default_factory=list, description="obstacle rings inside the boundary")
     file: str | None = Field(
         None, description="GeoJSON, WKT or ROS map_server YAML, relative to the mission file"
+    )
+    crs: str | None = Field(
+        None,
+        description="CRS of the area's and the start's coordinates: an EPSG code (32632, 'EPSG:4326') or a "
+        "PROJ string, (x, y) = (easting, northing) or (lon, lat); default: a GeoJSON's own (RFC 7946: "
+        "lon/lat), else metres. Lon/lat is planned in a local transverse Mercator frame",
     )
     feature: str | int | None = Field(
         None, description="which feature of a GeoJSON collection: its properties.id/name, or its index"
@@ -46,6 +52,20 @@ class AreaSpec(_Strict):
     min_component_area: float = Field(1.0, ge=0, description="drop free specks smaller than this (m^2)")
     clean_radius: float = Field(0.1, ge=0, description="morphological opening of free space, metres")
     erode: float = Field(0.0, ge=0, description="shrink the free space by this much (e.g. robot radius)")
+
+    @field_validator("crs", mode="before")
+    @classmethod
+    def _known_crs(cls, v: Any) -> Any:
+        if v is None:
+            return v
+        if isinstance(v, bool) or not isinstance(v, int | str):
+            raise ValueError("give an EPSG code (e.g. 32632 or 'EPSG:32632') or a PROJ string")
+        from covplan.frames import FrameError, normalise_crs
+
+        try:
+            return normalise_crs(v)
+        except FrameError as exc:
+            raise ValueError(str(exc)) from None
 
     @model_validator(mode="after")
     def _one_source(self) -> AreaSpec:
@@ -117,7 +137,9 @@ class Mission(_Strict):
     name: str = Field(..., pattern=r"^[A-Za-z0-9_.\-]+$")
     seed: int = 0
     area: AreaSpec
-    start: Point | None = Field(None, description="start point; default the first boundary vertex")
+    start: Point | None = Field(
+        None, description="start point, in the area's coordinates (its 'crs'); default the first boundary vertex"
+    )
     robot: RobotSpec = Field(default_factory=RobotSpec)
     decomposition: StageSpec = Field(default_factory=lambda: StageSpec(plugin="msa_ear_clip"))
     pattern: StageSpec = Field(default_factory=lambda: StageSpec(plugin="boustrophedon"))
@@ -291,8 +313,22 @@ def load_mission(
         raise MissionError(msg + more, file=path, line=line, field=_field_path(loc) or None) from None
     mission._source = path.resolve() if path else None
     mission._lines = lines
+    _check_start(mission, path)
     _validate_plugins(mission, registry, path)
     return mission
+
+
+def _check_start(mission: Mission, path: Path | None) -> None:
+    """A start with a lon/lat area is (lon, lat) in degrees: refuse one that is not."""
+    from covplan.frames import is_geographic
+
+    crs = mission.area.crs
+    if mission.start is None or crs is None or not is_geographic(crs):
+        return
+    lon, lat = mission.start
+    if not (-180 <= lon <= 180 and -90 <= lat <= 90):
+        raise MissionError(f"the area is lon/lat ({crs}), so the start is (lon, lat) in degrees; "
+                           f"({lon:g}, {lat:g}) is not", file=path, line=mission.line_of(("start",)), field="start")
 
 
 def _lookup(lines: dict[tuple, int], loc: tuple) -> int | None:

@@ -130,7 +130,7 @@ def mission_world(mission: Mission, plan: Plan) -> Polygon:
         return plan.area
     from covplan.area import prepare_area
 
-    return prepare_area(mission.robot.world, mission.base_dir).polygon
+    return prepare_area(mission.robot.world, mission.base_dir, frame=plan.frame).polygon
 
 
 class CoverageLoop:

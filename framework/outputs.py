@@ -112,12 +112,30 @@ def cells_feature_collection(plan: Plan) -> dict[str, Any]:
 
 
 def write_plan_outputs(out_dir: Path, plan: Plan, resolved_mission: dict[str, Any]) -> None:
-    """Write the plan's part of the run-output contract into ``out_dir``."""
+    """Write the plan's part of the run-output contract into ``out_dir``.
+
+    The one place the planning frame is undone: the GeoJSON files are written in the caller's
+    frame (:meth:`covplan.frames.PlanningFrame.collection_to_output`, stating its CRS), and a
+    plan whose area has a CRS also gets ``*.wgs84.geojson`` in lon/lat (RFC 7946) beside them.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out_dir / "mission.resolved.yaml", yaml.safe_dump(resolved_mission, sort_keys=False))
-    atomic_write_json(out_dir / "path.geojson", path_feature_collection(plan))
-    atomic_write_json(out_dir / "cells.geojson", cells_feature_collection(plan))
+    for name, doc in caller_frame_collections(plan).items():
+        atomic_write_json(out_dir / name, doc)
     write_metrics(out_dir, plan.metrics)
+
+
+def caller_frame_collections(plan: Plan) -> dict[str, dict[str, Any]]:
+    """The plan's GeoJSON outputs by file name, in the caller's frame (and in lon/lat)."""
+    frame = plan.frame
+    docs = {"path.geojson": path_feature_collection(plan), "cells.geojson": cells_feature_collection(plan)}
+    if frame.is_identity and frame.crs is None:
+        return docs
+    out = {name: frame.collection_to_output(doc) for name, doc in docs.items()}
+    if frame.output_crs is not None:
+        for name, doc in docs.items():
+            out[name.replace(".geojson", ".wgs84.geojson")] = frame.collection_to_lonlat(doc)
+    return out
 
 
 def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:

@@ -257,6 +257,8 @@ def prepare(mission: Mission) -> PreparedArea:
             loc, field = ("area", "holes", int(hole.group(1))), f"area.holes[{hole.group(1)}]"
         if isinstance(exc, MissionError) and exc.field:
             field = exc.field
+            if field.startswith(("area.crs", "start")):  # at its own line
+                loc = tuple(field.split("."))
         raise MissionError(detail, file=mission.source, line=mission.line_of(loc), field=field) from None
 
 
@@ -268,7 +270,7 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
     area = prepared.polygon
     plan = plan_area(
         area,
-        start_point(mission, area),
+        prepared.start if prepared.start is not None else start_point(mission, area),
         decomposer=instantiate(mission, "decomposition", registry),
         pattern=instantiate(mission, "pattern", registry),
         stitcher=instantiate(mission, "stitching", registry),
@@ -281,4 +283,5 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]
     plan.notes = prepared.notes + plan.notes
+    plan.frame = prepared.frame  # the outputs write the plan back in the caller's frame
     return plan

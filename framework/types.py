@@ -13,6 +13,8 @@ from typing import Literal
 import numpy as np
 from shapely.geometry import Polygon
 
+from covplan.frames import IDENTITY, PlanningFrame
+
 SegmentKind = Literal["sweep", "turn", "transit"]
 
 
@@ -239,6 +241,9 @@ class Plan:
     segments: list[Segment]
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: how the caller's coordinates map to the plan's (:class:`covplan.frames.PlanningFrame`);
+    #: the plan is in the planning frame, its outputs are written back in the caller's
+    frame: PlanningFrame = IDENTITY
 
     @property
     def path(self) -> np.ndarray:
