@@ -6,6 +6,7 @@ holes CW, simplified by a topology-preserving Douglas-Peucker.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -13,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
+import shapely.affinity
 from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
 from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
@@ -53,6 +55,10 @@ class LoadedArea:
     polygon: Polygon
     source: str
     crs: str | None = None
+    #: a map whose origin has a yaw: the polygon in the map's own axes, the yaw and its pivot
+    native: Polygon | None = None
+    yaw: float = 0.0
+    pivot: tuple[float, float] = (0.0, 0.0)
 
 
 def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> LoadedArea:
@@ -70,7 +76,7 @@ def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) ->
         if crs is not None and is_geographic(crs):
             raise MissionError(f"a map_server map is in metres, so area.crs must be a projected CRS, not "
                                f"'{crs}' (lon/lat)", field="area.crs")
-        return LoadedArea(polygon_from_map(path, spec, start), f"map:{path}", crs)
+        return _map_area(path, spec, start, crs)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -95,6 +101,24 @@ def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) ->
         f"unknown area file type '{suffix}' (use .geojson, .json, .wkt or a map_server .yaml)",
         field="area.file",
     )
+
+
+def _map_area(path: Path, spec, start: tuple[float, float] | None, crs: str | None) -> LoadedArea:
+    """A map's free space in the world frame; with an origin yaw, also in the map's own axes."""
+    from covplan.grid import read_map_yaml
+
+    meta = read_map_yaml(path)
+    if not meta.yaw:
+        return LoadedArea(polygon_from_map(path, spec, start, meta), f"map:{path}", crs)
+    pivot = np.asarray(meta.origin)
+    native_start = None
+    if start is not None:
+        c, s = math.cos(meta.yaw), math.sin(meta.yaw)
+        d = np.asarray(start, dtype=float) - pivot
+        native_start = (float(c * d[0] + s * d[1] + pivot[0]), float(-s * d[0] + c * d[1] + pivot[1]))
+    native = polygon_from_map(path, spec, native_start, meta)
+    world = shapely.affinity.rotate(native, meta.yaw, origin=tuple(pivot), use_radians=True)
+    return LoadedArea(world, f"map:{path}", crs, native, meta.yaw, meta.origin)
 
 
 def geojson_crs(doc: dict, text: str, path: Path | None = None) -> str | None:
@@ -370,6 +394,9 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
     raw, source = loaded.polygon, loaded.source
     frame = _planning_frame(loaded, frame)
     poly = frame.geometry_to_local(raw) if not frame.is_identity else raw
+    if loaded.native is not None and (frame.yaw, frame.pivot) == (loaded.yaw, loaded.pivot):
+        # the map's own axes: its walls stay on the pixel grid (no rotation there and back)
+        poly = PlanningFrame(frame.origin, frame.unit).geometry_to_local(loaded.native)
     local_start = None if start is None else frame.to_local(np.asarray(start, dtype=float))[0]
     notes: list[str] = []
     if spec.repair and (not poly.is_valid or poly.area <= 0):
@@ -396,11 +423,13 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
 def _planning_frame(loaded: LoadedArea, frame: PlanningFrame | None) -> PlanningFrame:
     """The frame of a loaded area: its own (:func:`frame_for`), or the one imposed, which must fit."""
     if frame is None:
-        coords = [np.asarray(r.coords) for r in (loaded.polygon.exterior, *loaded.polygon.interiors)]
+        poly = loaded.native if loaded.native is not None else loaded.polygon
+        coords = [np.asarray(r.coords) for r in (poly.exterior, *poly.interiors)]
         try:
-            return frame_for(np.vstack(coords), loaded.crs)
+            frame = frame_for(np.vstack(coords), loaded.crs)
         except FrameError as exc:
             raise MissionError(str(exc), field="area.crs") from None
+        return dataclasses.replace(frame, yaw=loaded.yaw, pivot=loaded.pivot) if loaded.yaw else frame
     if loaded.crs != frame.crs and (loaded.crs is not None or frame.geographic):
         raise MissionError(f"this area is in {loaded.crs or 'metres (no CRS)'}, and it must be in the mission "
                            f"area's CRS ({frame.crs or 'metres, no CRS'}): set the same 'crs'", field="crs")
@@ -432,8 +461,9 @@ def _degrees_hint(poly: Polygon) -> list[str]:
 # ----- occupancy-grid maps ----------------------------------------------------------------
 
 
-def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Polygon:
-    """The free space of a map_server map that is connected to ``start``, as a polygon with holes.
+def polygon_from_map(path: Path, spec, start: tuple[float, float] | None, meta=None) -> Polygon:
+    """The free space of a map_server map that is connected to ``start``, as a polygon with holes,
+    in the map's own axes (its origin's yaw not applied; ``start`` in them too).
 
     Steps: free mask (unknown as obstacle unless told otherwise) -> morphological opening by
     ``clean_radius`` -> the 8-connected component holding the start (the largest one when the
@@ -443,9 +473,9 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None) -> Pol
     import cv2
     from scipy import ndimage
 
-    from covplan.grid import FREE, UNKNOWN, OccupancyGrid, mask_to_polygons
+    from covplan.grid import FREE, UNKNOWN, load_map, mask_to_polygons, read_map_yaml
 
-    grid = OccupancyGrid.load_ros(path)
+    grid = load_map(meta if meta is not None else read_map_yaml(path))
     st = grid.states()
     free = st == FREE if spec.unknown_as_obstacle else st <= UNKNOWN
     res = grid.resolution

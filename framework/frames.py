@@ -111,13 +111,17 @@ class PlanningFrame:
 
     ``crs``: the caller's CRS as given (None: metres in no named frame); ``projection``: the PROJ
     string of the local metric frame of a geographic ``crs``; ``origin`` (output-frame units)
-    subtracted and ``unit`` (metres per output-frame unit) applied after it.
+    subtracted and ``unit`` (metres per output-frame unit) applied after it. ``yaw`` (rad) about
+    ``pivot``: a map whose origin is rotated is planned in its own axes (the pixel grid's), the
+    caller's frame being the world's: planning = R(-yaw) (metric - pivot) + pivot, then as above.
     """
 
     origin: tuple[float, float] = (0.0, 0.0)
     unit: float = 1.0
     crs: str | None = None
     projection: str | None = None
+    yaw: float = 0.0
+    pivot: tuple[float, float] = (0.0, 0.0)
 
     # ----- what it is ------------------------------------------------------------------
 
@@ -133,12 +137,14 @@ class PlanningFrame:
 
     @property
     def is_identity(self) -> bool:
-        return self.projection is None and self.origin == (0.0, 0.0) and self.unit == 1.0
+        return self.projection is None and self.origin == (0.0, 0.0) and self.unit == 1.0 and self.yaw == 0.0
 
     def describe(self) -> dict[str, Any]:
         """The frame as the outputs record it (``covplan_frame``)."""
         out: dict[str, Any] = {"crs": self.output_crs, "input_crs": self.crs,
                                "planning_origin": list(self.origin), "metres_per_unit": self.unit}
+        if self.yaw:
+            out.update(planning_yaw_rad=self.yaw, planning_pivot=list(self.pivot))
         return out
 
     def note(self) -> str | None:
@@ -153,6 +159,9 @@ class PlanningFrame:
             parts.append(f"planned in a local frame: the area's coordinates minus ({self.origin[0]:.0f}, "
                          f"{self.origin[1]:.0f}), as far coordinates lose precision; outputs are written back "
                          "in the area's frame, coordinates in notes are the local ones")
+        if self.yaw:
+            parts.append(f"the map's origin is rotated by {self.yaw:g} rad: planned in the map's own axes, "
+                         "outputs rotated into the world frame")
         if self.unit != 1.0:
             parts.append(f"the CRS {self.crs} counts in units of {self.unit:g} m: planned in metres, "
                          "outputs written back in its units")
@@ -165,16 +174,26 @@ class PlanningFrame:
         a = np.asarray(xy, float).reshape(-1, 2)
         if self.projection is not None:
             a = transform(a, self.crs or WGS84, self.projection)
+        if self.yaw:
+            a = _rotate(a - np.asarray(self.pivot), -self.yaw) + np.asarray(self.pivot)
         return (a - np.asarray(self.origin)) * self.unit
 
     def to_output(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) planning metres -> the output frame (the caller's metric coordinates)."""
         a = np.asarray(xy, float).reshape(-1, 2)
-        return a / self.unit + np.asarray(self.origin) if not self.is_identity else a.copy()
+        if self.is_identity:
+            return a.copy()
+        a = a / self.unit + np.asarray(self.origin)
+        if self.yaw:
+            a = _rotate(a - np.asarray(self.pivot), self.yaw) + np.asarray(self.pivot)
+        return a
 
     def from_output(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) output-frame coordinates -> planning metres (inverse of :meth:`to_output`)."""
-        return (np.asarray(xy, float).reshape(-1, 2) - np.asarray(self.origin)) * self.unit
+        a = np.asarray(xy, float).reshape(-1, 2)
+        if self.yaw:
+            a = _rotate(a - np.asarray(self.pivot), -self.yaw) + np.asarray(self.pivot)
+        return (a - np.asarray(self.origin)) * self.unit
 
     def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) planning metres -> WGS84 lon/lat degrees (needs a CRS)."""
@@ -204,6 +223,11 @@ class PlanningFrame:
 
 
 IDENTITY = PlanningFrame()
+
+
+def _rotate(a: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.column_stack((c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]))
 
 
 def frame_for(coords: np.ndarray, crs: str | None = None) -> PlanningFrame:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -94,40 +94,153 @@ class OccupancyGrid:
 
     @classmethod
     def load_ros(cls, yaml_path: str | Path) -> OccupancyGrid:
-        """Read a map_server map the way map_server does (trinary; ``negate`` honoured)."""
-        yaml_path = Path(yaml_path)
-        try:
-            meta = yaml.safe_load(yaml_path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise MissionError(f"cannot read the map YAML: {exc}", file=yaml_path) from None
-        if not isinstance(meta, dict):
-            raise MissionError("a map YAML must be a mapping", file=yaml_path)
-        for key in ("image", "resolution", "origin"):
-            if key not in meta:
-                raise MissionError(f"the map YAML lacks '{key}'", file=yaml_path, field=key)
-        image_path = Path(meta["image"])
-        if not image_path.is_absolute():
-            image_path = yaml_path.parent / image_path
-        try:
-            from PIL import Image
+        """Read a map_server map the way map_server does (:func:`read_map_yaml`, :func:`load_map`).
 
-            with Image.open(image_path) as im:
-                arr = np.asarray(im.convert("L") if im.mode not in ("L", "I", "I;16") else im, dtype=float)
-                if im.mode in ("RGB", "RGBA"):
-                    arr = np.asarray(im.convert("RGB"), dtype=float).mean(axis=2)
-        except OSError as exc:
-            raise MissionError(f"cannot read the map image {image_path}: {exc}", file=yaml_path, field="image") from None
-        if arr.max(initial=0) > 255:
-            arr = arr * 255.0 / arr.max()
-        negate = int(meta.get("negate", 0))
-        p = arr / 255.0 if negate else (255.0 - arr) / 255.0
-        occ_t = float(meta.get("occupied_thresh", 0.65))
-        free_t = float(meta.get("free_thresh", 0.196))
-        lo = np.zeros(p.shape)
-        lo[p > occ_t] = _LOGODDS_MAX
-        lo[p < free_t] = -_LOGODDS_MAX
-        origin = meta["origin"]
-        return cls(np.flipud(lo).copy(), float(meta["resolution"]), (float(origin[0]), float(origin[1])), occ_t, free_t)
+        A grid has no rotation: a map whose origin has a yaw is refused here (the area loader
+        honours it, planning in the map's axes and writing the outputs in the world frame).
+        """
+        meta = read_map_yaml(yaml_path)
+        if meta.yaw != 0.0:
+            raise MissionError(f"the map's origin has a yaw of {meta.yaw:g} rad, and an occupancy grid here has "
+                               "no rotation: use the map as a mission area (its yaw is honoured there), or "
+                               "rotate the image and set the yaw to 0", file=meta.yaml_path, line=meta.line("origin"),
+                               field="origin")
+        return load_map(meta)
+
+
+MAP_MODES = ("trinary", "scale", "raw")
+
+
+@dataclass(frozen=True)
+class MapYaml:
+    """A map_server map's YAML, checked: the image, the pose of its lower-left pixel (x, y, yaw:
+    counter-clockwise), how pixels read (``mode``, ``negate``, the thresholds)."""
+
+    yaml_path: Path
+    image: Path
+    resolution: float
+    origin: tuple[float, float]
+    yaw: float
+    negate: bool
+    occupied_thresh: float
+    free_thresh: float
+    mode: str
+    lines: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def line(self, key: str) -> int | None:
+        return self.lines.get((key,))
+
+
+def read_map_yaml(yaml_path: str | Path) -> MapYaml:
+    """Read and check a map_server YAML; an error names the file, the line and the field."""
+    from covplan.mission import read_yaml
+
+    yaml_path = Path(yaml_path)
+    meta, lines = read_yaml(yaml_path)
+    if not isinstance(meta, dict):
+        raise MissionError("a map YAML must be a mapping", file=yaml_path, line=1)
+
+    def fail(key: str, msg: str):
+        raise MissionError(msg, file=yaml_path, line=lines.get((key,)), field=key)
+
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MissionError(f"the map YAML lacks '{key}'", file=yaml_path, field=key)
+    if not isinstance(meta["image"], str) or not meta["image"]:
+        fail("image", "'image' must name the image file")
+    res = meta["resolution"]
+    if isinstance(res, bool) or not isinstance(res, int | float) or not res > 0:
+        fail("resolution", f"'resolution' must be a positive number of metres per pixel, not {res!r}")
+    origin = meta["origin"]
+    if (not isinstance(origin, list) or len(origin) not in (2, 3)
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in origin)):
+        fail("origin", f"'origin' must be [x, y, yaw] (metres, metres, radians), not {origin!r}")
+    yaw = float(origin[2]) if len(origin) == 3 else 0.0
+    if not all(np.isfinite(v) for v in (*origin[:2], yaw)):
+        fail("origin", f"'origin' must be finite, not {origin!r}")
+    mode = meta.get("mode", "trinary")
+    if not isinstance(mode, str) or mode.lower() not in MAP_MODES:
+        fail("mode", f"unknown map mode {mode!r} (map_server knows {', '.join(MAP_MODES)}; trinary is the default)")
+    mode = mode.lower()
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1, True, False):
+        fail("negate", f"'negate' must be 0 or 1, not {negate!r}")
+    thresh = {}
+    for key, default in (("occupied_thresh", 0.65), ("free_thresh", 0.196)):
+        v = meta.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= v <= 1.0:
+            fail(key, f"'{key}' must be a probability in [0, 1], not {v!r}")
+        thresh[key] = float(v)
+    if thresh["free_thresh"] >= thresh["occupied_thresh"]:
+        fail("free_thresh", f"'free_thresh' ({thresh['free_thresh']:g}) must be below 'occupied_thresh' "
+                            f"({thresh['occupied_thresh']:g})")
+    if mode == "raw" and negate:
+        fail("negate", "'negate: 1' with 'mode: raw' is read differently by ROS 1 map_server (negated) and "
+                       "Nav2 (ignored); write the raw values un-negated and set negate: 0")
+    image = Path(meta["image"])
+    if not image.is_absolute():
+        image = yaml_path.parent / image
+    return MapYaml(yaml_path, image, float(res), (float(origin[0]), float(origin[1])), yaw, bool(negate),
+                   thresh["occupied_thresh"], thresh["free_thresh"], mode, lines)
+
+
+def _read_pixels(meta: MapYaml) -> tuple[np.ndarray, np.ndarray | None]:
+    """The image's shade (mean of its colour channels, 0 black .. 1 white) and its opacity
+    (0 .. 1, None without an alpha channel), top row first."""
+    from PIL import Image
+
+    try:
+        with Image.open(meta.image) as im:
+            im.load()
+            mode = im.mode
+            if mode in ("I;16", "I;16B", "I;16L", "I"):
+                arr = np.asarray(im, dtype=float)
+                return arr / (65535.0 if mode != "I" or arr.max(initial=0) > 255 else 255.0), None
+            if mode == "F":
+                arr = np.asarray(im, dtype=float)
+                return arr / max(float(arr.max(initial=0)), 1.0) if arr.max(initial=0) > 1 else arr, None
+            has_alpha = mode in ("RGBA", "LA", "PA") or (mode == "P" and "transparency" in im.info)
+            rgba = np.asarray(im.convert("RGBA"), dtype=float) / 255.0
+    except OSError as exc:
+        raise MissionError(f"cannot read the map image {meta.image}: {exc}", file=meta.yaml_path,
+                           line=meta.line("image"), field="image") from None
+    return rgba[..., :3].mean(axis=2), (rgba[..., 3] if has_alpha else None)
+
+
+def load_map(meta: MapYaml) -> OccupancyGrid:
+    """The occupancy grid of a checked map YAML, pixels read as map_server (Nav2) reads them.
+
+    ``occ`` = 1 - shade (``negate``: shade). trinary: occupied above ``occupied_thresh``, free
+    below ``free_thresh``, unknown between (colour channels averaged, alpha ignored, as the map
+    format documents). scale: the same, but a pixel not fully opaque is unknown and the values
+    between the thresholds keep their probability (unknown to the planner). raw: the pixel value
+    itself is the occupancy in percent (0 free .. 100 occupied, above 100 unknown), classified by
+    the thresholds. The grid's origin is the map's (x, y); its yaw is the caller's to apply.
+    """
+    shade, alpha = _read_pixels(meta)
+    occ_t, free_t = meta.occupied_thresh, meta.free_thresh
+    lo = np.zeros(shade.shape)
+    if meta.mode == "raw":
+        value = np.round(shade * 255.0)
+        known = value <= 100
+        p = np.clip(value / 100.0, 1e-12, 1 - 1e-12)
+        lo[known] = np.clip(np.log(p / (1 - p)), -_LOGODDS_MAX, _LOGODDS_MAX)[known]
+        lo[known & (p > occ_t)] = _LOGODDS_MAX
+        lo[known & (p < free_t)] = -_LOGODDS_MAX
+    else:
+        occ = shade if meta.negate else 1.0 - shade
+        if meta.mode == "scale":
+            p = np.clip(occ, 1e-12, 1 - 1e-12)
+            lo = np.log(p / (1 - p))
+        lo[occ > occ_t] = _LOGODDS_MAX
+        lo[occ < free_t] = -_LOGODDS_MAX
+        if meta.mode == "scale" and alpha is not None:
+            opaque = alpha >= 1.0
+            lo[~opaque] = 0.0
+    if meta.mode == "scale":  # between the thresholds: unknown to the grid's states()
+        between = (lo < _LOGODDS_MAX) & (lo > -_LOGODDS_MAX)
+        lo[between] = np.clip(lo[between], np.log(free_t / (1 - free_t)), np.log(occ_t / (1 - occ_t)))
+    return OccupancyGrid(np.flipud(lo).copy(), meta.resolution, meta.origin, occ_t, free_t)
 
 
 def _drop_small(mask: np.ndarray, min_cells: int) -> np.ndarray:

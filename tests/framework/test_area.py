@@ -3,6 +3,7 @@ topology-preserving Douglas-Peucker, start points anywhere, occupancy-map areas.
 
 from __future__ import annotations
 
+import math
 import re
 import textwrap
 from pathlib import Path
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+import shapely.affinity
 import yaml
 from shapely.geometry import LineString, Point, Polygon
 
@@ -437,3 +439,141 @@ def test_map_start_picks_its_component_else_the_largest(tmp_path, registry, star
     x0, y0, x1, y1 = box
     assert shapely.box(x0, y0, x1, y1).buffer(TOL).covers(poly)
     assert poly.area > 0.8 * (x1 - x0) * (y1 - y0)  # the room, rounded by the cleaning
+
+
+# ----- map_server YAMLs: origin yaw, mode, negate, thresholds ----------------------------------
+
+
+def _write_map(tmp_path: Path, pixels: np.ndarray, name: str = "m", image: str = "png", **meta) -> Path:
+    """A map_server map from ``pixels`` (top row first; 2-D gray or (h, w, 4) RGBA, uint8)."""
+    from PIL import Image
+
+    img = tmp_path / f"{name}.{image}"
+    Image.fromarray(np.asarray(pixels, np.uint8)).save(img)
+    doc = {"image": img.name, "resolution": 0.1, "origin": [0.0, 0.0, 0.0], "negate": 0,
+           "occupied_thresh": 0.65, "free_thresh": 0.196, **meta}
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _room_pixels() -> np.ndarray:
+    """An L-shaped free room (254) in walls (0), 40 x 60 px of 0.1 m, unknown (205) in a corner."""
+    px = np.zeros((40, 60), np.uint8)
+    px[5:35, 5:55] = 254
+    px[5:20, 35:55] = 0  # the L's notch (top right)
+    px[36:40, 0:10] = 205
+    return px
+
+
+def _map_area(path: Path, start=None, **area) -> PreparedArea:
+    return prepare_area(AreaSpec(file=str(path), **area), path.parent, start)
+
+
+def test_map_origin_yaw_is_honoured_in_the_world_frame(tmp_path, registry):
+    """A rotated map plans in its own axes (walls on the pixel grid, the same plan as unrotated) and
+    writes every output rotated into the world frame; the start is given in the world frame."""
+    from covplan.outputs import caller_frame_collections
+
+    yaw, origin = math.pi / 6, (2.0, 3.0)
+    flat = _write_map(tmp_path, _room_pixels(), "flat", origin=[*origin, 0.0])
+    turned = _write_map(tmp_path, _room_pixels(), "turned", origin=[*origin, yaw])
+    c, s = math.cos(yaw), math.sin(yaw)
+
+    def to_world(p):
+        d = np.asarray(p, float) - origin
+        return np.column_stack((c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1])) + origin
+
+    start_flat = np.array([[2.8, 3.8]])  # inside the room, map axes
+    plans = []
+    for path, start in ((flat, start_flat[0]), (turned, to_world(start_flat)[0])):
+        m = load_mission({"name": "m", "area": {"file": str(path)}, "start": start.tolist()}, registry)
+        plans.append(covplan.plan(m, registry))
+    flat_plan, turned_plan = plans
+    assert turned_plan.frame.yaw == yaw
+    np.testing.assert_allclose(turned_plan.path, flat_plan.path, atol=1e-12)  # planned in the map's own axes
+    assert turned_plan.area.equals_exact(flat_plan.area, 0.0)
+    route = _path_of(caller_frame_collections(turned_plan)["path.geojson"])
+    np.testing.assert_allclose(route, to_world(flat_plan.path), atol=1e-9)
+    np.testing.assert_allclose(route[0], to_world(start_flat)[0], atol=1e-9)
+    cells = caller_frame_collections(turned_plan)["cells.geojson"]["features"]
+    world = shapely.union_all([shapely.geometry.shape(f["geometry"]) for f in cells])
+    expected = shapely.affinity.rotate(flat_plan.area, yaw, origin=origin, use_radians=True)
+    assert world.symmetric_difference(expected).area < 1e-9
+    # the L's notch is at the top right of the image: in the world it is turned by 30 degrees
+    notch = to_world(np.array([[4.5 + origin[0], 2.75 + origin[1]]]))[0]
+    assert not world.contains(Point(notch))
+
+
+def _path_of(doc: dict) -> np.ndarray:
+    f = next(f for f in doc["features"] if f["properties"]["role"] == "path")
+    return np.asarray(f["geometry"]["coordinates"], float)
+
+
+def test_plain_grid_refuses_a_yaw_naming_the_file_and_field(tmp_path):
+    from covplan.grid import OccupancyGrid
+
+    path = _write_map(tmp_path, _room_pixels(), origin=[0.0, 0.0, 0.5])
+    with pytest.raises(MissionError) as info:
+        OccupancyGrid.load_ros(path)
+    e = info.value
+    assert e.file == str(path) and e.field == "origin" and "yaw" in e.message
+    assert path.read_text().splitlines()[e.line - 1].startswith("origin:")
+
+
+def test_negate_reads_the_inverted_image_alike(tmp_path):
+    a = _map_area(_write_map(tmp_path, _room_pixels(), "a"))
+    b = _map_area(_write_map(tmp_path, 255 - _room_pixels(), "b", negate=1))
+    assert a.polygon.area > 10 and a.polygon.symmetric_difference(b.polygon).area == 0
+
+
+def test_thresholds_decide_what_is_free(tmp_path):
+    px = _room_pixels()
+    px[5:35, 5:20] = 128  # occupancy 0.498: unknown by default, free under free_thresh 0.6
+    default = _map_area(_write_map(tmp_path, px, "d"))
+    loose = _map_area(_write_map(tmp_path, px, "l", free_thresh=0.6, occupied_thresh=0.9))
+    assert loose.polygon.area > default.polygon.area + 0.9 * 1.5 * 3.0
+    assert loose.polygon.area == pytest.approx(_map_area(_write_map(tmp_path, _room_pixels(), "r")).polygon.area,
+                                               rel=1e-9)
+
+
+def test_scale_mode_reads_transparent_pixels_as_unknown(tmp_path):
+    rgba = np.dstack([_room_pixels()] * 3 + [np.full((40, 60), 255, np.uint8)])
+    rgba[5:35, 5:20, 3] = 0  # white but transparent
+    trinary = _map_area(_write_map(tmp_path, rgba, "t"))
+    scale = _map_area(_write_map(tmp_path, rgba, "s", mode="scale"))
+    # trinary reads the colour (free), scale the transparency (unknown: an obstacle by default)
+    assert trinary.polygon.area - scale.polygon.area > 0.9 * 1.5 * 3.0
+    assert not scale.polygon.contains(Point(1.0, 2.0)) and trinary.polygon.contains(Point(1.0, 2.0))
+
+
+def test_raw_mode_reads_occupancy_percent(tmp_path):
+    """raw: the pixel value is the occupancy (0 free, 100 occupied, 255 unknown), as map_saver
+    writes it; read as trinary the same image has the room as walls and the unknown corner free."""
+    px = _room_pixels()
+    raw = np.where(px == 254, 0, np.where(px == 0, 100, 255)).astype(np.uint8)
+    a = _map_area(_write_map(tmp_path, raw, "raw", image="pgm", mode="raw"))
+    b = _map_area(_write_map(tmp_path, _room_pixels(), "tri"))
+    assert a.polygon.symmetric_difference(b.polygon).area == 0
+    misread = _map_area(_write_map(tmp_path, raw, "as_trinary", image="pgm"))
+    assert misread.polygon.intersection(b.polygon).area == 0
+
+
+@pytest.mark.parametrize(
+    ("meta", "field", "words"),
+    [({"mode": "probability"}, "mode", "unknown map mode"),
+     ({"mode": "raw", "negate": 1}, "negate", "Nav2"),
+     ({"free_thresh": 0.7}, "free_thresh", "below"),
+     ({"origin": [0.0, "x", 0.0]}, "origin", "[x, y, yaw]"),
+     ({"resolution": 0}, "resolution", "positive")],
+    ids=["mode", "raw-negate", "thresholds", "origin", "resolution"],
+)
+def test_map_yaml_problems_name_the_file_line_and_field(tmp_path, registry, meta, field, words):
+    path = _write_map(tmp_path, _room_pixels(), **meta)
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(f"name: m\narea:\n  file: {path.name}\n")
+    with pytest.raises(MissionError) as info:
+        covplan.plan(load_mission(mission, registry), registry)
+    e = info.value
+    assert e.file == str(path) and e.field == field and words in e.message
+    assert path.read_text().splitlines()[e.line - 1].startswith(f"{field}:")
