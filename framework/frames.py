@@ -195,6 +195,11 @@ class PlanningFrame:
             a = _rotate(a - np.asarray(self.pivot), -self.yaw) + np.asarray(self.pivot)
         return (a - np.asarray(self.origin)) * self.unit
 
+    def poses_to_output(self, xy: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Planning poses -> the output frame: positions by :meth:`to_output`, headings turned by
+        the yaw (a lon/lat frame's grid convergence is left out: below a milliradian over a few km)."""
+        return self.to_output(xy), np.asarray(theta, float) + self.yaw
+
     def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) planning metres -> WGS84 lon/lat degrees (needs a CRS)."""
         if self.output_crs is None:

@@ -44,6 +44,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from covplan.errors import CovplanError, NothingToCover, RobotFault
+from covplan.frames import IDENTITY, PlanningFrame
 from covplan.geometry import nearest_inside
 from covplan.interfaces import Controller, Robot, Slam
 from covplan.mission import Mission
@@ -87,8 +88,9 @@ class RunResult:
 class TrajectoryWriter:
     """``trajectory.csv``, one row per control period, flushed as it is written."""
 
-    def __init__(self, path: Path | None) -> None:
+    def __init__(self, path: Path | None, frame: PlanningFrame = IDENTITY) -> None:
         self.path = path
+        self.frame = frame  # rows are planning-frame poses; the file is in the caller's frame
         self._f: IO[str] | None = None
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -103,6 +105,9 @@ class TrajectoryWriter:
     def write(self, row: tuple[float, ...]) -> None:
         if self._f is None:
             return
+        if not self.frame.is_identity:
+            xy, th = self.frame.poses_to_output(np.array([row[1:3], row[4:6]]), np.array([row[3], row[6]]))
+            row = (row[0], *xy[0], th[0], *xy[1], th[1], *row[7:])
         digits = (3, 4, 4, 5, 4, 4, 5, 4, 4)
         self._f.write(",".join(self._fmt(v, d) for v, d in zip(row, digits, strict=True)) + "\n")
         self._f.flush()
@@ -227,7 +232,7 @@ class CoverageLoop:
         self.slam.reset(self.start, self.mission.seed)
         self._senses, self._pose_at = 0, -1
         self.controller.reset(self.plan.path)
-        self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None)
+        self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None, self.plan.frame)
         self.t0 = self.robot.now()
         self.wall0 = time.perf_counter()
         self._last_correct = -math.inf
@@ -1024,7 +1029,11 @@ class CoverageLoop:
         grid = None
         try:
             grid = self.slam.occupancy_grid()
-            grid.save_ros(self.out_dir / "map.yaml")
+            frame = self.plan.frame
+            moved = frame.origin != (0.0, 0.0) and frame.yaw == 0.0 and frame.unit == 1.0
+            out_grid = dataclasses.replace(  # in the caller's frame, as trajectory.csv
+                grid, origin=tuple(float(v) for v in np.add(grid.origin, frame.origin))) if moved else grid
+            out_grid.save_ros(self.out_dir / "map.yaml")
         except Exception as exc:  # noqa: BLE001 - keep the run without a map
             self.notes.append(f"no SLAM map written: {exc}")
         if self.figures and len(self.rows) > 1:
