@@ -8,7 +8,10 @@
   the given ``delta*``; the error is ``e = delta* (-)^-1 delta``, i.e. ``delta`` expressed in the frame
   of ``delta*``; the translational error is ``|e.xy|``, the rotational ``|wrap(e.theta)|``; the metric
   reports mean and (population) standard deviation of both absolute errors.
-* :func:`run_slam_eval` runs a SLAM plugin over a log and writes metrics, trajectory and map.
+* :func:`read_log` reads a CARMEN log or a ROS 1/2 bag (:mod:`covplan.rosbag_io`) into the same
+  records, so everything after it is the same for both.
+* :func:`run_slam_eval` runs a SLAM plugin over a log and writes metrics, trajectory (CSV and
+  TUM) and map.
 
 The filter is driven by the *laser* pose of each ``FLASER`` record (``x y theta``): odometry
 increments are taken between consecutive laser poses, so the estimated trajectory is the laser's,
@@ -147,6 +150,45 @@ def read_carmen(path: str | Path, max_range: float | None = None) -> CarmenLog:
     return CarmenLog(scans, odom, params)
 
 
+def read_log(path: str | Path, topics: Any = None) -> CarmenLog:
+    """A CARMEN log, or a ROS bag (``.bag`` file or ROS 2 bag folder) read with ``topics``
+    (a :class:`covplan.rosbag_io.BagTopics`, or a dict of its fields)."""
+    from covplan.rosbag_io import BagTopics, is_bag, read_bag
+
+    if is_bag(path):
+        if isinstance(topics, dict):
+            topics = BagTopics(**topics)
+        return read_bag(path, topics)
+    given = topics.model_fields_set if isinstance(topics, BagTopics) else {
+        k for k, v in (topics or {}).items() if v is not None}
+    if given:
+        raise MissionError(f"{', '.join(sorted(given))}: options of ROS bags, not of a CARMEN log",
+                           file=Path(path))
+    return read_carmen(path)
+
+
+def portion(log: CarmenLog, max_scans: int | None) -> CarmenLog:
+    """The first ``max_scans`` scans of a log (all where None)."""
+    if max_scans is None or max_scans >= len(log.scans):
+        return log
+    if max_scans < 1:
+        raise MissionError("the portion needs at least one scan")
+    scans = log.scans[:max_scans]
+    t1 = scans[-1].t
+    return CarmenLog(scans, [o for o in log.odometry if o.t <= t1], dict(log.params))
+
+
+def relations_within(relations: np.ndarray, times: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:
+    """The relations whose two stamps both lie within the scans' time span (give or take
+    ``tolerance`` s): on a portion of a log, the others would be matched to its end scans."""
+    rel = np.asarray(relations, dtype=float).reshape(-1, 5)
+    if not len(times):
+        return rel[:0]
+    lo, hi = float(np.min(times)) - tolerance, float(np.max(times)) + tolerance
+    keep = (rel[:, 0] >= lo) & (rel[:, 0] <= hi) & (rel[:, 1] >= lo) & (rel[:, 1] <= hi)
+    return rel[keep]
+
+
 def read_relations(path: str | Path) -> np.ndarray:
     """Relations as an (m, 5) array: t_i, t_j, dx, dy, dyaw (frame of pose i)."""
     rows = []
@@ -248,9 +290,14 @@ def run_slam_eval(
     out_dir: str | Path | None = None,
     seed: int = 0,
     progress: bool = False,
+    *,
+    topics: Any = None,
+    max_scans: int | None = None,
 ) -> dict[str, Any]:
-    """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log``, score it
-    against ``relations`` and write ``metrics.json``, ``trajectory.csv`` and the map into ``out_dir``.
+    """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log`` (a CARMEN
+    log or a ROS bag, see :func:`read_log`; its first ``max_scans`` scans where given), score it
+    against ``relations`` (those within the scans' time span) and write ``metrics.json``,
+    ``trajectory.csv``, ``trajectory.tum``, ``odometry.tum`` and the map into ``out_dir``.
     """
     from pydantic import ValidationError
 
@@ -264,16 +311,21 @@ def run_slam_eval(
         msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
         raise PluginError(f"invalid options for slam plugin '{slam_name}': {msgs}") from None
     slam = entry.cls(params)
-    data = read_carmen(log)
+    data = portion(read_log(log, topics), max_scans)
     t0 = time.perf_counter()
     traj = run_slam(data, slam, seed=seed, progress=progress)
     wall = time.perf_counter() - t0
     metrics: dict[str, Any] = {}
     if relations is not None:
-        metrics.update(relation_metrics(traj, read_relations(relations)))
+        rel = read_relations(relations)
+        if max_scans is not None:
+            rel = relations_within(rel, data.times)
+        metrics.update(relation_metrics(traj, rel))
     metrics.update(
         {
             "slam": slam_name,
+            "log": str(log),
+            "log_format": "rosbag" if data.params.get("source") == "rosbag" else "carmen",
             "n_scans": len(data.scans),
             "wall_time_s": wall,
             "log_duration_s": data.duration,
@@ -284,19 +336,29 @@ def run_slam_eval(
     for key in ("particles", "delta"):
         if hasattr(params, key):
             metrics[key] = getattr(params, key)
+    if data.params.get("source") == "rosbag":
+        metrics["bag_topics"] = {k: data.params[k] for k in ("scan_topic", "odometry", "odometry_kind")}
+    if max_scans is not None:
+        metrics["max_scans"] = max_scans
     if out_dir is not None:
-        write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics)
+        write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics, odometry_trajectory(data))
     return metrics
 
 
-def write_slam_outputs(out_dir: Path, traj: np.ndarray, grid: Any, metrics: dict[str, Any]) -> None:
-    """metrics.json, trajectory.csv, map.pgm + map.yaml and map.png (trajectory drawn)."""
+def write_slam_outputs(out_dir: Path, traj: np.ndarray, grid: Any, metrics: dict[str, Any],
+                       odometry: np.ndarray | None = None) -> None:
+    """metrics.json, trajectory.csv, trajectory.tum (the estimate), odometry.tum (the raw
+    odometry it started from, where given), map.pgm + map.yaml and map.png (trajectory drawn)."""
     from covplan.outputs import atomic_write_json, atomic_write_text
+    from covplan.tum import write_tum
 
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out_dir / "metrics.json", metrics)
     lines = ["t,x_est,y_est,theta_est"] + [f"{t:.6f},{x:.6f},{y:.6f},{th:.6f}" for t, x, y, th in traj]
     atomic_write_text(out_dir / "trajectory.csv", "\n".join(lines) + "\n")
+    write_tum(out_dir / "trajectory.tum", traj)
+    if odometry is not None:
+        write_tum(out_dir / "odometry.tum", odometry)
     grid.save_ros(out_dir / "map.yaml")
     _write_map_png(out_dir / "map.png", grid, traj, str(metrics.get("slam", "")))
 

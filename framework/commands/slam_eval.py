@@ -1,4 +1,5 @@
-"""``covplan slam-eval``: run a SLAM plugin over a CARMEN log and score it against relations."""
+"""``covplan slam-eval``: run a SLAM plugin over a CARMEN log or a ROS bag and score it against
+relations."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ def _parse_set(values: tuple[str, ...]) -> dict:
 
 
 @click.command("slam-eval")
-@click.argument("log", type=click.Path(exists=True, dir_okay=False))
+@click.argument("log", type=click.Path(exists=True))
 @click.option("--relations", "relations", type=click.Path(exists=True, dir_okay=False),
               help="Ground-truth relations (Kummerle 2009 format).")
 @click.option("--slam", "slam_name", default="particle_filter", show_default=True, help="SLAM plugin name.")
@@ -25,14 +26,30 @@ def _parse_set(values: tuple[str, ...]) -> dict:
 @click.option("--seed", default=0, show_default=True, help="Random seed.")
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output directory (default runs/slam-eval-<name>-<time>).")
 @click.option("--progress/--no-progress", default=False, help="Show a progress bar.")
+@click.option("--scans", "max_scans", type=click.IntRange(min=1), help="Only the first N scans (and the relations within them).")
+@click.option("--scan-topic", help="Bags: the sensor_msgs/LaserScan topic (default the only one).")
+@click.option("--odom-topic", help="Bags: a nav_msgs/Odometry topic, or /tf (default the only Odometry topic, else /tf).")
+@click.option("--odom-frame", default="odom", show_default=True, help="Bags: odometry frame of the /tf transforms.")
+@click.option("--base-frame", default="base_link", show_default=True, help="Bags: the robot's frame.")
 def command(log: str, relations: str | None, slam_name: str, sets: tuple[str, ...], seed: int,
-            out: str | None, progress: bool) -> None:
-    """Run a SLAM plugin over the CARMEN LOG and print the relation metrics."""
+            out: str | None, progress: bool, max_scans: int | None, scan_topic: str | None,
+            odom_topic: str | None, odom_frame: str, base_frame: str) -> None:
+    """Run a SLAM plugin over LOG (a CARMEN log, a ROS 1 .bag or a ROS 2 bag folder) and print
+    the relation metrics. Outputs: metrics.json, trajectory.csv, trajectory.tum (the estimate),
+    odometry.tum (the raw odometry), the map."""
     from covplan.outputs import default_run_dir
+    from covplan.rosbag_io import BagTopics, is_bag
     from covplan.slam_eval import run_slam_eval
 
+    topics = None
+    if is_bag(log):
+        topics = BagTopics(scan_topic=scan_topic, odom_topic=odom_topic, odom_frame=odom_frame,
+                           base_frame=base_frame)
+    elif scan_topic or odom_topic:
+        raise click.BadParameter("--scan-topic / --odom-topic are for ROS bags", param_hint="LOG")
     out_dir = Path(out) if out else default_run_dir(f"slam-eval-{slam_name}")
-    m = run_slam_eval(log, relations, slam_name, _parse_set(sets), out_dir, seed=seed, progress=progress)
+    m = run_slam_eval(log, relations, slam_name, _parse_set(sets), out_dir, seed=seed, progress=progress,
+                      topics=topics, max_scans=max_scans)
     if "relation_trans_mean_m" in m:
         click.echo(
             f"{slam_name}: trans {m['relation_trans_mean_m']:.4f} +- {m['relation_trans_std_m']:.4f} m, "
