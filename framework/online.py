@@ -579,6 +579,9 @@ class CoverageLoop:
                     merged = {}
             merged.update(metrics)
             write_metrics(self.out_dir, merged)
+            from covplan.tum import write_run_tum
+
+            write_run_tum(self.out_dir, self.trajectory())  # TUM files for evo & co.
             self.write_online_outputs()
             if self.figures and len(self.rows) > 1:
                 try:
