@@ -499,6 +499,8 @@ class CoverageLoop:
     def stop_reason(self) -> str | None:
         if self.controller.done:
             return "finished"
+        if getattr(self.robot, "recording_ended", False):  # a replayed recording is over
+            return "end of recording"
         if self.online.coverage_target < 1.0 and self.coverage.ratio >= self.online.coverage_target:
             return f"coverage target ({self.online.coverage_target:g})"
         elapsed = self.robot.now() - self.t0

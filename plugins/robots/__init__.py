@@ -1,4 +1,5 @@
-"""Built-in robots: ``simulated`` (differential drive + 2D LiDAR) and ``create2`` (iRobot Create 2)."""
+"""Built-in robots: ``simulated`` (differential drive + 2D LiDAR), ``replay`` (a recorded robot from a
+ROS bag) and ``create2`` (iRobot Create 2)."""
 
 from covplan import hookimpl
 
@@ -8,6 +9,9 @@ def covplan_register(registry):
     from covplan_plugins.robots.simulated import SimulatedRobot
 
     registry.add("robot", SimulatedRobot)
+    from covplan_plugins.robots.replay import ReplayRobot
+
+    registry.add("robot", ReplayRobot)
     try:
         from covplan_plugins.robots.create2.driver import Create2Robot
     except ImportError:  # pyserial missing: the simulator still works
