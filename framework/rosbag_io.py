@@ -52,6 +52,8 @@ class BagTopics(BaseModel):
         "default the only Odometry topic, else /tf")
     odom_frame: str = Field("odom", description="parent frame of the odometry transforms read from /tf")
     base_frame: str = Field("base_link", description="the robot's frame (child of the odometry)")
+    truth_topic: str | None = Field(
+        None, description="a pose topic with the ground truth of the base (never an odometry candidate)")
 
 
 def _require_rosbags():
@@ -207,7 +209,7 @@ def _choose_odometry(contents: BagContents, topics: BagTopics) -> tuple[str, str
             return t, "tf"
         raise MissionError(f"{t} is neither nav_msgs/Odometry nor tf2_msgs/TFMessage; "
                            f"{contents.describe()}", file=contents.path)
-    odoms = contents.of_type(ODOMETRY)
+    odoms = [t for t in contents.of_type(ODOMETRY) if t != topics.truth_topic]
     if len(odoms) == 1:
         return odoms[0], "odometry"
     if len(odoms) > 1:
@@ -292,6 +294,8 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
     static: dict[tuple[str, str], Pose2D] = {}
     dynamic_pairs: set[tuple[str, str]] = set()
     angle_cache: dict[tuple, np.ndarray] = {}
+    if topics.truth_topic is not None and topics.truth_topic == odom_topic:
+        raise MissionError(f"{odom_topic} cannot be both the odometry and the ground truth", file=path)
     wanted = {scan_topic, odom_topic, "/tf_static", "/tf"}
     try:
         with _reader(path) as reader:
@@ -364,7 +368,40 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
         records.append(LaserRecord(t, angles, ranges, rmax, laser_pose, odom_pose, t))
     params = {"source": "rosbag", "scan_topic": scan_topic, "odometry": odom_topic,
               "odometry_kind": mode, "scans_outside_odometry": str(len(scans) - len(keep))}
-    return CarmenLog(records, [OdomRecord(o[0], Pose2D(*o[1:]), 0.0, 0.0) for o in odom], params)
+    truth = read_bag_trajectory(path, topics.truth_topic) if topics.truth_topic else None
+    if truth is not None:
+        params["truth_topic"] = topics.truth_topic
+    return CarmenLog(records, [OdomRecord(o[0], Pose2D(*o[1:]), 0.0, 0.0) for o in odom], params, truth)
+
+
+POSE_TYPES = (ODOMETRY, "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
+
+
+def read_bag_trajectory(path: str | Path, topic: str) -> np.ndarray:
+    """The planar poses of a pose topic (``nav_msgs/Odometry``, ``geometry_msgs/PoseStamped`` or
+    ``PoseWithCovarianceStamped``, e.g. a ground truth) as rows (t, x, y, yaw), sorted by stamp."""
+    path = Path(path)
+    contents = bag_topics(path)
+    if topic not in contents.topics:
+        raise MissionError(f"no topic {topic} in the bag; {contents.describe()}", file=path)
+    typ = contents.topics[topic][0]
+    if typ not in POSE_TYPES:
+        raise MissionError(f"{topic} is {typ.replace('/msg/', '/')}, not a pose topic "
+                           "(nav_msgs/Odometry, geometry_msgs/PoseStamped or PoseWithCovarianceStamped)",
+                           file=path)
+    rows = []
+    try:
+        with _reader(path) as reader:
+            conns = [c for c in reader.connections if c.topic == topic]
+            for conn, _, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                pose = msg.pose if typ == "geometry_msgs/msg/PoseStamped" else msg.pose.pose
+                rows.append((_stamp(msg.header), float(pose.position.x), float(pose.position.y),
+                             _yaw(pose.orientation)))
+    except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds; all mean "not readable"
+        raise MissionError(f"cannot read the bag: {exc}", file=path) from None
+    arr = np.array(rows, dtype=float).reshape(-1, 4)
+    return arr[np.argsort(arr[:, 0], kind="stable")]
 
 
 def _beam_angles(n: int, angle_min: float, angle_max: float, increment: float) -> np.ndarray:
@@ -406,6 +443,9 @@ def write_bag(
     odom_frame: str = "odom",
     base_frame: str = "base_link",
     laser_frame: str = "laser",
+    truth: np.ndarray | None = None,
+    truth_topic: str = "/ground_truth",
+    truth_frame: str = "map",
 ) -> Path:
     """Write a log's scans as ``sensor_msgs/LaserScan``, its odometry as ``nav_msgs/Odometry``
     (and, with ``tf``, as ``odom -> base_link`` on ``/tf``), the laser mounting on ``/tf_static``.
@@ -414,6 +454,8 @@ def write_bag(
     reader needs no interpolation; no-return beams are written ``+inf``, ``range_max`` is the
     log's maximum range. ``ros=1`` writes a ``.bag`` file, ``ros=2`` a bag folder with
     ``storage``. The mounting is taken from the first record (the log must keep it fixed).
+    ``truth`` (rows t, x, y, theta: a reference trajectory of the base) goes to ``truth_topic``
+    as ``nav_msgs/Odometry`` in ``truth_frame``.
     """
     _require_rosbags()
     from rosbags.rosbag2 import StoragePlugin
@@ -477,14 +519,22 @@ def write_bag(
         cov = np.zeros(36, dtype=np.float64)
         zero_twist = T["geometry_msgs/msg/TwistWithCovariance"](
             twist=T["geometry_msgs/msg/Twist"](linear=vec(0, 0), angular=vec(0, 0)), covariance=cov)
-        for rec in log.scans:
-            p = rec.odom_pose
-            h, ns = header(rec.t, odom_frame)
+        def odometry_msg(t: float, frame: str, p: Pose2D):
+            h, ns = header(t, frame)
             pose = T["geometry_msgs/msg/Pose"](
                 position=T["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0), orientation=quat(p.theta))
             om = T[ODOMETRY](header=h, child_frame_id=base_frame, twist=zero_twist,
                              pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov))
-            writer.write(c_odom, ns, ser(om, ODOMETRY))
+            return ns, ser(om, ODOMETRY)
+
+        if truth is not None:
+            c_truth = writer.add_connection(truth_topic, ODOMETRY, typestore=store)
+            for t, x, y, th in np.asarray(truth, dtype=float).reshape(-1, 4):
+                writer.write(c_truth, *odometry_msg(float(t), truth_frame, Pose2D(float(x), float(y), float(th))))
+        for rec in log.scans:
+            p = rec.odom_pose
+            ns, data = odometry_msg(rec.t, odom_frame, p)
+            writer.write(c_odom, ns, data)
             if c_tf is not None:
                 writer.write(c_tf, ns, ser(T[TF_MESSAGE](transforms=[transform(rec.t, odom_frame, base_frame, p)]),
                                            TF_MESSAGE))

@@ -66,6 +66,8 @@ class CarmenLog:
     scans: list[LaserRecord]
     odometry: list[OdomRecord] = field(default_factory=list)
     params: dict[str, str] = field(default_factory=dict)
+    #: a reference trajectory of the robot, rows (t, x, y, theta), where the source has one
+    truth: np.ndarray | None = None
 
     @property
     def times(self) -> np.ndarray:
@@ -175,7 +177,8 @@ def portion(log: CarmenLog, max_scans: int | None) -> CarmenLog:
         raise MissionError("the portion needs at least one scan")
     scans = log.scans[:max_scans]
     t1 = scans[-1].t
-    return CarmenLog(scans, [o for o in log.odometry if o.t <= t1], dict(log.params))
+    truth = None if log.truth is None else log.truth[log.truth[:, 0] <= t1 + 1e-6]
+    return CarmenLog(scans, [o for o in log.odometry if o.t <= t1], dict(log.params), truth)
 
 
 def relations_within(relations: np.ndarray, times: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:
@@ -293,11 +296,17 @@ def run_slam_eval(
     *,
     topics: Any = None,
     max_scans: int | None = None,
+    truth: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log`` (a CARMEN
     log or a ROS bag, see :func:`read_log`; its first ``max_scans`` scans where given), score it
     against ``relations`` (those within the scans' time span) and write ``metrics.json``,
     ``trajectory.csv``, ``trajectory.tum``, ``odometry.tum`` and the map into ``out_dir``.
+
+    With a ground truth (``truth``, a TUM file, or the bag's ``truth_topic``) it also writes
+    ``truth.tum`` and scores the estimate like evo: ``ate_rmse_m`` after an SE(3) Umeyama
+    alignment (evo ``ape -a``: the truth's frame is not the odometry's), ``ate_unaligned_rmse_m``
+    (evo ``ape``), ``rpe_trans_rmse_m`` / ``rpe_rot_rmse_deg`` (evo ``rpe``, delta 1 frame).
     """
     from pydantic import ValidationError
 
@@ -336,13 +345,44 @@ def run_slam_eval(
     for key in ("particles", "delta"):
         if hasattr(params, key):
             metrics[key] = getattr(params, key)
+    reference = data.truth
+    if truth is not None:
+        from covplan.tum import read_tum, tum_to_planar
+
+        reference = tum_to_planar(read_tum(truth))
+    if reference is not None:
+        metrics.update(truth_metrics(reference, traj))
     if data.params.get("source") == "rosbag":
         metrics["bag_topics"] = {k: data.params[k] for k in ("scan_topic", "odometry", "odometry_kind")}
     if max_scans is not None:
         metrics["max_scans"] = max_scans
     if out_dir is not None:
         write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics, odometry_trajectory(data))
+        if reference is not None:
+            from covplan.tum import write_tum
+
+            write_tum(Path(out_dir) / "truth.tum", reference)
     return metrics
+
+
+def truth_metrics(reference: np.ndarray, traj: np.ndarray, max_diff: float = 0.01) -> dict[str, Any]:
+    """ATE (SE(3)-aligned and not) and RPE (delta 1) of planar ``traj`` against planar
+    ``reference``, matched by stamp within ``max_diff`` s (see :mod:`covplan.tum`)."""
+    from covplan.tum import ate, planar_to_tum, rpe
+
+    ref, est = planar_to_tum(reference), planar_to_tum(traj)
+    try:
+        aligned = ate(ref, est, "se3", max_diff)
+        plain = ate(ref, est, "none", max_diff)
+        rel = rpe(ref, est, 1, max_diff)
+    except ValueError as exc:
+        raise MissionError(f"cannot score against the ground truth: {exc}") from None
+    return {
+        "ate_rmse_m": aligned["rmse"], "ate_mean_m": aligned["mean"], "ate_max_m": aligned["max"],
+        "ate_unaligned_rmse_m": plain["rmse"], "ate_alignment": "se3 (Umeyama; evo ape -a)",
+        "rpe_trans_rmse_m": rel["trans_rmse"], "rpe_rot_rmse_deg": rel["rot_rmse_deg"],
+        "n_truth_matched": aligned["n"],
+    }
 
 
 def write_slam_outputs(out_dir: Path, traj: np.ndarray, grid: Any, metrics: dict[str, Any],

@@ -232,3 +232,52 @@ def test_portion_keeps_the_first_scans() -> None:
     p = portion(log, 4)
     assert len(p.scans) == 4 and p.scans[-1].t == log.scans[3].t
     assert portion(log, None) is log and portion(log, 50) is log
+
+
+def test_slam_eval_against_a_ground_truth_topic(tmp_path) -> None:
+    """A bag with a ground truth (Odometry on /ground_truth, in a map frame turned and shifted
+    from the odometry's, with noise): slam-eval picks /odom for odometry, writes truth.tum and
+    reports ATE / RPE equal to evo's on its own TUM files."""
+    from click.testing import CliRunner
+
+    from covplan.commands.slam_eval import command as slam_eval
+
+    log = _log(n=60, seed=5)
+    rng = np.random.default_rng(9)
+    frame = Pose2D(10.0, -4.0, 0.7)
+    truth = []
+    for s in log.scans:
+        q = frame.compose(s.odom_pose)
+        truth.append((s.t, q.x + rng.normal(0, 0.03), q.y + rng.normal(0, 0.03), q.theta + rng.normal(0, 0.01)))
+    bag = write_bag(log, tmp_path / "gt.bag", ros=1, truth=np.array(truth))
+    with pytest.raises(MissionError, match=r"several Odometry topics \(/ground_truth, /odom\)"):
+        read_bag(bag)
+    got = read_bag(bag, BagTopics(truth_topic="/ground_truth"))
+    assert got.params["odometry"] == "/odom" and got.truth.shape == (60, 4)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(slam_eval, [str(bag), "--slam", "odometry", "--truth-topic", "/ground_truth",
+                                         "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "ATE" in res.output
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_truth_matched"] == 60
+    assert 0.01 < m["ate_rmse_m"] < 0.1 < 5.0 < m["ate_unaligned_rmse_m"]
+    evo = pytest.importorskip("evo", reason="the evo comparison needs 'evo' (in the test extra)")
+    assert evo
+    from evo.core import metrics, sync
+    from evo.main_ape import ape
+    from evo.main_rpe import rpe
+    from evo.tools import file_interface
+
+    def pair():
+        r = file_interface.read_tum_trajectory_file(str(out / "truth.tum"))
+        e = file_interface.read_tum_trajectory_file(str(out / "trajectory.tum"))
+        return sync.associate_trajectories(r, e, max_diff=0.01)
+
+    T = metrics.PoseRelation.translation_part
+    assert m["ate_rmse_m"] == pytest.approx(ape(*pair(), T, align=True).stats["rmse"], abs=1e-6)
+    assert m["ate_unaligned_rmse_m"] == pytest.approx(ape(*pair(), T).stats["rmse"], abs=1e-6)
+    assert m["rpe_trans_rmse_m"] == pytest.approx(
+        rpe(*pair(), T, delta=1, delta_unit=metrics.Unit.frames).stats["rmse"], abs=1e-6)
+    assert m["rpe_rot_rmse_deg"] == pytest.approx(rpe(*pair(), metrics.PoseRelation.rotation_angle_deg, delta=1,
+                                                      delta_unit=metrics.Unit.frames).stats["rmse"], abs=1e-6)
