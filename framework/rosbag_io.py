@@ -292,7 +292,6 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
     scans: list[tuple[float, str, np.ndarray, np.ndarray, float]] = []
     odom: list[tuple[float, float, float, float]] = []
     static: dict[tuple[str, str], Pose2D] = {}
-    dynamic_pairs: set[tuple[str, str]] = set()
     angle_cache: dict[tuple, np.ndarray] = {}
     if topics.truth_topic is not None and topics.truth_topic == odom_topic:
         raise MissionError(f"{odom_topic} cannot be both the odometry and the ground truth", file=path)
@@ -321,8 +320,7 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
                             odom.append((t, x, y, yaw))
                         elif conn.topic == "/tf_static":
                             static[(parent, child)] = Pose2D(x, y, yaw)
-                        else:
-                            dynamic_pairs.add((parent, child))
+                        elif (parent, child) != (odom_frame, base):  # a mounting sent on /tf
                             static.setdefault((parent, child), Pose2D(x, y, yaw))
                 elif mode == "odometry" and conn.topic == odom_topic:
                     p = msg.pose.pose
@@ -336,11 +334,10 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
         raise MissionError(f"no messages on {scan_topic}; {contents.describe()}", file=path)
     if not odom:
         if mode == "tf":
-            pairs = sorted(static) or ["none"]
+            found = ", ".join(f"{a} -> {b}" for a, b in sorted(static)) or "none"
             raise MissionError(
-                f"no {odom_frame} -> {base} transform on {odom_topic}; frame pairs found: "
-                + ", ".join(f"{a} -> {b}" for a, b in pairs if isinstance(a, str))
-                + " (set odom_frame / base_frame: --odom-frame, --base-frame)", file=path)
+                f"no {odom_frame} -> {base} transform on {odom_topic}; frame pairs found: {found} "
+                "(set odom_frame / base_frame: --odom-frame, --base-frame)", file=path)
         raise MissionError(f"no messages on {odom_topic}; {contents.describe()}", file=path)
     scans.sort(key=lambda s: s[0])
     odom.sort(key=lambda o: o[0])
