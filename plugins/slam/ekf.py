@@ -297,8 +297,9 @@ class EkfSlam(Slam):
 
     def _scan_match_update(self, scan: Scan) -> None:
         """Observe the pose by hill-climbing the scan against the EKF's own occupancy grid."""
+        from covplan_plugins.slam._fields import DistanceField, distance_fields
         from covplan_plugins.slam._mapping import scan_beams
-        from covplan_plugins.slam.particle_filter import DistanceField, distance_fields, match_scans
+        from covplan_plugins.slam._scan_match import match_scans
 
         p: EkfParams = self.params  # type: ignore[assignment]
         g = self.mapper.grid

@@ -44,22 +44,36 @@ from __future__ import annotations
 import math
 from collections import deque
 
-import cv2
 import numpy as np
 from pydantic import Field, model_validator
 
 from covplan.grid import OccupancyGrid
 from covplan.interfaces import Options, Slam
 from covplan.types import Odometry, Pose2D, Scan, wrap_angle
+from covplan_plugins.slam._fields import (
+    NearestPointField,
+    free_sides,
+    nearest_points,
+    nonzero3,
+    points_field,
+)
 from covplan_plugins.slam._mapping import LO_MAX, LO_MIN, ray_samples, scan_beams
+from covplan_plugins.slam._scan_match import between_poses, compose_poses, match_scans
+from covplan_plugins.slam._tiles import (
+    LO,
+    MLO,
+    N_CHANNELS,
+    NHIT,
+    SVX,
+    SVY,
+    SX,
+    SY,
+    TILE,
+    TilePool,
+    org_of,
+)
 
-TILE = 64
 ODO_HISTORY = 200  # odometry readings kept to place a late scan at its own time
-# map channels of a tile: the output log-odds, the matcher's log-odds (weaker misses), the number
-# of returns in the cell and the sums of their x and y within it (cell units: the cell mean),
-# and the sums of the directions of the beams that hit it (which side the cell was seen from)
-LO, MLO, NHIT, SX, SY, SVX, SVY = range(7)
-N_CHANNELS = 7  # with sameSide; without it the last two are never written and not kept
 
 
 class ParticleFilterParams(Options):
@@ -130,462 +144,6 @@ class ParticleFilterParams(Options):
         return self
 
 
-class TilePool:
-    """Copy-on-write tiles of every particle's map: ``table[p, ty, tx]`` is a slot of ``pool``.
-
-    A tile holds ``channels`` (C) float32 layers of TILE x TILE cells; windows are (P, C, H, W).
-    """
-
-    def __init__(self, n: int, channels: int = 1) -> None:
-        self.pool = np.zeros((256, channels, TILE, TILE), dtype=np.float32)  # slot 0: the unknown tile
-        self.ref = np.zeros(256, dtype=np.int64)
-        self.free_slots = list(range(255, 0, -1))
-        self.table = np.zeros((n, 0, 0), dtype=np.int64)
-        self.tx0 = self.ty0 = 0  # global tile index of table[:, 0, 0]
-
-    def ensure(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> None:
-        """Grow the tile table to cover global tiles [lo, hi)."""
-        n, h, w = self.table.shape
-        if w and tx_lo >= self.tx0 and ty_lo >= self.ty0 and tx_hi <= self.tx0 + w and ty_hi <= self.ty0 + h:
-            return
-        pad = 4
-        if w:
-            nx0, ny0 = min(self.tx0, tx_lo - pad), min(self.ty0, ty_lo - pad)
-            nx1, ny1 = max(self.tx0 + w, tx_hi + pad), max(self.ty0 + h, ty_hi + pad)
-        else:
-            nx0, ny0, nx1, ny1 = tx_lo - pad, ty_lo - pad, tx_hi + pad, ty_hi + pad
-        new = np.zeros((n, ny1 - ny0, nx1 - nx0), dtype=np.int64)
-        if w:
-            new[:, self.ty0 - ny0 : self.ty0 - ny0 + h, self.tx0 - nx0 : self.tx0 - nx0 + w] = self.table
-        self.table, self.tx0, self.ty0 = new, nx0, ny0
-
-    def gather(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
-        """(P, C, (ty_hi-ty_lo)*TILE, (tx_hi-tx_lo)*TILE) copy of every particle's window."""
-        sub = self._sub(tx_lo, ty_lo, tx_hi, ty_hi)
-        p, nty, ntx = sub.shape
-        c = self.pool.shape[1]
-        return self.pool[sub].transpose(0, 3, 1, 4, 2, 5).reshape(p, c, nty * TILE, ntx * TILE)
-
-    def _sub(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int) -> np.ndarray:
-        """(P, nty, ntx) slots of global tiles [lo, hi) (inside the table: see :meth:`ensure`)."""
-        return self.table[:, ty_lo - self.ty0 : ty_hi - self.ty0, tx_lo - self.tx0 : tx_hi - self.tx0]
-
-    def positive(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int, channel: int) -> np.ndarray:
-        """(P, H, W) bool window of ``channel > 0``: one channel compared on the tiles, so only a
-        byte per cell is rearranged (not every channel's float, as :meth:`gather` does)."""
-        return self.compare(tx_lo, ty_lo, tx_hi, ty_hi, channel, (np.greater,))[0]
-
-    def compare(self, tx_lo: int, ty_lo: int, tx_hi: int, ty_hi: int, channel: int,
-                ops: tuple[np.ufunc, ...]) -> list[np.ndarray]:
-        """(P, H, W) bool windows of ``op(channel, 0)`` for each of ``ops`` (``np.greater``, ...):
-        the channel is read from the tiles once; only bytes are rearranged."""
-        sub = self._sub(tx_lo, ty_lo, tx_hi, ty_hi)
-        p, nty, ntx = sub.shape
-        vals = self.pool[sub, channel]
-        return [op(vals, 0.0).transpose(0, 1, 3, 2, 4).reshape(p, nty * TILE, ntx * TILE) for op in ops]
-
-    def values(self, pi: np.ndarray, cy: np.ndarray, cx: np.ndarray, channels: slice) -> np.ndarray:
-        """(k, C') values of ``channels`` at the global cells (``cx``, ``cy``) of particles ``pi``
-        (inside the table)."""
-        slots = self.table[pi, cy // TILE - self.ty0, cx // TILE - self.tx0]
-        return self.pool[slots, channels, cy % TILE, cx % TILE].reshape(len(pi), -1)
-
-    def own(self, pi: np.ndarray, ty: np.ndarray, tx: np.ndarray) -> None:
-        """Make the tiles (``pi``, ``ty``, ``tx``) (table indices, no repeats) private to their
-        particle before it writes to them: a shared tile is copied, an unknown one allocated."""
-        slots = self.table[pi, ty, tx]
-        shared = (slots == 0) | (self.ref[slots] > 1)
-        k = int(shared.sum())
-        if not k:
-            return
-        old = slots[shared]
-        fresh = self._alloc(k)
-        self.pool[fresh] = self.pool[old]  # slot 0 is the all-zero unknown tile
-        self.ref[fresh] = 1
-        self.table[pi[shared], ty[shared], tx[shared]] = fresh
-        old = old[old != 0]
-        np.subtract.at(self.ref, old, 1)
-        self.free_slots.extend(np.unique(old[self.ref[old] == 0]).tolist())
-
-    def _alloc(self, k: int) -> np.ndarray:
-        while len(self.free_slots) < k:
-            cap = len(self.pool)
-            self.pool = np.concatenate((self.pool, np.zeros_like(self.pool)))
-            self.ref = np.concatenate((self.ref, np.zeros(cap, dtype=np.int64)))
-            self.free_slots.extend(range(2 * cap - 1, cap - 1, -1))
-        out = np.array(self.free_slots[-k:], dtype=np.int64)
-        del self.free_slots[-k:]
-        return out
-
-    def scatter(self, window: np.ndarray, touched: np.ndarray, tx_lo: int, ty_lo: int) -> None:
-        """Write the tiles flagged in ``touched`` (P, nty, ntx) of ``window`` (P, C, H, W) back,
-        copying shared ones."""
-        pi, tyi, txi = np.nonzero(touched)
-        if not len(pi):
-            return
-        p, c, hh, ww = window.shape
-        tiles = window.reshape(p, c, hh // TILE, TILE, ww // TILE, TILE)[pi, :, tyi, :, txi, :]
-        ty, tx = tyi + (ty_lo - self.ty0), txi + (tx_lo - self.tx0)
-        slots = self.table[pi, ty, tx]
-        inplace = (slots != 0) & (self.ref[slots] == 1)
-        self.pool[slots[inplace]] = tiles[inplace]
-        new_mask = ~inplace
-        k = int(new_mask.sum())
-        if k:
-            old = slots[new_mask]
-            fresh = self._alloc(k)
-            self.pool[fresh] = tiles[new_mask]
-            self.ref[fresh] = 1
-            self.table[pi[new_mask], ty[new_mask], tx[new_mask]] = fresh
-            old = old[old != 0]
-            np.subtract.at(self.ref, old, 1)
-            dead = np.unique(old[self.ref[old] == 0])
-            self.free_slots.extend(dead.tolist())
-
-    def resample(self, idx: np.ndarray) -> None:
-        """Particle i becomes a copy of particle ``idx[i]`` (tiles shared)."""
-        self.table = self.table[idx]
-        self.ref = np.bincount(self.table.ravel(), minlength=len(self.pool)).astype(np.int64)
-        self.ref[0] = 0
-        self.free_slots = np.nonzero(self.ref == 0)[0][:0:-1].tolist() if len(self.ref) > 1 else []
-        self.free_slots = [s for s in self.free_slots if s != 0]
-
-    def dense(self, p: int, channels: slice = slice(None)) -> tuple[np.ndarray, tuple[float, float]]:
-        """Particle ``p``'s whole map (C, H, W) (or only ``channels``), cropped to its known tiles,
-        and the cell index of [0, 0]."""
-        t = self.table[p]
-        c = len(range(self.pool.shape[1])[channels])
-        ys, xs = np.nonzero(t)
-        if not len(ys):
-            return np.zeros((c, TILE, TILE), dtype=np.float32), (0, 0)
-        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
-        sub = t[y0:y1, x0:x1]
-        arr = self.pool[sub, channels].transpose(2, 0, 3, 1, 4).reshape(c, (y1 - y0) * TILE, (x1 - x0) * TILE)
-        return arr, ((self.tx0 + x0) * TILE, (self.ty0 + y0) * TILE)
-
-    @property
-    def tiles_in_use(self) -> int:
-        return int(np.count_nonzero(self.ref))
-
-
-def org_of(tx: int, ty: int, res: float) -> np.ndarray:
-    """World position of the lower-left corner of global tile (tx, ty)."""
-    return np.array([tx * TILE * res, ty * TILE * res])
-
-
-def _compose(p: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Row-wise p (+) d for (..., 3) arrays."""
-    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
-    return np.stack(
-        (p[..., 0] + c * d[..., 0] - s * d[..., 1], p[..., 1] + s * d[..., 0] + c * d[..., 1], wrap_angle(p[..., 2] + d[..., 2])),
-        axis=-1,
-    )
-
-
-def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise pose of b in a's frame."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
-    return np.stack((c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])), axis=-1)
-
-
-_MOVES = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
-
-
-class DistanceField:
-    """Distance fields (metres to the nearest occupied cell) of one or more maps on one window."""
-
-    def __init__(self, dist_cells: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0) -> None:
-        self.dist = dist_cells.reshape(-1)
-        self.n, self.h, self.w = dist_cells.shape
-        self.origin = np.asarray(origin, dtype=float)
-        self.res = res
-        self.far = far
-
-    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray, sided: bool = True) -> np.ndarray:
-        """Distances (m) of robot-frame ``pts`` (n, m, 2) seen from poses ``x`` (n, k, 3) in the
-        fields ``fidx`` (n,): (n, k, m). Points outside the window are ``far`` (``sided``: no
-        side test here, accepted for :class:`NearestPointField`'s signature)."""
-        c, s = np.cos(x[..., 2])[..., None], np.sin(x[..., 2])[..., None]
-        px, py = pts[:, None, :, 0], pts[:, None, :, 1]
-        ix = np.floor((x[..., 0, None] + c * px - s * py - self.origin[0]) / self.res).astype(np.int64)
-        iy = np.floor((x[..., 1, None] + s * px + c * py - self.origin[1]) / self.res).astype(np.int64)
-        inside = (ix >= 0) & (ix < self.w) & (iy >= 0) & (iy < self.h)
-        flat = (fidx[:, None, None] * self.h + np.clip(iy, 0, self.h - 1)) * self.w + np.clip(ix, 0, self.w - 1)
-        d = self.dist[flat] * self.res
-        return np.where(inside, d, self.far)
-
-
-def distance_fields(maps: np.ndarray, threads: int = 2) -> np.ndarray:
-    """Per-map distance (cells) to the nearest occupied (log-odds > 0) cell; (n, H, W) float32."""
-    out = np.empty(maps.shape, dtype=np.float32)
-
-    def one(i: int) -> None:
-        out[i] = cv2.distanceTransform((maps[i] <= 0.0).astype(np.uint8), cv2.DIST_L2, 5)
-
-    if threads > 1 and len(maps) > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as ex:  # cv2 releases the GIL
-            list(ex.map(one, range(len(maps))))
-    else:
-        for i in range(len(maps)):
-            one(i)
-    return out
-
-
-class NearestPointField:
-    """Sub-cell likelihood field: for every cell of one or more maps on one window, the point
-    (cell units, window frame) of its nearest occupied cell, the mean of the returns that cell
-    received (GMapping's cell mean) or its centre. A lookup measures from the endpoint itself to
-    that point, so neither the endpoint nor the wall is rounded to a cell centre: a wall on a cell
-    boundary, hit on both sides of it, reads where it is instead of half a cell off."""
-
-    def __init__(self, near: np.ndarray, origin: np.ndarray, res: float, far: float = 10.0, sided: bool = True,
-                 along: float | None = None) -> None:
-        """``near`` (n, H, W, 4 or 2): x and y of the nearest occupied point (``FAR_POINT`` where a
-        map has none) and the direction a beam reaching it from its proper side travels along (the
-        mean direction of the beams that hit it, or :func:`free_sides`; zero: any side). ``sided``
-        False: the directions are all zero, so only x and y are kept and looked up."""
-        self.n, self.h, self.w, c = near.shape
-        self.sided = sided
-        if sided and c < 4:
-            raise ValueError("a sided field needs the beam directions (4 columns)")
-        self.cols = 4 if sided else 2
-        # each cell's columns as one opaque item: a lookup is one 1-D take, much faster than
-        # gathering rows of a 2-D array; the bytes (so the values) are unchanged
-        near = np.ascontiguousarray(near[..., : self.cols], dtype=np.float32)
-        self.packed = near.view(f"V{4 * self.cols}").reshape(-1)
-        self.origin = np.asarray(origin, dtype=float)
-        self.res = res
-        self.far = far
-        self.along = along
-
-    def lookup(self, x: np.ndarray, pts: np.ndarray, fidx: np.ndarray, sided: bool = True) -> np.ndarray:
-        """As :meth:`DistanceField.lookup`: (n, k, m) distances in metres, ``far`` outside and
-        (``sided``, unless ``sided=False`` is passed) where the beam reaches the nearest occupied
-        cell from its other side (the beam's direction against the cell's): the far face of a
-        thick wall never matches its near face."""
-        inv = 1.0 / self.res
-        c = (np.cos(x[..., 2]) * inv).astype(np.float32)[..., None]
-        s = (np.sin(x[..., 2]) * inv).astype(np.float32)[..., None]
-        ox = ((x[..., 0] - self.origin[0]) * inv).astype(np.float32)[..., None]
-        oy = ((x[..., 1] - self.origin[1]) * inv).astype(np.float32)[..., None]
-        p32 = pts.astype(np.float32, copy=False)
-        px = np.ascontiguousarray(p32[..., 0])[:, None, :]
-        py = np.ascontiguousarray(p32[..., 1])[:, None, :]
-        # fx = ox + c px - s py, fy = oy + s px + c py, evaluated in that order, in place
-        fx = c * px
-        fx += ox
-        fx -= s * py
-        fy = s * px
-        fy += oy
-        fy += c * py
-        ix, iy = fx.astype(np.int64), fy.astype(np.int64)  # truncation: floor where inside
-        inside = fx >= 0
-        inside &= ix < self.w
-        inside &= fy >= 0
-        inside &= iy < self.h
-        np.clip(ix, 0, self.w - 1, out=ix)
-        np.clip(iy, 0, self.h - 1, out=iy)
-        iy += fidx[:, None, None] * self.h  # the flat cell index, in iy
-        iy *= self.w
-        iy += ix
-        q = self.packed.take(iy).view(np.float32).reshape(*iy.shape, self.cols)
-        if self.sided and sided:
-            inside &= (fx - ox) * q[..., 2] + (fy - oy) * q[..., 3] >= 0.0
-        fx -= q[..., 0]
-        fy -= q[..., 1]
-        if self.along is not None:
-            # the wall through the cell's mean return, across its side direction: only what lies
-            # beyond ``along`` cells along it counts, so the grid's spacing of the mean returns
-            # along a wall does not add to the distance (a cell without a side: the point)
-            nx, ny = q[..., 2], q[..., 3]
-            norm = np.sqrt(nx * nx + ny * ny)
-            np.maximum(norm, np.float32(1e-12), out=norm)
-            da = (fy * nx - fx * ny) / norm
-            fx *= fx
-            fy *= fy
-            fx += fy
-            fx -= da * da
-            np.abs(da, out=da)
-            da -= np.float32(self.along)
-            np.maximum(da, 0.0, out=da)
-            da *= da
-            fx += da
-            np.maximum(fx, 0.0, out=fx)
-        else:
-            fx *= fx
-            fy *= fy
-            fx += fy
-        d = np.sqrt(fx, out=fx)
-        d *= np.float32(self.res)
-        np.minimum(d, self.far, out=d)
-        d[~inside] = self.far
-        return d
-
-
-FAR_POINT = 1e6  # the nearest occupied point of a map with none
-
-
-def nearest_points(occupied: np.ndarray, sums: np.ndarray | None, threads: int = 2) -> np.ndarray:
-    """(n, H, W, 4) float32 for :class:`NearestPointField` (2 columns, x and y, when ``sums`` has
-    no directions): per cell, the mean return of the nearest cell flagged in ``occupied`` (n, H, W)
-    and its mean beam direction, from ``sums`` (n, 5, H, W: the number of returns, the sums of
-    their x and y within the cell, cell units, and of their beam directions; 3 layers: any
-    direction; ``None``: cell centres, any direction)."""
-    pi, iy, ix = nonzero3(occupied)
-    vals = None if sums is None else sums.transpose(0, 2, 3, 1)[pi, iy, ix]
-    return points_field(occupied, pi, iy, ix, vals, threads)
-
-
-def nonzero3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``np.nonzero`` of a 3-D array (same order), from the flat indices: several times faster."""
-    _, h, w = a.shape
-    pi, rest = np.divmod(np.flatnonzero(a), h * w)
-    return (pi, *np.divmod(rest, w))
-
-
-def _cell_points(iy: np.ndarray, ix: np.ndarray, vals: np.ndarray | None,
-                 sides: np.ndarray | None = None) -> np.ndarray:
-    """(k, 2 or 4) float32 columns of occupied cells (``ix``, ``iy``): the mean return (cell
-    units) from ``vals`` (k, 3 or 5: returns, sums of x and y, of the beam directions) or the cell
-    centre (``vals`` None), then the cell's side directions: ``sides`` (k, 2) if given, else the
-    beam direction sums when ``vals`` has them."""
-    if vals is None:
-        cols = [ix + 0.5, iy + 0.5]
-    else:
-        cnt = np.maximum(vals[:, 0], 1.0)
-        cols = [ix + vals[:, 1] / cnt, iy + vals[:, 2] / cnt]
-    if sides is not None:
-        cols += [sides[:, 0], sides[:, 1]]
-    elif vals is not None and vals.shape[1] >= 5:
-        cols += [vals[:, 3], vals[:, 4]]
-    return np.column_stack(cols).astype(np.float32)
-
-
-SIDE_REACH = 3  # cells: an occupied cell's free side is read in the (2 r + 1)^2 square around it
-
-
-def free_sides(free: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
-    """(k, 2) float32 (x, y) per cell (``pi``, ``iy``, ``ix``) of maps ``free`` (n, H, W bool,
-    observed free): the way a beam travels when it reaches the cell from its free side. In the
-    square of ``SIDE_REACH`` cells around the cell, the free cells of its west half minus those of
-    its east half, and of its south half minus its north half (integral images: four box sums).
-    It does not depend on the beams' angles (a wall first seen grazing still has its free side
-    across it), and the free gaps grazing rays leave in a wall's band of returns barely tip it;
-    zero where the cell is free on both sides or none (it then matches any beam). Cells beyond
-    the window are not free."""
-    n, h, w = free.shape
-    r = SIDE_REACH
-    hh, ww = h + 2 * r + 1, w + 2 * r + 1
-    acc = np.zeros((n, hh, ww), dtype=np.int32)  # acc[:, y, x]: free cells above and left of (y, x)
-    pad = np.zeros((h + 2 * r, w + 2 * r), dtype=np.uint8)
-    for i in range(n):
-        pad[r:-r, r:-r] = free[i]
-        cv2.integral(pad, acc[i], sdepth=cv2.CV_32S)
-    flat = acc.reshape(-1)
-    base = (pi * hh + iy + r) * ww + ix + r  # (y, x) of the padded map
-
-    def at(dy: int, dx: int) -> np.ndarray:
-        return flat.take(base + (dy * ww + dx))
-
-    lo, hi = -r, r + 1  # rows / columns [y - r, y + r]
-    top, bot = at(lo, lo), at(hi, lo)
-    west = at(hi, 0) - at(lo, 0) - bot + top
-    east = at(hi, hi) - at(lo, hi) - at(hi, 1) + at(lo, 1)
-    south = at(0, hi) - at(lo, hi) - at(0, lo) + top
-    north = at(hi, hi) - at(1, hi) - bot + at(1, lo)
-    return np.column_stack((west - east, south - north)).astype(np.float32)
-
-
-def points_field(occupied: np.ndarray, pi: np.ndarray, iy: np.ndarray, ix: np.ndarray,
-                 vals: np.ndarray | None, threads: int = 2, sides: np.ndarray | None = None) -> np.ndarray:
-    """:func:`nearest_points` from the occupied cells (``pi``, ``iy``, ``ix``: ``np.nonzero`` of
-    ``occupied``, raster order per map), their channel values ``vals`` (k, 3 or 5, or None) and
-    side directions ``sides`` (k, 2, or None: from ``vals``).
-    ``cv2.distanceTransformWithLabels`` finds the nearest cell (its pixel labels number the zero
-    pixels in raster order); each cell's columns are then taken as one opaque item."""
-    n, h, w = occupied.shape
-    pts = _cell_points(iy, ix, vals, sides)
-    c = pts.shape[1]
-    item = f"V{4 * c}"
-    out = np.empty((n, h, w, c), dtype=np.float32)
-    packed = out.view(item)[..., 0]  # (n, H, W) view of out
-    src = pts.view(item)[:, 0]
-    empty = np.array([FAR_POINT, FAR_POINT, 0.0, 0.0][:c], dtype=np.float32).view(item)
-    stop = np.cumsum(np.bincount(pi, minlength=n))
-    inv = (~occupied).view(np.uint8)  # 1 where free: cv2 measures to the zero pixels
-
-    def one(i: int) -> None:
-        a, b = (stop[i - 1] if i else 0), stop[i]
-        if a == b:
-            packed[i] = empty[0]
-            return
-        _, lab = cv2.distanceTransformWithLabels(
-            np.ascontiguousarray(inv[i]), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
-        )
-        # labels count from 1: item 0 is a placeholder; every label is valid, so "clip" only
-        # spares take its buffered (much slower) path
-        np.take(np.concatenate((empty, src[a:b])), lab, out=packed[i], mode="clip")
-
-    if threads > 1 and n > 1:
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(threads) as ex:  # cv2 releases the GIL
-            list(ex.map(one, range(n)))
-    else:
-        for i in range(n):
-            one(i)
-    return out
-
-
-def match_scans(
-    field: DistanceField | NearestPointField,
-    x: np.ndarray,
-    pts: np.ndarray,
-    valid: np.ndarray,
-    fidx: np.ndarray,
-    stages: list[tuple[float, float, float, int]],
-) -> tuple[np.ndarray, np.ndarray]:
-    """GMapping-style hill climbing of poses ``x`` (n, 3), all at once.
-
-    ``pts`` (n, m, 2) robot-frame endpoints with ``valid`` (n, m) masks, matched against fields
-    ``fidx``; each stage is (sigma, linear step, angular step, refinements): the score
-    sum(exp(-d^2 / 2 sigma^2)) is climbed by +-step moves in x, y, theta, halving the steps when no
-    move improves it; only the poses still refining are scored. Returns the poses and their
-    final-stage scores.
-    """
-    x = x.copy()
-    n = len(x)
-    best = np.zeros(n)
-    for sigma, lstep, astep, iters in stages:
-        k2 = 1.0 / (2 * sigma * sigma)
-
-        def score(cand: np.ndarray, rows: np.ndarray, k2: float = k2) -> np.ndarray:
-            return (np.exp(-k2 * field.lookup(cand, pts[rows], fidx[rows]) ** 2) * valid[rows, None, :]).sum(-1)
-
-        step = np.tile([lstep, lstep, astep], (n, 1))
-        refine = np.zeros(n, dtype=int)
-        best = score(x[:, None, :], slice(None))[:, 0]
-        for _ in range(8 * (iters + 1)):
-            act = np.flatnonzero(refine <= iters)
-            if not len(act):
-                break
-            cand = x[act, None, :] + _MOVES[None, 1:] * step[act, None, :]
-            sc = score(cand, act)
-            j = np.argmax(sc, axis=1)
-            top = sc[np.arange(len(act)), j]
-            up = top > best[act]
-            better, worse = act[up], act[~up]
-            x[better] = cand[up, j[up]]
-            best[better] = top[up]
-            step[worse] *= 0.5
-            refine[worse] += 1
-    x[:, 2] = wrap_angle(x[:, 2])
-    return x, best
-
-
 class ParticleFilterSlam(Slam):
     """GMapping-style RBPF: improved proposal by scan matching, selective resampling, COW tile maps."""
 
@@ -630,7 +188,7 @@ class ParticleFilterSlam(Slam):
     def predict(self, odometry: Odometry) -> None:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
         d = odometry.delta.as_array()
-        self.odo = _compose(self.odo, d)
+        self.odo = compose_poses(self.odo, d)
         n = len(self.poses)
         trans = math.hypot(d[0], d[1])
         rot = abs(d[2])
@@ -641,7 +199,7 @@ class ParticleFilterSlam(Slam):
         noise = self.rng.standard_normal((n, 3)) * np.array([sx, sy, st])
         if self.first:  # no map yet: every particle dead-reckons from the given start pose, so
             noise[:] = 0.0  # the first scan is mapped at one pose (not a random heading per particle)
-        self.poses = _compose(self.poses, d + noise)
+        self.poses = compose_poses(self.poses, d + noise)
         self.acc_lin += trans
         self.acc_ang += rot
         self.odo_hist.append((float(odometry.t), self.odo.copy()))
@@ -659,8 +217,8 @@ class ParticleFilterSlam(Slam):
             return self.odo_hist[-1][1].copy()
         (ta, a), (tb, b) = self.odo_hist[k - 1], self.odo_hist[k]
         f = (t - ta) / (tb - ta) if tb > ta else 1.0
-        rel = _between(a, b)
-        return _compose(a, rel * f)
+        rel = between_poses(a, b)
+        return compose_poses(a, rel * f)
 
     # ----- measurement ------------------------------------------------------------
 
@@ -674,10 +232,10 @@ class ParticleFilterSlam(Slam):
             return
         now = self.odo.copy()
         then = self.odometry_at(float(scan.t))
-        self.poses = _compose(self.poses, np.broadcast_to(_between(now, then), self.poses.shape))
+        self.poses = compose_poses(self.poses, np.broadcast_to(between_poses(now, then), self.poses.shape))
         self.odo = then
         self._correct(scan)
-        self.poses = _compose(self.poses, np.broadcast_to(_between(then, now), self.poses.shape))
+        self.poses = compose_poses(self.poses, np.broadcast_to(between_poses(then, now), self.poses.shape))
         self.odo = now
 
     def _correct(self, scan: Scan) -> None:
@@ -756,8 +314,8 @@ class ParticleFilterSlam(Slam):
         d = np.minimum(lookup(samples), 3 * p.lsigma)
         loglik = -(d**2).sum(-1) / (2 * p.lsigma**2) / p.ogain
         # motion prior around the odometry guess from the last processed pose
-        u = _between(self.odo_last, self.odo)
-        guess = _compose(self.last, np.broadcast_to(u, self.last.shape))
+        u = between_poses(self.odo_last, self.odo)
+        guess = compose_poses(self.last, np.broadcast_to(u, self.last.shape))
         trans, rot = math.hypot(u[0], u[1]), abs(u[2])
         sxy = max(p.srr * trans + p.str_ * rot, 0.02)
         sth = max(p.stt * rot + p.srt * trans, 0.02)
@@ -929,7 +487,7 @@ class ParticleFilterSlam(Slam):
         odometry since (as GMapping's map -> odom correction), so the motion noise the particles
         carry between scans does not jitter the estimate."""
         b = self.best()
-        return _compose(self.last[b], _between(self.odo_last, self.odo))
+        return compose_poses(self.last[b], between_poses(self.odo_last, self.odo))
 
     @property
     def pose(self) -> Pose2D:
@@ -1001,20 +559,20 @@ class ParticleFilterSlam(Slam):
         rows, poses = self._best_path()
         out = np.empty((len(t), 3))
         if not len(rows):
-            out[:] = _compose(self.initial_pose.as_array(), _between(odo[0], odo))
+            out[:] = compose_poses(self.initial_pose.as_array(), between_poses(odo[0], odo))
             return np.column_stack((t, out))
         # before the first processed scan: dead reckoning backwards from it
         k = np.arange(len(t))
         seg = np.clip(np.searchsorted(rows, k, side="right") - 1, 0, len(rows) - 1)
         a = rows[seg]
         pa = poses[seg]
-        rel = _between(odo[a], odo)
-        est = _compose(pa, rel)
+        rel = between_poses(odo[a], odo)
+        est = compose_poses(pa, rel)
         has_next = seg + 1 < len(rows)
         nb = np.minimum(seg + 1, len(rows) - 1)
         b = rows[nb]
-        pred_b = _compose(pa, _between(odo[a], odo[b]))
-        corr = _between(pred_b, poses[nb])  # drift over the segment, in pred_b's frame
+        pred_b = compose_poses(pa, between_poses(odo[a], odo[b]))
+        corr = between_poses(pred_b, poses[nb])  # drift over the segment, in pred_b's frame
         frac = np.where(has_next & (b > a), (k - a) / np.maximum(b - a, 1), 0.0)
         frac = np.clip(frac, 0.0, 1.0)
         # apply a fraction of the correction as a world-frame offset at the end point

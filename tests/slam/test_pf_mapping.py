@@ -8,13 +8,8 @@ import numpy as np
 import pytest
 
 from covplan.types import Odometry, Pose2D, Scan
-from covplan_plugins.slam.particle_filter import (
-    LO,
-    MLO,
-    ParticleFilterParams,
-    ParticleFilterSlam,
-    org_of,
-)
+from covplan_plugins.slam._tiles import LO, MLO, org_of
+from covplan_plugins.slam.particle_filter import ParticleFilterParams, ParticleFilterSlam
 
 from ._sim import ray_cast
 

@@ -10,18 +10,10 @@ import numpy as np
 import pytest
 
 from covplan.types import Odometry, Pose2D, Scan
-from covplan_plugins.slam.particle_filter import (
-    FAR_POINT,
-    SIDE_REACH,
-    TILE,
-    NearestPointField,
-    ParticleFilterParams,
-    ParticleFilterSlam,
-    TilePool,
-    free_sides,
-    match_scans,
-    org_of,
-)
+from covplan_plugins.slam._fields import FAR_POINT, SIDE_REACH, NearestPointField, free_sides
+from covplan_plugins.slam._scan_match import match_scans
+from covplan_plugins.slam._tiles import TILE, TilePool, org_of
+from covplan_plugins.slam.particle_filter import ParticleFilterParams, ParticleFilterSlam
 
 from ._sim import ray_cast
 

@@ -11,11 +11,8 @@ import numpy as np
 import pytest
 
 from covplan.types import Pose2D, Scan
-from covplan_plugins.slam.particle_filter import (
-    ParticleFilterParams,
-    ParticleFilterSlam,
-    match_scans,
-)
+from covplan_plugins.slam._scan_match import match_scans
+from covplan_plugins.slam.particle_filter import ParticleFilterParams, ParticleFilterSlam
 
 from ._sim import ray_cast
 

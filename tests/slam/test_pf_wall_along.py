@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from covplan_plugins.slam.particle_filter import NearestPointField, ParticleFilterParams
+from covplan_plugins.slam._fields import NearestPointField
+from covplan_plugins.slam.particle_filter import ParticleFilterParams
 
 from .test_pf_thin_wall import climb, mapped_from
 

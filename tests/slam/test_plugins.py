@@ -9,14 +9,10 @@ import pytest
 
 from covplan.grid import OCCUPIED, OccupancyGrid
 from covplan.types import Odometry, Pose2D, Scan
+from covplan_plugins.slam._tiles import TILE, TilePool
 from covplan_plugins.slam.ekf import EkfParams, EkfSlam, extract_corners
 from covplan_plugins.slam.odometry import OdometrySlam
-from covplan_plugins.slam.particle_filter import (
-    TILE,
-    ParticleFilterParams,
-    ParticleFilterSlam,
-    TilePool,
-)
+from covplan_plugins.slam.particle_filter import ParticleFilterParams, ParticleFilterSlam
 
 from ._sim import ate_rmse, run, simulate
 
