@@ -12,7 +12,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -31,11 +31,17 @@ class Options(BaseModel):
 
 
 class Plugin(ABC):
-    """What every plugin class has."""
+    """What every plugin class has.
+
+    ``presets`` names option sets a mission selects with ``preset: NAME`` beside ``plugin``; the
+    mission's explicit options override the preset's, and each preset must validate against
+    ``Params`` (the contract checks test it).
+    """
 
     name: ClassVar[str]
     description: ClassVar[str] = ""
     Params: ClassVar[type[Options]] = Options
+    presets: ClassVar[dict[str, dict[str, Any]]] = {}
 
     def __init__(self, params: Options | None = None) -> None:
         self.params = params if params is not None else self.Params()

@@ -57,10 +57,12 @@ class AreaSpec(_Strict):
 
 
 class StageSpec(BaseModel):
-    """A stage: which plugin, plus that plugin's options (validated against its ``Params``)."""
+    """A stage: which plugin, an optional named preset of its options, plus options of its own
+    (validated against the plugin's ``Params``; explicit options override the preset's)."""
 
     model_config = ConfigDict(extra="allow")
     plugin: str
+    preset: str | None = Field(None, description="a named option set of the plugin (covplan plugins lists them)")
 
 
 class RobotSpec(StageSpec):
@@ -108,7 +110,7 @@ class OnlineSpec(_Strict):
 
 SINGLE_STAGES = ("decomposition", "pattern", "stitching", "transit", "slam", "controller")
 STAGE_KINDS = {**{k: k for k in SINGLE_STAGES}, "robot": "robot"}
-_ROBOT_CORE_KEYS = set(RobotSpec.model_fields) - {"plugin"}
+_ROBOT_CORE_KEYS = set(RobotSpec.model_fields) - {"plugin", "preset"}
 
 
 class Mission(_Strict):
@@ -170,6 +172,8 @@ class Mission(_Strict):
         data["robot"] = robot
         for stage in SINGLE_STAGES:
             spec = {"plugin": self.stage(stage).plugin}
+            if self.stage(stage).preset is not None:
+                spec["preset"] = self.stage(stage).preset
             if stage in self._params:
                 spec.update(self._params[stage].model_dump(mode="json"))
             data[stage] = spec
@@ -329,6 +333,13 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
             msg = str(exc) if line or path is None else f"{exc} (the default for '{stage}')"
             raise MissionError(msg, file=path, line=line, field=_field_path(loc)) from None
         options = dict(spec.model_extra or {})
+        if spec.preset is not None:
+            presets = entry.cls.presets
+            if spec.preset not in presets:
+                known = ", ".join(sorted(presets)) or "none"
+                raise MissionError(f"plugin '{spec.plugin}' has no preset '{spec.preset}' (its presets: {known})",
+                                   file=path, line=mission.line_of((stage, "preset")), field=f"{stage}.preset")
+            options = {**presets[spec.preset], **options}
         try:
             mission._params[stage] = entry.cls.Params.model_validate(options)
         except ValidationError as exc:

@@ -120,7 +120,8 @@ def pillar_room(n: int, seed: int) -> tuple[list[CellPattern], np.ndarray, Polyg
 
 def check_plugin_class(cls: type) -> None:
     """The class a registry entry names: a ``name``, a ``description``, a ``Params`` model that
-    forbids unknown options and builds with its defaults, every option described."""
+    forbids unknown options and builds with its defaults, every option described, every preset
+    valid."""
     from pydantic import ValidationError
 
     from covplan.interfaces import KINDS, Options, Plugin
@@ -139,6 +140,11 @@ def check_plugin_class(cls: type) -> None:
     cls.Params()  # every option has a default
     undocumented = [k for k, f in cls.Params.model_fields.items() if not (f.description or "").strip()]
     assert not undocumented, f"{cls.name}: options without a description: {undocumented}"
+    for preset, options in cls.presets.items():
+        try:
+            cls.Params.model_validate(options)
+        except ValidationError as exc:
+            raise AssertionError(f"{cls.name}: preset {preset!r} does not validate: {exc.errors()[0]['msg']}") from None
 
 
 def check_pattern(planner: PatternPlanner, cell: Polygon, spacing: float, width: float) -> CellPattern:

@@ -16,4 +16,4 @@ decomposition: {plugin: msa_ear_clip}
 stitching: {plugin: modified_tsp}
 transit: {plugin: visibility}
 # the particle filter's simulation settings, as in s5_two_rooms.yaml (there: why each)
-slam: {plugin: particle_filter, linearUpdate: 0.1, angularUpdate: 0.1, freeSide: true, wallAlong: 1.0, ogain: 1.0}
+slam: {plugin: particle_filter, preset: accurate}

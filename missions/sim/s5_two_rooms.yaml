@@ -13,15 +13,8 @@ robot:
 decomposition: {plugin: msa_ear_clip}
 stitching: {plugin: modified_tsp}
 transit: {plugin: visibility}
-# The SLAM accuracy settings (benchmarks/bench_online.py, mission seeds 15/16/17: ATE 0.027/0.027/0.014 m;
-# GMapping's defaults gave 0.149/0.142/0.140). GMapping's 1 m / 0.5 rad update thresholds leave the
-# pose to odometry over two sweep lines and every turn; freeSide keeps the 0.2 m wall's room-2 face
-# off its mapped room-1 face at the door; wallAlong measures returns to the walls, not to the cells'
-# mean returns, so the likelihood can be sharp (ogain 1) without the grid's spacing in it.
-slam:
-  plugin: particle_filter
-  linearUpdate: 0.1
-  angularUpdate: 0.1
-  freeSide: true
-  wallAlong: 1.0
-  ogain: 1.0
+# The particle filter's 'accurate' preset: 0.1 m / 0.1 rad updates (GMapping's 1 m / 0.5 rad leave
+# the pose to odometry over two sweep lines and every turn), freeSide (the 0.2 m wall's room-2 face
+# is not matched to its mapped room-1 face at the door), wallAlong and ogain 1 (returns measured to
+# the walls, so the likelihood can be sharp); docs/results.md has the ATE with and without it.
+slam: {plugin: particle_filter, preset: accurate}

@@ -20,23 +20,21 @@ Per processed scan (after ``linearUpdate`` m or ``angularUpdate`` rad of travel)
 5. every particle integrates the scan into its map at its new pose (vectorised ray sampling),
    writing straight into its tiles: a tile it shares is copied first, no dense window is built.
 
-A thick wall mapped from one side only (s5's 0.2 m wall between the rooms, seen from room 2)
-pulls the matcher by its thickness: the near face's returns fit the mapped far face. ``freeSide``
-gives every occupied cell the side its observed-free cells are on (:func:`free_sides`) and the
-matcher counts a return only from that side; GMapping's free-cell test (the cell sqrt(2) cells
-before the endpoint must not be occupied) does not see it, the wall's inside being unknown, and
-a strict or "observed" version of it still lets grazing beams through (the cell before them lies
-in the wall's band of returns). The proposal's likelihood keeps every beam.
+A thick wall mapped from one side only pulls the matcher by its thickness: the near face's
+returns fit the mapped far face. ``freeSide`` gives every occupied cell the side its observed-free
+cells are on (:func:`free_sides`) and the matcher counts a return only from that side; GMapping's
+free-cell test does not see it, the wall's inside being unknown. The proposal's likelihood keeps
+every beam.
 
 ``wallAlong`` measures an endpoint to the wall through its nearest cell's mean return (across the
 cell's free side) rather than to the mean return itself: along a wall the mean returns lie a cell
 apart, and far returns, a beam spacing apart, otherwise fix the heading by that quantisation. With
 distances that precise the likelihood can be sharp (``ogain`` 1), so the proposal's draws add
-little noise to the maps. The simulation missions set both with ``freeSide`` and 0.1 m / 0.1 rad
-updates (closed loop, s5 seeds 15/16/17: ATE 0.027/0.027/0.014 m, 0.149/0.142/0.140 with
-GMapping's defaults; s1-s4: 0.012-0.014 m, 0.019-0.074 m with the defaults). All three stay off
-by default: on the MIT CSAIL log (a SICK, 1 deg beams) they neither help nor hurt (0.034 m,
-0.40 deg against 0.030 m, 0.37 deg).
+little noise to the maps.
+
+Presets: ``accurate`` sets all three with 0.1 m / 0.1 rad updates, for a robot that maps as it
+covers (several times slower: every tenth of a metre is matched); the defaults are GMapping's,
+the faster choice for a long log or a dense laser (docs/results.md has the figures).
 """
 
 from __future__ import annotations
@@ -115,17 +113,15 @@ class ParticleFilterParams(Options):
     subcell: bool = Field(True, description="match endpoints to the mean return of the nearest occupied cell")
     sameSide: bool = Field(
         False, description="match an endpoint only to a cell hit from the same side: a thin wall's far face "
-        "is not matched to its near face (off: one closed-loop s5 run was worse with it: a wall first seen "
-        "at a grazing angle has a mean beam direction along it, so later grazing beams read as the far side)",
+        "is not matched to its near face (a wall first seen at a grazing angle has a mean beam direction "
+        "along it, so later grazing beams can read as the far side; freeSide avoids that)",
     )
     freeSide: bool = Field(
         False, description="the scan matcher matches an endpoint only to an occupied cell its beam reaches "
         "from the cell's observed-free side (the matcher map's free cells 2 and 3 cells from it along each "
         "axis): a thick wall's far face is not matched to its mapped near face, also at grazing angles (a "
-        "cell free on both sides or none matches any beam; overrides sameSide's beam directions). Alone, "
-        "with GMapping's update thresholds, it removes s5's 0.2 m jump at the door but room 2 can be mapped "
-        "from a heading the room-1 face no longer holds (closed loop, seeds 15/16/17: ATE 0.205/0.073/0.098 "
-        "m vs 0.149/0.142/0.140 off); with wallAlong, ogain 1 and 0.1 m / 0.1 rad updates: 0.027/0.027/0.014",
+        "cell free on both sides or none matches any beam; overrides sameSide's beam directions); best "
+        "with wallAlong, ogain 1 and short update thresholds (the 'accurate' preset)",
     )
 
     wallAlong: float = Field(
@@ -150,6 +146,10 @@ class ParticleFilterSlam(Slam):
     name = "particle_filter"
     description = "Rao-Blackwellised particle filter (GMapping-style): scan-matching proposal, selective resampling"
     Params = ParticleFilterParams
+    presets = {
+        "gmapping": {},
+        "accurate": {"linearUpdate": 0.1, "angularUpdate": 0.1, "freeSide": True, "wallAlong": 1.0, "ogain": 1.0},
+    }
 
     def __init__(self, params: ParticleFilterParams | None = None) -> None:
         super().__init__(params)
