@@ -46,15 +46,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from covplan.errors import CovplanError, MissionError
-from covplan.mission import (
-    Mission,
-    _clean_loc,
-    _field_path,
-    _lookup,
-    load_mission,
-    read_yaml,
-)
+from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
+from covplan.yamlfile import clean_loc, field_path, line_at, read_yaml
 
 #: what a study reports when it names no ``metrics``
 DEFAULT_METRICS = ["path_length_m", "turns", "coverage_ratio", "planning_time_s"]
@@ -158,7 +152,7 @@ def _show(v: Any) -> str:
 
 def _study_error(exc: ValidationError, data: dict[str, Any], lines: dict[tuple, int], path: Path) -> MissionError:
     err = exc.errors()[0]
-    loc = _clean_loc(tuple(err["loc"]))
+    loc = clean_loc(tuple(err["loc"]))
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         close = difflib.get_close_matches(str(loc[-1]), list(Study.model_fields), n=1)
@@ -167,7 +161,7 @@ def _study_error(exc: ValidationError, data: dict[str, Any], lines: dict[tuple, 
     elif err["type"] == "missing":
         msg = "this required key is missing"
     more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
-    return MissionError(msg + more, file=path, line=_lookup(lines, loc), field=_field_path(loc) or None)
+    return MissionError(msg + more, file=path, line=line_at(lines, loc), field=field_path(loc) or None)
 
 
 def load_study(path: str | Path) -> LoadedStudy:
@@ -185,7 +179,7 @@ def load_study(path: str | Path) -> LoadedStudy:
         raise _study_error(exc, data, lines, path) from None
 
     def fail(msg: str, loc: tuple) -> MissionError:
-        return MissionError(msg, file=path, line=_lookup(lines, loc), field=_field_path(loc))
+        return MissionError(msg, file=path, line=line_at(lines, loc), field=field_path(loc))
 
     _check_axes(study, fail)
     _check_unique(study.seeds or [], ("seeds",), fail, "seed")
@@ -393,7 +387,7 @@ def _point_missions(
                 _set_dotted(m, name, value)
             except ValueError as exc:
                 raise MissionError(
-                    f"'{name}': {exc}", file=loaded.path, line=_lookup(loaded.lines, (section, name)),
+                    f"'{name}': {exc}", file=loaded.path, line=line_at(loaded.lines, (section, name)),
                     field=f"{section}.{name}",
                 ) from None
         out.append(m)
@@ -433,15 +427,15 @@ def _point_error(loaded: LoadedStudy, p: GridPoint, total: int, exc: MissionErro
     for section, names in (("axes", loaded.axis_names), ("overrides", list(loaded.study.overrides))):
         for name in names:
             if fld and (fld == name or fld.startswith((name + ".", name + "[")) or name.startswith(fld + ".")):
-                line = _lookup(loaded.lines, (section, name))
+                line = line_at(loaded.lines, (section, name))
                 return MissionError(msg, file=loaded.path, line=line, field=f"{section}.{name}")
     if fld.startswith("area") and loaded.study.areas is not None:
-        return MissionError(msg, file=exc.file or loaded.path, line=exc.line or _lookup(loaded.lines, ("areas",)),
+        return MissionError(msg, file=exc.file or loaded.path, line=exc.line or line_at(loaded.lines, ("areas",)),
                             field=fld or "areas")
     if exc.file:
         return MissionError(msg, file=exc.file, line=exc.line, field=exc.field)
     loc = _parse_field(fld) if fld else ()
-    line = _lookup(loaded.base_lines, loc) if loc and loc[:1] in loaded.base_lines else None
+    line = line_at(loaded.base_lines, loc) if loc and loc[:1] in loaded.base_lines else None
     return MissionError(msg, file=loaded.base_path, line=line, field=exc.field)
 
 

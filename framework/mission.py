@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -19,6 +18,7 @@ from pydantic import (
 from covplan.errors import CovplanError, MissionError
 from covplan.interfaces import Options
 from covplan.registry import Registry
+from covplan.yamlfile import clean_loc, field_path, line_at, read_yaml
 
 Point = tuple[float, float]
 
@@ -188,78 +188,6 @@ class Mission(_Strict):
         return None
 
 
-def parse_assignments(items) -> dict[str, Any]:
-    """``KEY=VALUE`` strings (command-line option overrides) as a dict, each value read as a YAML
-    scalar (``3`` an int, ``true`` a bool, ``a:b`` a string; empty: ``""``).
-
-    :raises ValueError: naming the item without ``=``.
-    """
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"expected KEY=VALUE, got '{item}'")
-        key, raw = item.split("=", 1)
-        try:
-            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            out[key.strip()] = raw
-    return out
-
-
-def _line_map(text: str) -> dict[tuple, int]:
-    """Map every key path of a YAML document to its 1-based line."""
-    lines: dict[tuple, int] = {}
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return lines
-
-    def walk(node: yaml.Node, path: tuple) -> None:
-        lines.setdefault(path, node.start_mark.line + 1)
-        if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                child = path + (key.value,)
-                lines[child] = key.start_mark.line + 1
-                walk(value, child)
-                lines[child] = key.start_mark.line + 1
-        elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                walk(item, path + (i,))
-
-    if root is not None:
-        walk(root, ())
-    return lines
-
-
-def _field_path(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _clean_loc(loc: tuple) -> tuple:
-    """Drop pydantic's union/function tags from an error location."""
-    return tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
-
-
-def read_yaml(path: Path) -> tuple[Any, dict[tuple, int]]:
-    """Read a YAML file safely; returns (data, line map). Raises MissionError with the line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MissionError(f"cannot read the file: {exc.strerror or exc}", file=path) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise MissionError(
-            f"not valid YAML: {problem}", file=path, line=mark.line + 1 if mark else None
-        ) from None
-    return data, _line_map(text)
-
-
 def load_mission(
     source: str | Path | dict[str, Any], registry: Registry | None = None
 ) -> Mission:
@@ -284,26 +212,19 @@ def load_mission(
         mission = Mission.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        loc = _clean_loc(tuple(err["loc"]))
-        line = _lookup(lines, loc)
+        loc = clean_loc(tuple(err["loc"]))
+        line = line_at(lines, loc)
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = f"unknown key '{loc[-1]}'" + _suggest(loc, data)
         elif err["type"] == "missing":
             msg = "this required key is missing"
         more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
-        raise MissionError(msg + more, file=path, line=line, field=_field_path(loc) or None) from None
+        raise MissionError(msg + more, file=path, line=line, field=field_path(loc) or None) from None
     mission._source = path.resolve() if path else None
     mission._lines = lines
     _validate_plugins(mission, registry, path)
     return mission
-
-
-def _lookup(lines: dict[tuple, int], loc: tuple) -> int | None:
-    for n in range(len(loc), -1, -1):
-        if loc[:n] in lines:
-            return lines[loc[:n]]
-    return None
 
 
 def _suggest(loc: tuple, data: dict[str, Any]) -> str:
@@ -331,7 +252,7 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
         except CovplanError as exc:
             line = mission.line_of(loc) if (stage,) in mission._lines else None
             msg = str(exc) if line or path is None else f"{exc} (the default for '{stage}')"
-            raise MissionError(msg, file=path, line=line, field=_field_path(loc)) from None
+            raise MissionError(msg, file=path, line=line, field=field_path(loc)) from None
         options = dict(spec.model_extra or {})
         if spec.preset is not None:
             presets = entry.cls.presets
@@ -344,7 +265,7 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
             mission._params[stage] = entry.cls.Params.model_validate(options)
         except ValidationError as exc:
             err = exc.errors()[0]
-            oloc = (stage,) + _clean_loc(tuple(err["loc"]))
+            oloc = (stage,) + clean_loc(tuple(err["loc"]))
             if err["type"] == "extra_forbidden":
                 import difflib
 
@@ -359,7 +280,7 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
                     msg += f"; did you mean '{close[0]}'?"
             else:
                 msg = f"plugin '{spec.plugin}': {err['msg']}"
-            raise MissionError(msg, file=path, line=mission.line_of(oloc), field=_field_path(oloc)) from None
+            raise MissionError(msg, file=path, line=mission.line_of(oloc), field=field_path(oloc)) from None
 
 
 def mission_schema() -> dict[str, Any]:

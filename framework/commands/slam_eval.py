@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from covplan.mission import parse_assignments
+from covplan.yamlfile import parse_assignments
 
 
 def _parse_set(values: tuple[str, ...]) -> dict:

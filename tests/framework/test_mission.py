@@ -190,7 +190,7 @@ def test_schema_is_json_schema():
 
 
 def test_parse_assignments_reads_yaml_scalars_and_names_a_bad_item():
-    from covplan.mission import parse_assignments
+    from covplan.yamlfile import parse_assignments
 
     assert parse_assignments(["particles=50", "sameSide=true", "name=a:b", "empty="]) == {
         "particles": 50, "sameSide": True, "name": "a:b", "empty": ""}
