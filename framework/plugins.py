@@ -44,14 +44,13 @@ def build_registry(pm: pluggy.PluginManager) -> Registry:
         impl = getattr(plugin, "covplan_register", None)
         if impl is None:
             continue
-        registry._current_distribution = dists.get(id(plugin), f"(registered as {name})")
         try:
-            impl(registry=registry)
+            with registry.from_distribution(dists.get(id(plugin), f"(registered as {name})")):
+                impl(registry=registry)
         except PluginError:
             raise
         except Exception as exc:  # a broken third-party plugin must not look like a covplan bug
             raise PluginError(f"plugin '{name}' failed in covplan_register: {exc}") from exc
-    registry._current_distribution = "unknown"
     return registry
 
 

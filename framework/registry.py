@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from covplan.errors import PluginError
@@ -27,6 +29,15 @@ class Registry:
     def __init__(self) -> None:
         self._entries: dict[tuple[str, str], Entry] = {}
         self._current_distribution = "unknown"
+
+    @contextlib.contextmanager
+    def from_distribution(self, distribution: str) -> Iterator[Registry]:
+        """Record ``distribution`` as the source of every plugin added inside the block."""
+        previous, self._current_distribution = self._current_distribution, distribution
+        try:
+            yield self
+        finally:
+            self._current_distribution = previous
 
     def add(self, kind: str, cls: type[Plugin]) -> None:
         """Register ``cls`` under ``kind`` (one of :data:`covplan.interfaces.KINDS`)."""
