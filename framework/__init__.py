@@ -47,10 +47,13 @@ def load_mission(source, registry=None):
 
 
 def plan(mission, registry=None):
-    """The offline plan of a mission (a :class:`Mission`, a path or a dict)."""
-    from covplan.planner import plan_mission
+    """The offline plan of a mission (a :class:`Mission`, a path or a dict), with its lifecycle hooks."""
+    from covplan.mission import Mission, load_mission
+    from covplan.runner import plan_run
 
-    return plan_mission(mission, registry)
+    if not isinstance(mission, Mission):
+        mission = load_mission(mission, registry)
+    return plan_run(mission, registry)
 
 
 def run(mission, out_dir=None, registry=None, figures: bool = False):
@@ -62,18 +65,14 @@ def run(mission, out_dir=None, registry=None, figures: bool = False):
     import tempfile
     from pathlib import Path
 
-    from covplan import __version__ as v
     from covplan.mission import Mission, load_mission
-    from covplan.online import run_online
-    from covplan.outputs import write_plan_outputs
-    from covplan.planner import plan_mission
+    from covplan.runner import drive_run, plan_run
 
     if not isinstance(mission, Mission):
         mission = load_mission(mission, registry)
-    the_plan = plan_mission(mission, registry)
     out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix=f"covplan-{mission.name}-"))
-    write_plan_outputs(out, the_plan, mission.resolved(v))
-    return run_online(mission, the_plan, out, figures=figures)
+    the_plan = plan_run(mission, registry, out)
+    return drive_run(mission, the_plan, out, registry, figures=figures)
 
 
 __all__ = [

@@ -475,24 +475,11 @@ def _plain_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_online(mission, plan, out_dir: Path | None, registry: Registry) -> dict[str, Any]:
-    try:
-        from covplan.online import run_online  # optional: mode `run` needs it
-    except ImportError as exc:
-        raise CovplanError(
-            f"mode 'run' needs covplan.online.run_online, which this covplan does not have ({exc}); "
-            "use mode: plan"
-        ) from None
-    import inspect
+    from covplan.runner import drive_run
 
-    kwargs: dict[str, Any] = {"figures": False}
-    if "registry" in inspect.signature(run_online).parameters:
-        kwargs["registry"] = registry
-    result = run_online(mission, plan, out_dir, **kwargs)
-    metrics = result if isinstance(result, dict) else getattr(result, "metrics", None)
-    if not isinstance(metrics, dict):
-        raise CovplanError(f"run_online returned {type(result).__name__} without a 'metrics' mapping")
-    metrics = dict(metrics)
-    if getattr(result, "stop_reason", None):
+    result = drive_run(mission, plan, out_dir, registry, figures=False)
+    metrics = dict(result.metrics)
+    if result.stop_reason:
         metrics.setdefault("stop_reason", result.stop_reason)
     return metrics
 
@@ -507,11 +494,11 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     metrics: dict[str, Any] = {}
     error = None
     try:
-        from covplan.planner import plan_mission
+        from covplan.runner import plan_run
 
         registry = _worker_registry()
         mission = load_mission(task["mission"], registry)
-        plan = plan_mission(mission, registry)
+        plan = plan_run(mission, registry)
         metrics = dict(plan.metrics)
         if task["mode"] == "run":
             out_dir = Path(task["run_dir"]) if task.get("run_dir") else None

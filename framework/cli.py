@@ -63,24 +63,9 @@ def _out_dir(mission, out: str | None) -> Path:
 
 
 def _plan_and_write(mission, out_dir: Path, figures: bool = True):
-    from covplan import __version__ as v
-    from covplan.figures import write_plan_figures
-    from covplan.outputs import write_plan_outputs
-    from covplan.planner import plan_mission
-    from covplan.plugins import default_plugin_manager
+    from covplan.runner import plan_run
 
-    pm = default_plugin_manager()
-    pm.hook.covplan_before_mission_run(mission=mission, out_dir=out_dir)
-    try:
-        plan = plan_mission(mission)
-        pm.hook.covplan_after_plan_built(mission=mission, plan=plan)
-        write_plan_outputs(out_dir, plan, mission.resolved(v))
-        if figures:
-            write_plan_figures(out_dir, plan, mission.name)
-    except BaseException as exc:
-        pm.hook.covplan_on_mission_error(mission=mission, error=exc)
-        raise
-    return plan
+    return plan_run(mission, None, out_dir, figures=figures)
 
 
 def _report(out_dir: Path, enabled: bool) -> None:
@@ -137,13 +122,10 @@ def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offlin
         click.echo(f"note: {note}")
     click.echo(f"planned {m.name}: {_summary(p)}")
     if not offline_only:
-        try:
-            from covplan.online import run_online
-        except ImportError:
-            run_online = None
-        if run_online is not None:
-            result = run_online(m, p, out_dir, figures=not no_figures)
-            click.echo(result.summary())
+        from covplan.runner import drive_run
+
+        result = drive_run(m, p, out_dir, figures=not no_figures)
+        click.echo(result.summary())
     click.echo(f"outputs in {out_dir} ({time.perf_counter() - t0:.1f} s)")
     _report(out_dir, not no_report)
 

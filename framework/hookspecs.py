@@ -48,6 +48,8 @@ def covplan_add_commands(cli: click.Group) -> None:
 
 
 # ----- Mission lifecycle hooks --------------------------------------------------------------
+# Fired by covplan.runner, the one runner behind `covplan plan/run`, covplan.plan(), covplan.run()
+# and every ablation run; the plugin manager is the one the run's registry was built from.
 
 
 @hookspec

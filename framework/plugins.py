@@ -39,6 +39,7 @@ def get_plugin_manager(load_entrypoints: bool = True) -> pluggy.PluginManager:
 def build_registry(pm: pluggy.PluginManager) -> Registry:
     """Call ``covplan_register`` on every plugin, recording which distribution each came from."""
     registry = Registry()
+    registry.plugin_manager = pm  # whose lifecycle hooks runs with this registry fire
     dists = {id(plugin): dist.project_name for plugin, dist in pm.list_plugin_distinfo()}
     for name, plugin in pm.list_name_plugin():
         impl = getattr(plugin, "covplan_register", None)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 from covplan.errors import PluginError
 from covplan.interfaces import KINDS, Plugin
@@ -29,6 +30,8 @@ class Registry:
     def __init__(self) -> None:
         self._entries: dict[tuple[str, str], Entry] = {}
         self._current_distribution = "unknown"
+        #: the pluggy manager that filled this registry (its lifecycle hooks fire for runs using it)
+        self.plugin_manager: Any = None
 
     @contextlib.contextmanager
     def from_distribution(self, distribution: str) -> Iterator[Registry]:

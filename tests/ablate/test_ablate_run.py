@@ -90,16 +90,6 @@ def test_existing_results_need_resume_or_overwrite(write_study, stub_factory, tm
     assert again.ran == 6 and len(_rows(again.db_path)) == 6
 
 
-def test_mode_run_without_online_module_is_a_clear_error(write_study, stub_factory, monkeypatch):
-    monkeypatch.setitem(sys.modules, "covplan.online", None)  # as if it did not exist (fork inherits it)
-    path = write_study(dict(STUDY, mode="run", areas=["areas/one.geojson"], seeds=[1],
-                            axes={"robot.coverage_width": [1.0]}))
-    result = run_study(path, workers=1, registry_factory=stub_factory, progress="none", figures=False)
-    (row,) = _rows(result.db_path)
-    assert row["status"] == "failed" and row["mode"] == "run"
-    assert "mode 'run' needs covplan.online.run_online" in row["error"]
-
-
 def test_log_lines_when_not_a_terminal(write_study, stub_factory):
     import io
 
