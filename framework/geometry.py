@@ -107,7 +107,7 @@ def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
     """The area (m^2) of the symmetric difference between the cells' union and ``area``.
 
     GEOS's floating-point overlay can drop a hole from the union of many cells that meet around
-    it (random_1000_h20's monotone cells lost a 5.2 m^2 hole, no cell covering it), so a
+    it (a hole no cell covers can vanish from a union of many monotone cells), so a
     mismatch above ``rel_tol`` of the area is measured again with snap rounding on a grid of
     1e-11 of the area's extent, which is robust; the smaller of the two is returned.
     """

@@ -1,5 +1,6 @@
-"""The one place a mission's lifecycle hooks fire: for the CLI, ``covplan.plan``, ``covplan.run``
-and every ablation run alike.
+"""The mission runner: plans and drives a mission, the one place its lifecycle hooks fire.
+
+The CLI, ``covplan.plan``, ``covplan.run`` and every ablation run go through it alike.
 
 :func:`plan_run` plans a mission (and writes its outputs when given a directory);
 :func:`drive_run` then drives the plan in closed loop. Both fire ``covplan_before_mission_run``

@@ -1,0 +1,1 @@
+"""covplan's built-in plugins, one package per stage kind, registered through entry points."""

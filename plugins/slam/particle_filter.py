@@ -302,7 +302,7 @@ class ParticleFilterSlam(Slam):
 
         def lookup(xx: np.ndarray) -> np.ndarray:
             # every beam: a beam the side test refused would cost its particle the largest
-            # penalty, and particles would be resampled several times as often (s5 replay)
+            # penalty, and particles would be resampled several times as often
             return field.lookup(xx, np.broadcast_to(pts, (n, *pts.shape[1:])), fidx, sided=False)
 
         # ----- proposal: Gaussian from K poses around the match (likelihood x motion prior) -----

@@ -1,13 +1,13 @@
-"""A quick, exact "no" for segment-in-polygon tests: a raster of the pixels that lie wholly
-outside the polygon, sampled along each segment, coarse to fine.
+"""A raster that rejects segments leaving a polygon before the exact test: a quick, exact "no".
 
-The visibility graph asks whether hundreds of thousands of segments lie in the area (the intel
-map: 540 000 tangent vertex pairs, 3 % of them free), and GEOS's prepared ``covers`` costs about
-12 us a segment on a polygon of 300 holes. A segment with a point in a pixel that is wholly
-outside cannot lie in the polygon, so such segments need no exact test; the others, and every
-free one, still get it. "Wholly outside": no pixel within two of it is filled (OpenCV fills a
-pixel by its centre) or crossed by a ring (so a free sliver thinner than a pixel still counts);
-a wall thinner than five pixels is left to the exact test, never a false "no".
+The raster marks the pixels that lie wholly outside the polygon; each segment is sampled along
+its length, coarse to fine. The visibility graph asks whether hundreds of thousands of segments
+lie in the area, and GEOS's prepared ``covers`` costs microseconds a segment on a polygon of
+hundreds of holes. A segment with a point in a pixel that is wholly outside cannot lie in the
+polygon, so such segments need no exact test; the others, and every free one, still get it.
+"Wholly outside": no pixel within two of it is filled (OpenCV fills a pixel by its centre) or
+crossed by a ring (so a free sliver thinner than a pixel still counts); a wall thinner than five
+pixels is left to the exact test, never a false "no".
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from shapely.geometry import Polygon
 
 #: pixels along the raster's longer side (memory: its square, one byte a pixel)
 RASTER_SIDE = 4096
-#: samples along a segment at each level, finest last (a level only sees the survivors; on the
-#: intel map these three reject 512 000 of the 515 000 segments finer sampling would)
+#: samples along a segment at each level, finest last (a level only sees the survivors; three
+#: levels reject nearly all that finer sampling would)
 LEVELS = (4, 16, 64)
 
 

@@ -1,10 +1,9 @@
 """Transit links planned by OMPL 2.0 (nanobind bindings): RRTConnect / RRT*, optionally car-like.
 
-When to pick ``ompl`` instead of the default ``visibility`` (facts measured with OMPL 2.0.1 on
-this machine, ``../shared/notes/OMPL_NOTES.md``): for a point robot the visibility graph is exact
-and 2-10x faster, whereas RRTConnect + simplification returned links 1.18x longer on average
-(up to 3.4x: shortcutting cannot change homotopy) and, with OMPL's discrete validity checking,
-cut hole corners on about half of the links. So use ``ompl`` when the robot is car-like
+When to pick ``ompl`` instead of the default ``visibility``: for a point robot the visibility
+graph is exact and faster, whereas RRTConnect + simplification returns longer links
+(shortcutting cannot change homotopy) and, with OMPL's discrete validity checking, can cut hole
+corners (docs/results.md has the comparison). So use ``ompl`` when the robot is car-like
 (``turning_radius > 0``: Dubins or Reeds-Shepp links that a non-holonomic base can drive), or
 to compare sampling-based links with the exact ones.
 

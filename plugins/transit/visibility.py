@@ -1,14 +1,10 @@
 """Exact shortest transit links for a point robot: a visibility graph over the area's reflex vertices.
 
-Why this is the default transit (see ``../shared/notes/OMPL_NOTES.md``, measured on this machine
-with OMPL 2.0.1, 100 queries in a 20 x 20 m room with three 2 x 12 m holes): the visibility graph
-answered a query in 0.4-0.7 ms with the optimal length and 100/100 links exactly collision-free,
-while RRTConnect + simplification took 1.3-2.6 ms, was 1.18x longer on average (3.4x at worst,
-since shortcutting cannot change homotopy) and cut hole corners on 52/100 links; with an exact
-segment motion validator it was collision-free but 8-10x slower and still 1.11x longer, and the
-asymptotically optimal planners (RRT*, BIT*) cost ~400x the time. For a holonomic/point robot in
-polygonal free space the shortest path is a polyline bending only at reflex vertices, so the
-graph is both exact and cheaper: use ``ompl`` only for car-like (Dubins / Reeds-Shepp) robots.
+Why this is the default transit: for a holonomic/point robot in polygonal free space the
+shortest path is a polyline bending only at reflex vertices, so the graph is both exact
+(optimal length, links exactly collision-free) and cheaper than a sampling-based planner, whose
+shortcutting cannot change homotopy and whose discrete validity checks can cut hole corners
+(docs/results.md compares them). Use ``ompl`` for car-like (Dubins / Reeds-Shepp) robots.
 
 Construction (once per area in :meth:`Visibility.prepare`): the graph vertices are the reflex
 vertices of free space (outer-ring vertices with an interior angle > 180 deg and hole vertices
@@ -47,8 +43,7 @@ class VisibilityParams(Options):
     raster: bool = Field(
         True,
         description="once a batch of 50 000 segments is tested, reject segments through a pixel wholly "
-        "outside the area before the exact test (the same graph, fewer GEOS calls: the intel map's "
-        "540 000 vertex pairs, prepare 6.9 -> 1.0 s)",
+        "outside the area before the exact test (the same graph, far fewer GEOS calls on large maps)",
     )
 
 

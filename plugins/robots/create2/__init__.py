@@ -1,2 +1,4 @@
-"""The iRobot Create 2: Open Interface tables (:mod:`.oi`), the pyserial driver (:mod:`.driver`),
-an RPLiDAR A2 source (:mod:`.rplidar`) and a pty emulator for tests (:mod:`.emulator`)."""
+"""The iRobot Create 2 robot plugin: its serial driver, Open Interface tables, LiDAR and emulator.
+
+:mod:`.oi` holds the Open Interface tables, :mod:`.driver` the pyserial driver, :mod:`.rplidar`
+an RPLiDAR A2 source and :mod:`.emulator` a pty emulator for tests."""
