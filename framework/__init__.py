@@ -10,7 +10,7 @@ from importlib.metadata import PackageNotFoundError, version
 import pluggy
 
 try:
-    __version__ = version("covplan")
+    __version__ = version("covplan-slam")  # the distribution name (import name: covplan)
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
 

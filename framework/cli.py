@@ -171,7 +171,8 @@ def plugins(as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps([
             {"kind": e.kind, "name": e.name, "distribution": e.distribution, "description": e.description,
-             "options": e.cls.Params.model_json_schema().get("properties", {})}
+             "options": e.cls.Params.model_json_schema().get("properties", {}),
+             "requires": list(e.requires), "extra": e.extra, "available": e.available}
             for e in entries
         ], indent=2))
         return
@@ -180,7 +181,8 @@ def plugins(as_json: bool) -> None:
         if e.kind != kind:
             kind = e.kind
             click.echo(f"{kind}:")
-        click.echo(f"  {e.name:<18} [{e.distribution}] {e.description}")
+        missing = "" if e.available else f" (not usable here: {e.install_hint})"
+        click.echo(f"  {e.name:<18} [{e.distribution}] {e.description}{missing}")
 
 
 @cli.command()

@@ -5,11 +5,10 @@ from covplan import hookimpl
 
 @hookimpl
 def covplan_register(registry):
+    from covplan_plugins.robots.create2.driver import Create2Robot
     from covplan_plugins.robots.simulated import SimulatedRobot
 
     registry.add("robot", SimulatedRobot)
-    try:
-        from covplan_plugins.robots.create2.driver import Create2Robot
-    except ImportError:  # pyserial missing: the simulator still works
-        return
-    registry.add("robot", Create2Robot)
+    # pyserial is imported only on connect: without it create2 is listed and a mission that
+    # selects it is refused at validation, naming the extra
+    registry.add("robot", Create2Robot, requires=("serial",), extra="create2")

@@ -11,4 +11,4 @@ def covplan_register(registry):
 
     registry.add("transit", Straight)
     registry.add("transit", Visibility)
-    registry.add("transit", OmplTransit)
+    registry.add("transit", OmplTransit, requires=("ompl",), extra="ompl")

@@ -25,9 +25,9 @@ def test_builtins_come_through_entry_points():
     names = {name for name, _ in pm.list_name_plugin()}
     assert {"covplan-decomposition", "covplan-stitching", "covplan-transit", "covplan-pattern"} <= names
     dists = {dist.project_name for _, dist in pm.list_plugin_distinfo()}
-    assert "covplan" in dists
+    assert "covplan-slam" in dists  # the distribution; the import name stays covplan
     reg = build_registry(pm)
-    assert reg.get("pattern", "boustrophedon").distribution == "covplan"
+    assert reg.get("pattern", "boustrophedon").distribution == "covplan-slam"
 
 
 def test_without_entry_points_no_plugin_is_registered():
@@ -82,7 +82,7 @@ def test_duplicate_names_are_an_error_naming_both_packages(monkeypatch):
     with pytest.raises(PluginError) as info:
         build_registry(get_plugin_manager())
     msg = str(info.value)
-    assert "in_order" in msg and "'covplan'" in msg and "'covplan-dupe'" in msg
+    assert "in_order" in msg and "'covplan-slam'" in msg and "'covplan-dupe'" in msg
 
 
 def test_disable_plugins_env_blocks_an_entry_point(monkeypatch):
@@ -139,3 +139,54 @@ def test_third_party_plugin_is_selected_from_a_mission(example_site, tmp_path):
     bad.write_text(mission.read_text().replace("axis_deg: 90", "axis: 90"))
     proc = _covplan(["validate", str(bad)], example_site, tmp_path)
     assert proc.returncode == 2 and "'sorted_sweep' has no option 'axis'" in proc.stderr
+
+
+# ----- plugins whose extra is not installed ------------------------------------------------
+
+MISSION_WITH = """\
+name: extra
+area: {polygon: [[0, 0], [6, 0], [6, 3], [0, 3]]}
+robot: {plugin: ROBOT}
+transit: {plugin: TRANSIT}
+"""
+
+
+@pytest.mark.parametrize("stage,plugin,module,extra", [
+    ("transit", "ompl", "ompl", "ompl"),
+    ("robot", "create2", "serial", "create2"),
+])
+def test_a_plugin_without_its_extra_fails_validation_naming_it(tmp_path, monkeypatch, stage, plugin, module, extra):
+    from click.testing import CliRunner
+
+    from covplan.cli import cli
+    from covplan.errors import MissionError
+    from covplan.mission import load_mission
+
+    text = MISSION_WITH.replace("ROBOT", "simulated").replace("TRANSIT", "visibility")
+    text = text.replace({"transit": "visibility", "robot": "simulated"}[stage], plugin)
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    reg = build_registry(get_plugin_manager())
+    monkeypatch.setitem(sys.modules, module, None)  # as if the extra were not installed
+    entry = reg.get(stage, plugin, check=False)
+    assert not entry.available and entry.missing() == [module]
+    with pytest.raises(MissionError) as info:
+        load_mission(path, reg)
+    err = info.value
+    assert err.field == f"{stage}.plugin" and err.line == (4 if stage == "transit" else 3)
+    assert f"pip install 'covplan-slam[{extra}]'" in err.message and f"'{module}'" in err.message
+    res = CliRunner().invoke(cli, ["validate", str(path)])
+    assert res.exit_code == 2
+    assert f"covplan-slam[{extra}]" in res.output
+    listing = CliRunner().invoke(cli, ["plugins"])
+    line = next(ln for ln in listing.output.splitlines() if ln.strip().startswith(plugin + " "))
+    assert f"not usable here: pip install 'covplan-slam[{extra}]'" in line
+
+
+def test_requirements_are_checked_at_validation_not_at_import(monkeypatch):
+    """Registering (and listing) a plugin never imports its optional modules."""
+    for mod in ("ompl", "serial"):
+        monkeypatch.setitem(sys.modules, mod, None)  # an import would now raise ImportError
+    reg = build_registry(get_plugin_manager())
+    assert {"ompl"} <= set(reg.names("transit")) and {"create2", "simulated"} <= set(reg.names("robot"))
+    assert reg.get("transit", "visibility").available
