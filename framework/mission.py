@@ -351,6 +351,72 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
             raise MissionError(msg, file=path, line=mission.line_of(oloc), field=_field_path(oloc)) from None
 
 
-def mission_schema() -> dict[str, Any]:
-    """The JSON Schema of mission files (core keys; plugin options are listed by ``covplan plugins``)."""
-    return Mission.model_json_schema()
+def mission_schema(registry: Registry | None = None) -> dict[str, Any]:
+    """The JSON Schema (2020-12) of mission files, generated from ``registry`` (default: every
+    installed plugin).
+
+    Each stage is one branch per plugin of its kind: ``plugin`` fixed to the plugin's name plus
+    that plugin's options from its ``Params`` model (unknown options rejected, as the loader
+    does), or the ``stage: name`` shorthand. The robot's branches add the core robot keys, and
+    the default robot's branch does not require ``plugin``. Plugins whose extra is not installed
+    keep their branch: a mission written for another machine still validates in an editor.
+    """
+    import copy
+
+    if registry is None:
+        from covplan.plugins import default_registry
+
+        registry = default_registry()
+    schema = Mission.model_json_schema()
+    defs: dict[str, Any] = schema.setdefault("$defs", {})
+    robot_def = defs.pop("RobotSpec")
+    defs.pop("StageSpec", None)
+    robot_core = {k: v for k, v in robot_def["properties"].items() if k != "plugin"}
+
+    def options(entry) -> tuple[dict[str, Any], list[str], bool]:
+        prefix = f"{entry.kind}.{entry.name}."
+        sub = entry.cls.Params.model_json_schema(ref_template=f"#/$defs/{prefix}{{model}}")
+        for name, d in sub.pop("$defs", {}).items():
+            defs[prefix + name] = d
+        config = entry.cls.Params.model_config
+        closed = config.get("extra", "ignore") == "forbid"
+        props = dict(sub.get("properties", {}))
+        if config.get("populate_by_name") or config.get("validate_by_name"):  # both spellings load
+            for fname, f in entry.cls.Params.model_fields.items():
+                if f.alias and f.alias != fname and f.alias in props:
+                    props.setdefault(fname, props[f.alias])
+        return props, list(sub.get("required", [])), closed
+
+    for stage, kind in STAGE_KINDS.items():
+        field = Mission.model_fields[stage]
+        default = field.default_factory().plugin if field.default_factory else None  # type: ignore[call-arg]
+        branches: list[dict[str, Any]] = []
+        names = []
+        for entry in registry.entries():
+            if entry.kind != kind:
+                continue
+            names.append(entry.name)
+            props, required, closed = options(entry)
+            if stage == "robot":  # plugin options never shadow the core robot keys
+                props = {**copy.deepcopy(robot_core), **{k: v for k, v in props.items() if k not in robot_core}}
+            branch: dict[str, Any] = {
+                "title": f"{kind} plugin '{entry.name}'",
+                "description": entry.description + (
+                    "" if not entry.extra else f" (needs the '{entry.extra}' extra: {entry.install_hint})"),
+                "type": "object",
+                "properties": {"plugin": {"const": entry.name}, **props},
+                "required": ([] if entry.name == default and stage == "robot" else ["plugin"]) + required,
+            }
+            if closed:
+                branch["additionalProperties"] = False
+            branches.append(branch)
+        if stage != "robot":  # the loader's `stage: name` shorthand
+            branches.insert(0, {"type": "string", "enum": names, "description": f"the {kind} plugin by name"})
+        schema["properties"][stage] = {
+            "description": f"the {kind} stage: a plugin and its options",
+            "default": {"plugin": default},
+            "anyOf": branches,
+        }
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "covplan mission"
+    return schema
