@@ -423,11 +423,24 @@ def heading_to_quaternion(h: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(h / 2.0), "w": math.cos(h / 2.0)}
 
 
-def nav2_text(route: Route, frame_id: str = "map") -> str:
-    """A YAML list of geometry_msgs/PoseStamped-shaped dicts, one per vertex, in ``frame_id``."""
+def nav2_text(route: Route, frame_id: str = "map", stamp: tuple[int, int] = (0, 0)) -> str:
+    """The route as a ``nav_msgs/msg/Path`` in YAML, with ROS 2's field names: a ``header``
+    (``stamp`` {sec, nanosec}, ``frame_id``) and ``poses``, one ``geometry_msgs/msg/PoseStamped``
+    per vertex, oriented along the edge leaving it (a yaw quaternion).
+
+    The stamps default to time zero, which tf2 (and so Nav2's FollowPath) reads as "the latest
+    transform": a file written now can be sent any time later, where a wall-clock stamp would ask
+    for a transform long gone from the buffer. The document is what ``ros2 topic pub`` and
+    ``ros2 action send_goal`` take as the message.
+    """
+    sec, nanosec = int(stamp[0]), int(stamp[1])
+
+    def header() -> dict[str, Any]:
+        return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": frame_id}
+
     poses = [
         {
-            "header": {"frame_id": frame_id, "stamp": {"sec": 0, "nanosec": 0}},
+            "header": header(),
             "pose": {
                 "position": {"x": float(x), "y": float(y), "z": 0.0},
                 "orientation": heading_to_quaternion(float(h)),
@@ -435,8 +448,12 @@ def nav2_text(route: Route, frame_id: str = "map") -> str:
         }
         for (x, y), h in zip(route.points, route.headings, strict=True)
     ]
-    header = "# covplan path as geometry_msgs/PoseStamped poses (Nav2 FollowPath / waypoint follower)\n"
-    return header + yaml.safe_dump(poses, sort_keys=False)
+    doc = {"header": header(), "poses": poses}
+    comment = (
+        "# covplan path as a nav_msgs/msg/Path (ROS 2 field names), e.g. the path of Nav2's\n"
+        "# FollowPath action: ros2 action send_goal /follow_path nav2_msgs/action/FollowPath \"{path: ...}\"\n"
+    )
+    return comment + yaml.safe_dump(doc, sort_keys=False)
 
 
 def kml_text(lonlat: np.ndarray, start: np.ndarray, name: str) -> str:
@@ -499,8 +516,10 @@ def read_wkt(path: Path) -> np.ndarray:
 
 
 def read_nav2(path: Path) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """(points, headings from the quaternions, frame ids) of an exported Nav2 pose list."""
-    poses = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    """(points, headings from the quaternions, frame ids of the poses) of an exported Nav2 path:
+    a ``nav_msgs/Path`` mapping (or a bare list of PoseStamped, as older covplan wrote)."""
+    doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    poses = doc["poses"] if isinstance(doc, dict) else doc
     pts = np.array([[p["pose"]["position"]["x"], p["pose"]["position"]["y"]] for p in poses], float)
     q = [p["pose"]["orientation"] for p in poses]
     h = np.array([math.atan2(2 * o["w"] * o["z"] + 2 * o["x"] * o["y"], 1 - 2 * (o["y"] ** 2 + o["z"] ** 2)) for o in q])

@@ -12,7 +12,7 @@ from covplan.export import FORMATS
 @click.command("export")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--format", "-f", "fmt", required=True, type=click.Choice(list(FORMATS), case_sensitive=False),
-              help="geojson, csv (x, y, heading, kind), wkt, nav2 (PoseStamped YAML), kml or gpx (lon/lat).")
+              help="geojson, csv (x, y, heading, kind), wkt, nav2 (a nav_msgs/Path in YAML), kml or gpx (lon/lat).")
 @click.option("--out", "-o", type=click.Path(dir_okay=False), help="Output file (default RUN_DIR/export/path.<ext>).")
 def command(run_dir: str, fmt: str, out: str | None) -> None:
     """Export the path of RUN_DIR in format F and print the file written."""

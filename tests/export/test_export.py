@@ -78,13 +78,19 @@ def test_wkt_round_trip(plan_run: Path) -> None:
     np.testing.assert_allclose(read_wkt(out), path_of(plan_run), atol=TOL)
 
 
-def test_nav2_round_trip(plan_run: Path) -> None:
+def test_nav2_is_a_nav_msgs_path(plan_run: Path) -> None:
     out = export_run(plan_run, "nav2")
-    poses = yaml.safe_load(out.read_text())
+    doc = yaml.safe_load(out.read_text())
+    # nav_msgs/msg/Path: std_msgs/Header header, geometry_msgs/PoseStamped[] poses (ROS 2 names)
+    assert list(doc) == ["header", "poses"]
+    assert list(doc["header"]) == ["stamp", "frame_id"] and doc["header"]["frame_id"] == "map"
+    assert doc["header"]["stamp"] == {"sec": 0, "nanosec": 0}
+    poses = doc["poses"]
     assert isinstance(poses, list) and len(poses) == len(path_of(plan_run))
     p0 = poses[0]
-    assert set(p0) == {"header", "pose"} and set(p0["pose"]) == {"position", "orientation"}
-    assert set(p0["pose"]["orientation"]) == {"x", "y", "z", "w"}
+    assert list(p0) == ["header", "pose"] and list(p0["pose"]) == ["position", "orientation"]
+    assert list(p0["pose"]["position"]) == ["x", "y", "z"]
+    assert list(p0["pose"]["orientation"]) == ["x", "y", "z", "w"]
     pts, headings, frames = read_nav2(out)
     np.testing.assert_allclose(pts, path_of(plan_run), atol=TOL)
     assert set(frames) == {"map"}
@@ -94,6 +100,48 @@ def test_nav2_round_trip(plan_run: Path) -> None:
     expect = vertex_headings(path_of(plan_run))
     diff = (headings - expect + math.pi) % (2 * math.pi) - math.pi
     np.testing.assert_allclose(diff, 0.0, atol=1e-9)
+
+
+def _ros_message(store, typename: str, value):
+    """Build a rosbags message of ``typename`` from a plain dict, refusing any missing or extra field."""
+    from rosbags.typesys.store import Nodetype
+
+    _, fields = store.fielddefs[typename]
+    names = [name for name, _ in fields]
+    assert sorted(value) == sorted(names), (typename, sorted(value), names)
+    kwargs = {}
+    for name, (node, spec) in fields:
+        v = value[name]
+        if node == Nodetype.NAME:
+            kwargs[name] = _ros_message(store, spec, v)
+        elif node in (Nodetype.SEQUENCE, Nodetype.ARRAY):
+            (sub_node, sub), _ = spec
+            assert sub_node == Nodetype.NAME
+            kwargs[name] = [_ros_message(store, sub, item) for item in v]
+        else:
+            kwargs[name] = v
+    return store.types[typename](**kwargs)
+
+
+def test_nav2_path_is_read_by_ros_message_definitions(plan_run: Path) -> None:
+    """The export builds and round-trips (CDR) as ROS 2 Humble's nav_msgs/msg/Path."""
+    pytest.importorskip("rosbags", reason="needs rosbags (pure Python ROS message definitions)")
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    doc = yaml.safe_load(export_run(plan_run, "nav2").read_text())
+    msg = _ros_message(store, "nav_msgs/msg/Path", doc)
+    back = store.deserialize_cdr(store.serialize_cdr(msg, "nav_msgs/msg/Path"), "nav_msgs/msg/Path")
+    assert back.header.frame_id == "map" and len(back.poses) == len(path_of(plan_run))
+    xy = np.array([[p.pose.position.x, p.pose.position.y] for p in back.poses])
+    np.testing.assert_allclose(xy, path_of(plan_run), atol=TOL)
+
+
+def test_nav2_reader_accepts_the_older_pose_list(tmp_path: Path, plan_run: Path) -> None:
+    doc = yaml.safe_load(export_run(plan_run, "nav2").read_text())
+    old = tmp_path / "old.nav2.yaml"
+    old.write_text(yaml.safe_dump(doc["poses"]))
+    np.testing.assert_allclose(read_nav2(old)[0], path_of(plan_run), atol=TOL)
 
 
 def test_route_kinds_follow_segments(plan_run: Path) -> None:
