@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 import traceback
@@ -127,8 +128,37 @@ def plan(mission: str, out: str | None, no_figures: bool, no_report: bool) -> No
 @click.option("--no-figures", is_flag=True, help="Skip the PNG figures.")
 @click.option("--no-report", is_flag=True, help="Skip report.html.")
 @click.option("--offline-only", is_flag=True, help="Stop after the offline plan.")
-def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offline_only: bool) -> None:
-    """Run MISSION: the offline plan, then the online loop with its robot and SLAM."""
+@click.option(
+    "--progress", "progress", type=click.Choice(["auto", "bar", "log", "none"]), default="auto", show_default=True,
+    help="auto: a live bar on a terminal, a log line every --progress-interval seconds otherwise (on stderr).",
+)
+@click.option("--progress-interval", type=click.FloatRange(min=0), default=10.0, show_default=True,
+              help="Seconds (wall clock) between two progress log lines.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress display (same as --progress none).")
+def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offline_only: bool,
+        progress: str, progress_interval: float, quiet: bool) -> None:
+    """Run MISSION: the offline plan, then the online loop with its robot and SLAM.
+
+    Ctrl-C or SIGTERM stops the robot at the end of the current control period and still writes
+    every output (stop reason "interrupted", exit status 128 + the signal); a second one aborts.
+    """
+    from covplan.progress import ProgressDisplay, StopSignals
+
+    with StopSignals(notify=lambda msg: click.echo(f"covplan: {msg}", err=True)) as signals:
+        try:
+            code = _run(mission, out, no_figures, no_report, offline_only,
+                        ProgressDisplay("none" if quiet else progress, interval=progress_interval), signals)
+        except KeyboardInterrupt:
+            if signals.received is None:
+                raise
+            click.echo("covplan: interrupted", err=True)
+            code = signals.exit_code
+    if code:
+        sys.exit(code)
+
+
+def _run(mission: str, out: str | None, no_figures: bool, no_report: bool, offline_only: bool,
+         display, signals) -> int | None:
     m = _load(mission)
     out_dir = _out_dir(m, out)
     t0 = time.perf_counter()
@@ -136,16 +166,24 @@ def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offlin
     for note in p.notes:
         click.echo(f"note: {note}")
     click.echo(f"planned {m.name}: {_summary(p)}")
+    code = None
     if not offline_only:
+        from covplan.online import CoverageLoop
+
+        loop = CoverageLoop(m, p, out_dir, figures=not no_figures)
+        loop.progress = display
+        signals.target = loop
         try:
-            from covplan.online import run_online
-        except ImportError:
-            run_online = None
-        if run_online is not None:
-            result = run_online(m, p, out_dir, figures=not no_figures)
-            click.echo(result.summary())
+            result = loop.run()
+        finally:
+            signals.target = None
+            display.close()
+        click.echo(result.summary())
+        if result.stop_reason == "interrupted":
+            code = signals.exit_code or 130
     click.echo(f"outputs in {out_dir} ({time.perf_counter() - t0:.1f} s)")
     _report(out_dir, not no_report)
+    return code
 
 
 @cli.command()
@@ -193,8 +231,46 @@ def schema() -> None:
     click.echo(json.dumps(mission_schema(), indent=2))
 
 
+class _ClosedPipeGuard:
+    """``sys.stdout`` that, once its reader has gone (``covplan plan m.yaml | head -1``), drops
+    the rest of the output instead of failing: the command still finishes and writes its files."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self.broken = False
+
+    def write(self, data):
+        if not self.broken:
+            try:
+                return self._stream.write(data)
+            except BrokenPipeError:
+                self._broke()
+        return len(data)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._broke()
+
+    def _broke(self) -> None:
+        self.broken = True
+        try:  # the interpreter's own flush at exit must not fail either
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``covplan`` script."""
+    """Entry point of the ``covplan`` script (and of ``python -m covplan``)."""
+    if not isinstance(sys.stdout, _ClosedPipeGuard) and sys.stdout is not None:
+        sys.stdout = _ClosedPipeGuard(sys.stdout)
     try:
         from covplan.plugins import default_plugin_manager
 
@@ -204,5 +280,5 @@ def main(argv: list[str] | None = None) -> None:
     cli.main(args=argv, prog_name="covplan")
 
 
-if __name__ == "__main__":  # pragma: no cover - python -m covplan.cli
+if __name__ == "__main__":  # pragma: no cover - python -m covplan.cli (python -m covplan: __main__.py)
     main()

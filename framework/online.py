@@ -1071,6 +1071,43 @@ class CoverageLoop:
         ax.legend(loc="lower right", fontsize=8)
         save_figure(fig, path)
 
+    # ----- observers: progress and a requested stop --------------------------------------
+
+    #: called every ``progress_every`` control periods (and once at the end) with a
+    #: :class:`covplan.progress.Progress` snapshot; it must be quick and must not raise
+    progress: Any = None
+    progress_every = 10
+    _stop_requested = False
+    _steps = 0
+
+    def request_stop(self) -> None:
+        """Stop at the end of the current control period with ``stop_reason`` ``interrupted``:
+        the robot is stopped and every output written. Safe to call from a signal handler."""
+        self._stop_requested = True
+
+    def snapshot(self, reason: str | None = None):
+        """The run so far as a :class:`covplan.progress.Progress`."""
+        from covplan.progress import Progress
+
+        done, length = getattr(self.controller, "progress", None), getattr(self.controller, "length", None)
+        cov = getattr(self, "coverage", None)
+        return Progress(
+            t_s=self.robot.now() - self.t0, wall_s=time.perf_counter() - self.wall0, steps=self._steps,
+            path_done_m=None if done is None else float(done), path_length_m=None if length is None else float(length),
+            coverage_ratio=float(cov.ratio) if cov is not None else 0.0,
+            replans=len(getattr(self, "replans", ())), stop_reason=reason,
+        )
+
+    def _observed_step(self) -> str | None:
+        """:meth:`step`, then the progress observer and the stop request."""
+        r = self.step()
+        self._steps += 1
+        if r is None and self._stop_requested:
+            r = "interrupted"
+        if self.progress is not None and (r is not None or self._steps % self.progress_every == 0):
+            self.progress(self.snapshot(r))
+        return r
+
     # ----- the whole run -----------------------------------------------------------------
 
     def run(self) -> RunResult:
@@ -1083,7 +1120,7 @@ class CoverageLoop:
                 try:
                     r = None
                     while r is None:
-                        r = self.step()
+                        r = self._observed_step()
                     reason = r
                 finally:
                     self.robot.stop()
