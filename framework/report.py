@@ -180,6 +180,11 @@ def _trajectory(run_dir: Path) -> dict[str, list[float]] | None:
     return out
 
 
+def has_truth(traj: dict[str, list[float]] | None) -> bool:
+    """Whether a trajectory has any true pose (a simulator's); a real robot's has none."""
+    return bool(traj) and any(v is not None for v in traj["xt"])
+
+
 def load_events(run_dir: Path) -> list[dict[str, Any]] | None:
     """Re-plans and other events of a run from replans.json / events.json(l); None if no file."""
     found = False
@@ -424,19 +429,25 @@ def _plan_svg(run_dir: Path, route: dict[str, Any], cells: dict[str, Any] | None
         parts.append(f"<polyline class='route {_e(k)}' points='{pts}'/>")
         i = j
     parts.append("<polyline id='route-done' class='done' points=''/>")
+    # a real robot has no ground truth: only the trajectories (and markers) with data are drawn
+    firsts: dict[str, tuple[float, float]] = {}
     if traj:
         for cls, kx, ky in (("traj-true", "xt", "yt"), ("traj-est", "xe", "ye")):
-            pts = " ".join(f"{x},{-y}" for x, y in zip(traj[kx], traj[ky], strict=True)
-                           if x is not None and y is not None)
+            xy = [(x, y) for x, y in zip(traj[kx], traj[ky], strict=True) if x is not None and y is not None]
+            if not xy:
+                continue
+            firsts[kx] = xy[0]
+            pts = " ".join(f"{x},{-y}" for x, y in xy)
             parts.append(f"<polyline id='{cls}' class='traj {cls}' points='{pts}'/>")
     sx, sy = route["start"]
     r = _r(0.012 * ext, 5)
     parts.append(f"<rect id='start' class='start' x='{_r(sx - r, 5)}' y='{_r(-sy - r, 5)}' width='{2 * r}' height='{2 * r}'>"
                  "<title>start</title></rect>")
     parts.extend(labels)
-    if traj:
-        parts.append(f"<circle id='marker-true' class='marker mtrue' r='{r}' cx='{traj['xt'][0]}' cy='{-traj['yt'][0]}'/>")
-        parts.append(f"<circle id='marker-est' class='marker mest' r='{r}' cx='{traj['xe'][0]}' cy='{-traj['ye'][0]}'/>")
+    for mid, cls, key in (("marker-true", "mtrue", "xt"), ("marker-est", "mest", "xe")):
+        if key in firsts:
+            x0, y0 = firsts[key]
+            parts.append(f"<circle id='{mid}' class='marker {cls}' r='{r}' cx='{x0}' cy='{-y0}'/>")
     parts.append(f"<circle id='marker' class='marker' r='{r}' cx='{route['x'][0]}' cy='{-route['y'][0]}'/>")
     vbs = " ".join(f"{_r(v, 5)}" for v in vb)
     return (
@@ -450,8 +461,12 @@ def _viewer_section(run_dir: Path, route: dict[str, Any], cells: dict[str, Any] 
                     traj: dict[str, list[float]] | None) -> str:
     svg = _plan_svg(run_dir, route, cells, traj)
     legend = "".join(f"<span><i style='background:{c}'></i>{k}</span>" for k, c in KIND_COLORS.items())
+    if traj and has_truth(traj):
+        legend += "<span><i style='background:#222'></i>true trajectory</span>"
     if traj:
-        legend += "<span><i style='background:#222'></i>true trajectory</span><span><i style='background:#9c27b0'></i>estimate</span>"
+        legend += "<span><i style='background:#9c27b0'></i>estimate</span>"
+        if not has_truth(traj):
+            legend += "<span class='muted'>no ground truth (a real robot): estimated poses only</span>"
     run_ctl = ""
     if traj:
         run_ctl = (
@@ -545,8 +560,8 @@ function setRun(f){
   const lerp = (a) => (a[i] === null || a[j] === null) ? null : a[i] + u * (a[j] - a[i]);
   const xt = lerp(T.xt), yt = lerp(T.yt), xe = lerp(T.xe), ye = lerp(T.ye);
   const mt = document.getElementById('marker-true'), me = document.getElementById('marker-est');
-  if (xt !== null) { mt.setAttribute('cx', xt); mt.setAttribute('cy', -yt); svg.dataset.trueX = xt.toFixed(6); svg.dataset.trueY = yt.toFixed(6); }
-  if (xe !== null) { me.setAttribute('cx', xe); me.setAttribute('cy', -ye); svg.dataset.estX = xe.toFixed(6); svg.dataset.estY = ye.toFixed(6); }
+  if (xt !== null && mt) { mt.setAttribute('cx', xt); mt.setAttribute('cy', -yt); svg.dataset.trueX = xt.toFixed(6); svg.dataset.trueY = yt.toFixed(6); }
+  if (xe !== null && me) { me.setAttribute('cx', xe); me.setAttribute('cy', -ye); svg.dataset.estX = xe.toFixed(6); svg.dataset.estY = ye.toFixed(6); }
   svg.dataset.runT = t.toFixed(4);
   const err = (xt !== null && xe !== null) ? ' \u00b7 |est - true| = ' + Math.hypot(xe-xt, ye-yt).toFixed(3) + ' m' : '';
   document.getElementById('run-readout').textContent = 't = ' + t.toFixed(1) + ' s of ' + t1.toFixed(1) + ' s' + err;

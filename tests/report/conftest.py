@@ -27,3 +27,12 @@ def online_run(tmp_path_factory) -> Path:
     plan = make_plan_run(d)
     add_fake_online(d, plan)
     return d
+
+
+@pytest.fixture(scope="session")
+def estimated_run(tmp_path_factory) -> Path:
+    """A run directory of a real robot: estimated poses only (no ground truth)."""
+    d = tmp_path_factory.mktemp("estimated_run")
+    plan = make_plan_run(d, figures=False)
+    add_fake_online(d, plan, truth=False)
+    return d

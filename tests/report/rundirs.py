@@ -106,8 +106,9 @@ def make_plan_run(out: Path, mission: dict[str, Any] | None = None, figures: boo
     return plan
 
 
-def add_fake_online(out: Path, plan) -> None:
-    """trajectory.csv, coverage.csv, replans.json and a SLAM map as the online loop writes them."""
+def add_fake_online(out: Path, plan, truth: bool = True) -> None:
+    """trajectory.csv, coverage.csv, replans.json and a SLAM map as the online loop writes them
+    (``truth=False``: as on a real robot, no true pose, no ATE)."""
     path = plan.path
     seg = np.diff(path, axis=0)
     s = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
@@ -117,7 +118,8 @@ def add_fake_online(out: Path, plan) -> None:
     th = np.unwrap(np.arctan2(np.gradient(y), np.gradient(x)))
     rows = ["t,x_true,y_true,theta_true,x_est,y_est,theta_est,v_cmd,omega_cmd"]
     for i in range(len(t)):
-        rows.append(f"{t[i]:.3f},{x[i]:.5f},{y[i]:.5f},{th[i]:.5f},{x[i] + 0.05 * math.sin(t[i]):.5f},"
+        true = f"{x[i]:.5f},{y[i]:.5f},{th[i]:.5f}" if truth else ",,"
+        rows.append(f"{t[i]:.3f},{true},{x[i] + 0.05 * math.sin(t[i]):.5f},"
                     f"{y[i] + 0.05 * math.cos(t[i]):.5f},{th[i]:.5f},0.3,0.0")
     (out / "trajectory.csv").write_text("\n".join(rows) + "\n")
     cov = ["t,coverage_ratio"] + [f"{ti:.3f},{min(1.0, ti / t[-1]):.4f}" for ti in t[::20]]
@@ -136,5 +138,5 @@ def add_fake_online(out: Path, plan) -> None:
     }))
     metrics = json.loads((out / "metrics.json").read_text())
     metrics.update({"driven_length_m": float(s[-1]), "mission_time_s": float(t[-1]), "n_replans": 2.0,
-                    "ate_rmse_m": 0.035})
+                    "ate_rmse_m": 0.035 if truth else None})
     (out / "metrics.json").write_text(json.dumps(metrics))

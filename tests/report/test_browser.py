@@ -136,6 +136,18 @@ def test_run_slider_replays_trajectory(chromium: str, online_run: Path) -> None:
     assert "replans-table" in dom.by_id
 
 
+def test_run_slider_without_ground_truth(chromium: str, estimated_run: Path) -> None:
+    report = write_report(estimated_run)
+    rows = np.genfromtxt(estimated_run / "trajectory.csv", delimiter=",", names=True)
+    dom = dump_dom(chromium, report, "test-run=0.5")
+    svg = dom.by_id["plan-svg"]
+    t_mid = rows["t"][0] + 0.5 * (rows["t"][-1] - rows["t"][0])
+    expect_est = [np.interp(t_mid, rows["t"], rows["x_est"]), np.interp(t_mid, rows["t"], rows["y_est"])]
+    np.testing.assert_allclose([float(svg["data-est-x"]), float(svg["data-est-y"])], expect_est, atol=1e-3)
+    assert "data-true-x" not in svg and "marker-true" not in dom.by_id
+    assert any(a.get("data-report-ready") == "1" for tag, a in dom.tags if tag == "body")  # JS ran through
+
+
 def test_screenshot_shows_the_plan(chromium: str, plan_run: Path, tmp_path: Path) -> None:
     from PIL import Image
 

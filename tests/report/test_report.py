@@ -142,6 +142,19 @@ def test_online_run_report_has_replans_trajectory_map_and_coverage(online_run: P
     assert "run report" in text
 
 
+def test_run_without_ground_truth_reports_the_estimate_only(estimated_run: Path) -> None:
+    out = write_report(estimated_run)
+    page = parse(out)
+    assert page.find("polyline", id="traj-est") and page.find("circle", id="marker-est")
+    assert not page.find("polyline", id="traj-true") and not page.find("circle", id="marker-true")
+    assert page.find("input", id="run-slider")
+    assert "estimated poses only" in out.read_text(encoding="utf-8")
+    data = json.loads(page.text["report-data"])
+    assert set(data["traj"]["xt"]) == {None} and None not in data["traj"]["xe"]
+    metrics = page.text["metrics-table"]
+    assert "ate rmse" in metrics and "n/a" in metrics
+
+
 def test_report_tolerates_missing_optional_files(tmp_path: Path, plan_run: Path) -> None:
     d = tmp_path / "bare"
     shutil.copytree(plan_run, d)

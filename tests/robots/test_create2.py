@@ -7,6 +7,8 @@ import time
 
 import pytest
 
+pytest.importorskip("serial", reason="the create2 plugin needs pyserial: pip install 'covplan-slam[create2]'")
+
 from covplan.errors import RobotFault
 from covplan.types import Pose2D
 from covplan_plugins.robots.create2 import oi
