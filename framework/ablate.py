@@ -931,7 +931,7 @@ def _execute_ray(
         import ray
     except ImportError:
         raise CovplanError(
-            "the ray executor needs Ray, which is not installed: pip install 'covplan[ray]' "
+            "the ray executor needs Ray, which is not installed: pip install 'covplan-slam[ray]' "
             "(or use --executor local)"
         ) from None
     address = address or os.environ.get("RAY_ADDRESS") or None

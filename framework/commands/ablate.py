@@ -14,7 +14,7 @@ import click
 )
 @click.option(
     "--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True,
-    help="local: a process pool on this machine; ray: a Ray cluster (pip install 'covplan[ray]').",
+    help="local: a process pool on this machine; ray: a Ray cluster (pip install 'covplan-slam[ray]').",
 )
 @click.option(
     "--workers", type=click.IntRange(min=1),

@@ -139,12 +139,12 @@ def test_cli_ablate(write_study, stub_factory, monkeypatch, tmp_path: Path):
 def test_ray_missing_is_a_clear_error(write_study, stub_factory, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)
     path = write_study(dict(STUDY, axes={"robot.coverage_width": [1.0]}))
-    with pytest.raises(CovplanError, match=r"pip install 'covplan\[ray\]'"):
+    with pytest.raises(CovplanError, match=r"pip install 'covplan-slam\[ray\]'"):
         run_study(path, executor="ray", registry_factory=stub_factory, progress="none")
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None,
-                    reason="Ray is not installed (pip install 'covplan[ray]'); the ray executor is untested")
+                    reason="Ray is not installed (pip install 'covplan-slam[ray]'); the ray executor is untested")
 def test_ray_executor_on_a_local_instance(write_study, stub_factory):
     import ablate_stubs
     import ray

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -32,12 +33,18 @@ slam: {plugin: particle_filter}
 """
 
 
+# the issue's example selects the ompl transit: without that extra the mission is refused
+needs_ompl = pytest.mark.skipif(importlib.util.find_spec("ompl") is None,
+                                reason="needs the 'ompl' extra: pip install 'covplan-slam[ompl]'")
+
+
 def write(tmp_path: Path, text: str, name: str = "m.yaml") -> Path:
     p = tmp_path / name
     p.write_text(textwrap.dedent(text))
     return p
 
 
+@needs_ompl
 def test_issue_example_is_accepted(tmp_path, registry):
     m = load_mission(write(tmp_path, ISSUE_EXAMPLE), registry)
     assert m.name == "demo-room" and m.seed == 7
@@ -87,6 +94,7 @@ def test_unknown_plugin_lists_installed(tmp_path, registry):
     assert "modified_tsp" in err.message and "installed" in err.message
 
 
+@needs_ompl
 def test_unknown_plugin_option_names_plugin_and_option(tmp_path, registry):
     err = _error(tmp_path, registry, ISSUE_EXAMPLE.replace("{plugin: ompl}", "{plugin: ompl, bogus_option: 3}"))
     assert err.line == 12 and err.field == "transit.bogus_option"
