@@ -10,6 +10,7 @@ fails, ``covplan_on_mission_error`` before the error propagates.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,14 +57,18 @@ def plan_run(mission: Mission, registry: Registry | None = None, out_dir: Path |
     return plan
 
 
-def drive_run(mission: Mission, plan: Plan, out_dir: Path | None, registry: Registry | None = None,
-              **options: Any) -> Any:
-    """Drive ``plan`` in closed loop (:func:`covplan.online.run_online` with ``options``); a
-    failure fires ``covplan_on_mission_error`` before it propagates."""
-    from covplan.online import run_online
+def drive_run(mission: Mission, plan: Plan, out_dir: Path | None, registry: Registry | None = None, *,
+              figures: bool = False, on_start: Callable[[Any], None] | None = None) -> Any:
+    """Drive ``plan`` in closed loop (a :class:`covplan.online.CoverageLoop`); ``on_start`` gets
+    the loop before it runs (to attach a progress display or a stop signal). A failure fires
+    ``covplan_on_mission_error`` before it propagates."""
+    from covplan.online import CoverageLoop
 
     try:
-        return run_online(mission, plan, out_dir, registry=registry, **options)
+        loop = CoverageLoop(mission, plan, out_dir, figures=figures, registry=registry)
+        if on_start is not None:
+            on_start(loop)
+        return loop.run()
     except BaseException as exc:
         hooks_of(registry).covplan_on_mission_error(mission=mission, error=exc)
         raise
