@@ -303,7 +303,7 @@ def mission_schema(registry: Registry | None = None) -> dict[str, Any]:
     defs: dict[str, Any] = schema.setdefault("$defs", {})
     robot_def = defs.pop("RobotSpec")
     defs.pop("StageSpec", None)
-    robot_core = {k: v for k, v in robot_def["properties"].items() if k != "plugin"}
+    robot_core = {k: v for k, v in robot_def["properties"].items() if k not in ("plugin", "preset")}
 
     def options(entry) -> tuple[dict[str, Any], list[str], bool]:
         prefix = f"{entry.kind}.{entry.name}."
@@ -336,7 +336,9 @@ def mission_schema(registry: Registry | None = None) -> dict[str, Any]:
                 "description": entry.description + (
                     "" if not entry.extra else f" (needs the '{entry.extra}' extra: {entry.install_hint})"),
                 "type": "object",
-                "properties": {"plugin": {"const": entry.name}, **props},
+                "properties": {"plugin": {"const": entry.name}, **props,
+                               "preset": {"enum": sorted(entry.cls.presets),
+                                          "description": "a named set of this plugin's options"}},
                 "required": ([] if entry.name == default and stage == "robot" else ["plugin"]) + required,
             }
             if closed:

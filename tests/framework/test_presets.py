@@ -62,3 +62,14 @@ def test_a_preset_that_does_not_validate_fails_the_class_contract():
     broken = type("Broken", (cls,), {"name": "broken", "presets": {"bad": {"ogain": -1}}})
     with pytest.raises(AssertionError, match="preset 'bad'"):
         testing.check_plugin_class(broken)
+
+
+def test_the_schema_knows_each_plugins_presets():
+    jsonschema = pytest.importorskip("jsonschema", reason="needs jsonschema (in the 'test' extra)")
+    from covplan.mission import mission_schema
+
+    validator = jsonschema.Draft202012Validator(mission_schema())
+    base = {"name": "p", "area": AREA}
+    assert validator.is_valid({**base, "slam": {"plugin": "particle_filter", "preset": "accurate"}})
+    assert not validator.is_valid({**base, "slam": {"plugin": "particle_filter", "preset": "fastest"}})
+    assert not validator.is_valid({**base, "slam": {"plugin": "odometry", "preset": "accurate"}})
