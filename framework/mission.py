@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -19,6 +18,7 @@ from pydantic import (
 from covplan.errors import CovplanError, MissionError
 from covplan.interfaces import Options
 from covplan.registry import Registry
+from covplan.yamlfile import clean_loc, field_path, line_at, read_yaml
 
 Point = tuple[float, float]
 
@@ -57,10 +57,12 @@ class AreaSpec(_Strict):
 
 
 class StageSpec(BaseModel):
-    """A stage: which plugin, plus that plugin's options (validated against its ``Params``)."""
+    """A stage: which plugin, an optional named preset of its options, plus options of its own
+    (validated against the plugin's ``Params``; explicit options override the preset's)."""
 
     model_config = ConfigDict(extra="allow")
     plugin: str
+    preset: str | None = Field(None, description="a named option set of the plugin (covplan plugins lists them)")
 
 
 class RobotSpec(StageSpec):
@@ -108,7 +110,7 @@ class OnlineSpec(_Strict):
 
 SINGLE_STAGES = ("decomposition", "pattern", "stitching", "transit", "slam", "controller")
 STAGE_KINDS = {**{k: k for k in SINGLE_STAGES}, "robot": "robot"}
-_ROBOT_CORE_KEYS = set(RobotSpec.model_fields) - {"plugin"}
+_ROBOT_CORE_KEYS = set(RobotSpec.model_fields) - {"plugin", "preset"}
 
 
 class Mission(_Strict):
@@ -170,6 +172,8 @@ class Mission(_Strict):
         data["robot"] = robot
         for stage in SINGLE_STAGES:
             spec = {"plugin": self.stage(stage).plugin}
+            if self.stage(stage).preset is not None:
+                spec["preset"] = self.stage(stage).preset
             if stage in self._params:
                 spec.update(self._params[stage].model_dump(mode="json"))
             data[stage] = spec
@@ -182,78 +186,6 @@ class Mission(_Strict):
             if loc[:n] in self._lines:
                 return self._lines[loc[:n]]
         return None
-
-
-def parse_assignments(items) -> dict[str, Any]:
-    """``KEY=VALUE`` strings (command-line option overrides) as a dict, each value read as a YAML
-    scalar (``3`` an int, ``true`` a bool, ``a:b`` a string; empty: ``""``).
-
-    :raises ValueError: naming the item without ``=``.
-    """
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ValueError(f"expected KEY=VALUE, got '{item}'")
-        key, raw = item.split("=", 1)
-        try:
-            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            out[key.strip()] = raw
-    return out
-
-
-def _line_map(text: str) -> dict[tuple, int]:
-    """Map every key path of a YAML document to its 1-based line."""
-    lines: dict[tuple, int] = {}
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return lines
-
-    def walk(node: yaml.Node, path: tuple) -> None:
-        lines.setdefault(path, node.start_mark.line + 1)
-        if isinstance(node, yaml.MappingNode):
-            for key, value in node.value:
-                child = path + (key.value,)
-                lines[child] = key.start_mark.line + 1
-                walk(value, child)
-                lines[child] = key.start_mark.line + 1
-        elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                walk(item, path + (i,))
-
-    if root is not None:
-        walk(root, ())
-    return lines
-
-
-def _field_path(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _clean_loc(loc: tuple) -> tuple:
-    """Drop pydantic's union/function tags from an error location."""
-    return tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function-"))))
-
-
-def read_yaml(path: Path) -> tuple[Any, dict[tuple, int]]:
-    """Read a YAML file safely; returns (data, line map). Raises MissionError with the line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise MissionError(f"cannot read the file: {exc.strerror or exc}", file=path) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise MissionError(
-            f"not valid YAML: {problem}", file=path, line=mark.line + 1 if mark else None
-        ) from None
-    return data, _line_map(text)
 
 
 def load_mission(
@@ -280,26 +212,19 @@ def load_mission(
         mission = Mission.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        loc = _clean_loc(tuple(err["loc"]))
-        line = _lookup(lines, loc)
+        loc = clean_loc(tuple(err["loc"]))
+        line = line_at(lines, loc)
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = f"unknown key '{loc[-1]}'" + _suggest(loc, data)
         elif err["type"] == "missing":
             msg = "this required key is missing"
         more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
-        raise MissionError(msg + more, file=path, line=line, field=_field_path(loc) or None) from None
+        raise MissionError(msg + more, file=path, line=line, field=field_path(loc) or None) from None
     mission._source = path.resolve() if path else None
     mission._lines = lines
     _validate_plugins(mission, registry, path)
     return mission
-
-
-def _lookup(lines: dict[tuple, int], loc: tuple) -> int | None:
-    for n in range(len(loc), -1, -1):
-        if loc[:n] in lines:
-            return lines[loc[:n]]
-    return None
 
 
 def _suggest(loc: tuple, data: dict[str, Any]) -> str:
@@ -327,13 +252,20 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
         except CovplanError as exc:
             line = mission.line_of(loc) if (stage,) in mission._lines else None
             msg = str(exc) if line or path is None else f"{exc} (the default for '{stage}')"
-            raise MissionError(msg, file=path, line=line, field=_field_path(loc)) from None
+            raise MissionError(msg, file=path, line=line, field=field_path(loc)) from None
         options = dict(spec.model_extra or {})
+        if spec.preset is not None:
+            presets = entry.cls.presets
+            if spec.preset not in presets:
+                known = ", ".join(sorted(presets)) or "none"
+                raise MissionError(f"plugin '{spec.plugin}' has no preset '{spec.preset}' (its presets: {known})",
+                                   file=path, line=mission.line_of((stage, "preset")), field=f"{stage}.preset")
+            options = {**presets[spec.preset], **options}
         try:
             mission._params[stage] = entry.cls.Params.model_validate(options)
         except ValidationError as exc:
             err = exc.errors()[0]
-            oloc = (stage,) + _clean_loc(tuple(err["loc"]))
+            oloc = (stage,) + clean_loc(tuple(err["loc"]))
             if err["type"] == "extra_forbidden":
                 import difflib
 
@@ -348,9 +280,77 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
                     msg += f"; did you mean '{close[0]}'?"
             else:
                 msg = f"plugin '{spec.plugin}': {err['msg']}"
-            raise MissionError(msg, file=path, line=mission.line_of(oloc), field=_field_path(oloc)) from None
+            raise MissionError(msg, file=path, line=mission.line_of(oloc), field=field_path(oloc)) from None
 
 
-def mission_schema() -> dict[str, Any]:
-    """The JSON Schema of mission files (core keys; plugin options are listed by ``covplan plugins``)."""
-    return Mission.model_json_schema()
+def mission_schema(registry: Registry | None = None) -> dict[str, Any]:
+    """The JSON Schema (2020-12) of mission files, generated from ``registry`` (default: every
+    installed plugin).
+
+    Each stage is one branch per plugin of its kind: ``plugin`` fixed to the plugin's name plus
+    that plugin's options from its ``Params`` model (unknown options rejected, as the loader
+    does), or the ``stage: name`` shorthand. The robot's branches add the core robot keys, and
+    the default robot's branch does not require ``plugin``. Plugins whose extra is not installed
+    keep their branch: a mission written for another machine still validates in an editor.
+    """
+    import copy
+
+    if registry is None:
+        from covplan.plugins import default_registry
+
+        registry = default_registry()
+    schema = Mission.model_json_schema()
+    defs: dict[str, Any] = schema.setdefault("$defs", {})
+    robot_def = defs.pop("RobotSpec")
+    defs.pop("StageSpec", None)
+    robot_core = {k: v for k, v in robot_def["properties"].items() if k not in ("plugin", "preset")}
+
+    def options(entry) -> tuple[dict[str, Any], list[str], bool]:
+        prefix = f"{entry.kind}.{entry.name}."
+        sub = entry.cls.Params.model_json_schema(ref_template=f"#/$defs/{prefix}{{model}}")
+        for name, d in sub.pop("$defs", {}).items():
+            defs[prefix + name] = d
+        config = entry.cls.Params.model_config
+        closed = config.get("extra", "ignore") == "forbid"
+        props = dict(sub.get("properties", {}))
+        if config.get("populate_by_name") or config.get("validate_by_name"):  # both spellings load
+            for fname, f in entry.cls.Params.model_fields.items():
+                if f.alias and f.alias != fname and f.alias in props:
+                    props.setdefault(fname, props[f.alias])
+        return props, list(sub.get("required", [])), closed
+
+    for stage, kind in STAGE_KINDS.items():
+        field = Mission.model_fields[stage]
+        default = field.default_factory().plugin if field.default_factory else None  # type: ignore[call-arg]
+        branches: list[dict[str, Any]] = []
+        names = []
+        for entry in registry.entries():
+            if entry.kind != kind:
+                continue
+            names.append(entry.name)
+            props, required, closed = options(entry)
+            if stage == "robot":  # plugin options never shadow the core robot keys
+                props = {**copy.deepcopy(robot_core), **{k: v for k, v in props.items() if k not in robot_core}}
+            branch: dict[str, Any] = {
+                "title": f"{kind} plugin '{entry.name}'",
+                "description": entry.description + (
+                    "" if not entry.extra else f" (needs the '{entry.extra}' extra: {entry.install_hint})"),
+                "type": "object",
+                "properties": {"plugin": {"const": entry.name}, **props,
+                               "preset": {"enum": sorted(entry.cls.presets),
+                                          "description": "a named set of this plugin's options"}},
+                "required": ([] if entry.name == default and stage == "robot" else ["plugin"]) + required,
+            }
+            if closed:
+                branch["additionalProperties"] = False
+            branches.append(branch)
+        if stage != "robot":  # the loader's `stage: name` shorthand
+            branches.insert(0, {"type": "string", "enum": names, "description": f"the {kind} plugin by name"})
+        schema["properties"][stage] = {
+            "description": f"the {kind} stage: a plugin and its options",
+            "default": {"plugin": default},
+            "anyOf": branches,
+        }
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "covplan mission"
+    return schema

@@ -61,7 +61,7 @@ def _require_rosbags():
         import rosbags  # noqa: F401
     except ImportError:
         raise MissionError(
-            "reading or writing ROS bags needs the 'rosbags' package: pip install 'covplan[ros]'"
+            "reading or writing ROS bags needs the 'rosbags' package: pip install 'covplan-slam[ros]'"
         ) from None
 
 

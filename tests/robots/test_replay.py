@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("rosbags", reason="the replay robot needs 'rosbags' (pip install 'covplan[ros]')")
+pytest.importorskip("rosbags", reason="the replay robot needs 'rosbags' (pip install 'covplan-slam[ros]')")
 
 from covplan.errors import MissionError  # noqa: E402
 from covplan.mission import load_mission  # noqa: E402

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("rosbags", reason="the ROS bag tests need 'rosbags' (pip install 'covplan[ros]')")
+pytest.importorskip("rosbags", reason="the ROS bag tests need 'rosbags' (pip install 'covplan-slam[ros]')")
 
 from covplan.errors import MissionError  # noqa: E402
 from covplan.rosbag_io import (  # noqa: E402
