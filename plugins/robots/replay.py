@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 
 
 class ReplayParams(Options):
-    bag: str = Field(..., description="the bag: a ROS 1 .bag file or a ROS 2 bag folder")
+    bag: str | None = Field(None, description="the bag to play (required): a ROS 1 .bag file or a ROS 2 bag folder")
     scan_topic: str | None = Field(None, description="sensor_msgs/LaserScan topic; default the only one")
     odom_topic: str | None = Field(None, description="nav_msgs/Odometry topic or /tf; default the only Odometry topic, else /tf")
     odom_frame: str = Field("odom", description="parent frame of odometry read from /tf")
@@ -83,6 +83,8 @@ class ReplayRobot(Robot):
         from covplan.rosbag_io import BagTopics, interpolate_poses, read_bag
 
         p = self.params
+        if p.bag is None:
+            raise MissionError("robot.bag: the replay robot needs the bag to play (a .bag file or a ROS 2 bag folder)")
         path = Path(p.bag)
         if not path.exists():
             raise MissionError(f"robot.bag: no such bag {p.bag!r} (relative to the working directory {Path.cwd()})")
@@ -159,3 +161,22 @@ class ReplayRobot(Robot):
         a, r, max_range = self._scans[k]
         self.scans_delivered += 1
         return Scan(float(self._scan_t[k]), a.copy(), r.copy(), max_range)
+
+
+def straight_recording(path: str | Path, speed: float = 0.1, duration: float = 2.0, rate: float = 10.0,
+                       ros: int = 1) -> Path:
+    """Write a bag of a robot driving straight at ``speed`` along a wall 1 m to its left (scans
+    at ``rate`` Hz, 181 beams over 180 deg): a recording for tests and demos."""
+    from covplan.rosbag_io import write_bag
+    from covplan.slam_eval import CarmenLog, LaserRecord
+
+    angles = -math.pi / 2 + np.arange(181) * (math.pi / 180)
+    with np.errstate(divide="ignore"):
+        ranges = np.where(angles > 0.05, 1.0 / np.sin(angles), np.nan)
+    ranges[ranges > 8.0] = np.nan
+    recs = []
+    for k in range(int(round(duration * rate)) + 1):
+        t = 1000.0 + k / rate
+        pose = Pose2D(speed * k / rate, 0.0, 0.0)
+        recs.append(LaserRecord(t, angles, np.round(ranges, 3), 8.0, pose, pose, t))
+    return write_bag(CarmenLog(recs), Path(path), ros=ros)  # type: ignore[arg-type]

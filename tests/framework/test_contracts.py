@@ -78,8 +78,15 @@ def test_controller_contract(entry):
 
 @pytest.mark.parametrize("entry", [e for e in ENTRIES if e.kind == "robot"],
                          ids=[i for e, i in zip(ENTRIES, IDS, strict=True) if e.kind == "robot"])
-def test_robot_contract(entry):
+def test_robot_contract(entry, tmp_path):
     world = box(-3, -2, 3, 2)
+    if entry.name == "replay":  # the recording drives: play one that drives as the check commands
+        pytest.importorskip("rosbags")
+        from covplan_plugins.robots.replay import straight_recording
+
+        bag = straight_recording(tmp_path / "straight.bag", speed=0.1, duration=2.0)
+        testing.check_robot(entry.cls(entry.cls.Params(bag=str(bag))), world)
+        return
     if entry.name == "create2":
         emulator = pytest.importorskip("covplan_plugins.robots.create2.emulator")
         with emulator.Create2Emulator() as emu:

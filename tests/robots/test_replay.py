@@ -142,3 +142,26 @@ def test_scan_in_base_frame_keeps_the_points() -> None:
     got = np.column_stack((r * np.cos(a), r * np.sin(a)))[np.isfinite(r)]
     assert np.allclose(np.sort(got, axis=0), np.sort(want, axis=0))
     assert scan_in_base_frame(angles, ranges, Pose2D(0.0, 0.0, 0.0))[1] is ranges
+
+
+def test_straight_recording_plays_back_its_speed(tmp_path) -> None:
+    from covplan_plugins.robots.replay import straight_recording
+
+    bag = straight_recording(tmp_path / "s2", speed=0.2, duration=3.0, ros=2)
+    robot = ReplayRobot(ReplayRobot.Params(bag=str(bag)))
+    with robot:
+        robot.drive(1.0, 0.0)
+        travelled = 0.0
+        scans = []
+        while not robot.recording_ended:
+            robot.wait(0.05)
+            travelled += robot.read_odometry().delta.x
+            s = robot.read_scan()
+            if s is not None:
+                scans.append(s)
+    assert travelled == pytest.approx(0.6, abs=1e-9)
+    assert len(scans) == 31 and robot.ignored_commands == 1
+    left = scans[0].points()
+    assert np.allclose(left[:, 1], 1.0, atol=1e-3)  # the wall 1 m to the left
+    with pytest.raises(MissionError, match="needs the bag to play"), ReplayRobot():
+        pass
