@@ -499,6 +499,8 @@ class CoverageLoop:
     def stop_reason(self) -> str | None:
         if self.controller.done:
             return "finished"
+        if getattr(self.robot, "recording_ended", False):  # a replayed recording is over
+            return "end of recording"
         if self.online.coverage_target < 1.0 and self.coverage.ratio >= self.online.coverage_target:
             return f"coverage target ({self.online.coverage_target:g})"
         elapsed = self.robot.now() - self.t0
@@ -579,6 +581,9 @@ class CoverageLoop:
                     merged = {}
             merged.update(metrics)
             write_metrics(self.out_dir, merged)
+            from covplan.tum import write_run_tum
+
+            write_run_tum(self.out_dir, self.trajectory())  # TUM files for evo & co.
             self.write_online_outputs()
             if self.figures and len(self.rows) > 1:
                 try:
