@@ -9,8 +9,10 @@ def covplan_register(registry):
     from covplan_plugins.stitching.in_order import InOrder
     from covplan_plugins.stitching.modified_tsp import ModifiedTsp
     from covplan_plugins.stitching.optimal import Optimal
+    from covplan_plugins.stitching.room_order import RoomOrder
 
     registry.add("stitching", InOrder)
     registry.add("stitching", ClassicTsp)
     registry.add("stitching", ModifiedTsp)
     registry.add("stitching", Optimal)
+    registry.add("stitching", RoomOrder)

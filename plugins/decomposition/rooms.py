@@ -1,0 +1,190 @@
+"""Rooms first: split the area at its doors, then cut each room into few cells of its regularised
+outline, returned room by room in visiting order."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+import shapely.ops
+from pydantic import Field
+from shapely.geometry import Polygon
+
+from covplan.interfaces import Decomposer, Options, PlanContext
+from covplan.rooms import (
+    dominant_direction,
+    geodesic_distances,
+    order_rooms,
+    polygon_parts,
+    regularise,
+    segment_rooms,
+)
+from covplan_plugins.decomposition.bcd import BCD, BCDParams
+from covplan_plugins.pattern.boustrophedon import y_extrema
+
+
+class RoomsParams(Options):
+    door_width: float = Field(
+        1.0,
+        gt=0,
+        description="passages narrower than this (metres) separate rooms: doors; wider openings join the "
+        "spaces they connect into one room",
+    )
+    regularise: float = Field(
+        0.5,
+        ge=0,
+        le=2,
+        description="cells are cut on the room's outline smoothed at this many swath widths (wall jags, "
+        "furniture specks and door frames narrower than twice that make no cells); the cells still "
+        "partition the exact area, so sweeps are clipped to the true walls",
+    )
+    min_room_area: float | None = Field(
+        None, gt=0, description="rooms smaller than this (m^2) join a neighbour; default two doors squared"
+    )
+    resolution: float | None = Field(
+        None, gt=0, description="raster cell of the segmentation (metres); default a tenth of the door width"
+    )
+
+
+class Rooms(Decomposer):
+    """Rooms and corridors (distance-transform seeds grown back by nearest seed through free space,
+    cut at the narrowest place between them), ordered once as an open path over their door graph
+    from the start's room (exact for few rooms, 2-opt/Or-opt for many). In each room, one cell
+    where its regularised outline is monotone along or across its dominant wall direction, else
+    the monotone cells of a BCD of that outline in that direction; what the smoothing left out
+    goes to the cell beside it. Cells come room by room, each room's from its entry door toward
+    its exit door: the ``room_order`` stitcher (or ``in_order``) keeps that order, a TSP stitcher
+    may reorder cells across rooms."""
+
+    name = "rooms"
+    description = "room segmentation at doors, few cells per room on a regularised outline, rooms in one order"
+    Params = RoomsParams
+
+    #: the outline counts as monotone up to jags this deep, in swath widths
+    monotone_jag = 0.5
+
+    def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
+        p = self.params
+        seg = segment_rooms(area, p.door_width, p.resolution, p.min_room_area)
+        cells: list[Polygon] = []
+        room: list[int] = []
+        for r, poly in enumerate(seg.rooms):
+            got = self.room_cells(poly, context)
+            cells.extend(got)
+            room.extend([r] * len(got))
+        return [cells[i] for i in self.visit_order(area, cells, room, context)]
+
+    def visit_order(self, area: Polygon, cells: list[Polygon], room: list[int], context: PlanContext) -> list[int]:
+        """The cells' visiting order: an open path from the start over distances through the free
+        space between the cells' inner points, each change of room costing ``room_change`` swath
+        widths more (a room is left once it is done, unless coming back saves more than that)."""
+        if len(cells) <= 1:
+            return list(range(len(cells)))
+        pts = np.array([[c.representative_point().x, c.representative_point().y] for c in cells])
+        start = np.asarray(context.start, dtype=float).reshape(1, 2)
+        res = max(context.coverage_width / 2.0, math.sqrt(area.area / 4e5))
+        d = geodesic_distances(area, np.vstack([start, pts]), res)
+        rid = np.array([-1, *room])
+        d = d + self.room_change * context.coverage_width * ((rid[:, None] != rid[None, :]) & (rid[:, None] >= 0))
+        order = order_rooms(d, 0)
+        return [k - 1 for k in order[1:]]
+
+    #: what a change of room costs in the visiting order, in swath widths
+    room_change = 10.0
+
+    def room_cells(self, room: Polygon, context: PlanContext) -> list[Polygon]:
+        """Cells partitioning ``room``: cut on its regularised outline (walls smoothed, each
+        obstacle inside by a simplified cover of it), swept on the exact one."""
+        width = context.coverage_width
+        tol = self.params.regularise * width
+        if tol <= 0:
+            return [room]
+        outer = regularise(Polygon(room.exterior), tol)
+        fine = self.fine_jag * width
+        # obstacles a swath across or more make cuts; specks are left to the sweeps' clipping
+        covers = [shapely.simplify(Polygon(h).buffer(fine, join_style="mitre", mitre_limit=2.0), fine)
+                  for h in room.interiors if _extent(Polygon(h)) >= self.speck * width]
+        reg = outer.difference(shapely.union_all(covers)) if covers else outer
+        parts = polygon_parts(reg)
+        if not parts:
+            return [room]
+        reg = max(parts, key=lambda q: q.area)
+        if reg.area < 0.5 * room.area:
+            return [room]
+        theta = dominant_direction(reg, min_edge=width)
+        cuts: list[Polygon] | None = None
+        if not reg.interiors:
+            ring = np.asarray(reg.exterior.coords)[:-1]
+            if any(y_extrema(ring, a, self.monotone_jag * width) <= 2 for a in (theta, theta + math.pi / 2.0)):
+                cuts = [reg]
+        if cuts is None:
+            for a in (theta, theta + math.pi / 2.0):
+                try:
+                    bcd = BCD(BCDParams(angle_deg=math.degrees(a), cells="monotone_merged"))
+                    got = [c for c in bcd.decompose(reg, context) if c.area > 0]
+                except Exception:  # noqa: BLE001 - a degenerate outline: try the other direction
+                    continue
+                if got and (cuts is None or len(got) < len(cuts)):
+                    cuts = got
+        if not cuts:
+            return [room]
+        return exact_cells(room, cuts, self.pocket_depth * width)
+
+    #: the outline counts as monotone up to jags this deep (swath widths); an obstacle's cover
+    #: and a wall pocket joining a cell may stand this far (swath widths) off the exact walls
+    monotone_jag = 0.5
+    fine_jag = 0.05
+    #: obstacles narrower than this (swath widths) make no cuts; wall pockets up to this deep
+    #: (swath widths) join the cell beside them
+    speck = 1.0
+    pocket_depth = 0.25
+
+
+def _extent(poly: Polygon) -> float:
+    """The width of the polygon's minimum rotated rectangle's shorter side."""
+    from covplan.geometry import msa_direction
+
+    return msa_direction(poly)[0]
+
+
+def exact_cells(room: Polygon, cuts: list[Polygon], depth: float) -> list[Polygon]:
+    """The cells ``cuts`` (a partition of a regularised room) make of the exact ``room``: each
+    intersected with it; what that leaves of the room (pockets between the smoothed and the true
+    walls) joins the cell it shares the most boundary with where it reaches at most ``depth``
+    beyond it (a jag), else is a cell of its own (a door recess: joined, it would push the cell's
+    outermost sweep off the wall). The result partitions ``room``."""
+    pieces = [polygon_parts(room.intersection(c)) for c in cuts]
+    main = [max(ps, key=lambda q: q.area) if ps else Polygon() for ps in pieces]
+    covered = shapely.union_all([q for ps in pieces for q in ps])
+    rest = [q for q in polygon_parts(room.difference(covered)) if q.area > 1e-12 * room.area]
+    rest += [q for ps, m in zip(pieces, main, strict=True) for q in ps if q is not m]
+    groups = [[m] for m in main if not m.is_empty]
+    alone: list[Polygon] = []
+    heads = [g[0] for g in groups]
+    tree = shapely.STRtree(heads) if heads else None
+    for q in rest:
+        best, best_len = -1, 0.0
+        for j in (tree.query(q.buffer(1e-9)) if tree is not None else []):
+            shared = q.boundary.intersection(heads[j].buffer(1e-7)).length
+            if shared > best_len:
+                best, best_len = int(j), shared
+        far = float(shapely.distance(shapely.points(np.asarray(q.exterior.coords)), heads[best]).max()) if best >= 0 else np.inf
+        if best >= 0 and far <= depth:
+            groups[best].append(q)
+        else:
+            alone.append(q)
+    out: list[Polygon] = []
+    for g in groups:
+        out.extend(polygon_parts(shapely.union_all(g)) if len(g) > 1 else g)
+    out.extend(alone)
+    return [c for c in out if not c.is_empty and c.area > 0]
+
+
+def _door_between(seg, a: int, b: int) -> np.ndarray:
+    """The door from room ``a`` to ``b`` (their shared boundary), else the nearest point of ``a`` to ``b``."""
+    key = (min(a, b), max(a, b))
+    if key in seg.doors:
+        return seg.doors[key][0]
+    q = shapely.ops.nearest_points(seg.rooms[a], seg.rooms[b])[0]
+    return np.array([q.x, q.y])
