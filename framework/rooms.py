@@ -75,14 +75,62 @@ def _rasterise(area: Polygon, res: float) -> tuple[np.ndarray, tuple[float, floa
     return shapely.contains_xy(area, gx, gy), (ox, oy)
 
 
-def _watershed_labels(free: np.ndarray, res: float, door_width: float, min_seed_area: float) -> np.ndarray:
+def _seeds(dist: np.ndarray, res: float, door_width: float, max_door_width: float) -> tuple[np.ndarray, int]:
+    """Room seeds: the pieces of the free space farther than half a door from walls; then, up to
+    half ``max_door_width``, a seed that falls apart into two or more pieces of at least a door
+    squared each (rooms behind wider doors) is replaced by those pieces (iterated erosion)."""
+    from scipy import ndimage
+
+    eight = np.ones((3, 3))
+    seeds, n = ndimage.label(dist > door_width / 2.0, structure=eight)
+    big = door_width**2 / (res * res)
+    level = door_width / 2.0
+    while level + 1e-9 < max_door_width / 2.0:
+        level += 0.05 * door_width
+        finer, m = ndimage.label(dist > level, structure=eight)
+        if m < 2:
+            continue
+        sizes = np.bincount(finer.ravel(), minlength=m + 1)
+        parent = np.zeros(m + 1, dtype=np.int64)
+        parent[finer.ravel()] = seeds.ravel()  # every finer piece lies in one seed
+        keep = (sizes >= big) & (np.arange(m + 1) > 0)
+        counts = np.bincount(parent[keep], minlength=n + 1)
+        split = np.flatnonzero(counts >= 2)
+        split = split[split > 0]
+        if not len(split):
+            continue
+        out = seeds.copy()
+        out[np.isin(seeds, split)] = 0
+        nxt = n
+        for j in np.flatnonzero(keep & np.isin(parent, split)):
+            nxt += 1
+            out[finer == j] = nxt
+        used = np.unique(out[out > 0])
+        remap = np.zeros(nxt + 1, dtype=np.int32)
+        remap[used] = np.arange(1, len(used) + 1)
+        seeds, n = remap[out], len(used)
+    return seeds.astype(np.int32), int(n)
+
+
+def _watershed_labels(free: np.ndarray, res: float, door_width: float, min_seed_area: float,
+                      max_door_width: float | None = None) -> np.ndarray:
     """Labels 1..n of the free pixels (0 elsewhere): seeds where the free space is wider than a door,
     grown back over the inverted distance transform; free pieces no seed reaches get labels of
     their own."""
     from scipy import ndimage
 
-    dist = ndimage.distance_transform_edt(free) * res
-    seeds, n = ndimage.label(dist > door_width / 2.0, structure=np.ones((3, 3)))
+    # obstacles smaller than a door's half width squared (furniture specks) split no room
+    solid, k = ndimage.label(~free)
+    filled = free.copy()
+    if k:
+        sizes = np.bincount(solid.ravel()) * res * res
+        small = sizes < 0.25 * door_width**2
+        small[0] = False
+        small[np.unique(np.concatenate([solid[0], solid[-1], solid[:, 0], solid[:, -1]]))] = False
+        filled |= small[solid]
+    dist = ndimage.distance_transform_edt(filled) * res
+    max_door_width = door_width if max_door_width is None else max_door_width
+    seeds, n = _seeds(dist, res, door_width, max_door_width)
     if n:
         sizes = np.bincount(seeds.ravel()) * res * res
         keep = sizes >= min_seed_area
@@ -239,12 +287,15 @@ def segment_rooms(
     door_width: float = 1.0,
     resolution: float | None = None,
     min_room_area: float | None = None,
+    max_door_width: float | None = None,
 ) -> RoomSegmentation:
     """Rooms and corridors of ``area`` split at passages narrower than ``door_width``.
 
     ``resolution`` (default a tenth of the door width, coarser for large areas so that the raster
     stays near a million pixels) only places the cuts; ``min_room_area`` (default two doors
-    squared) joins smaller pieces to their neighbour. The rooms partition ``area`` exactly (up to
+    squared) joins smaller pieces to their neighbour. ``max_door_width`` (default 1.6 door widths)
+    also splits at wider passages where both sides hold a door squared of space farther than
+    half that passage from the walls (iterated erosion): doors come in several widths. The rooms partition ``area`` exactly (up to
     floating-point overlay), each a single polygon.
     """
     if resolution is None:
@@ -252,10 +303,12 @@ def segment_rooms(
         resolution = max(door_width / 10.0, math.sqrt((x1 - x0) * (y1 - y0) / 1.5e6))
     if min_room_area is None:
         min_room_area = 2.0 * door_width**2
+    if max_door_width is None:
+        max_door_width = 1.6 * door_width
     free, origin = _rasterise(area, resolution)
     if free.sum() < 4:
         return RoomSegmentation([area], {})
-    lab = _watershed_labels(free, resolution, door_width, min_seed_area=0.25 * door_width**2)
+    lab = _watershed_labels(free, resolution, door_width, 0.25 * door_width**2, max_door_width)
     lab = _merge_small(lab, resolution, min_room_area)
     n = int(lab.max())
     if n <= 1:

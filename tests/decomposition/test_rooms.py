@@ -1,0 +1,175 @@
+"""Room segmentation and the ``rooms`` decomposition over generated floors (a corridor, rooms
+behind doors, jagged walls, furniture specks) and the shared IPA maps."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Polygon, box
+
+import covplan
+from covplan.geometry import partition_mismatch
+from covplan.interfaces import PlanContext
+from covplan.planner import check_partition, plan_area
+from covplan.rooms import dominant_direction, order_rooms, path_cost, regularise, segment_rooms
+
+sys.path.insert(0, str(Path(__file__).parent))
+from floors import synthetic_floor  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+IPA = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "maps" / "ipa"
+IPA_MAPS = sorted(IPA.glob("*.yaml")) if IPA.is_dir() else []
+
+floors = st.builds(
+    synthetic_floor,
+    seed=st.integers(0, 10_000),
+    n_rooms=st.integers(2, 5),
+    jag=st.sampled_from([0.0, 0.03, 0.06]),
+    specks=st.integers(0, 3),
+)
+FEW = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FEW
+@given(floors)
+def test_rooms_partition_the_floor_and_each_room_is_found(floor) -> None:
+    seg = segment_rooms(floor.area, door_width=1.0)
+    assert all(isinstance(r, Polygon) and r.is_valid for r in seg.rooms)
+    assert partition_mismatch(floor.area, seg.rooms) <= 1e-6 * floor.area.area
+    assert abs(sum(r.area for r in seg.rooms) - floor.area.area) <= 1e-6 * floor.area.area
+    # a door narrower than door_width splits: every room is (nearly all) one segment of its own
+    owner = []
+    for r in floor.rooms:
+        shares = [r.intersection(s).area / r.area for s in seg.rooms]
+        k = int(np.argmax(shares))
+        assert shares[k] > 0.95, f"room {r.bounds} split: {sorted(shares)[-3:]}"
+        owner.append(k)
+    assert len(set(owner)) == len(floor.rooms), "two rooms merged into one segment"
+    # the corridor is a segment of its own, joined to every room by a door
+    corridor = int(np.argmax([floor.corridor.intersection(s).area for s in seg.rooms]))
+    assert corridor not in owner
+    for k in owner:
+        assert (min(k, corridor), max(k, corridor)) in seg.doors
+
+
+def test_a_passage_wider_than_the_door_width_joins_two_rooms() -> None:
+    two = box(0, 0, 4, 4).union(box(4, 1, 4.3, 3.2)).union(box(4.3, 0, 8, 4))  # a 2.2 m gap
+    assert len(segment_rooms(two, door_width=1.0).rooms) == 1
+    assert len(segment_rooms(two, door_width=1.0, max_door_width=2.4).rooms) == 2
+    assert len(segment_rooms(two, door_width=2.4).rooms) == 2
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(floors)
+def test_cells_partition_and_the_plan_stays_inside(floor) -> None:
+    from covplan.plugins import default_registry
+
+    reg = default_registry()
+    pattern = reg.get("pattern", "boustrophedon").cls()
+    decomposer = reg.get("decomposition", "rooms").cls()
+    start = np.array(floor.corridor.representative_point().coords[0])
+    ctx = PlanContext(start=start, spacing=0.5, coverage_width=0.5, seed=0, pattern=pattern, clearance=0.17)
+    cells = decomposer.decompose(floor.area, ctx)
+    check_partition(floor.area, cells)
+    # few cells: a room near-convex after smoothing its jags is one or two cells, not one per jag
+    assert len(cells) <= 6 * (len(floor.rooms) + 1)
+    plan = plan_area(floor.area, start, decomposer=decomposer, pattern=pattern,
+                     stitcher=reg.get("stitching", "room_order").cls(),
+                     transit=reg.get("transit", "visibility").cls(), spacing=0.5, width=0.5,
+                     clearance=0.17, score=True)
+    assert floor.area.buffer(1e-6).covers(LineString(plan.path))
+    # lines crossing a furniture speck keep their longest piece only (the pattern's clipping)
+    assert plan.metrics["coverage_ratio"] > 0.75
+
+
+def test_cells_come_room_by_room() -> None:
+    """The visiting order leaves a room once: each room's cells are consecutive."""
+    from covplan.plugins import default_registry
+
+    floor = synthetic_floor(3, n_rooms=5, specks=3)
+    reg = default_registry()
+    pattern = reg.get("pattern", "boustrophedon").cls()
+    start = np.array([0.3, 0.8])
+    ctx = PlanContext(start=start, spacing=0.5, coverage_width=0.5, seed=0, pattern=pattern, clearance=0.17)
+    cells = reg.get("decomposition", "rooms").cls().decompose(floor.area, ctx)
+    which = []
+    for c in cells:
+        shares = [c.intersection(r).area for r in [*floor.rooms, floor.corridor]]
+        which.append(int(np.argmax(shares)) if max(shares) > 0.5 * c.area else -1)
+    runs = [k for i, k in enumerate(which) if k >= 0 and (i == 0 or which[i - 1] != k)]
+    rooms_only = [k for k in runs if k < len(floor.rooms)]
+    assert len(rooms_only) == len(set(rooms_only)), f"a room visited twice: {which}"
+
+
+def test_dominant_direction_of_a_rotated_jagged_rectangle() -> None:
+    import shapely.affinity
+
+    floor = synthetic_floor(5, n_rooms=2, jag=0.06)
+    for deg in (0.0, 17.0, 40.0):
+        rot = shapely.affinity.rotate(floor.area, deg, origin=(0, 0))
+        got = np.degrees(dominant_direction(rot))
+        assert min(abs(got - deg % 90), 90 - abs(got - deg % 90)) < 1.0
+
+
+def test_regularise_closes_specks_and_jags() -> None:
+    room = box(0, 0, 5, 4).union(box(1, 4, 1.2, 4.04)).difference(box(2, 2, 2.1, 2.1))
+    reg = regularise(room, 0.25)
+    assert not reg.interiors
+    assert len(reg.exterior.coords) - 1 <= 6
+    assert reg.symmetric_difference(box(0, 0, 5, 4)).area < 0.05
+
+
+def test_order_rooms_is_exact_for_few_and_good_for_many() -> None:
+    import itertools
+
+    rng = np.random.default_rng(4)
+    p = rng.random((8, 2)) * 30
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    best = min(path_cost([0, *q], d) for q in itertools.permutations(range(1, 8)))
+    assert path_cost(order_rooms(d, 0), d) == pytest.approx(best)
+    p = rng.random((60, 2)) * 30
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    order = order_rooms(d, 0)
+    assert sorted(order) == list(range(60)) and order[0] == 0
+    # 2-opt leaves no crossing: a random tour of 60 points is about 8x longer than a good one
+    assert path_cost(order, d) < 0.2 * path_cost(list(range(60)), d)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not IPA_MAPS, reason=f"no IPA maps at {IPA} (set COVPLAN_SHARED_DATA)")
+def test_ipa_floors_segment_into_rooms_that_partition_them() -> None:
+    from covplan.mission import load_mission
+    from covplan.planner import prepare
+    from covplan.plugins import default_registry
+
+    reg = default_registry()
+    for f in IPA_MAPS[:6]:
+        mission = load_mission({"name": f.stem, "area": {"file": str(f)}}, reg)
+        area = prepare(mission).polygon
+        seg = segment_rooms(area)
+        assert partition_mismatch(area, seg.rooms) <= 1e-6 * area.area, f.stem
+        # an office floor has rooms: at least one per 100 m2, and no room is a speck
+        assert len(seg.rooms) >= area.area / 100.0, f"{f.stem}: {len(seg.rooms)} rooms in {area.area:.0f} m2"
+        assert min(r.area for r in seg.rooms) >= 1.0
+        assert len(seg.doors) >= len(seg.rooms) - 1
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not IPA_MAPS, reason=f"no IPA maps at {IPA} (set COVPLAN_SHARED_DATA)")
+def test_an_ipa_floor_plans_room_by_room_inside_the_area() -> None:
+    f = IPA / "lab_ipa_furnitures.yaml"
+    if not f.exists():
+        pytest.skip(f"{f} is absent")
+    mission = {"name": "lab_ipa", "seed": 1, "area": {"file": str(f)},
+               "robot": {"plugin": "simulated", "coverage_width": 0.5},
+               "decomposition": {"plugin": "rooms"}, "stitching": {"plugin": "room_order"},
+               "transit": {"plugin": "visibility"}, "slam": {"plugin": "odometry"}}
+    plan = covplan.plan(mission)
+    assert plan.area.buffer(1e-6).covers(LineString(plan.path))
+    assert plan.metrics["coverage_ratio"] > 0.8
