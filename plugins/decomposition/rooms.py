@@ -21,7 +21,6 @@ from covplan.rooms import (
     segment_rooms,
 )
 from covplan_plugins.decomposition.bcd import BCD, BCDParams
-from covplan_plugins.pattern.boustrophedon import y_extrema
 
 
 class RoomsParams(Options):
@@ -60,9 +59,6 @@ class Rooms(Decomposer):
     name = "rooms"
     description = "room segmentation at doors, few cells per room on a regularised outline, rooms in one order"
     Params = RoomsParams
-
-    #: the outline counts as monotone up to jags this deep, in swath widths
-    monotone_jag = 0.5
 
     def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
         p = self.params
@@ -113,23 +109,42 @@ class Rooms(Decomposer):
         if reg.area < 0.5 * room.area:
             return [room]
         theta = dominant_direction(reg, min_edge=width)
-        cuts: list[Polygon] | None = None
-        if not reg.interiors:
-            ring = np.asarray(reg.exterior.coords)[:-1]
-            if any(y_extrema(ring, a, self.monotone_jag * width) <= 2 for a in (theta, theta + math.pi / 2.0)):
-                cuts = [reg]
-        if cuts is None:
-            for a in (theta, theta + math.pi / 2.0):
-                try:
-                    bcd = BCD(BCDParams(angle_deg=math.degrees(a), cells="monotone_merged"))
-                    got = [c for c in bcd.decompose(reg, context) if c.area > 0]
-                except Exception:  # noqa: BLE001 - a degenerate outline: try the other direction
-                    continue
-                if got and (cuts is None or len(got) < len(cuts)):
-                    cuts = got
+        cuts = self.best_cuts(reg, theta, context)
         if not cuts:
             return [room]
+        specks = [Polygon(h) for h in room.interiors if _extent(Polygon(h)) < self.speck * width]
+        if specks:
+            cuts = [q for c in cuts for q in speck_cuts(c, specks, theta, context)]
         return exact_cells(room, cuts, self.pocket_depth * width)
+
+    def best_cuts(self, reg: Polygon, theta: float, context: PlanContext) -> list[Polygon] | None:
+        """The regularised room whole where it is nearly convex, else the convex cells of a BCD of
+        it with the slices along or across the dominant wall direction: whichever candidate's
+        plain patterns (the pattern's own cost) plus ``cell_change`` swath widths per cell are
+        the shortest."""
+        width = context.coverage_width
+        pattern = context.pattern
+
+        def cost(cells: list[Polygon]) -> float:
+            return sum(pattern.cost(c, context.spacing, width) for c in cells) + self.cell_change * width * len(cells)
+
+        candidates: list[list[Polygon]] = []
+        if not reg.interiors and reg.area >= self.convexity * reg.convex_hull.area:
+            candidates.append([reg])
+        for a in (theta, theta + math.pi / 2.0):
+            try:
+                bcd = BCD(BCDParams(angle_deg=math.degrees(a), cells="convex"))
+                got = [c for c in bcd.decompose(reg, context) if c.area > 0]
+            except Exception:  # noqa: BLE001 - a degenerate outline: try the other direction
+                continue
+            if got:
+                candidates.append(got)
+        return min(candidates, key=cost) if candidates else None
+
+    #: a regularised room this convex (its area over its hull's) may be one cell; a cell more
+    #: costs this many swath widths (the way from one cell to the next)
+    convexity = 0.9
+    cell_change = 4.0
 
     #: the outline counts as monotone up to jags this deep (swath widths); an obstacle's cover
     #: and a wall pocket joining a cell may stand this far (swath widths) off the exact walls
@@ -181,10 +196,48 @@ def exact_cells(room: Polygon, cuts: list[Polygon], depth: float) -> list[Polygo
     return [c for c in out if not c.is_empty and c.area > 0]
 
 
-def _door_between(seg, a: int, b: int) -> np.ndarray:
-    """The door from room ``a`` to ``b`` (their shared boundary), else the nearest point of ``a`` to ``b``."""
-    key = (min(a, b), max(a, b))
-    if key in seg.doors:
-        return seg.doors[key][0]
-    q = shapely.ops.nearest_points(seg.rooms[a], seg.rooms[b])[0]
-    return np.array([q.x, q.y])
+def speck_cuts(cell: Polygon, specks: list[Polygon], theta: float, context: PlanContext) -> list[Polygon]:
+    """``cell`` cut by lines through the small obstacles inside it, each cut across the sweep
+    direction the pattern will take (the cell's MSA direction, along or across ``theta``): a sweep
+    line crossing an obstacle then ends at it in each of the two cells, where one cell would keep
+    only one of its pieces. Obstacles whose spans across the cut overlap share one cut (the fewest
+    cuts that stab every span)."""
+    from covplan.geometry import msa_direction
+
+    inside = [s for s in specks if cell.contains(s.centroid)]
+    if not inside:
+        return [cell]
+    angle = msa_direction(cell)[1]
+    # the cut direction: perpendicular to the sweeps
+    u = np.array([math.cos(angle), math.sin(angle)])
+    spans = []
+    for s in inside:
+        xy = np.asarray(s.exterior.coords)
+        t = xy @ u
+        spans.append((float(t.min()), float(t.max())))
+    spans.sort(key=lambda p: p[1])
+    stabs, last = [], -math.inf
+    for lo, hi in spans:
+        if lo > last:
+            last = 0.5 * (lo + hi)
+            stabs.append(last)
+    minx, miny, maxx, maxy = cell.bounds
+    big = 2.0 * math.hypot(maxx - minx, maxy - miny) + 1.0
+    n = np.array([-u[1], u[0]])
+    c0 = np.array([0.5 * (minx + maxx), 0.5 * (miny + maxy)])
+    base = float(c0 @ u)
+    pieces = [cell]
+    min_width = context.coverage_width
+    for t in stabs:
+        p = c0 + (t - base) * u
+        blade = shapely.geometry.LineString([p - big * n, p + big * n])
+        nxt = []
+        for q in pieces:
+            parts = polygon_parts(shapely.ops.split(q, blade)) if q.intersects(blade) else [q]
+            # a cut leaving a strip narrower than a swath is not worth its cell
+            if len(parts) > 1 and min(msa_direction(r)[0] for r in parts) < min_width:
+                nxt.append(q)
+            else:
+                nxt.extend(parts)
+        pieces = nxt
+    return pieces
