@@ -469,15 +469,22 @@ def _improve(order: list[int], d: np.ndarray) -> list[int]:
 
     improved = True
     rounds = 0
-    while improved and rounds < 50:
+    while improved and rounds < 20:
         improved = False
         rounds += 1
         for i in range(1, n - 1):
-            for j in range(i + 1, n):
-                delta = c(i - 1, j) + (c(i, j + 1) if j + 1 < n else 0.0) - c(i - 1, i) - c(j, j + 1)
-                if delta < -1e-9:
-                    t[i:j + 1] = t[i:j + 1][::-1]
-                    improved = True
+            # reverse t[i..j]: best j at once
+            arr = np.asarray(t)
+            j = np.arange(i + 1, n)
+            nxt = np.where(j + 1 < n, arr[np.minimum(j + 1, n - 1)], -1)
+            has = nxt >= 0
+            gain = (d[arr[i - 1], arr[j]] + np.where(has, d[arr[i], np.where(has, nxt, 0)], 0.0)
+                    - d[arr[i - 1], arr[i]] - np.where(has, d[arr[j], np.where(has, nxt, 0)], 0.0))
+            k = int(np.argmin(gain))
+            if gain[k] < -1e-9:
+                jj = int(j[k])
+                t[i:jj + 1] = t[i:jj + 1][::-1]
+                improved = True
         for size in (1, 2, 3):
             i = 1
             while i + size <= n:

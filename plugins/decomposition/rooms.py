@@ -79,7 +79,7 @@ class Rooms(Decomposer):
             return list(range(len(cells)))
         pts = np.array([[c.representative_point().x, c.representative_point().y] for c in cells])
         start = np.asarray(context.start, dtype=float).reshape(1, 2)
-        res = max(context.coverage_width / 2.0, math.sqrt(area.area / 4e5))
+        res = max(context.coverage_width, math.sqrt(area.area / 1e5))
         d = geodesic_distances(area, np.vstack([start, pts]), res)
         rid = np.array([-1, *room])
         d = d + self.room_change * context.coverage_width * ((rid[:, None] != rid[None, :]) & (rid[:, None] >= 0))

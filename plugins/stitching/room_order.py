@@ -6,10 +6,35 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import shapely
 
 from covplan.interfaces import Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import endpoint_table, point_costs, variant_lengths
+
+
+def hop_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Transit costs from every point of ``a`` to every point of ``b``: the straight distance
+    where the segment lies in the transit's space (a transit is never shorter, and is that
+    segment there), the transit planner's cost for the rest."""
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    straight = np.linalg.norm(a[:, None] - b[None, :], axis=2)
+    space = getattr(transit, "area", None)
+    if space is None:
+        return point_costs(transit, a, b)
+    segs = np.stack([np.broadcast_to(a[:, None], (len(a), len(b), 2)), np.broadcast_to(b[None, :], (len(a), len(b), 2))],
+                    axis=2).reshape(-1, 2, 2)
+    shapely.prepare(space)
+    free = shapely.covers(space, shapely.linestrings(segs)).reshape(len(a), len(b)) | (straight <= 1e-12)
+    if free.all():
+        return straight
+    out = straight.copy()
+    rows = np.flatnonzero(~free.all(axis=1))
+    cols = np.flatnonzero(~free.all(axis=0))
+    sub = point_costs(transit, a[rows], b[cols])
+    out[np.ix_(rows, cols)] = np.where(free[np.ix_(rows, cols)], straight[np.ix_(rows, cols)], sub)
+    return out
 
 
 def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[Visit]:
@@ -21,10 +46,10 @@ def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: 
         return []
     st, en = endpoint_table(patterns)
     w = variant_lengths(patterns)
-    cost = point_costs(transit, np.asarray(start, dtype=float)[None, :], st[0])[0] + w[0]
+    cost = hop_costs(transit, np.asarray(start, dtype=float)[None, :], st[0])[0] + w[0]
     back = np.zeros((n, 4), dtype=int)
     for i in range(1, n):
-        hop = point_costs(transit, en[i - 1], st[i])  # (4 previous variants, 4 variants)
+        hop = hop_costs(transit, en[i - 1], st[i])  # (4 previous variants, 4 variants)
         total = cost[:, None] + hop
         back[i] = np.argmin(total, axis=0)
         cost = total[back[i], np.arange(4)] + w[i]

@@ -173,3 +173,29 @@ def test_an_ipa_floor_plans_room_by_room_inside_the_area() -> None:
     plan = covplan.plan(mission)
     assert plan.area.buffer(1e-6).covers(LineString(plan.path))
     assert plan.metrics["coverage_ratio"] > 0.8
+
+
+def test_room_order_keeps_the_order_and_picks_the_best_variants() -> None:
+    """The stitcher's variants for the given order are the best of all 4^n (straight transits)."""
+    import itertools
+
+    from covplan.plugins import default_registry
+    from covplan.types import Visit
+    from covplan_plugins.stitching._tsp import route_cost, transit_blocks, variant_lengths
+
+    reg = default_registry()
+    pattern = reg.get("pattern", "boustrophedon").cls()
+    area = box(0, 0, 12, 8)
+    cells = [box(0, 0, 4, 8), box(4, 0, 8, 3), box(4, 3, 8, 8), box(8, 0, 12, 8)]
+    pats = [pattern.pattern(c, 0.5, 0.5, i, area) for i, c in enumerate(cells)]
+    transit = reg.get("transit", "straight").cls()
+    transit.prepare(area, 0)
+    start = np.array([0.1, 0.1])
+    visits = reg.get("stitching", "room_order").cls().stitch(pats, start, transit)
+    assert [v.cell for v in visits] == [0, 1, 2, 3]
+    s0, a = transit_blocks(pats, start, transit)
+    w = variant_lengths(pats)
+    v0, e = s0 + w, a + w[None, None, :, :]
+    best = min(route_cost([Visit(i, k) for i, k in enumerate(ks)], v0, e)
+               for ks in itertools.product(range(4), repeat=4))
+    assert route_cost(visits, v0, e) == pytest.approx(best)
