@@ -458,9 +458,13 @@ def path_cost(order: list[int], d: np.ndarray) -> float:
     return float(sum(d[a, b] for a, b in itertools.pairwise(order)))
 
 
-def _improve(order: list[int], d: np.ndarray) -> list[int]:
+def _improve(order: list[int], d: np.ndarray, budget: float = 1.0) -> list[int]:
     """2-opt (reversals) and Or-opt (moves of 1-3 consecutive nodes, either way round) on an open
-    path with a fixed first node, first improvement, until no move helps; for a symmetric ``d``."""
+    path with a fixed first node, best move per position, until no move helps or ``budget``
+    seconds have passed; for a symmetric ``d``."""
+    import time
+
+    deadline = time.perf_counter() + budget
     t = list(order)
     n = len(t)
 
@@ -469,7 +473,7 @@ def _improve(order: list[int], d: np.ndarray) -> list[int]:
 
     improved = True
     rounds = 0
-    while improved and rounds < 20:
+    while improved and rounds < 20 and time.perf_counter() < deadline:
         improved = False
         rounds += 1
         for i in range(1, n - 1):
@@ -487,7 +491,7 @@ def _improve(order: list[int], d: np.ndarray) -> list[int]:
                 improved = True
         for size in (1, 2, 3):
             i = 1
-            while i + size <= n:
+            while i + size <= n and time.perf_counter() < deadline:
                 seg = t[i:i + size]
                 nxt = t[i + size] if i + size < n else None
                 removed = float(d[t[i - 1], seg[0]]) - (float(d[t[i - 1], nxt]) if nxt is not None else 0.0)

@@ -3,6 +3,7 @@ outline, returned room by room in visiting order."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -119,7 +120,8 @@ class Rooms(Decomposer):
 
     def best_cuts(self, reg: Polygon, theta: float, context: PlanContext) -> list[Polygon] | None:
         """The regularised room whole where it is nearly convex, else the convex cells of a BCD of
-        it with the slices along or across the dominant wall direction: whichever candidate's
+        it (or its monotone cells, merged) with the slices along or across the dominant wall
+        direction: whichever candidate's
         plain patterns (the pattern's own cost) plus ``cell_change`` swath widths per cell are
         the shortest."""
         width = context.coverage_width
@@ -131,9 +133,9 @@ class Rooms(Decomposer):
         candidates: list[list[Polygon]] = []
         if not reg.interiors and reg.area >= self.convexity * reg.convex_hull.area:
             candidates.append([reg])
-        for a in (theta, theta + math.pi / 2.0):
+        for a, kind in itertools.product((theta, theta + math.pi / 2.0), ("convex", "monotone_merged")):
             try:
-                bcd = BCD(BCDParams(angle_deg=math.degrees(a), cells="convex"))
+                bcd = BCD(BCDParams(angle_deg=math.degrees(a), cells=kind))
                 got = [c for c in bcd.decompose(reg, context) if c.area > 0]
             except Exception:  # noqa: BLE001 - a degenerate outline: try the other direction
                 continue
