@@ -29,15 +29,18 @@ class RoomsParams(Options):
         1.0,
         gt=0,
         description="passages narrower than this (metres) separate rooms: doors; wider openings join the "
-        "spaces they connect into one room",
+        "spaces they connect into one room, up to max_door_width where both sides are rooms of their own",
+    )
+    max_door_width: float | None = Field(
+        None, gt=0, description="the widest door (metres), found by iterated erosion; default 1.6 door widths"
     )
     regularise: float = Field(
         0.5,
         ge=0,
         le=2,
-        description="cells are cut on the room's outline smoothed at this many swath widths (wall jags, "
-        "furniture specks and door frames narrower than twice that make no cells); the cells still "
-        "partition the exact area, so sweeps are clipped to the true walls",
+        description="cells are cut on the room's outline smoothed at this many swath widths (wall jags "
+        "and door frames narrower than twice that make no cells); the cells still partition the exact "
+        "area, so sweeps are clipped to the true walls",
     )
     min_room_area: float | None = Field(
         None, gt=0, description="rooms smaller than this (m^2) join a neighbour; default two doors squared"
@@ -45,17 +48,27 @@ class RoomsParams(Options):
     resolution: float | None = Field(
         None, gt=0, description="raster cell of the segmentation (metres); default a tenth of the door width"
     )
+    speck_cuts: bool = Field(
+        True,
+        description="cut a room across its sweeps through each obstacle narrower than a swath inside it, so "
+        "that a sweep line crossing one is swept on both sides (the pattern keeps one piece of a line per "
+        "cell); off: fewer cells, the far pieces of such lines left unswept",
+    )
 
 
 class Rooms(Decomposer):
-    """Rooms and corridors (distance-transform seeds grown back by nearest seed through free space,
-    cut at the narrowest place between them), ordered once as an open path over their door graph
-    from the start's room (exact for few rooms, 2-opt/Or-opt for many). In each room, one cell
-    where its regularised outline is monotone along or across its dominant wall direction, else
-    the monotone cells of a BCD of that outline in that direction; what the smoothing left out
-    goes to the cell beside it. Cells come room by room, each room's from its entry door toward
-    its exit door: the ``room_order`` stitcher (or ``in_order``) keeps that order, a TSP stitcher
-    may reorder cells across rooms."""
+    """Rooms and corridors first (:func:`covplan.rooms.segment_rooms`: distance-transform seeds
+    grown back through free space, cut at the narrowest place between them). In each room, cuts
+    on its regularised outline (:func:`covplan.rooms.regularise`: jags and door frames smoothed,
+    each obstacle a swath wide or more kept): the room whole where that outline is nearly convex,
+    else the convex or monotone BCD cells of it along or across its dominant wall direction,
+    whichever the pattern's own cost prefers; cuts across the sweeps through the small obstacles
+    (``speck_cuts``); then the exact room is cut along them, what the smoothing left out joining
+    the cell beside it (a shallow jag) or standing alone (a door recess). The cells come in one
+    visiting order: an open path from the start over distances through the free space, each change
+    of room costing extra, so that a room is done before the next (exact for few cells, 2-opt and
+    Or-opt for many). The ``room_order`` stitcher (or ``in_order``) keeps that order; a TSP
+    stitcher may reorder the cells across rooms."""
 
     name = "rooms"
     description = "room segmentation at doors, few cells per room on a regularised outline, rooms in one order"
@@ -63,7 +76,7 @@ class Rooms(Decomposer):
 
     def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
         p = self.params
-        seg = segment_rooms(area, p.door_width, p.resolution, p.min_room_area)
+        seg = segment_rooms(area, p.door_width, p.resolution, p.min_room_area, p.max_door_width)
         cells: list[Polygon] = []
         room: list[int] = []
         for r, poly in enumerate(seg.rooms):
@@ -114,7 +127,7 @@ class Rooms(Decomposer):
         if not cuts:
             return [room]
         specks = [Polygon(h) for h in room.interiors if _extent(Polygon(h)) < self.speck * width]
-        if specks:
+        if specks and self.params.speck_cuts:
             cuts = [q for c in cuts for q in speck_cuts(c, specks, theta, context)]
         return exact_cells(room, cuts, self.pocket_depth * width)
 
