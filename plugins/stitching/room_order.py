@@ -7,8 +7,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import shapely
+from pydantic import Field
 
-from covplan.interfaces import Stitcher, TransitPlanner
+from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
 from covplan_plugins.stitching._tsp import endpoint_table, point_costs, variant_lengths
 
@@ -37,39 +38,127 @@ def hop_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return out
 
 
-def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[Visit]:
-    """Every cell in the given order, with the variants (one of four per cell) that make the
-    shortest route: transits between consecutive cells plus each variant's own length, solved
-    exactly by dynamic programming over the chain (16 transit costs per consecutive pair)."""
-    n = len(patterns)
+def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner,
+                   order: Sequence[int] | None = None) -> tuple[list[Visit], float]:
+    """Every cell in ``order`` (default as given), with the variants (one of four per cell) that
+    make the shortest route: transits between consecutive cells plus each variant's own length,
+    solved exactly by dynamic programming over the chain (16 transit costs per consecutive pair).
+    Also that route's cost."""
+    order = list(range(len(patterns))) if order is None else list(order)
+    n = len(order)
     if n == 0:
-        return []
+        return [], 0.0
     st, en = endpoint_table(patterns)
     w = variant_lengths(patterns)
-    cost = hop_costs(transit, np.asarray(start, dtype=float)[None, :], st[0])[0] + w[0]
+    cost = hop_costs(transit, np.asarray(start, dtype=float)[None, :], st[order[0]])[0] + w[order[0]]
     back = np.zeros((n, 4), dtype=int)
     for i in range(1, n):
-        hop = hop_costs(transit, en[i - 1], st[i])  # (4 previous variants, 4 variants)
+        a, b = order[i - 1], order[i]
+        hop = hop_costs(transit, en[a], st[b])  # (4 previous variants, 4 variants)
         total = cost[:, None] + hop
         back[i] = np.argmin(total, axis=0)
-        cost = total[back[i], np.arange(4)] + w[i]
+        cost = total[back[i], np.arange(4)] + w[b]
     k = int(np.argmin(cost))
+    best = float(cost[k])
     variants = [k]
     for i in range(n - 1, 0, -1):
         k = int(back[i, k])
         variants.append(k)
-    return [Visit(i, v) for i, v in enumerate(variants[::-1])]
+    return [Visit(c, v) for c, v in zip(order, variants[::-1], strict=True)], best
+
+
+def local_reorder(patterns: Sequence[CellPattern], start: np.ndarray, window: int = 6,
+                  budget: float = 1.0) -> list[int]:
+    """The given order improved by moving single cells at most ``window`` places (within a room's
+    run of cells, as a room-wise decomposition emits them), each move judged by the route's
+    length over the best variants with straight hops (forward and backward dynamic programmes:
+    a move costs only the few cells it touches)."""
+    import time
+
+    n = len(patterns)
+    order = list(range(n))
+    if n < 3:
+        return order
+    st, en = endpoint_table(patterns)
+    w = variant_lengths(patterns)
+    s0 = np.asarray(start, dtype=float)
+
+    def hop(a: int, b: int) -> np.ndarray:
+        return np.linalg.norm(en[a][:, None] - st[b][None, :], axis=2)
+
+    def first(c: int) -> np.ndarray:
+        return np.linalg.norm(st[c] - s0, axis=1) + w[c]
+
+    def tables(t: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        f = np.zeros((n, 4))
+        f[0] = first(t[0])
+        for i in range(1, n):
+            f[i] = (f[i - 1][:, None] + hop(t[i - 1], t[i])).min(axis=0) + w[t[i]]
+        b = np.zeros((n, 4))
+        b[-1] = w[t[-1]]
+        for i in range(n - 2, -1, -1):
+            b[i] = w[t[i]] + (hop(t[i], t[i + 1]) + b[i + 1][None, :]).min(axis=1)
+        return f, b
+
+    def through(f_prev: np.ndarray | None, prev_cell: int, seq: list[int], b_next: np.ndarray | None,
+                nxt: int | None) -> float:
+        cur = first(seq[0]) if f_prev is None else (f_prev[:, None] + hop(prev_cell, seq[0])).min(axis=0) + w[seq[0]]
+        for a, c in zip(seq[:-1], seq[1:], strict=True):
+            cur = (cur[:, None] + hop(a, c)).min(axis=0) + w[c]
+        if b_next is None:
+            return float(cur.min())
+        return float((cur[:, None] + hop(seq[-1], nxt) + b_next[None, :]).min())
+
+    deadline = time.perf_counter() + budget
+    f, b = tables(order)
+    total = float(f[-1].min())
+    improved = True
+    while improved and time.perf_counter() < deadline:
+        improved = False
+        for i in range(n):
+            for j in range(max(0, i - window), min(n, i + window + 1)):
+                if j == i:
+                    continue
+                lo, hi = min(i, j), max(i, j)
+                seg = order[lo:hi + 1]
+                new = seg[1:] + seg[:1] if j > i else seg[-1:] + seg[:-1]
+                prev_cell = order[lo - 1] if lo > 0 else -1
+                cost = through(f[lo - 1] if lo > 0 else None, prev_cell, new, b[hi + 1] if hi + 1 < n else None,
+                               order[hi + 1] if hi + 1 < n else None)
+                if cost < total - 1e-9:
+                    order[lo:hi + 1] = new
+                    f, b = tables(order)
+                    total = float(f[-1].min())
+                    improved = True
+                    break
+            if time.perf_counter() > deadline:
+                break
+    return order
+
+
+class RoomOrderParams(Options):
+    window: int = Field(
+        6, ge=0, le=50, description="a cell may move this many places from where the decomposition put it "
+        "(0: the decomposition's order exactly); the moved order is kept only where its route is shorter"
+    )
 
 
 class RoomOrder(Stitcher):
     """Keeps the decomposition's cell order, which the ``rooms`` decomposition makes one open path
-    through the rooms (each room's cells together, from its entry door toward its exit door), and
-    picks each cell's pattern variant for the shortest route (exact over that order). The order is
-    not improved across cells: a decomposition that emits cells in no particular order is better
-    served by ``optimal`` or ``modified_tsp``."""
+    through the rooms (each room's cells together), up to local moves: a cell may move ``window``
+    places where the route over the best variants (straight hops) gets shorter, the moved order
+    kept only if its route with real transits is. Each cell's pattern variant is chosen for the
+    shortest route (exact over the order). A decomposition that emits cells in no particular order
+    is better served by ``optimal`` or ``modified_tsp``."""
 
+    Params = RoomOrderParams
     name = "room_order"
     description = "cells in decomposition order (rooms: room by room), variants jointly best for that order"
 
     def stitch(self, patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[Visit]:
-        return order_variants(patterns, start, transit)
+        given, cost = order_variants(patterns, start, transit)
+        moved = local_reorder(patterns, start, self.params.window)
+        if moved == list(range(len(patterns))):
+            return given
+        other, other_cost = order_variants(patterns, start, transit, moved)
+        return other if other_cost < cost else given
