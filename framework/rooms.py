@@ -21,15 +21,19 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 import shapely.ops
-from shapely.geometry import MultiPolygon, Point, Polygon
+from shapely.geometry import Point, Polygon
 
 __all__ = [
     "RoomSegmentation",
     "dominant_direction",
+    "geodesic_distances",
     "order_rooms",
+    "path_cost",
     "polygon_parts",
     "reassign_fragments",
     "regularise",
+    "room_distances",
+    "room_of",
     "segment_rooms",
 ]
 
@@ -566,7 +570,3 @@ def room_of(seg: RoomSegmentation, p: np.ndarray) -> int:
     pt = Point(float(p[0]), float(p[1]))
     dist = [r.distance(pt) for r in seg.rooms]
     return int(np.argmin(dist))
-
-
-def as_multipolygon(polys: list[Polygon]) -> MultiPolygon:
-    return MultiPolygon([p for p in polys if not p.is_empty])

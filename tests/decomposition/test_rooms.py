@@ -204,3 +204,18 @@ def test_room_order_keeps_the_order_and_picks_the_best_variants() -> None:
     moved = cls().stitch(pats, start, transit)
     assert sorted(v.cell for v in moved) == [0, 1, 2, 3]
     assert route_cost(moved, v0, e) <= best + 1e-9
+
+
+def test_room_distances_follow_the_doors() -> None:
+    """Two rooms side by side whose door is at the far end: the way between them is longer than
+    the straight line through the wall."""
+    from covplan.rooms import geodesic_distances, room_distances
+
+    a, b = box(0, 0, 4, 10), box(4.2, 0, 8.2, 10)
+    floor = a.union(b).union(box(4, 9, 4.2, 9.8))
+    seg = segment_rooms(floor)
+    assert len(seg.rooms) == 2 and len(seg.doors) == 1
+    d = room_distances(seg)
+    assert d[0, 1] > 1.5 * 4.2
+    g = geodesic_distances(floor, np.array([[2.0, 1.0], [6.2, 1.0]]), 0.1)
+    assert g[0, 1] > 16.0  # up to the door at y 9-9.8 and back down
