@@ -81,6 +81,7 @@ class Rooms(Decomposer):
         room: list[int] = []
         for r, poly in enumerate(seg.rooms):
             got = self.room_cells(poly, context)
+            got = _sane(got, context.coverage_width)
             cells.extend(got)
             room.extend([r] * len(got))
         return [cells[i] for i in self.visit_order(area, cells, room, context)]
@@ -169,6 +170,33 @@ class Rooms(Decomposer):
     #: (swath widths) join the cell beside them
     speck = 1.0
     pocket_depth = 0.25
+
+
+def _sane(cells: list[Polygon], width: float) -> list[Polygon]:
+    """The cells, each whose mitred outward offsets (as a pattern grows a cell to run its lines on
+    past shared edges) GEOS returns invalid joined to the neighbour it shares the most boundary
+    with: a spiky sliver can make the offset self-intersect, and the overlay after it fail."""
+
+    def bad(c: Polygon) -> bool:
+        return any(not c.buffer(f * width, join_style="mitre", mitre_limit=2.0).is_valid for f in (0.125, 0.25, 0.51))
+
+    out = list(cells)
+    for _ in range(len(out)):
+        worse = [i for i, c in enumerate(out) if bad(c)]
+        if not worse or len(out) < 2:
+            break
+        i = worse[0]
+        c = out[i]
+        shared = [c.boundary.intersection(o.buffer(1e-7)).length if j != i else -1.0 for j, o in enumerate(out)]
+        j = int(np.argmax(shared))
+        if shared[j] <= 0:
+            break
+        parts = polygon_parts(c.union(out[j]))
+        if len(parts) != 1:
+            break
+        out[j] = parts[0]
+        del out[i]
+    return out
 
 
 def _extent(poly: Polygon) -> float:
