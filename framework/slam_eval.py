@@ -8,7 +8,10 @@
   the given ``delta*``; the error is ``e = delta* (-)^-1 delta``, i.e. ``delta`` expressed in the frame
   of ``delta*``; the translational error is ``|e.xy|``, the rotational ``|wrap(e.theta)|``; the metric
   reports mean and (population) standard deviation of both absolute errors.
-* :func:`run_slam_eval` runs a SLAM plugin over a log and writes metrics, trajectory and map.
+* :func:`read_log` reads a CARMEN log or a ROS 1/2 bag (:mod:`covplan.rosbag_io`) into the same
+  records, so everything after it is the same for both.
+* :func:`run_slam_eval` runs a SLAM plugin over a log and writes metrics, trajectory (CSV and
+  TUM) and map.
 
 The filter is driven by the *laser* pose of each ``FLASER`` record (``x y theta``): odometry
 increments are taken between consecutive laser poses, so the estimated trajectory is the laser's,
@@ -63,6 +66,8 @@ class CarmenLog:
     scans: list[LaserRecord]
     odometry: list[OdomRecord] = field(default_factory=list)
     params: dict[str, str] = field(default_factory=dict)
+    #: a reference trajectory of the robot, rows (t, x, y, theta), where the source has one
+    truth: np.ndarray | None = None
 
     @property
     def times(self) -> np.ndarray:
@@ -145,6 +150,46 @@ def read_carmen(path: str | Path, max_range: float | None = None) -> CarmenLog:
     scans.sort(key=lambda s: s.t)
     odom.sort(key=lambda o: o.t)
     return CarmenLog(scans, odom, params)
+
+
+def read_log(path: str | Path, topics: Any = None) -> CarmenLog:
+    """A CARMEN log, or a ROS bag (``.bag`` file or ROS 2 bag folder) read with ``topics``
+    (a :class:`covplan.rosbag_io.BagTopics`, or a dict of its fields)."""
+    from covplan.rosbag_io import BagTopics, is_bag, read_bag
+
+    if is_bag(path):
+        if isinstance(topics, dict):
+            topics = BagTopics(**topics)
+        return read_bag(path, topics)
+    given = topics.model_fields_set if isinstance(topics, BagTopics) else {
+        k for k, v in (topics or {}).items() if v is not None}
+    if given:
+        raise MissionError(f"{', '.join(sorted(given))}: options of ROS bags, not of a CARMEN log",
+                           file=Path(path))
+    return read_carmen(path)
+
+
+def portion(log: CarmenLog, max_scans: int | None) -> CarmenLog:
+    """The first ``max_scans`` scans of a log (all where None)."""
+    if max_scans is None or max_scans >= len(log.scans):
+        return log
+    if max_scans < 1:
+        raise MissionError("the portion needs at least one scan")
+    scans = log.scans[:max_scans]
+    t1 = scans[-1].t
+    truth = None if log.truth is None else log.truth[log.truth[:, 0] <= t1 + 1e-6]
+    return CarmenLog(scans, [o for o in log.odometry if o.t <= t1], dict(log.params), truth)
+
+
+def relations_within(relations: np.ndarray, times: np.ndarray, tolerance: float = 1e-3) -> np.ndarray:
+    """The relations whose two stamps both lie within the scans' time span (give or take
+    ``tolerance`` s): on a portion of a log, the others would be matched to its end scans."""
+    rel = np.asarray(relations, dtype=float).reshape(-1, 5)
+    if not len(times):
+        return rel[:0]
+    lo, hi = float(np.min(times)) - tolerance, float(np.max(times)) + tolerance
+    keep = (rel[:, 0] >= lo) & (rel[:, 0] <= hi) & (rel[:, 1] >= lo) & (rel[:, 1] <= hi)
+    return rel[keep]
 
 
 def read_relations(path: str | Path) -> np.ndarray:
@@ -248,9 +293,20 @@ def run_slam_eval(
     out_dir: str | Path | None = None,
     seed: int = 0,
     progress: bool = False,
+    *,
+    topics: Any = None,
+    max_scans: int | None = None,
+    truth: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log``, score it
-    against ``relations`` and write ``metrics.json``, ``trajectory.csv`` and the map into ``out_dir``.
+    """Run SLAM plugin ``slam_name`` (options validated by its ``Params``) over ``log`` (a CARMEN
+    log or a ROS bag, see :func:`read_log`; its first ``max_scans`` scans where given), score it
+    against ``relations`` (those within the scans' time span) and write ``metrics.json``,
+    ``trajectory.csv``, ``trajectory.tum``, ``odometry.tum`` and the map into ``out_dir``.
+
+    With a ground truth (``truth``, a TUM file, or the bag's ``truth_topic``) it also writes
+    ``truth.tum`` and scores the estimate like evo: ``ate_rmse_m`` after an SE(3) Umeyama
+    alignment (evo ``ape -a``: the truth's frame is not the odometry's), ``ate_unaligned_rmse_m``
+    (evo ``ape``), ``rpe_trans_rmse_m`` / ``rpe_rot_rmse_deg`` (evo ``rpe``, delta 1 frame).
     """
     from pydantic import ValidationError
 
@@ -264,16 +320,21 @@ def run_slam_eval(
         msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
         raise PluginError(f"invalid options for slam plugin '{slam_name}': {msgs}") from None
     slam = entry.cls(params)
-    data = read_carmen(log)
+    data = portion(read_log(log, topics), max_scans)
     t0 = time.perf_counter()
     traj = run_slam(data, slam, seed=seed, progress=progress)
     wall = time.perf_counter() - t0
     metrics: dict[str, Any] = {}
     if relations is not None:
-        metrics.update(relation_metrics(traj, read_relations(relations)))
+        rel = read_relations(relations)
+        if max_scans is not None:
+            rel = relations_within(rel, data.times)
+        metrics.update(relation_metrics(traj, rel))
     metrics.update(
         {
             "slam": slam_name,
+            "log": str(log),
+            "log_format": "rosbag" if data.params.get("source") == "rosbag" else "carmen",
             "n_scans": len(data.scans),
             "wall_time_s": wall,
             "log_duration_s": data.duration,
@@ -284,19 +345,60 @@ def run_slam_eval(
     for key in ("particles", "delta"):
         if hasattr(params, key):
             metrics[key] = getattr(params, key)
+    reference = data.truth
+    if truth is not None:
+        from covplan.tum import read_tum, tum_to_planar
+
+        reference = tum_to_planar(read_tum(truth))
+    if reference is not None:
+        metrics.update(truth_metrics(reference, traj))
+    if data.params.get("source") == "rosbag":
+        metrics["bag_topics"] = {k: data.params[k] for k in ("scan_topic", "odometry", "odometry_kind")}
+    if max_scans is not None:
+        metrics["max_scans"] = max_scans
     if out_dir is not None:
-        write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics)
+        write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics, odometry_trajectory(data))
+        if reference is not None:
+            from covplan.tum import write_tum
+
+            write_tum(Path(out_dir) / "truth.tum", reference)
     return metrics
 
 
-def write_slam_outputs(out_dir: Path, traj: np.ndarray, grid: Any, metrics: dict[str, Any]) -> None:
-    """metrics.json, trajectory.csv, map.pgm + map.yaml and map.png (trajectory drawn)."""
+def truth_metrics(reference: np.ndarray, traj: np.ndarray, max_diff: float = 0.01) -> dict[str, Any]:
+    """ATE (SE(3)-aligned and not) and RPE (delta 1) of planar ``traj`` against planar
+    ``reference``, matched by stamp within ``max_diff`` s (see :mod:`covplan.tum`)."""
+    from covplan.tum import ate, planar_to_tum, rpe
+
+    ref, est = planar_to_tum(reference), planar_to_tum(traj)
+    try:
+        aligned = ate(ref, est, "se3", max_diff)
+        plain = ate(ref, est, "none", max_diff)
+        rel = rpe(ref, est, 1, max_diff)
+    except ValueError as exc:
+        raise MissionError(f"cannot score against the ground truth: {exc}") from None
+    return {
+        "ate_rmse_m": aligned["rmse"], "ate_mean_m": aligned["mean"], "ate_max_m": aligned["max"],
+        "ate_unaligned_rmse_m": plain["rmse"], "ate_alignment": "se3 (Umeyama; evo ape -a)",
+        "rpe_trans_rmse_m": rel["trans_rmse"], "rpe_rot_rmse_deg": rel["rot_rmse_deg"],
+        "n_truth_matched": aligned["n"],
+    }
+
+
+def write_slam_outputs(out_dir: Path, traj: np.ndarray, grid: Any, metrics: dict[str, Any],
+                       odometry: np.ndarray | None = None) -> None:
+    """metrics.json, trajectory.csv, trajectory.tum (the estimate), odometry.tum (the raw
+    odometry it started from, where given), map.pgm + map.yaml and map.png (trajectory drawn)."""
     from covplan.outputs import atomic_write_json, atomic_write_text
+    from covplan.tum import write_tum
 
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out_dir / "metrics.json", metrics)
     lines = ["t,x_est,y_est,theta_est"] + [f"{t:.6f},{x:.6f},{y:.6f},{th:.6f}" for t, x, y, th in traj]
     atomic_write_text(out_dir / "trajectory.csv", "\n".join(lines) + "\n")
+    write_tum(out_dir / "trajectory.tum", traj)
+    if odometry is not None:
+        write_tum(out_dir / "odometry.tum", odometry)
     grid.save_ros(out_dir / "map.yaml")
     _write_map_png(out_dir / "map.png", grid, traj, str(metrics.get("slam", "")))
 
