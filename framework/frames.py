@@ -200,6 +200,22 @@ class PlanningFrame:
         the yaw (a lon/lat frame's grid convergence is left out: below a milliradian over a few km)."""
         return self.to_output(xy), np.asarray(theta, float) + self.yaw
 
+    def records_to_output(self, records: list[dict[str, Any]], keys: tuple[str, ...]) -> list[dict[str, Any]]:
+        """Copies of event records with each pose-valued key ([x, y] or [x, y, theta]) in the
+        output frame (:meth:`poses_to_output`); other keys and missing poses are kept."""
+        if self.is_identity:
+            return records
+        out = []
+        for rec in records:
+            rec = dict(rec)
+            for k in keys:
+                v = rec.get(k)
+                if isinstance(v, list | tuple) and len(v) in (2, 3):
+                    xy, th = self.poses_to_output(np.asarray(v[:2], float), np.asarray(v[2:], float))
+                    rec[k] = [*map(float, xy[0]), *map(float, th)]
+            out.append(rec)
+        return out
+
     def to_lonlat(self, xy: np.ndarray) -> np.ndarray:
         """(n, 2) planning metres -> WGS84 lon/lat degrees (needs a CRS)."""
         if self.output_crs is None:

@@ -1027,10 +1027,13 @@ class CoverageLoop:
         target = self.coverage._target_area or 1.0
         lines = ["t,covered_ratio,covered_m2"] + [f"{t:.2f},{a / target:.5f},{a:.4f}" for t, a in hist[::step]]
         atomic_write_text(self.out_dir / "coverage.csv", "\n".join(lines) + "\n")
-        atomic_write_json(self.out_dir / "replans.json", self.replans)
+        poses = ("pose", "est", "true", "follow")  # in the caller's frame, as trajectory.csv
+        replans = self.plan.frame.records_to_output(self.replans, poses)
+        atomic_write_json(self.out_dir / "replans.json", replans)
         atomic_write_json(self.out_dir / "events.json", {
-            "replans": self.replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
-            "bumps": self.bump_log, "guard": self.guard_log, "notes": self.notes})
+            "replans": replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
+            "bumps": self.plan.frame.records_to_output(self.bump_log, poses),
+            "guard": self.plan.frame.records_to_output(self.guard_log, poses), "notes": self.notes})
         grid = None
         try:
             grid = self.slam.occupancy_grid()

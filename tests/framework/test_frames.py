@@ -345,3 +345,22 @@ def test_real_field_round_trips_through_lonlat(tmp_path, shared_data):
     _, _, geod = Geod(ellps="WGS84").inv(route_ll[:-1, 0], route_ll[:-1, 1], route_ll[1:, 0], route_ll[1:, 1])
     assert float(np.sum(geod)) == pytest.approx(plan.metrics["path_length_m"], rel=1e-5)
     assert plan.metrics["outside_ratio"] < 0.02
+
+
+def test_online_records_are_written_in_the_caller_frame(tmp_path):
+    """trajectory.csv rows and event poses go through the plan's frame (a map's yaw turns them)."""
+    from covplan.online import TrajectoryWriter
+
+    frame = PlanningFrame(origin=(500_000.0, 5_000_000.0), yaw=math.pi / 2, pivot=(1.0, 0.0))
+    w = TrajectoryWriter(tmp_path / "trajectory.csv", frame)
+    w.write((0.5, 2.0, 0.0, 0.1, 2.0, 1.0, 0.2, 0.3, 0.0))
+    w.close()
+    row = [float(v) for v in (tmp_path / "trajectory.csv").read_text().splitlines()[1].split(",")]
+    out, th = frame.poses_to_output(np.array([[2.0, 0.0], [2.0, 1.0]]), np.array([0.1, 0.2]))
+    np.testing.assert_allclose(row[1:3], out[0], atol=1e-4)
+    np.testing.assert_allclose(row[4:6], out[1], atol=1e-4)
+    np.testing.assert_allclose([row[3], row[6]], th, atol=1e-5)
+    np.testing.assert_allclose(frame.from_output(out), [[2.0, 0.0], [2.0, 1.0]], atol=1e-9)
+    rec = frame.records_to_output([{"t": 1.0, "est": [2.0, 0.0, 0.1], "true": None}], ("est", "true"))[0]
+    np.testing.assert_allclose(rec["est"], [*out[0], th[0]], atol=1e-9)
+    assert rec["true"] is None and rec["t"] == 1.0
