@@ -10,10 +10,11 @@ and the start are prepared (:func:`frame_for`), and undone once where the output
     planning = (metric(caller) - origin) * unit
 
 ``metric`` is the identity for metric coordinates and, for a geographic CRS, a transverse Mercator
-projection centred on the area (scale error below 1e-7 over a few km). ``origin`` is a round
+projection centred on the area (scale error (d / R)^2 / 2: 3e-7 at 5 km). ``origin`` is a round
 number of kilometres near the area's lower-left corner, used only when the area lies beyond
 :data:`LARGE_COORDINATE` of the origin (the subtraction is then exact, so nothing is lost);
-``unit`` converts a projected CRS's unit (a US survey foot) to metres.
+``unit`` converts a projected CRS's unit (a US survey foot) to metres. A map whose origin has a
+yaw adds a rotation into the map's own axes, so that its walls stay on the pixel grid.
 
 The metre outputs are in the *output frame* ``metric(caller)``: the caller's own coordinates for
 metric input, the local transverse Mercator for lon/lat input (stated in the files); a frame with

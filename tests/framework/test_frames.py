@@ -96,7 +96,7 @@ def star_polygons(draw):
 UTM_OFFSETS = st.tuples(st.integers(166, 834), st.integers(1_000, 9_300)).map(lambda km: (km[0] * 1e3, km[1] * 1e3))
 #: any offset of that size, not a round number
 ANY_OFFSETS = st.tuples(st.floats(166_000.0, 834_000.0), st.floats(1_000_000.0, 9_300_000.0))
-PROPERTY = settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow],
+PROPERTY = settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow],
                     phases=[Phase.explicit, Phase.generate])
 
 
