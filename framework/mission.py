@@ -58,14 +58,16 @@ class AreaSpec(_Strict):
     def _known_crs(cls, v: Any) -> Any:
         if v is None:
             return v
-        if isinstance(v, bool) or not isinstance(v, int | str):
-            raise ValueError("give an EPSG code (e.g. 32632 or 'EPSG:32632') or a PROJ string")
+        from pydantic_core import PydanticCustomError
+
         from covplan.frames import FrameError, normalise_crs
 
+        if isinstance(v, bool) or not isinstance(v, int | str):
+            raise PydanticCustomError("crs", "give an EPSG code (e.g. 32632 or 'EPSG:32632') or a PROJ string")
         try:
             return normalise_crs(v)
         except FrameError as exc:
-            raise ValueError(str(exc)) from None
+            raise PydanticCustomError("crs", str(exc).replace("{", "(").replace("}", ")")) from None
 
     @model_validator(mode="after")
     def _one_source(self) -> AreaSpec:
