@@ -27,8 +27,9 @@ def shared_path(*parts: str) -> Path:
     return p
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def shared_data():
+    """:func:`shared_path` as a fixture (session-scoped, so module fixtures can use it too)."""
     return shared_path
 
 

@@ -36,7 +36,7 @@ def test_plugin_class_contract(entry):
                          ids=[i for e, i in zip(ENTRIES, IDS, strict=True) if e.kind == "decomposition"])
 def test_decomposition_contract(entry):
     # the paper's decompositions promise convex cells by default; others only a partition
-    convex = entry.cls.Params().model_dump().get("cells", "convex") == "convex" and entry.name != "whole"
+    convex = entry.name in {"bcd", "msa_ear_clip"} and entry.cls.Params().model_dump().get("cells", "convex") == "convex"
     testing.check_decomposition(entry.cls(), ROOM, _context(), convex=convex)
 
 

@@ -23,10 +23,8 @@ N_SCANS = 200  # 42 s of the recording, up to 7.6 m from its start
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    from conftest import shared_path
-
-    log = portion(read_carmen(shared_path("slam", "mit-csail.clf")), N_SCANS)
+def recording(tmp_path_factory, shared_data):
+    log = portion(read_carmen(shared_data("slam", "mit-csail.clf")), N_SCANS)
     bag = write_bag(log, tmp_path_factory.mktemp("replay") / "mit2", ros=2)
     return log, bag
 

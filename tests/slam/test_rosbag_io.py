@@ -169,11 +169,9 @@ def test_not_a_bag(tmp_path) -> None:
 
 
 @pytest.fixture(scope="module")
-def mit(tmp_path_factory):
-    from conftest import shared_path
-
-    clf = shared_path("slam", "mit-csail.clf")
-    rel = shared_path("slam", "mit-csail.relations")
+def mit(tmp_path_factory, shared_data):
+    clf = shared_data("slam", "mit-csail.clf")
+    rel = shared_data("slam", "mit-csail.relations")
     log = read_carmen(clf)
     d = tmp_path_factory.mktemp("mitbags")
     return clf, rel, log, d
