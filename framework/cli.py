@@ -64,24 +64,9 @@ def _out_dir(mission, out: str | None) -> Path:
 
 
 def _plan_and_write(mission, out_dir: Path, figures: bool = True):
-    from covplan import __version__ as v
-    from covplan.figures import write_plan_figures
-    from covplan.outputs import write_plan_outputs
-    from covplan.planner import plan_mission
-    from covplan.plugins import default_plugin_manager
+    from covplan.runner import plan_run
 
-    pm = default_plugin_manager()
-    pm.hook.covplan_before_mission_run(mission=mission, out_dir=out_dir)
-    try:
-        plan = plan_mission(mission)
-        pm.hook.covplan_after_plan_built(mission=mission, plan=plan)
-        write_plan_outputs(out_dir, plan, mission.resolved(v))
-        if figures:
-            write_plan_figures(out_dir, plan, mission.name)
-    except BaseException as exc:
-        pm.hook.covplan_on_mission_error(mission=mission, error=exc)
-        raise
-    return plan
+    return plan_run(mission, None, out_dir, figures=figures)
 
 
 def _report(out_dir: Path, enabled: bool) -> None:
@@ -169,12 +154,17 @@ def _run(mission: str, out: str | None, no_figures: bool, no_report: bool, offli
     code = None
     if not offline_only:
         from covplan.online import CoverageLoop
+        from covplan.runner import hooks_of
 
+        # covplan.runner.drive_run's loop, observed: progress display and the signals' stop
         loop = CoverageLoop(m, p, out_dir, figures=not no_figures)
         loop.progress = display
         signals.target = loop
         try:
             result = loop.run()
+        except BaseException as exc:
+            hooks_of(None).covplan_on_mission_error(mission=m, error=exc)
+            raise
         finally:
             signals.target = None
             display.close()

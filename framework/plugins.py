@@ -39,19 +39,19 @@ def get_plugin_manager(load_entrypoints: bool = True) -> pluggy.PluginManager:
 def build_registry(pm: pluggy.PluginManager) -> Registry:
     """Call ``covplan_register`` on every plugin, recording which distribution each came from."""
     registry = Registry()
+    registry.plugin_manager = pm  # whose lifecycle hooks runs with this registry fire
     dists = {id(plugin): dist.project_name for plugin, dist in pm.list_plugin_distinfo()}
     for name, plugin in pm.list_name_plugin():
         impl = getattr(plugin, "covplan_register", None)
         if impl is None:
             continue
-        registry._current_distribution = dists.get(id(plugin), f"(registered as {name})")
         try:
-            impl(registry=registry)
+            with registry.from_distribution(dists.get(id(plugin), f"(registered as {name})")):
+                impl(registry=registry)
         except PluginError:
             raise
         except Exception as exc:  # a broken third-party plugin must not look like a covplan bug
             raise PluginError(f"plugin '{name}' failed in covplan_register: {exc}") from exc
-    registry._current_distribution = "unknown"
     return registry
 
 

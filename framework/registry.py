@@ -9,8 +9,11 @@ documented, and selecting it in a mission without those modules fails at validat
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 from covplan.errors import PluginError
 from covplan.interfaces import KINDS, Plugin
@@ -71,6 +74,17 @@ class Registry:
     def __init__(self) -> None:
         self._entries: dict[tuple[str, str], Entry] = {}
         self._current_distribution = "unknown"
+        #: the pluggy manager that filled this registry (its lifecycle hooks fire for runs using it)
+        self.plugin_manager: Any = None
+
+    @contextlib.contextmanager
+    def from_distribution(self, distribution: str) -> Iterator[Registry]:
+        """Record ``distribution`` as the source of every plugin added inside the block."""
+        previous, self._current_distribution = self._current_distribution, distribution
+        try:
+            yield self
+        finally:
+            self._current_distribution = previous
 
     def add(self, kind: str, cls: type[Plugin], *, requires: tuple[str, ...] | list[str] = (),
             extra: str | None = None) -> None:
