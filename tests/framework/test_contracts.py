@@ -21,6 +21,11 @@ IDS = [f"{e.kind}:{e.name}" for e in ENTRIES]
 ROOM = Polygon([(0, 0), (8, 0), (8, 6), (4, 6), (4, 3), (0, 3)], [[(1, 1), (2, 1), (2, 2), (1, 2)]])
 
 
+def _skip_without_extra(entry) -> None:
+    if not entry.available:
+        pytest.skip(f"{entry.kind} plugin '{entry.name}' needs the '{entry.extra}' extra: {entry.install_hint}")
+
+
 def _context() -> PlanContext:
     pattern = REGISTRY.get("pattern", "boustrophedon").cls()
     return PlanContext(start=ROOM.exterior.coords[0], spacing=0.5, coverage_width=0.5, seed=0,
@@ -49,6 +54,7 @@ def test_pattern_contract(entry):
 @pytest.mark.parametrize("entry", [e for e in ENTRIES if e.kind == "transit"],
                          ids=[i for e, i in zip(ENTRIES, IDS, strict=True) if e.kind == "transit"])
 def test_transit_contract(entry):
+    _skip_without_extra(entry)
     pairs = [((0.5, 0.5), (7.5, 5.5)), ((0.5, 2.5), (3.0, 0.5)), ((1.5, 0.5), (1.5, 2.5))]
     if entry.name == "straight":  # no obstacle avoidance by design: only segments inside
         pairs = [((0.5, 0.5), (3.5, 0.5)), ((5.0, 1.0), (7.0, 5.0))]
@@ -79,6 +85,7 @@ def test_controller_contract(entry):
 @pytest.mark.parametrize("entry", [e for e in ENTRIES if e.kind == "robot"],
                          ids=[i for e, i in zip(ENTRIES, IDS, strict=True) if e.kind == "robot"])
 def test_robot_contract(entry):
+    _skip_without_extra(entry)
     world = box(-3, -2, 3, 2)
     if entry.name == "create2":
         emulator = pytest.importorskip("covplan_plugins.robots.create2.emulator")

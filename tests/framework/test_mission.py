@@ -33,9 +33,12 @@ slam: {plugin: particle_filter}
 """
 
 
-# the issue's example selects the ompl transit: without that extra the mission is refused
-needs_ompl = pytest.mark.skipif(importlib.util.find_spec("ompl") is None,
-                                reason="needs the 'ompl' extra: pip install 'covplan-slam[ompl]'")
+# the issue's example selects the ompl transit: without that extra the mission is refused, so
+# there the error tests use the default transit (same lines) and the ompl ones skip
+HAVE_OMPL = importlib.util.find_spec("ompl") is not None
+needs_ompl = pytest.mark.skipif(not HAVE_OMPL, reason="needs the 'ompl' extra: pip install 'covplan-slam[ompl]'")
+if not HAVE_OMPL:
+    ISSUE_EXAMPLE = ISSUE_EXAMPLE.replace("transit: {plugin: ompl}", "transit: {plugin: visibility}")
 
 
 def write(tmp_path: Path, text: str, name: str = "m.yaml") -> Path:
