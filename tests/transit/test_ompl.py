@@ -13,7 +13,7 @@ from shapely.geometry.polygon import orient
 
 from covplan.errors import PlanningError
 
-pytest.importorskip("ompl")
+pytest.importorskip("ompl", reason="the ompl transit needs OMPL: pip install 'covplan-slam[ompl]'")
 
 from covplan_plugins.transit.ompl_transit import OmplParams, OmplTransit  # noqa: E402
 from covplan_plugins.transit.visibility import Visibility  # noqa: E402
