@@ -331,6 +331,10 @@ def mission_schema(registry: Registry | None = None) -> dict[str, Any]:
             props, required, closed = options(entry)
             if stage == "robot":  # plugin options never shadow the core robot keys
                 props = {**copy.deepcopy(robot_core), **{k: v for k, v in props.items() if k not in robot_core}}
+            presets = sorted(getattr(entry.cls, "presets", None) or {})
+            if presets:
+                props = {"preset": {"enum": presets, "description": "a named option set of the plugin; "
+                                    "options given beside it override the preset's"}, **props}
             branch: dict[str, Any] = {
                 "title": f"{kind} plugin '{entry.name}'",
                 "description": entry.description + (

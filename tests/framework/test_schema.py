@@ -91,6 +91,8 @@ def test_wrong_names_and_types_are_refused_by_both(validator, registry):
         {**BASE, "robot": {"coverage_width": -1}},
         {**BASE, "robot": {"plugin": "simulated", "port": "/dev/ttyUSB0"}},  # a create2 option
         {**BASE, "online": {"dtt": 0.1}},
+        {**BASE, "slam": {"plugin": "particle_filter", "preset": "no_such_preset"}},
+        {**BASE, "slam": {"plugin": "odometry", "preset": "accurate"}},  # another plugin's preset
         {**BASE, "bogus": 1},
     ]
     for data in bad:
@@ -100,6 +102,7 @@ def test_wrong_names_and_types_are_refused_by_both(validator, registry):
         {**BASE, "robot": {"coverage_width": 0.4, "radius": 0.2}},  # the default robot, no `plugin`
         {**BASE, "robot": {"plugin": "simulated", "coverage_width": 0.4}},
         {**BASE, "start": [0.5, 0.5], "online": {"dt": 0.1}},
+        {**BASE, "slam": {"plugin": "particle_filter", "preset": "accurate", "particles": 20}},
     ]
     for data in good:
         assert _agree(validator, registry, data), data
