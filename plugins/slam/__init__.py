@@ -1,4 +1,4 @@
-"""Built-in slam plugins: odometry (dead reckoning), particle_filter (GMapping-style RBPF), ekf."""
+"""Built-in slam plugins: odometry (dead reckoning), particle_filter (GMapping-style RBPF), ekf, graph."""
 
 from covplan import hookimpl
 
@@ -20,3 +20,6 @@ def covplan_register(registry):
         EkfSlam = None
     if EkfSlam is not None:
         registry.add("slam", EkfSlam)
+    from covplan_plugins.slam.graph import GraphSlam
+
+    registry.add("slam", GraphSlam)
