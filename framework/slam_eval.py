@@ -284,6 +284,9 @@ def run_slam_eval(
     for key in ("particles", "delta"):
         if hasattr(params, key):
             metrics[key] = getattr(params, key)
+    stats = getattr(slam, "stats", None)
+    if callable(stats):  # a plugin's own counters (a pose graph's loop closures, ...)
+        metrics["slam_stats"] = stats()
     if out_dir is not None:
         write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics)
     return metrics

@@ -46,4 +46,6 @@ def command(log: str, relations: str | None, slam_name: str, sets: tuple[str, ..
                 "relation_rot_std_deg", "n_relations", "n_scans", "wall_time_s", "realtime_factor"):
         if key in m:
             click.echo(f"  {key}: {m[key]}")
+    for key, value in m.get("slam_stats", {}).items():
+        click.echo(f"  {key}: {value}")
     click.echo(f"outputs in {out_dir}")
