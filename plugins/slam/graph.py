@@ -84,6 +84,9 @@ class GraphParams(Options):
     odometry_sigma_translation: float = Field(0.1, gt=0, description="odometry std per m travelled")
     odometry_sigma_rotation: float = Field(0.1, gt=0, description="odometry heading std per rad turned")
     odometry_sigma_rotation_per_m: float = Field(0.05, ge=0, description="odometry heading std per m travelled")
+    odometry_weight_ratio: float = Field(
+        10.0, ge=0, description="an odometry edge is added beside a scan match whose weakest translational "
+        "information is below this many times the odometry's (0: only where matching failed)")
     do_loop_closing: bool = Field(True, description="search for loop closures")
     loop_search_maximum_distance: float = Field(
         4.0, gt=0, description="old nodes closer than this to the new node are loop candidates, m")
@@ -102,7 +105,7 @@ class GraphParams(Options):
     loop_match_minimum_response_coarse: float = Field(
         0.4, ge=0, le=1, description="minimum mean likelihood of the search's best pose")
     loop_match_minimum_response_fine: float = Field(
-        0.6, ge=0, le=1, description="minimum share of returns paired within 8 cm after ICP")
+        0.6, ge=0, le=1, description="minimum share of returns paired within 10 cm after ICP")
     loop_match_maximum_ambiguity: float = Field(
         0.9, gt=0, le=1, description="reject when a pose 0.5 m or 0.2 rad from the best scores this share of it")
     loop_match_minimum_information: float = Field(
@@ -158,6 +161,7 @@ class GraphSlam(Slam):
                        "loop_closures_inconsistent": 0, "loop_searches": 0, "front_end_recoveries": 0,
                        "front_end_failures": 0, "optimizations": 0}
         self.rejections: dict[str, int] = {}
+        self.events: list[tuple[float, str]] = []  #: (scan time, what): recoveries, failures, removals
         self._pending_loops = 0
         self._last_full = -10**9
         self._lock: tuple[int, int] | None = None  # (node index of the last closure, old node)
@@ -180,11 +184,14 @@ class GraphSlam(Slam):
 
     def correct(self, scan: Scan) -> None:
         p: GraphParams = self.params  # type: ignore[assignment]
+        self._t = scan.t
         pts = scan_points(scan, p.max_laser_range)
         nrm = scan_normals(pts)
         if not self.nodes:
-            self._add_node(scan, pts, nrm, self._start if not self._rows else self._guess())
+            self._add_node(scan, pts, nrm, compose(self._start, self._rel))
             self._rows.append((scan.t, 0, np.zeros(3)))
+            self._rel = np.zeros(3)
+            self._odo_since_node = np.zeros(3)
             return
         o = self._odo_since_node
         moved = math.hypot(o[0], o[1]) >= p.minimum_travel_distance or abs(o[2]) >= p.minimum_travel_heading
@@ -198,11 +205,18 @@ class GraphSlam(Slam):
             return
         prev = len(self.nodes) - 1
         k = self._add_node(scan, pts, nrm, matched if res else guess)
-        self._add_odometry_edge(prev, k, self._odo_since_node)
+        odo_info = self._odometry_info(self._odo_since_node)
         if res:
             info = rotation_info(res.hessian, float(matched[2])) / (p.match_sigma**2 * p.match_points_correlation)
             z = between(self.graph.poses[prev], matched)
             self._add_edge(Edge(prev, k, z, info, "scan"))
+            # odometry only where the scan is weak (a corridor's axis): elsewhere its bias, small per
+            # step but the same every step, would bend a loop's correction
+            weak = np.linalg.eigvalsh(info[:2, :2])[0] < p.odometry_weight_ratio * odo_info[0, 0]
+            if weak:
+                self._add_edge(Edge(prev, k, self._odo_since_node.copy(), odo_info, "odometry"))
+        else:
+            self._add_edge(Edge(prev, k, self._odo_since_node.copy(), odo_info, "odometry"))
         self._rows.append((scan.t, k, np.zeros(3)))
         self._rel = np.zeros(3)
         self._odo_since_node = np.zeros(3)
@@ -293,11 +307,12 @@ class GraphSlam(Slam):
     def _front_end(self, pts: np.ndarray, nrm: np.ndarray, guess: np.ndarray):
         p: GraphParams = self.params  # type: ignore[assignment]
         target = self._buffer_map()
-        if target.tree is None or len(pts) < 10:
+        if target.empty or len(pts) < 10:
             return guess, None
         res = icp(pts, nrm, target, guess)
         if res.inliers < p.link_match_minimum_response_fine:
             self.counts["front_end_recoveries"] += 1
+            self.events.append((self._t, f"front_end_recovery {res.inliers:.2f}"))
             m = CorrelativeMatcher(target.points, p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
             sr = m.search(pts, guess, 0.5, 0.25, p.loop_search_angle_step, ambiguity_ratio=1.0)
             res2 = icp(pts, nrm, target, sr.pose)
@@ -305,15 +320,16 @@ class GraphSlam(Slam):
                 res = res2
         if res.inliers < 0.5 * p.link_match_minimum_response_fine:
             self.counts["front_end_failures"] += 1
+            self.events.append((self._t, f"front_end_failure {res.inliers:.2f}"))
             return guess, None
         return res.pose, res
 
-    def _add_odometry_edge(self, i: int, j: int, d: np.ndarray) -> None:
+    def _odometry_info(self, d: np.ndarray) -> np.ndarray:
         p: GraphParams = self.params  # type: ignore[assignment]
         trans = math.hypot(d[0], d[1])
         st = p.odometry_sigma_translation * trans + 0.01
         sr = p.odometry_sigma_rotation * abs(d[2]) + p.odometry_sigma_rotation_per_m * trans + 0.002
-        self._add_edge(Edge(i, j, d.copy(), np.diag([1 / st**2, 1 / st**2, 1 / sr**2]), "odometry"))
+        return np.diag([1 / st**2, 1 / st**2, 1 / sr**2])
 
     def _add_edge(self, e: Edge) -> int:
         k = self.graph.add_edge(e)
@@ -345,29 +361,40 @@ class GraphSlam(Slam):
         if not locked and k - self._last_full < p.loop_search_interval:
             return
         h = p.loop_match_minimum_chain_size
-        limit = old[-1]
-        chain = [j for j in range(max(0, c - h), min(limit, c + h) + 1)]
+        limit = int(old[-1])
+        step = max(1, h // 2)
+        c0 = int(round(c / step)) * step  # chains on a stride, so neighbouring nodes share one
+        chain = list(range(max(0, c0 - h), min(limit, c0 + h) + 1))
         self.counts["loop_searches"] += 1
         if not locked:
             self._last_full = k
-        sub = PointMap.from_scans([(self.nodes[j].points, self.nodes[j].normals) for j in chain],
-                                  self.graph.poses[chain])
+        key = (tuple(chain), self.revision)
+        if getattr(self, "_chain_key", None) != key:
+            self._chain_map = PointMap.from_scans([(self.nodes[j].points, self.nodes[j].normals) for j in chain],
+                                                  self.graph.poses[chain])
+            self._chain_matcher = None
+            self._chain_key = key
+        sub = self._chain_map
         if len(sub.points) < 20:
             return
-        m = CorrelativeMatcher(sub.points, p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
-        if locked:
-            sr = m.search(node.points, x, 0.3, 0.06, p.loop_search_angle_step, ambiguity_ratio=1.0)
+        if locked:  # following a chain already matched: ICP from the corrected estimate
+            start = x
         else:
+            if self._chain_matcher is None:
+                self._chain_matcher = CorrelativeMatcher(sub.points, p.loop_search_space_resolution,
+                                                         p.loop_search_space_smear_deviation)
+            m = self._chain_matcher
             sr = m.search(node.points, x, p.loop_search_space_dimension / 2, p.loop_search_maximum_angle,
                           p.loop_search_angle_step, ambiguity_ratio=p.loop_match_maximum_ambiguity,
                           min_score=0.5 * p.loop_match_minimum_response_coarse)
-        if sr.score < p.loop_match_minimum_response_coarse:
-            self._reject("response_coarse")
-            return
-        if not locked and sr.runner_up >= p.loop_match_maximum_ambiguity * sr.score:
-            self._reject("ambiguous")
-            return
-        res = icp(node.points, node.normals, sub, sr.pose)
+            if sr.score < p.loop_match_minimum_response_coarse:
+                self._reject("response_coarse")
+                return
+            if sr.runner_up >= p.loop_match_maximum_ambiguity * sr.score:
+                self._reject("ambiguous")
+                return
+            start = sr.pose
+        res = icp(node.points, node.normals, sub, start)
         if res.inliers < p.loop_match_minimum_response_fine:
             self._reject("response_fine")
             return
@@ -382,6 +409,8 @@ class GraphSlam(Slam):
         e = Edge(a, k, z, rotation_info(info_w, float(res.pose[2])), "loop", p.loop_kernel)
         self._add_edge(e)
         self.counts["loop_closures_accepted"] += 1
+        if not locked:
+            self.events.append((self._t, f"closure {self.nodes[a].t:.2f} score {sr.score:.2f}/{sr.runner_up:.2f}"))
         self._pending_loops += 1
         moved = math.hypot(*(res.pose[:2] - x[:2])) > 0.05 or abs(wrap_angle(res.pose[2] - x[2])) > 0.01
         self._lock = (k, c)
@@ -428,6 +457,8 @@ class GraphSlam(Slam):
                                np.abs(err[:, 2]) / p.loop_max_residual_rotation)
             worst = idx[int(np.argmax(score))]
             self.graph.edges[worst].active = False
+            e = self.graph.edges[worst]
+            self.events.append((self._t, f"closure_removed {self.nodes[e.i].t:.2f}->{self.nodes[e.j].t:.2f}"))
             removed.append(worst)
             self.counts["loop_closures_inconsistent"] += 1
             self.counts["loop_closures_accepted"] -= 1

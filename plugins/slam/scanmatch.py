@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from covplan.types import Scan
 
@@ -87,25 +86,59 @@ def scan_normals(pts: np.ndarray, k: int = 3, max_gap: float = 0.25, max_flatnes
     return out
 
 
+def _rot(theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, s], [-s, c]])  # right-multiplying row vectors rotates them by theta
+
+
 def transform(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.column_stack((pose[0] + c * points[:, 0] - s * points[:, 1],
-                            pose[1] + s * points[:, 0] + c * points[:, 1]))
+    """Robot-frame points (n, 2) to the world at ``pose``."""
+    return points @ _rot(pose[2]) + pose[:2]
 
 
 def rotate(vectors: np.ndarray, theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.column_stack((c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]))
+    return vectors @ _rot(theta)
 
 
 class PointMap:
-    """World-frame points with normals (rows with a NaN normal are dropped) and a k-d tree."""
+    """World-frame points with normals (rows with a NaN normal are dropped) and a nearest-point
+    grid: per cell of ``cell`` m, the point whose cell is nearest (``cv2.distanceTransformWithLabels``).
+    A lookup is one array read, against a k-d tree's search; the point it returns may be a cell
+    from the true nearest, which point-to-line ICP does not feel (the residual is measured to the
+    point's surface, not to the point)."""
 
-    def __init__(self, points: np.ndarray, normals: np.ndarray) -> None:
+    def __init__(self, points: np.ndarray, normals: np.ndarray, cell: float = 0.05, margin: float = 1.0) -> None:
         ok = np.isfinite(normals[:, 0])
         self.points = np.ascontiguousarray(points[ok])
         self.normals = np.ascontiguousarray(normals[ok])
-        self.tree = cKDTree(self.points) if len(self.points) else None
+        self.empty = len(self.points) == 0
+        if self.empty:
+            return
+        self.cell = float(cell)
+        self.lo = self.points.min(axis=0) - margin
+        w, h = (np.ceil((self.points.max(axis=0) + margin - self.lo) / self.cell).astype(int) + 1).tolist()
+        self.w, self.h = w, h
+        c = np.floor((self.points - self.lo) / self.cell).astype(np.int64)
+        flat = c[:, 1] * w + c[:, 0]
+        occ = np.ones(h * w, dtype=np.uint8)
+        occ[flat] = 0
+        owner = np.full(h * w, -1, dtype=np.int64)
+        owner[flat] = np.arange(len(self.points))
+        _, lab = cv2.distanceTransformWithLabels(occ.reshape(h, w), cv2.DIST_L2, 5,
+                                                 labelType=cv2.DIST_LABEL_PIXEL)
+        zeros = np.flatnonzero(occ == 0)  # the labels number these in raster order, from 1
+        self.nn = owner[zeros[lab.reshape(-1) - 1]]
+
+    def nearest(self, pw: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
+        """(index of the map point nearest each world point, found within ``gate``)."""
+        if self.empty:
+            return np.zeros(len(pw), dtype=np.int64), np.zeros(len(pw), dtype=bool)
+        c = np.floor((pw - self.lo) / self.cell).astype(np.int64)
+        inside = (c[:, 0] >= 0) & (c[:, 0] < self.w) & (c[:, 1] >= 0) & (c[:, 1] < self.h)
+        j = self.nn[np.where(inside, c[:, 1] * self.w + c[:, 0], 0)]
+        d = pw - self.points[j]
+        found = inside & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= gate * gate)
+        return j, found
 
     @classmethod
     def from_scans(cls, scans: list[tuple[np.ndarray, np.ndarray]], poses: np.ndarray) -> PointMap:
@@ -127,14 +160,15 @@ class IcpResult:
 
 
 def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarray,
-        gates: tuple[float, ...] = (0.5, 0.3, 0.15, 0.08), iterations: int = 30, huber: float = 0.03,
+        gates: tuple[float, ...] = (0.5, 0.25, 0.1), iterations: int = 24, huber: float = 0.03,
         damping: float = 1e-3) -> IcpResult:
     """Point-to-line ICP of robot-frame ``points`` (with ``normals``, NaN allowed) to ``target``
     from pose ``x0``; each gate (pair distance, m) is iterated to convergence before the next."""
     x = np.asarray(x0, dtype=float).copy()
-    if target.tree is None or len(points) < 5:
+    if target.empty or len(points) < 5:
         return IcpResult(x, np.zeros((3, 3)), 0.0, math.inf, 0)
     has_n = np.isfinite(normals[:, 0])
+    normals = np.where(has_n[:, None], normals, 0.0)
     stage = 0
     H = np.zeros((3, 3))
     sel = np.zeros(0, dtype=bool)
@@ -143,12 +177,10 @@ def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarra
     for stage, gate in enumerate(gates):  # noqa: B007
         for _ in range(per_stage):
             pw = transform(points, x)
-            dist, j = target.tree.query(pw, distance_upper_bound=gate)
-            found = np.isfinite(dist)
-            jj = np.where(found, j, 0)
+            jj, found = target.nearest(pw, gate)
             q, nq = target.points[jj], target.normals[jj]
             # same-facing surfaces only (where the scan point has its own normal)
-            nw = rotate(np.where(has_n[:, None], normals, 0.0), x[2])
+            nw = rotate(normals, x[2])
             facing = np.where(has_n, (nw * nq).sum(1) > 0.3, True)
             sel = found & facing
             if sel.sum() < 5:
@@ -168,11 +200,9 @@ def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarra
                 break
     # the Hessian at the final pose, unweighted (the information of the fit)
     pw = transform(points, x)
-    dist, j = target.tree.query(pw, distance_upper_bound=gates[-1])
-    found = np.isfinite(dist)
-    jj = np.where(found, j, 0)
+    jj, found = target.nearest(pw, gates[-1])
     nq = target.normals[jj]
-    nw = rotate(np.where(has_n[:, None], normals, 0.0), x[2])
+    nw = rotate(normals, x[2])
     sel = found & np.where(has_n, (nw * nq).sum(1) > 0.3, True)
     if sel.sum() < 5:
         return IcpResult(x, np.zeros((3, 3)), 0.0, math.inf, int(sel.sum()))
@@ -253,14 +283,21 @@ class CorrelativeMatcher:
             cy.append(np.floor(py).astype(np.int64) + base[1])
         cx = np.array(cx)  # (A, m)
         cy = np.array(cy)
+        # pad both grids by 2P zero cells (P beyond the window) and clip the points' cells to P
+        # cells outside the grid: a clipped point stays in the zeros at any offset, so a lookup
+        # needs no bounds test, one flat gather per pose
+        pad = n_lin + b + 1
+        wp = self.w + 4 * pad
+        cx = np.clip(cx, -pad, self.w + pad - 1) + 2 * pad
+        cy = np.clip(cy, -pad, self.h + pad - 1) + 2 * pad
+        flat_pts = cy * wp + cx  # (A, m)
+        grids = {}
+        for name, g in (("coarse", self.coarse), ("fine", self.fine)):
+            grids[name] = np.pad(g, 2 * pad).reshape(-1)
 
         def scores(grid: np.ndarray, a: np.ndarray, ox: np.ndarray, oy: np.ndarray) -> np.ndarray:
-            """Sum over points of grid at the cells of headings ``a`` shifted by (ox, oy); (k,)."""
-            gx_ = cx[a] + ox[:, None]
-            gy_ = cy[a] + oy[:, None]
-            ok = (gx_ >= 0) & (gx_ < self.w) & (gy_ >= 0) & (gy_ < self.h)
-            v = grid[np.clip(gy_, 0, self.h - 1), np.clip(gx_, 0, self.w - 1)]
-            return np.where(ok, v, 0.0).sum(1) / m
+            """Mean over points of ``grid`` at the cells of headings ``a`` shifted by (ox, oy)."""
+            return grid[flat_pts[a] + (oy * wp + ox)[:, None]].sum(1) / m
 
         A = len(thetas)
         gx, gy = np.meshgrid(offs_coarse, offs_coarse)
@@ -271,7 +308,7 @@ class CorrelativeMatcher:
         ub = np.empty(len(ca))
         chunk = 4096
         for k in range(0, len(ca), chunk):  # bounded memory
-            ub[k : k + chunk] = scores(self.coarse, ca[k : k + chunk], cox[k : k + chunk], coy[k : k + chunk])
+            ub[k : k + chunk] = scores(grids["coarse"], ca[k : k + chunk], cox[k : k + chunk], coy[k : k + chunk])
         order = np.argsort(-ub)
         sub = np.arange(b)
         fx, fy = np.meshgrid(sub, sub)
@@ -287,7 +324,7 @@ class CorrelativeMatcher:
                 break
             a = np.full(b * b, ca[o])
             ox, oy = cox[o] + fx, coy[o] + fy
-            sc = scores(self.fine, a, ox, oy)
+            sc = scores(grids["fine"], a, ox, oy)
             evaluated += len(sc)
             k = int(np.argmax(sc))
             found.append((float(sc[k]), int(ca[o]), int(ox[k]), int(oy[k])))
