@@ -314,7 +314,12 @@ class GraphSlam(Slam):
             self.counts["front_end_recoveries"] += 1
             self.events.append((self._t, f"front_end_recovery {res.inliers:.2f}"))
             m = CorrelativeMatcher(target.points, p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
-            sr = m.search(pts, guess, 0.5, 0.25, p.loop_search_angle_step, ambiguity_ratio=1.0)
+            # a window as wide as the odometry's own step: a log whose odometry stalls and then
+            # jumps (dropped messages) may be off by all of it
+            o = self._odo_since_node
+            lin = 0.5 + math.hypot(o[0], o[1])
+            ang = min(math.pi, 0.25 + abs(o[2]))
+            sr = m.search(pts, guess, lin, ang, p.loop_search_angle_step, ambiguity_ratio=1.0)
             res2 = icp(pts, nrm, target, sr.pose)
             if res2.inliers > res.inliers:
                 res = res2
@@ -423,9 +428,9 @@ class GraphSlam(Slam):
     def _pending_update(self) -> bool:
         return False
 
-    def _isam_update(self, remove: list[int] = ()) -> None:
+    def _isam_update(self, remove: list[int] = (), iterations: int = 0) -> None:
         assert self._isam is not None
-        self._isam.update(list(remove))
+        self._isam.update(list(remove), extra_iterations=iterations)
         self.graph.poses = self._isam.poses(len(self.nodes))
 
     def _flush(self) -> None:
@@ -438,8 +443,8 @@ class GraphSlam(Slam):
         before = self.graph.poses.copy()
         removed: list[int] = []
         for _ in range(5):  # optimise, drop inconsistent closures, again
-            if self._isam is not None:
-                self._isam_update(removed)
+            if self._isam is not None:  # iSAM2 takes one Gauss-Newton step per update: converge
+                self._isam_update(removed, iterations=4)
                 removed = []
             else:
                 optimize(self.graph, kernel_width=p.loop_kernel_width)
