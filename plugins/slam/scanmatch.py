@@ -39,12 +39,18 @@ def scan_points(scan: Scan, max_range: float, min_range: float = 0.05) -> np.nda
 
 def scan_normals(pts: np.ndarray, k: int = 3, max_gap: float = 0.25, max_flatness: float = 0.3) -> np.ndarray:
     """(n, 2) unit normals of ordered scan points, facing the sensor at the origin; NaN where fewer
-    than three neighbours within ``k`` beams lie within ``max_gap`` (scaled by the beam offset) or
+    than three neighbours within ``k`` beams lie within ``max_gap`` (or four beam spacings at their
+    range, if more; times the number of beams between them) or
     the neighbourhood is not flat (minor/major spread above ``max_flatness``)."""
     n = len(pts)
     out = np.full((n, 2), np.nan)
     if n < 3:
         return out
+    # neighbours a beam apart lie r * dalpha apart on a wall facing the sensor, and several times
+    # that on one seen at a slant: the gap allowed grows with the range (sparse scans still fit)
+    rng = np.hypot(pts[:, 0], pts[:, 1])
+    dalpha = float(np.median(np.abs(np.diff(np.unwrap(np.arctan2(pts[:, 1], pts[:, 0]))))))
+    gap = np.maximum(max_gap, 4.0 * rng * dalpha)
     sx = np.zeros(n)
     sy = np.zeros(n)
     sxx = np.zeros(n)
@@ -55,7 +61,7 @@ def scan_normals(pts: np.ndarray, k: int = 3, max_gap: float = 0.25, max_flatnes
         lo, hi = max(0, -o), min(n, n - o)
         idx = np.arange(lo, hi)
         q = pts[idx + o]
-        near = np.hypot(*(q - pts[idx]).T) <= max_gap * max(1, abs(o))
+        near = np.hypot(*(q - pts[idx]).T) <= gap[idx] * max(1, abs(o))
         w = near.astype(float)
         sx[idx] += w * q[:, 0]
         sy[idx] += w * q[:, 1]
