@@ -114,8 +114,8 @@ class GraphParams(Options):
     loop_kernel: Literal["none", "huber", "cauchy"] = Field("huber", description="robust kernel of closures")
     loop_kernel_width: float = Field(3.0, gt=0, description="kernel width, whitened units")
     loop_max_residual_translation: float = Field(
-        0.15, gt=0, description="after optimising, a closure off by more than this is removed, m")
-    loop_max_residual_rotation: float = Field(0.05, gt=0, description="... or by more than this, rad")
+        0.08, gt=0, description="after optimising, a closure off by more than this is removed, m")
+    loop_max_residual_rotation: float = Field(0.03, gt=0, description="... or by more than this, rad")
     optimize_every: int = Field(
         5, ge=1, description="followed-chain closures collected before optimising (a new closure optimises at once)")
     solver: Literal["auto", "scipy", "gtsam"] = Field(
