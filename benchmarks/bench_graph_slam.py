@@ -124,7 +124,7 @@ def main() -> None:
     log, rel = args.data / args.log, args.data / args.relations
     if not log.exists() or not rel.exists():
         raise SystemExit(f"data not found: {log} / {rel} (set COVPLAN_SHARED_DATA)")
-    from covplan.mission import parse_assignments
+    from covplan.yamlfile import parse_assignments
 
     options: dict[str, dict] = {p: {} for p in PLUGINS}
     for key, value in parse_assignments(args.sets).items():
