@@ -222,7 +222,7 @@ class GraphSlam(Slam):
         self._odo_since_node = np.zeros(3)
         if p.do_loop_closing:
             self._close_loops(k)
-        if self._isam is not None and not self._pending_update:
+        if self._isam is not None:
             self._isam_update()
 
     @property
@@ -233,6 +233,7 @@ class GraphSlam(Slam):
 
     @property
     def covariance(self) -> np.ndarray:
+        """A nominal scan-matching covariance: the graph keeps no marginals of its poses."""
         return np.diag([1e-4, 1e-4, 1e-5])
 
     def trajectory(self) -> np.ndarray:
@@ -423,10 +424,6 @@ class GraphSlam(Slam):
             self._optimize()
 
     # ----- back end --------------------------------------------------------------------------
-
-    @property
-    def _pending_update(self) -> bool:
-        return False
 
     def _isam_update(self, remove: list[int] = (), iterations: int = 0) -> None:
         assert self._isam is not None

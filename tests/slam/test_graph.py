@@ -243,3 +243,26 @@ def test_aliased_corridor_accepts_no_false_closure() -> None:
     err = between(between(truth[i, 1:4], truth[j, 1:4]), lc[:, 2:5])
     assert len(lc) == 0 or np.hypot(err[:, 0], err[:, 1]).max() < 0.3, (s, err)
     assert ate_rmse(est, truth) < 1.0
+
+
+def test_gtsam_backend_agrees_with_the_scipy_one() -> None:
+    """iSAM2 (where gtsam is installed) and the sparse LM reach the same optimum on a noisy ring."""
+    pytest.importorskip("gtsam")
+    from covplan_plugins.slam.posegraph import GtsamBackend
+
+    rng = np.random.default_rng(5)
+    n = 8
+    ang = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    truth = np.column_stack((4 * np.cos(ang), 4 * np.sin(ang), ang + math.pi / 2))
+    g = PoseGraph()
+    isam = GtsamBackend()
+    for k in range(n):
+        x = truth[k] + (rng.normal(0, 0.1, 3) if k else 0)
+        g.add_node(x)
+        isam.add_node(k, x, first=k == 0)
+    for k in range(n):
+        e = Edge(k, (k + 1) % n, between(truth[k], truth[(k + 1) % n]) + rng.normal(0, 0.01, 3), np.eye(3) * 1e4)
+        isam.add_edge(g.add_edge(e), e)
+    optimize(g)
+    isam.update(extra_iterations=5)
+    assert np.abs(isam.poses(n)[:, :2] - g.poses[:, :2]).max() < 1e-3
