@@ -21,9 +21,10 @@ from pathlib import Path
 
 import yaml
 
-from covplan.mission import load_mission, parse_assignments
+from covplan.mission import load_mission
 from covplan.online import run_online
 from covplan.planner import plan_mission
+from covplan.yamlfile import parse_assignments
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -71,4 +71,6 @@ def command(log: str, relations: str | None, slam_name: str, sets: tuple[str, ..
                 "rpe_trans_rmse_m", "rpe_rot_rmse_deg", "n_scans", "wall_time_s", "realtime_factor"):
         if key in m:
             click.echo(f"  {key}: {m[key]}")
+    for key, value in m.get("slam_stats", {}).items():
+        click.echo(f"  {key}: {value}")
     click.echo(f"outputs in {out_dir}")
