@@ -106,31 +106,49 @@ class Rooms(Decomposer):
 
     def room_cells(self, room: Polygon, context: PlanContext) -> list[Polygon]:
         """Cells partitioning ``room``: cut on its regularised outline (walls smoothed, each
-        obstacle inside by a simplified cover of it), swept on the exact one."""
+        obstacle inside by a simplified cover of it), swept on the exact one. Small obstacles are
+        cut through across the sweeps (``speck_cuts``); those no such cut serves (the pieces would
+        be swept along the cut, past the obstacle) are then decomposed around like large ones."""
+        width = context.coverage_width
+        holes = [Polygon(h) for h in room.interiors]
+        big = [h for h in holes if _extent(h) >= self.speck * width]
+        small = [h for h in holes if _extent(h) < self.speck * width]
+        got = self._cut(room, big, small if self.params.speck_cuts else [], context)
+        if got is None:
+            return [room]
+        cuts, uncut = got
+        if uncut:
+            again = self._cut(room, big + uncut, [h for h in small if h not in uncut], context)
+            if again is not None:
+                cuts = again[0]
+        return exact_cells(room, cuts, self.pocket_depth * width)
+
+    def _cut(self, room: Polygon, obstacles: list[Polygon], specks: list[Polygon], context: PlanContext
+             ) -> tuple[list[Polygon], list[Polygon]] | None:
+        """(cuts of the regularised room around ``obstacles`` and through ``specks``, the specks
+        no cut went through), or None where the room is best left whole."""
         width = context.coverage_width
         tol = self.params.regularise * width
         if tol <= 0:
-            return [room]
+            return None
         outer = regularise(Polygon(room.exterior), tol)
         fine = self.fine_jag * width
-        # obstacles a swath across or more make cuts; specks are left to the sweeps' clipping
-        covers = [shapely.simplify(Polygon(h).buffer(fine, join_style="mitre", mitre_limit=2.0), fine)
-                  for h in room.interiors if _extent(Polygon(h)) >= self.speck * width]
+        covers = [shapely.simplify(h.buffer(fine, join_style="mitre", mitre_limit=2.0), fine) for h in obstacles]
         reg = outer.difference(shapely.union_all(covers)) if covers else outer
         parts = polygon_parts(reg)
         if not parts:
-            return [room]
+            return None
         reg = max(parts, key=lambda q: q.area)
         if reg.area < 0.5 * room.area:
-            return [room]
+            return None
         theta = dominant_direction(reg, min_edge=width)
         cuts = self.best_cuts(reg, theta, context)
         if not cuts:
-            return [room]
-        specks = [Polygon(h) for h in room.interiors if _extent(Polygon(h)) < self.speck * width]
-        if specks and self.params.speck_cuts:
+            return None
+        if specks:
             cuts = [q for c in cuts for q in speck_cuts(c, specks, theta, context)]
-        return exact_cells(room, cuts, self.pocket_depth * width)
+        uncut = [h for h in specks if any(c.contains(h) for c in cuts)]
+        return cuts, uncut
 
     def best_cuts(self, reg: Polygon, theta: float, context: PlanContext) -> list[Polygon] | None:
         """The regularised room whole where it is nearly convex, else the convex cells of a BCD of
@@ -277,10 +295,19 @@ def speck_cuts(cell: Polygon, specks: list[Polygon], theta: float, context: Plan
         nxt = []
         for q in pieces:
             parts = polygon_parts(shapely.ops.split(q, blade)) if q.intersects(blade) else [q]
-            # a cut leaving a strip narrower than a swath is not worth its cell
-            if len(parts) > 1 and min(msa_direction(r)[0] for r in parts) < min_width:
+            # a cut leaving a strip narrower than a swath is not worth its cell, and one leaving a
+            # piece the pattern would sweep along the cut (its lines then pass the obstacle at
+            # less than the inset and are clipped there again) does not help
+            if len(parts) > 1 and (min(msa_direction(r)[0] for r in parts) < min_width
+                                   or any(_turned(msa_direction(r)[1], angle) for r in parts)):
                 nxt.append(q)
             else:
                 nxt.extend(parts)
         pieces = nxt
     return pieces
+
+
+def _turned(a: float, b: float, tol: float = math.radians(20.0)) -> bool:
+    """Are two line directions more than ``tol`` apart (modulo a half turn)?"""
+    d = (a - b) % math.pi
+    return min(d, math.pi - d) > tol
