@@ -77,8 +77,10 @@ def test_cells_partition_and_the_plan_stays_inside(floor) -> None:
     ctx = PlanContext(start=start, spacing=0.5, coverage_width=0.5, seed=0, pattern=pattern, clearance=0.17)
     cells = decomposer.decompose(floor.area, ctx)
     check_partition(floor.area, cells)
-    # few cells: a room near-convex after smoothing its jags is one or two cells, not one per jag
-    assert len(cells) <= 6 * (len(floor.rooms) + 1)
+    # few cells: jags make none (a room near-convex after smoothing them is one or two cells), a
+    # furniture speck a few (a cut through it, or cells around it)
+    specks = len(floor.area.interiors)
+    assert len(cells) <= 3 * (len(floor.rooms) + 1) + 4 * specks
     plan = plan_area(floor.area, start, decomposer=decomposer, pattern=pattern,
                      stitcher=reg.get("stitching", "room_order").cls(),
                      transit=reg.get("transit", "visibility").cls(), spacing=0.5, width=0.5,
@@ -102,7 +104,8 @@ def test_cells_come_room_by_room() -> None:
     for c in cells:
         shares = [c.intersection(r).area for r in [*floor.rooms, floor.corridor]]
         which.append(int(np.argmax(shares)) if max(shares) > 0.5 * c.area else -1)
-    runs = [k for i, k in enumerate(which) if k >= 0 and (i == 0 or which[i - 1] != k)]
+    which = [k for k in which if k >= 0]  # door frames: pieces of no room in particular
+    runs = [k for i, k in enumerate(which) if i == 0 or which[i - 1] != k]
     rooms_only = [k for k in runs if k < len(floor.rooms)]
     assert len(rooms_only) == len(set(rooms_only)), f"a room visited twice: {which}"
 
