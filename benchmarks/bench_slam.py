@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from covplan.mission import parse_assignments
 from covplan.slam_eval import run_slam_eval
+from covplan.yamlfile import parse_assignments
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "slam"

@@ -356,6 +356,9 @@ def run_slam_eval(
         metrics["bag_topics"] = {k: data.params[k] for k in ("scan_topic", "odometry", "odometry_kind")}
     if max_scans is not None:
         metrics["max_scans"] = max_scans
+    stats = getattr(slam, "stats", None)
+    if callable(stats):  # a plugin's own counters (a pose graph's loop closures, ...)
+        metrics["slam_stats"] = stats()
     if out_dir is not None:
         write_slam_outputs(Path(out_dir), traj, slam.occupancy_grid(), metrics, odometry_trajectory(data))
         if reference is not None:
