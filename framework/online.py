@@ -44,6 +44,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from covplan.errors import CovplanError, NothingToCover, RobotFault
+from covplan.frames import IDENTITY, PlanningFrame
 from covplan.geometry import nearest_inside
 from covplan.interfaces import Controller, Robot, Slam
 from covplan.mission import Mission
@@ -87,8 +88,9 @@ class RunResult:
 class TrajectoryWriter:
     """``trajectory.csv``, one row per control period, flushed as it is written."""
 
-    def __init__(self, path: Path | None) -> None:
+    def __init__(self, path: Path | None, frame: PlanningFrame = IDENTITY) -> None:
         self.path = path
+        self.frame = frame  # rows are planning-frame poses; the file is in the caller's frame
         self._f: IO[str] | None = None
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -103,6 +105,9 @@ class TrajectoryWriter:
     def write(self, row: tuple[float, ...]) -> None:
         if self._f is None:
             return
+        if not self.frame.is_identity:
+            xy, th = self.frame.poses_to_output(np.array([row[1:3], row[4:6]]), np.array([row[3], row[6]]))
+            row = (row[0], *xy[0], th[0], *xy[1], th[1], *row[7:])
         digits = (3, 4, 4, 5, 4, 4, 5, 4, 4)
         self._f.write(",".join(self._fmt(v, d) for v, d in zip(row, digits, strict=True)) + "\n")
         self._f.flush()
@@ -130,7 +135,7 @@ def mission_world(mission: Mission, plan: Plan) -> Polygon:
         return plan.area
     from covplan.area import prepare_area
 
-    return prepare_area(mission.robot.world, mission.base_dir).polygon
+    return prepare_area(mission.robot.world, mission.base_dir, frame=plan.frame).polygon
 
 
 class CoverageLoop:
@@ -227,7 +232,7 @@ class CoverageLoop:
         self.slam.reset(self.start, self.mission.seed)
         self._senses, self._pose_at = 0, -1
         self.controller.reset(self.plan.path)
-        self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None)
+        self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None, self.plan.frame)
         self.t0 = self.robot.now()
         self.wall0 = time.perf_counter()
         self._last_correct = -math.inf
@@ -1022,14 +1027,21 @@ class CoverageLoop:
         target = self.coverage._target_area or 1.0
         lines = ["t,covered_ratio,covered_m2"] + [f"{t:.2f},{a / target:.5f},{a:.4f}" for t, a in hist[::step]]
         atomic_write_text(self.out_dir / "coverage.csv", "\n".join(lines) + "\n")
-        atomic_write_json(self.out_dir / "replans.json", self.replans)
+        poses = ("pose", "est", "true", "follow")  # in the caller's frame, as trajectory.csv
+        replans = self.plan.frame.records_to_output(self.replans, poses)
+        atomic_write_json(self.out_dir / "replans.json", replans)
         atomic_write_json(self.out_dir / "events.json", {
-            "replans": self.replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
-            "bumps": self.bump_log, "guard": self.guard_log, "notes": self.notes})
+            "replans": replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
+            "bumps": self.plan.frame.records_to_output(self.bump_log, poses),
+            "guard": self.plan.frame.records_to_output(self.guard_log, poses), "notes": self.notes})
         grid = None
         try:
             grid = self.slam.occupancy_grid()
-            grid.save_ros(self.out_dir / "map.yaml")
+            frame = self.plan.frame
+            moved = frame.origin != (0.0, 0.0) and frame.yaw == 0.0 and frame.unit == 1.0
+            out_grid = dataclasses.replace(  # in the caller's frame, as trajectory.csv
+                grid, origin=tuple(float(v) for v in np.add(grid.origin, frame.origin))) if moved else grid
+            out_grid.save_ros(self.out_dir / "map.yaml")
         except Exception as exc:  # noqa: BLE001 - keep the run without a map
             self.notes.append(f"no SLAM map written: {exc}")
         if self.figures and len(self.rows) > 1:
