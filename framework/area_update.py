@@ -330,3 +330,46 @@ def distance_to_edges(edges: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distance from each of ``points`` (n, 2) to the nearest of ``edges`` (E, 4), metres."""
     p = np.asarray(points, float).reshape(-1, 1, 2)
     return point_segment_distance(p, edges[None, :, :2], edges[None, :, 2:]).min(axis=1)
+
+
+def cell_runs_polygon(mask: np.ndarray, origin: tuple[float, float], resolution: float):
+    """The True cells of ``mask`` (row 0 = lowest y) as a (Multi)Polygon with exactly the cells'
+    edges: every run of True cells in a row is a box and the boxes are merged by a coverage union
+    (they never overlap). Nothing is simplified or dropped: a single occupied cell stays a hole."""
+    m = np.asarray(mask, dtype=bool)
+    if not m.any():
+        return Polygon()
+    pad = np.zeros((m.shape[0], m.shape[1] + 2), dtype=np.int8)
+    pad[:, 1:-1] = m
+    d = np.diff(pad, axis=1)
+    rs, cs = np.nonzero(d == 1)
+    re, ce = np.nonzero(d == -1)  # both in row-major order: the k-th start pairs with the k-th end
+    x0, y0 = origin
+    boxes = shapely.box(x0 + cs * resolution, y0 + rs * resolution,
+                        x0 + ce * resolution, y0 + (rs + 1) * resolution)
+    out = shapely.union_all(boxes, grid_size=resolution / 64)
+    return shapely.simplify(out, 0.0)  # collinear vertices of merged boxes
+
+
+def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None) -> Polygon:
+    """The free cells of ``grid`` as an exact polygon (see :func:`cell_runs_polygon`): occupied
+    and unknown cells are solid, as the planner treats them by default. With ``near``, only the
+    4-connected piece holding it (or the nearest piece): a world a simulator can be put in."""
+    free = grid.states() == FREE
+    if near is not None:
+        labels, n = ndimage.label(free)
+        if n == 0:
+            return Polygon()
+        ix, iy = grid.world_to_cell(np.asarray(near, float))[0]
+        h, w = free.shape
+        lab = int(labels[iy, ix]) if 0 <= iy < h and 0 <= ix < w else 0
+        if lab == 0:
+            # the piece nearest to ``near``: the free cell nearest to it
+            fy, fx = np.nonzero(free)
+            k = int(np.argmin((fx - ix) ** 2 + (fy - iy) ** 2))
+            lab = int(labels[fy[k], fx[k]])
+        free = labels == lab
+    geom = cell_runs_polygon(free, grid.origin, grid.resolution)
+    if near is not None and not isinstance(geom, Polygon):
+        geom = reachable_component(geom, np.asarray(near, float)) or geom
+    return geom

@@ -70,6 +70,12 @@ class RunResult:
     def completed(self) -> bool:
         return self.stop_reason == "finished"
 
+    @property
+    def target_met(self) -> bool:
+        """The run reached its target: the coverage target, or nothing reachable left worth a
+        sweep. False for a run that ended short, on a fault or interrupted."""
+        return bool(self.metrics.get("target_met", False))
+
     def summary(self) -> str:
         m = self.metrics
         parts = [
@@ -80,6 +86,12 @@ class RunResult:
         ]
         if m.get("ate_rmse_m") is not None:
             parts.append(f"ATE {m['ate_rmse_m']:.3f} m")
+        cov = [f"coverage estimated {m.get('coverage_ratio_estimated', float('nan')):.3f}"]
+        if m.get("coverage_ratio_actual") is not None:
+            cov.append(f"true {m['coverage_ratio_actual']:.3f}")
+        if m.get("coverage_ratio_reachable") is not None:
+            cov.append(f"true of the reachable {m['coverage_ratio_reachable']:.3f}")
+        parts.append(", ".join(cov))
         parts.append(f"stop: {self.stop_reason}")
         return "ran " + ", ".join(parts)
 
@@ -124,8 +136,52 @@ def start_pose(plan: Plan) -> Pose2D:
     return Pose2D(float(p0[0]), float(p0[1]), 0.0)
 
 
-def mission_world(mission: Mission, plan: Plan) -> Polygon:
-    """The true world for simulators: ``robot.world`` prepared like an area, else the plan's area."""
+def mission_map(mission: Mission, plan: Plan):
+    """The free space of the mission's map as the robot would know it: a map_server area's free
+    cells exactly (see :func:`mission_world`), else the plan's area."""
+    spec = mission.area
+    if spec.file is not None and Path(spec.file).suffix.lower() in (".yaml", ".yml"):
+        from covplan.area_update import exact_free_space
+        from covplan.grid import OccupancyGrid
+
+        free = exact_free_space(OccupancyGrid.load_ros(mission.resolve_path(spec.file)),
+                                near=np.asarray(plan.start, dtype=float))
+        if isinstance(free, Polygon) and not free.is_empty:
+            return free
+    return plan.area
+
+
+def map_specks(area: Polygon, free) -> Polygon:
+    """The obstacles of the exact map that the plan's area leaves out and that stand free inside
+    it (noise cells, a table leg): islands of ``area`` less ``free`` that touch no wall of the
+    area. Re-plans keep clear of them; the slivers where the simplified outline and the cells
+    differ along the walls are not among them."""
+    from shapely.geometry import MultiPolygon
+
+    if free is area:
+        return Polygon()
+    diff = area.difference(free)
+    parts = [g for g in getattr(diff, "geoms", [diff]) if isinstance(g, Polygon) and g.area > 0]
+    walls = area.boundary
+    islands = [g for g in parts if not g.buffer(1e-6).intersects(walls)]
+    return MultiPolygon(islands) if islands else Polygon()
+
+
+def mission_world(mission: Mission, plan: Plan):
+    """The true world for simulators: ``robot.world``, else the mission's area.
+
+    A map_server map (either of them a ``.yaml`` file) gives its free cells exactly
+    (:func:`covplan.area_update.exact_free_space`: occupied and unknown cells solid, every speck
+    kept, the piece holding the start), not the simplified polygon the planner extracts from it,
+    which drops small obstacles a real robot would hit. Other specs are prepared like an area.
+    """
+    spec = mission.robot.world if mission.robot.world is not None else mission.area
+    if spec.file is not None and Path(spec.file).suffix.lower() in (".yaml", ".yml"):
+        from covplan.area_update import exact_free_space
+        from covplan.grid import OccupancyGrid
+
+        grid = OccupancyGrid.load_ros(mission.resolve_path(spec.file))
+        return exact_free_space(grid, near=np.asarray(plan.start, dtype=float))
     if mission.robot.world is None:
         return plan.area
     from covplan.area import prepare_area
@@ -162,6 +218,12 @@ class CoverageLoop:
     #: leg is skipped
     guard_lookahead = 0.04
     guard_patience = 1.5
+    guard_reach = 1.0
+    #: re-plans bounded by progress: one that is followed by less than ``replan_min_gain`` of
+    #: coverage (ratio of the area) is fruitless; ``replans_without_gain`` fruitless ones in a
+    #: row end the run short ("given up")
+    replan_min_gain = 0.003
+    replans_without_gain = 3
     #: a delta-A shift of a sweep keeps this much beyond the robot radius from the map's walls
     correction_clearance = 0.06
 
@@ -210,6 +272,10 @@ class CoverageLoop:
         self.world = mission_world(self.mission, self.plan)
         self.start = start_pose(self.plan)
         self._configure_robot()
+        # the robot's own world where it has one (extra obstacles of its own): the ground truth
+        robot_world = getattr(self.robot, "world", None)
+        if robot_world is not None and not robot_world.is_empty:
+            self.world = robot_world
 
     def _configure_robot(self) -> None:
         """``configure(world, start, seed)``, plus ``radius=`` (core robot.radius) if it takes it."""
@@ -239,6 +305,7 @@ class CoverageLoop:
         self._progress_at_bump = -math.inf
         self.bump_log: list[dict[str, Any]] = []
         self.guard_log: list[dict[str, Any]] = []
+        self.skip_log: list[dict[str, Any]] = []
         self._guarded_since = -math.inf
         self._guard_progress = -math.inf
         self._begin_online()
@@ -249,7 +316,9 @@ class CoverageLoop:
     def step(self) -> str | None:
         """Command, drive ``dt``, sense, record, check. Returns a stop reason or None."""
         if self.controller.done:
-            return "finished"
+            reason = self.route_done()
+            if reason is not None:
+                return reason
         v, w = self.command()
         self.robot.drive(v, w)
         self.robot.wait(self.online.dt)
@@ -305,7 +374,7 @@ class CoverageLoop:
 
             from covplan.area_update import unmapped_occupied
 
-            occ = unmapped_occupied(grid, self.plan.area, states=states)
+            occ = unmapped_occupied(grid, self.map_free, states=states)
             iy, ix = np.nonzero(occ)
             tree = cKDTree(np.column_stack([ix, iy])) if len(ix) else None
             cached = (states, grid, occ, tree)
@@ -341,17 +410,34 @@ class CoverageLoop:
             return np.array([[pose.x, pose.y],
                              [pose.x + step * math.cos(pose.theta), pose.y + step * math.sin(pose.theta)]])
 
-        if len(self._all_walls):
+        walls = self._walls_near(self.follow_pose())
+        if len(walls):
             from covplan.area_update import distance_to_edges
 
-            here, there = distance_to_edges(self._all_walls, ahead(self.follow_pose()))
+            here, there = distance_to_edges(walls, ahead(self.follow_pose()))
             if there < radius and there < here:
+                self._guard_why = "mapped wall"
                 return True
         dist = self._clearance(ahead(self.follow_pose()))
         if dist is None:
             return False
         here, there = dist
+        self._guard_why = "unmapped obstacle in the SLAM map"
         return bool(there < radius and there < here)
+
+    def _walls_near(self, pose: Pose2D) -> np.ndarray:
+        """The mapped walls within ``guard_reach`` m of ``pose`` (re-selected once the robot has
+        moved half of that): an exact map has thousands of cell edges, the guard needs a few."""
+        here = np.array([pose.x, pose.y])
+        cached = getattr(self, "_near_walls", None)
+        if cached is None or np.hypot(*(cached[0] - here)) > self.guard_reach / 2:
+            from covplan.geometry import point_segment_distance
+
+            w = self._all_walls
+            d = point_segment_distance(here, w[:, :2], w[:, 2:]) if len(w) else np.zeros(0)
+            cached = (here, w[d < self.guard_reach])
+            self._near_walls = cached
+        return cached[1]
 
     def _on_guard(self, now: float) -> None:
         """Forward motion refused; held too long without progress: detour or skip the leg."""
@@ -367,8 +453,9 @@ class CoverageLoop:
         k = self._current_segment()
         kind = self._route[k].kind if 0 <= k < len(self._route) else None
         f = self.follow_pose()
+        why = getattr(self, "_guard_why", "")
         rec: dict[str, Any] = {"t": now - self.t0, "est": [e.x, e.y, e.theta], "follow": [f.x, f.y, f.theta],
-                               "segment": k, "kind": kind}
+                               "segment": k, "kind": kind, "why": why}
         tp = self.robot.true_pose()
         if tp is not None:
             rec["true"] = [tp.x, tp.y, tp.theta]
@@ -378,20 +465,45 @@ class CoverageLoop:
         if kind == "transit" and not again and self._detour(k):
             rec["action"] = "detour"
         else:
-            skip = getattr(self.controller, "skip_leg", None)
-            rec["action"] = "skip leg" if skip is not None else "none"
-            if skip is not None:
-                self.skipped_legs += 1
-                skip()
+            skipped = self._skip_leg(f"guard: {why or 'an obstacle'} within the robot radius ahead")
+            rec["action"] = "skip leg" if skipped else "none"
         self.guard_log.append(rec)
         self.notes.append(f"t={rec['t']:.1f} s: the SLAM map blocks the {kind or 'route'} ahead: {rec['action']}")
+
+    def _reach(self, grid, here: np.ndarray):
+        """The free space the robot can reach from ``here`` as the SLAM map shows it (see
+        :func:`_union_reach`): what re-plans and detours plan in."""
+        return _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius,
+                            mapped=self.map_free, specks=self._map_specks)
+
+    def _skip_leg(self, reason: str) -> bool:
+        """Give up the controller's current leg (when it can) and log what, where and why in
+        ``skip_log``: the leg left undriven goes back to the to-do list as uncovered area, which
+        the next re-plan picks up if it is reachable."""
+        skip = getattr(self.controller, "skip_leg", None)
+        if skip is None:
+            return False
+        e, tp = self.follow_pose(), self.robot.true_pose()
+        k = self._current_segment()
+        leg = np.asarray(getattr(self.controller, "leg_points", np.zeros((0, 2))), float).reshape(-1, 2)
+        rec: dict[str, Any] = {
+            "t": self.robot.now() - self.t0, "reason": reason, "pose": [e.x, e.y, e.theta],
+            "true": [tp.x, tp.y, tp.theta] if tp is not None else None,
+            "segment": k, "kind": self._route[k].kind if 0 <= k < len(self._route) else None,
+            "leg": leg.round(3).tolist(),
+            "leg_m": float(np.linalg.norm(np.diff(leg, axis=0), axis=1).sum()) if len(leg) > 1 else 0.0,
+        }
+        self.skip_log.append(rec)
+        self.skipped_legs += 1
+        skip()
+        return True
 
     def _detour(self, k: int) -> bool:
         """Re-link the current transit from the robot to its end around what the SLAM map shows."""
         grid, _ = self._map()
         e = self.follow_pose()
         here = np.array([e.x, e.y])
-        reach = _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius)
+        reach = self._reach(grid, here)
         seg = self._route[k]
         link = self._transit_link(here, seg.points[-1], reach)
         if link is None:
@@ -485,11 +597,9 @@ class CoverageLoop:
             self._bumps_here = 1
             self._progress_at_bump = progress if progress is not None else -math.inf
         self._recover_until = self.robot.now() + self.recovery_time
-        skip = getattr(self.controller, "skip_leg", None)
-        if skip is not None and self._bumps_here >= self.skip_after_bumps:
-            self.skipped_legs += 1
+        if self._bumps_here >= self.skip_after_bumps and self._skip_leg(
+                f"bumps: {self._bumps_here} without progress"):
             self.notes.append(f"t={self.robot.now():.1f} s: skipped an unreachable leg after {self._bumps_here} bumps")
-            skip()
             self._bumps_here = 0
             self._progress_at_bump = getattr(self.controller, "progress", -math.inf)
         self._recover_turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)
@@ -498,17 +608,87 @@ class CoverageLoop:
 
     def stop_reason(self) -> str | None:
         if self.controller.done:
-            return "finished"
+            return None  # the next step decides (route_done): re-plan what is left, or end
         if self.online.coverage_target < 1.0 and self.coverage.ratio >= self.online.coverage_target:
+            self.outcome = {"run_outcome": "target met", "target_met": True}
             return f"coverage target ({self.online.coverage_target:g})"
         elapsed = self.robot.now() - self.t0
         if elapsed >= self.online.max_duration:
-            return f"time budget ({self.online.max_duration:g} s)"
+            return self._short(f"time budget ({self.online.max_duration:g} s)", "given up")
         if self.online.max_distance is not None and self.driven_length() >= self.online.max_distance:
-            return f"distance budget ({self.online.max_distance:g} m)"
+            return self._short(f"distance budget ({self.online.max_distance:g} m)", "given up")
         if self._bumps_here >= self.max_bumps_without_progress:
-            return f"stuck ({self._bumps_here} bumps without progress)"
+            return self._short(f"stuck ({self._bumps_here} bumps without progress)", "blocked")
         return None
+
+    def route_done(self) -> str | None:
+        """The route is driven: re-plan over what is left to cover from here (the legs skipped on
+        the way are part of it), or end the run with an honest reason. None: a new route."""
+        if self.online.coverage_target < 1.0 and self.coverage.ratio >= self.online.coverage_target:
+            self.outcome = {"run_outcome": "target met", "target_met": True}
+            return f"coverage target ({self.online.coverage_target:g})"
+        left = self.left_to_cover()
+        if not left["left_m2"]:
+            self.outcome = {"run_outcome": "target met", "target_met": True, **left}
+            return "finished"
+        if not self.online.replan:
+            return self._short("finished short", "given up", "re-planning is off")
+        if not self.replan_budget_left():
+            return self._short("finished short", "given up",
+                               f"{self._stalled_replans} re-plans in a row without coverage gain"
+                               if self._stalled_replans >= self.replans_without_gain
+                               else f"{self._fruitless_replans} re-plans without coverage gain (max_replans)")
+        self.replan(f"route driven with {left['left_m2']:.2f} m^2 in {left['pieces_left']} piece(s) left",
+                    force=True)
+        outcome = self.last_replan_outcome
+        if outcome == "planned" and not self.controller.done:
+            return None
+        if outcome == "nothing left":
+            self.outcome = {"run_outcome": "target met", "target_met": True, **left,
+                            "note": "what is left is no cell worth a sweep"}
+            return "finished"
+        why = "; ".join(self.replans[-1].get("failures", [])[:1]) if self.replans else ""
+        return self._short("finished short", "blocked", f"no route to what is left ({why or outcome})")
+
+    def left_to_cover(self) -> dict[str, Any]:
+        """What the estimated coverage leaves: pieces of the free space the robot can reach at
+        least a swath squared (after an opening by a quarter swath, so slivers along covered
+        edges do not count), and what lies beyond that space (``unreachable_m2``)."""
+        width = self.mission.robot.coverage_width
+        covered = self.coverage.covered_polygon()
+        e = self.follow_pose()
+        try:
+            grid, _ = self._map()
+            reach = self._reach(grid, np.array([e.x, e.y]))
+        except Exception:  # noqa: BLE001 - a failed geometry must not lose the run's end
+            reach = self.plan.area
+
+        def pieces(region) -> list:
+            if not covered.is_empty:
+                region = region.difference(covered)
+            region = region.buffer(-width / 4).buffer(width / 4)
+            return [g for g in getattr(region, "geoms", [region]) if isinstance(g, Polygon) and g.area >= width * width]
+
+        inside = pieces(reach)
+        beyond = pieces(self.plan.area.difference(reach.buffer(1e-6)))
+        return {"left_m2": float(sum(g.area for g in inside)), "pieces_left": len(inside),
+                "unreachable_m2": float(sum(g.area for g in beyond)),
+                "skipped_legs": self.skipped_legs}
+
+    def _short(self, head: str, why: str, detail: str = "") -> str:
+        """A stop reason for a run that ended short of its target, naming what is left and why
+        (``why``: "unreachable", "blocked" or "given up")."""
+        try:
+            left = self.left_to_cover()
+        except Exception:  # noqa: BLE001
+            left = {"left_m2": math.nan, "pieces_left": 0, "unreachable_m2": math.nan}
+        parts = [f"{left['left_m2']:.2f} m^2 in {left['pieces_left']} piece(s) left, {why}"]
+        if detail:
+            parts[0] += f" ({detail})"
+        if left.get("unreachable_m2", 0) and left["unreachable_m2"] >= 0.01:
+            parts.append(f"{left['unreachable_m2']:.2f} m^2 unreachable (beyond passages the robot cannot pass or blocked)")
+        self.outcome = {"run_outcome": "short", "target_met": False, "short_why": why, **left}
+        return f"{head}: " + "; ".join(parts)
 
     # ----- recording ---------------------------------------------------------------------
 
@@ -554,6 +734,14 @@ class CoverageLoop:
             "run_completed": reason == "finished",
             "stop_reason": reason,
         }
+        outcome = dict(getattr(self, "outcome", {}) or {})
+        if reason.startswith("robot fault"):
+            outcome = {"run_outcome": "robot fault", "target_met": False}
+        elif reason == "interrupted":
+            outcome = {"run_outcome": "interrupted", "target_met": False}
+        elif not outcome:
+            outcome = {"run_outcome": "short", "target_met": False}
+        m.update(outcome)
         length = getattr(self.controller, "length", None)
         progress = getattr(self.controller, "progress", None)
         if length and progress is not None:
@@ -602,7 +790,8 @@ class CoverageLoop:
         _draw_polygon(ax, self.plan.area, label="area")
         world = getattr(self, "world", None)
         if world is not None and not world.equals(self.plan.area):
-            _draw_polygon(ax, world, face="none", edge="#b22222", lw=1.0, label="true world")
+            for k, g in enumerate(getattr(world, "geoms", [world])):
+                _draw_polygon(ax, g, face="none", edge="#b22222", lw=0.6, label="true world" if k == 0 else None)
         p = self.plan.path
         ax.plot(p[:, 0], p[:, 1], color="#888888", lw=0.8, label="planned")
         tr = self.trajectory()
@@ -633,8 +822,14 @@ class CoverageLoop:
         self._prev_est = np.array([self.start.x, self.start.y])
         from covplan.area_update import map_edges
 
-        self._walls = map_edges(self.plan.area, min_length=0.6)
-        self._all_walls = map_edges(self.plan.area)
+        # the map as it is: a map_server area's exact cell edges (the plan's polygon is simplified
+        # and drops small obstacles, so a wall can stand a tenth of a metre inside it)
+        self.map_free = mission_map(self.mission, self.plan)
+        self._walls = map_edges(self.map_free, min_length=0.6)
+        if not len(self._walls):
+            self._walls = map_edges(self.plan.area, min_length=0.6)
+        self._all_walls = map_edges(self.map_free)
+        self._map_specks = map_specks(self.plan.area, self.map_free)
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._wall_normals: np.ndarray | None = None
@@ -644,6 +839,11 @@ class CoverageLoop:
             self._append_return()
             self.controller.reset(self._route_path)
         self._stalled_replans = 0
+        self._fruitless_replans = 0
+        self._ratio_at_replan = 0.0
+        self._reach_planned = self.plan.area
+        self.last_replan_outcome = ""
+        self.outcome: dict[str, Any] = {}
 
     def _set_route(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
         """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
@@ -842,9 +1042,21 @@ class CoverageLoop:
         self._e_area_last = upd.e_area
         # E_area measured against the map the current route was planned on: a discrepancy
         # already planned around (at the last re-plan) does not trigger again
-        if upd.e_area - base > self.epsilon and self.replan(
-            f"area error {upd.e_area:.2f} m^2 (+{upd.e_area - base:.2f} since the last plan) > epsilon {self.epsilon:.2f} m^2",
-            extra=upd.as_dict(),
+        if upd.e_area - base <= self.epsilon:
+            return
+        # a real map's walls are noisy: E_area grows with every wiggle the SLAM boundary has and
+        # the map's outline has not. Re-plan only when the space the robot can reach shrank
+        # (an obstacle, a closed door) by more than epsilon since the route was planned
+        reach = self._reach(grid, np.array([e.x, e.y]))
+        lost = float(self._reach_planned.difference(reach).area)
+        rec["reach_lost_m2"] = lost
+        if lost <= self.epsilon:
+            rec["action"] = "no re-plan: the reachable free space is unchanged"
+            return
+        if self.replan(
+            f"area error {upd.e_area:.2f} m^2 (+{upd.e_area - base:.2f} since the last plan) > epsilon {self.epsilon:.2f} m^2, "
+            f"{lost:.2f} m^2 of free space lost",
+            extra={**upd.as_dict(), "reach_lost_m2": lost},
         ):
             self._e_area_base = upd.e_area
 
@@ -876,19 +1088,45 @@ class CoverageLoop:
         hit[ok] = occ[c[..., 1][ok], c[..., 0][ok]]
         return int(hit.sum(axis=0).max()) >= 2
 
-    def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False) -> bool:
+    def replan_budget_left(self) -> bool:
+        """Re-plans are bounded by progress, not by their number: ``online.max_replans`` counts
+        only the re-plans after which the coverage did not grow by ``replan_min_gain`` (of the
+        area) before the next one, and ``replans_without_gain`` such re-plans in a row give up."""
+        return (self.online.replan and self._fruitless_replans < self.online.max_replans
+                and self._stalled_replans < self.replans_without_gain)
+
+    def _count_replan_gain(self) -> None:
+        """Before a re-plan: did the coverage grow since the previous one?"""
+        ratio = self.coverage.ratio
+        if self.replans and ratio - self._ratio_at_replan < self.replan_min_gain:
+            self._fruitless_replans += 1
+            self._stalled_replans += 1
+        else:
+            self._stalled_replans = 0
+        self._fruitless_replans = 0
+        self._ratio_at_replan = 0.0
+        self._reach_planned = self.plan.area
+        self.last_replan_outcome = ""
+        self.outcome: dict[str, Any] = {}
+        self._ratio_at_replan = ratio
+
+    def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False,
+               force: bool = False) -> bool:
         """Re-plan what is left to cover and can be reached, from the current pose.
 
         ``urgent`` (a blocked path) waits one second after the previous re-plan, not
-        ``replan_min_interval``.
+        ``replan_min_interval``; ``force`` (the route is driven) does not wait. Sets
+        ``last_replan_outcome``: "planned", "nothing left", "failed" or "refused".
         """
         now = self.robot.now()
-        if not self.online.replan or len(self.replans) >= self.online.max_replans:
+        self.last_replan_outcome = "refused"
+        if not self.replan_budget_left():
             return False
-        wait = 1.0 if urgent and not self._last_replan_failed else self.online.replan_min_interval
+        wait = 0.0 if force else (1.0 if urgent and not self._last_replan_failed else self.online.replan_min_interval)
         if now - self._last_replan < wait:
             return False
         self._last_replan = now
+        self._count_replan_gain()
         from covplan.planner import instantiate, plan_area
 
         e = self.follow_pose()  # the mission frame the route is in
@@ -900,7 +1138,7 @@ class CoverageLoop:
         width = self.mission.robot.coverage_width
         # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
         covered = self.coverage.covered_polygon()
-        reach = _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius)
+        reach = self._reach(grid, here)
         left = reach.difference(covered) if not covered.is_empty else reach
         reg = self._registry()
         segments: list[Segment] = []
@@ -929,7 +1167,7 @@ class CoverageLoop:
             segments.extend(sub.segments)
             planned = len(sub.cells)
         except NothingToCover:
-            pass  # all covered: the route ends here (an empty route finishes the run)
+            self.last_replan_outcome = "nothing left"  # an empty route finishes the run
         except CovplanError as exc:
             failed.append(str(exc))
         pieces = [g for g in getattr(left, "geoms", [left]) if g.area >= width * width]
@@ -947,14 +1185,21 @@ class CoverageLoop:
         }
         if failed:
             record["failures"] = failed[:5]
-        if failed and len(self._route_path):
+        self._reach_planned = reach
+        if failed:
+            self.last_replan_outcome = "failed"
+        elif segments:
+            self.last_replan_outcome = "planned"
+        if failed and len(self._route_path) and not self.controller.done:
             # no new route: keep driving the current one rather than stop with area left to cover
             record["action"] = "kept the current route"
             self._last_replan_failed = True
             self.replans.append(record)
             self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}) failed ({failed[0]}): kept the current route")
             return False
-        self._last_replan_failed = False
+        self._last_replan_failed = bool(failed)
+        record["action"] = {"planned": "new route", "nothing left": "nothing left to cover",
+                            "failed": "no route"}.get(self.last_replan_outcome, "")
         self.replans.append(record)
         self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
         if self.online.return_to_start:
@@ -1000,6 +1245,12 @@ class CoverageLoop:
             m["coverage_ratio_actual"] = inside / reach.area
             driven = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
             m["overlap_ratio_actual"] = max(0.0, driven * width - sw.area) / reach.area
+            coverable = coverable_area(world, np.array([self.start.x, self.start.y]),
+                                       self.mission.robot.radius, width)
+            if coverable is not None and coverable.area > 0:
+                m["coverable_area_m2"] = coverable.area
+                m["coverage_ratio_reachable"] = min(1.0, sw.intersection(coverable).area / coverable.area)
+        m.update(footprint_contacts(world, xy, self.mission.robot.radius))
         home = np.array([self.start.x, self.start.y])
         if np.linalg.norm(tr[-1, 1:3] - home) < 1.0:
             m["loop_closure_error_m"] = float(np.hypot(tr[-1, 1] - tr[-1, 4], tr[-1, 2] - tr[-1, 5]))
@@ -1020,7 +1271,7 @@ class CoverageLoop:
         atomic_write_json(self.out_dir / "replans.json", self.replans)
         atomic_write_json(self.out_dir / "events.json", {
             "replans": self.replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
-            "bumps": self.bump_log, "guard": self.guard_log, "notes": self.notes})
+            "bumps": self.bump_log, "guard": self.guard_log, "skips": self.skip_log, "notes": self.notes})
         grid = None
         try:
             grid = self.slam.occupancy_grid()
@@ -1031,6 +1282,7 @@ class CoverageLoop:
             try:
                 self.draw_map(self.out_dir / "figures" / "trajectories.png", grid)
                 self.draw_coverage(self.out_dir / "figures" / "coverage.png")
+                self.draw_events(self.out_dir / "figures" / "events.png")
             except Exception as exc:  # noqa: BLE001 - a figure must not lose a run
                 self.notes.append(f"online figures not drawn: {exc}")
 
@@ -1069,6 +1321,50 @@ class CoverageLoop:
         ax.set_ylabel("covered ratio")
         ax.set_ylim(0, 1.02)
         ax.legend(loc="lower right", fontsize=8)
+        save_figure(fig, path)
+
+    def draw_events(self, path: Path) -> None:
+        """What the loop did and where: the skipped legs (numbered) and the re-plans over the
+        map with the true trajectory, and a timeline of the coverage with every re-plan, skip,
+        guard stop and bump."""
+        import matplotlib
+
+        matplotlib.use("Agg", force=True)
+        import matplotlib.pyplot as plt
+
+        from covplan.figures import _draw_polygon, save_figure
+
+        fig, (ax, tl) = plt.subplots(1, 2, figsize=(14, 6), dpi=100, gridspec_kw={"width_ratios": [3, 2]})
+        ax.set_aspect("equal")
+        ax.set_title(f"{self.mission.name}: skipped legs (red) and re-plans (x)")
+        _draw_polygon(ax, self.plan.area, lw=0.6)
+        tr = self.trajectory()
+        if np.isfinite(tr[:, 1]).all():
+            ax.plot(tr[:, 1], tr[:, 2], color="#1f77b4", lw=0.5, alpha=0.7, label="driven (true)")
+        for i, sk in enumerate(self.skip_log):
+            leg = np.asarray(sk["leg"], float).reshape(-1, 2)
+            if len(leg) > 1:
+                ax.plot(leg[:, 0], leg[:, 1], color="#d62728", lw=2.0, label="skipped" if i == 0 else None)
+            ax.annotate(str(i + 1), sk["pose"][:2], fontsize=6, color="#d62728")
+        for i, r in enumerate(self.replans):
+            ax.plot(r["pose"][0], r["pose"][1], "kx", ms=7, label="re-plan" if i == 0 else None)
+        ax.legend(loc="upper right", fontsize=7)
+        tl.set_title("timeline")
+        hist = np.asarray(self.coverage.history) if self.coverage.history else np.zeros((0, 2))
+        target = self.coverage._target_area or 1.0
+        if len(hist):
+            tl.plot(hist[:, 0], hist[:, 1] / target, lw=1.2, label="A_cov / A (estimated)")
+        for i, r in enumerate(self.replans):
+            tl.axvline(r["t"], color="k", lw=0.8, ls=":", label="re-plan" if i == 0 else None)
+        rows = [("skips", self.skip_log, "#d62728", 0.06), ("guard stops", self.guard_log, "#7f7f7f", 0.03),
+                ("bumps", self.bump_log, "#000000", 0.0)]
+        for name, log, colour, y in rows:
+            if log:
+                tl.plot([g["t"] for g in log], [y] * len(log), "|", color=colour, ms=10, label=name)
+        tl.set_xlabel("t [s]")
+        tl.set_ylabel("covered ratio")
+        tl.set_ylim(-0.02, 1.02)
+        tl.legend(loc="lower right", fontsize=7)
         save_figure(fig, path)
 
     # ----- the whole run -----------------------------------------------------------------
@@ -1122,33 +1418,79 @@ def shapely_line(a: np.ndarray, b: np.ndarray):
     return LineString([a, b])
 
 
-def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: float | None = None):
+def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: float | None = None,
+                 mapped=None, specks=None):
     """The free space the robot can reach: the mission area less the obstacles the map does not
-    know (``margin`` kept from them), the piece holding the robot.
+    know (``margin`` kept from them) and less ``specks`` (the map's own small obstacles the area
+    leaves out, kept ``margin`` from too), the piece holding the robot.
 
-    Unmapped obstacles are first grown by the band that hides the map's own walls as well, so that
-    a closed door (an obstacle between two mapped walls) really closes its gap; the free space is
-    then grown back by that band, which leaves ``margin`` around the obstacles.
+    Unmapped obstacles (occupied cells not explained by ``mapped``, default the area) are first
+    grown by the band that hides the map's own walls as well, so that a closed door (an obstacle
+    between two mapped walls) really closes its gap; the free space is then grown back by that
+    band, which leaves ``margin`` around the obstacles.
     """
     from covplan.area_update import observed_obstacles, reachable_component
 
-    if grid is None:
+    if grid is None and (specks is None or specks.is_empty):
         return area
-    band = 3 * grid.resolution
-    obstacles = observed_obstacles(grid, band + margin, area)
-    if obstacles.is_empty:
+    band = 3 * grid.resolution if grid is not None else 0.0
+    obstacles = observed_obstacles(grid, band + margin, area if mapped is None else mapped) \
+        if grid is not None else Polygon()
+    if obstacles.is_empty and (specks is None or specks.is_empty):
         return area
-    free = area.difference(obstacles)
+    free = area.difference(obstacles) if not obstacles.is_empty else area
+    if specks is not None and not specks.is_empty:
+        free = free.difference(specks.buffer(margin, quad_segs=2))
     piece = reachable_component(free, here)
     if piece is None:
         return area
-    grown = piece.buffer(band, join_style="mitre").intersection(area)
+    grown = piece.buffer(band, join_style="mitre").intersection(area) if band > 0 else piece
+    if specks is not None and not specks.is_empty:
+        grown = grown.difference(specks.buffer(margin, quad_segs=2))
     grown = reachable_component(grown, here) or piece
     # open by the robot radius: spikes into a doorway the obstacle half closes, narrower than the
     # robot, are no free space to plan in (they made the re-planned cells slivers swept diagonally)
     r = 0.17 if radius is None else radius
     opened = grown.buffer(-r, join_style="mitre").buffer(r, join_style="mitre").intersection(grown)
     return (reachable_component(opened, here) or grown) if not opened.is_empty else grown
+
+
+def coverable_area(world, start: np.ndarray, radius: float, width: float):
+    """What a robot of ``radius`` with a ``width`` swath can cover from ``start``: the positions
+    its centre can reach (the world shrunk by the radius, the piece holding the start, or the
+    nearest one) grown by half the swath, within the world. The honest denominator of a true
+    coverage ratio on a floor with passages narrower than the robot."""
+    from covplan.area_update import reachable_component
+
+    centres = world.buffer(-radius, quad_segs=4)
+    piece = reachable_component(centres, start) if not centres.is_empty else None
+    if piece is None:
+        return None
+    return piece.buffer(width / 2, quad_segs=4).intersection(world)
+
+
+def footprint_contacts(world, xy: np.ndarray, radius: float) -> dict[str, Any]:
+    """Ground-truth safety of a driven path: ``true_pose_in_obstacle`` counts the poses whose
+    centre lies outside the free space, ``min_wall_clearance_m`` is the least distance between
+    the footprint (a disc of ``radius``) and an edge of the world (negative: overlapping it)."""
+    import shapely
+
+    if world is None or world.is_empty or not len(xy):
+        return {}
+    pts = shapely.points(xy)
+    inside = shapely.covers(world, pts)
+    rings = [r for g in getattr(world, "geoms", [world]) for r in (g.exterior, *g.interiors)]
+    segs = []
+    for r in rings:
+        c = np.asarray(r.coords)[:, :2]
+        segs.append(np.column_stack((c[:-1], c[1:])))
+    e = np.vstack(segs)
+    tree = shapely.STRtree(shapely.linestrings(e.reshape(-1, 2, 2)))
+    idx, dist = tree.query_nearest(pts, return_distance=True, all_matches=False)
+    d = np.full(len(xy), np.inf)
+    d[idx[0]] = dist
+    clearance = np.where(inside, d, -d) - radius
+    return {"true_pose_in_obstacle": int((~inside).sum()), "min_wall_clearance_m": float(clearance.min())}
 
 
 def _span_projector(normals: list[np.ndarray]) -> np.ndarray:

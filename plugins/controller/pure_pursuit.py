@@ -98,6 +98,17 @@ class PurePursuit(Controller):
         return max(float(self._s_cum[self._leg_range()[1]]) - self._s, 0.0)
 
     @property
+    def leg_points(self) -> np.ndarray:
+        """The current leg's vertices from the progress on (the first one where the robot has
+        got to along it), (n, 2); empty when done."""
+        if self._done or not self._legs:
+            return np.zeros((0, 2))
+        i0, i1 = self._leg_range()
+        k = int(np.clip(np.searchsorted(self._s_cum, self._s, side="right") - 1, i0, i1 - 1))
+        here = self.path[k] + (self._s - self._s_cum[k]) * self._seg_dir[k]
+        return np.vstack([here.reshape(1, 2), self.path[k + 1:i1 + 1]])
+
+    @property
     def cross_track_error(self) -> float:
         """Distance from the last pose to the path near the current progress, metres."""
         return self._cte

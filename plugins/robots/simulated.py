@@ -21,7 +21,12 @@
 * Collisions: the footprint is a disc of radius ``radius``; a step that would bring the disc's
   centre closer than ``radius`` to a world edge (and closer than it already is) is refused: the
   robot stops like a bumped Create 2 (wheel speeds zeroed until the next :meth:`drive`), the
-  bumper on the contact side reads pressed and ``collisions`` counts the contact.
+  bumper on the contact side reads pressed and ``collisions`` counts the contact. The edges near
+  the robot come from a bucket index (:class:`EdgeIndex`), so a world of tens of thousands of
+  edges (an occupancy grid's exact cell edges) costs no more per step than a box.
+* World: the polygon the loop gives (``configure``), less the ``obstacles`` option's polygons:
+  things in the world the mission's map does not know (furniture moved). ``world`` is the
+  result, for the caller's ground-truth metrics.
 
 The footprint radius comes from the mission's core ``robot.radius``: the online loop passes it
 as ``configure(..., radius=...)``; the ``radius`` option overrides it when set.
@@ -63,13 +68,34 @@ class SimulatedParams(Options):
     scan_rate: float = Field(10.0, gt=0, description="scans per second")
     lidar: bool = Field(True, description="simulate the LiDAR at all")
     battery_life: float = Field(7200.0, gt=0, description="seconds from full to empty")
+    obstacles: list[list[tuple[float, float]]] = Field(
+        default_factory=list,
+        description="extra obstacles in the true world (polygon rings, metres) that the map does not show",
+    )
 
 
-def world_edges(world: Polygon | None) -> np.ndarray:
-    """Every edge of the polygon's rings as an (E, 4) array (ax, ay, bx, by)."""
-    if world is None:
+def with_obstacles(world: Polygon | None, obstacles: list[list[tuple[float, float]]]) -> Polygon | None:
+    """``world`` less the ``obstacles`` rings; an obstacle that cuts the world in two leaves a
+    MultiPolygon (every piece is kept: the robot is in one of them)."""
+    if world is None or not obstacles:
+        return world
+    from shapely.geometry import Polygon as _P
+
+    cut = world
+    for ring in obstacles:
+        ob = _P(ring)
+        if not ob.is_valid or ob.area <= 0:
+            raise ValueError(f"obstacle {ring[:3]}...: not a valid polygon ring")
+        cut = cut.difference(ob)
+    return cut
+
+
+def world_edges(world) -> np.ndarray:
+    """Every edge of the (multi)polygon's rings as an (E, 4) array (ax, ay, bx, by)."""
+    if world is None or world.is_empty:
         return np.zeros((0, 4))
-    rings = [world.exterior, *world.interiors]
+    polys = getattr(world, "geoms", [world])
+    rings = [r for g in polys for r in (g.exterior, *g.interiors)]
     parts = []
     for ring in rings:
         c = np.asarray(ring.coords, dtype=float)[:, :2]
@@ -160,6 +186,37 @@ def ray_cast(
     return out
 
 
+class EdgeIndex:
+    """Edges bucketed on a square grid of ``cell`` metres: each edge is listed in every bucket
+    its bounding box grown by ``reach`` touches, so the edges within ``reach`` of a point are all
+    in the point's own bucket. :meth:`distance` is exact up to ``reach`` and says ``reach``
+    beyond it (enough for a clearance check that only needs to know "farther than this")."""
+
+    def __init__(self, edges: np.ndarray, reach: float = 1.0, cell: float = 1.0) -> None:
+        self.edges, self.reach, self.cell = edges, float(reach), float(cell)
+        self._buckets: dict[tuple[int, int], np.ndarray] = {}
+        if not len(edges):
+            return
+        lo = np.floor((np.minimum(edges[:, :2], edges[:, 2:]) - reach) / cell).astype(int)
+        hi = np.floor((np.maximum(edges[:, :2], edges[:, 2:]) + reach) / cell).astype(int)
+        lists: dict[tuple[int, int], list[int]] = {}
+        for k in range(len(edges)):
+            for i in range(lo[k, 0], hi[k, 0] + 1):
+                for j in range(lo[k, 1], hi[k, 1] + 1):
+                    lists.setdefault((i, j), []).append(k)
+        self._buckets = {key: np.asarray(v) for key, v in lists.items()}
+
+    def near(self, x: float, y: float) -> np.ndarray:
+        """The edges (rows of ``edges``) that may lie within ``reach`` of (x, y)."""
+        idx = self._buckets.get((math.floor(x / self.cell), math.floor(y / self.cell)))
+        return self.edges[idx] if idx is not None else self.edges[:0]
+
+    def distance(self, x: float, y: float) -> float:
+        """min(distance to the nearest edge, ``reach``)."""
+        e = self.near(x, y)
+        return min(distance_to_edges(e, x, y), self.reach) if len(e) else self.reach
+
+
 def distance_to_edges(edges: np.ndarray, x: float, y: float) -> float:
     """The distance from (x, y) to the nearest edge (inf without edges)."""
     if len(edges) == 0:
@@ -221,7 +278,9 @@ class SimulatedRobot(Robot):
         super().configure(world, start, seed)
         p = self.params
         self.radius = p.radius if p.radius is not None else (radius if radius is not None else CREATE2_RADIUS)
-        self._edges = world_edges(world)
+        self.world = with_obstacles(world, p.obstacles)
+        self._edges = world_edges(self.world)
+        self._index = EdgeIndex(self._edges, reach=max(1.0, 2 * self.radius + 0.2))
         ss = np.random.SeedSequence(int(seed))
         odo_ss, lidar_ss = ss.spawn(2)
         self._odo_rng = np.random.default_rng(odo_ss)
@@ -294,11 +353,11 @@ class SimulatedRobot(Robot):
             if moved > 0.0 and len(self._edges):
                 self._free -= moved
                 if self._free <= 0.0:  # possibly near a wall: measure (else nothing can be hit)
-                    d_new = distance_to_edges(self._edges, nx, ny)
-                    if d_new < self.radius and d_new < distance_to_edges(self._edges, x, y):
+                    d_new = self._index.distance(nx, ny)
+                    if d_new < self.radius and d_new < self._index.distance(x, y):
                         self._collide(x, y, th)
                         nx, ny, nth = x, y, th  # blocked: stays put, wheels stopped
-                        d_new = distance_to_edges(self._edges, x, y)
+                        d_new = self._index.distance(x, y)
                     elif d_new > self.radius + 1e-3:
                         self._in_contact = False
                         self._bump_side = (False, False)
@@ -317,7 +376,8 @@ class SimulatedRobot(Robot):
         if not self._in_contact:
             self.collisions += 1
         self._in_contact = True
-        q = nearest_edge_point(self._edges, x, y)
+        near = self._index.near(x, y)
+        q = nearest_edge_point(near if len(near) else self._edges, x, y)
         rel = float(wrap_angle(math.atan2(q[1] - y, q[0] - x) - th))
         self._bump_side = (rel >= -0.2, rel <= 0.2)  # (left, right); both near the front
 
