@@ -136,6 +136,7 @@ def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offlin
     for note in p.notes:
         click.echo(f"note: {note}")
     click.echo(f"planned {m.name}: {_summary(p)}")
+    result = None
     if not offline_only:
         try:
             from covplan.online import run_online
@@ -146,6 +147,9 @@ def run(mission: str, out: str | None, no_figures: bool, no_report: bool, offlin
             click.echo(result.summary())
     click.echo(f"outputs in {out_dir} ({time.perf_counter() - t0:.1f} s)")
     _report(out_dir, not no_report)
+    if result is not None and not getattr(result, "target_met", True):
+        click.echo(f"the run ended short of its target: {result.stop_reason}", err=True)
+        sys.exit(4)
 
 
 @cli.command()

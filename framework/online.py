@@ -1434,19 +1434,23 @@ def _union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: f
     if grid is None and (specks is None or specks.is_empty):
         return area
     band = 3 * grid.resolution if grid is not None else 0.0
-    obstacles = observed_obstacles(grid, band + margin, area if mapped is None else mapped) \
-        if grid is not None else Polygon()
-    if obstacles.is_empty and (specks is None or specks.is_empty):
+    near = Polygon()
+    if grid is not None:
+        near = observed_obstacles(grid, margin, area if mapped is None else mapped)
+    if near.is_empty and (specks is None or specks.is_empty):
         return area
-    free = area.difference(obstacles) if not obstacles.is_empty else area
+    keep_off = near
     if specks is not None and not specks.is_empty:
-        free = free.difference(specks.buffer(margin, quad_segs=2))
+        keep_off = specks.buffer(margin, quad_segs=2) if near.is_empty else near.union(specks.buffer(margin, quad_segs=2))
+    # the band hides an obstacle's cells next to a mapped wall: grown by it there only, the
+    # obstacle closes its gap to the wall; in the open it keeps just ``margin``
+    closing = near.buffer(band, quad_segs=2).intersection(area.boundary.buffer(2 * band + margin, quad_segs=2)) \
+        if not near.is_empty else Polygon()
+    free = area.difference(keep_off.union(closing) if not closing.is_empty else keep_off)
     piece = reachable_component(free, here)
     if piece is None:
         return area
-    grown = piece.buffer(band, join_style="mitre").intersection(area) if band > 0 else piece
-    if specks is not None and not specks.is_empty:
-        grown = grown.difference(specks.buffer(margin, quad_segs=2))
+    grown = piece.buffer(band, join_style="mitre").intersection(area).difference(keep_off) if band > 0 else piece
     grown = reachable_component(grown, here) or piece
     # open by the robot radius: spikes into a doorway the obstacle half closes, narrower than the
     # robot, are no free space to plan in (they made the re-planned cells slivers swept diagonally)

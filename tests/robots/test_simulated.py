@@ -194,3 +194,69 @@ def test_read_scan_gives_newest_once():
         assert s is not None and s.t == pytest.approx(0.3)
         assert r.read_scan() is None
         assert len(s.ranges) == 400 and s.max_range == 6.0
+
+
+# ----- real floors as worlds: exact cell edges, extra obstacles, the edge index ---------------
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_cell_runs_polygon_is_exactly_the_cells(seed):
+    """Random masks (specks, diagonal pinches, one-cell holes): the polygon's area is the cells'
+    and every cell centre is inside it exactly when its cell is True."""
+    from covplan.area_update import cell_runs_polygon
+
+    rng = np.random.default_rng(seed)
+    mask = rng.random((17, 23)) < rng.uniform(0.3, 0.9)
+    res, origin = 0.05, (-1.3, 2.1)
+    poly = cell_runs_polygon(mask, origin, res)
+    assert poly.area == pytest.approx(mask.sum() * res * res, rel=1e-9)
+    iy, ix = np.mgrid[0:mask.shape[0], 0:mask.shape[1]]
+    import shapely
+
+    inside = shapely.contains_xy(poly, origin[0] + (ix + 0.5) * res, origin[1] + (iy + 0.5) * res)
+    assert np.array_equal(inside, mask)
+
+
+def test_exact_free_space_keeps_a_one_cell_obstacle(tmp_path):
+    """A map_server map with one occupied cell in a free room: the world has it as a hole (the
+    planner's polygon drops it as a speck), and the LiDAR sees it."""
+    from covplan.area_update import exact_free_space
+    from covplan.grid import OccupancyGrid
+
+    lo = np.full((40, 60), -5.0)  # free
+    lo[[0, -1], :] = lo[:, [0, -1]] = 5.0  # walls
+    lo[20, 30] = 5.0  # the speck
+    grid = OccupancyGrid(lo, 0.05, (0.0, 0.0))
+    world = exact_free_space(grid, near=np.array([0.5, 0.5]))
+    assert len(world.interiors) == 1 and world.area == pytest.approx((38 * 58 - 1) * 0.0025)
+    r = _robot(world, Pose2D(0.8, 1.025, 0.0), range_sigma=0.0, dropout=0.0)
+    scan = r.scan_at(np.array([0.8, 1.025, 0.0]))
+    ahead = scan.ranges[np.argmin(np.abs(scan.angles))]
+    assert ahead == pytest.approx(1.5 - 0.8, abs=1e-6)  # the speck's near face, x = 1.5
+
+
+def test_extra_obstacles_are_in_the_world_and_stop_the_robot():
+    room = box(0, 0, 6, 4)
+    r = _robot(room, Pose2D(1.0, 2.0, 0.0), obstacles=[[(2.0, 1.5), (2.5, 1.5), (2.5, 2.5), (2.0, 2.5)]],
+               lidar=False)
+    assert r.world.area == pytest.approx(24 - 0.5)
+    with r:
+        for _ in range(100):  # 5 s at 0.3 m/s would pass x = 2
+            r.drive(0.3, 0.0)
+            r.wait(0.05)
+    assert r.collisions == 1
+    assert r.true_pose().x == pytest.approx(2.0 - 0.17, abs=0.01)
+    assert r.health().bumper_left and r.health().bumper_right
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_edge_index_distance_is_exact_within_its_reach(seed):
+    from covplan_plugins.robots.simulated import EdgeIndex, distance_to_edges
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-5, 5, (300, 2))
+    edges = np.column_stack([a, a + rng.normal(0, 0.4, (300, 2))])
+    index = EdgeIndex(edges, reach=0.8, cell=rng.uniform(0.3, 1.5))
+    for x, y in rng.uniform(-6, 6, (200, 2)):
+        exact = distance_to_edges(edges, x, y)
+        assert index.distance(x, y) == pytest.approx(min(exact, 0.8), abs=1e-12)

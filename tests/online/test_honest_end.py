@@ -1,0 +1,119 @@
+"""How a closed-loop run ends: the target met, short (what is left and why), and the exit code;
+skipped legs on the to-do list; real maps as the simulated world."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from covplan.mission import load_mission
+from covplan.online import run_online
+from covplan.planner import plan_mission
+
+PERFECT = {"alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0, "alpha4": 0.0, "beams": 180, "range_sigma": 0.0,
+           "dropout": 0.0}
+ROOM = [[0, 0], [3, 0], [3, 2], [0, 2]]
+
+
+def _mission(name, area, world=None, robot=None, **online):
+    r = {"plugin": "simulated", "coverage_width": 0.5, **PERFECT, **(robot or {})}
+    if world is not None:
+        r["world"] = world
+    return {
+        "name": name, "seed": 5, "area": area, "start": [0.4, 0.4], "robot": r,
+        "decomposition": "msa_ear_clip", "stitching": "modified_tsp", "transit": "visibility",
+        "slam": "odometry", "online": {"max_duration": 400, "area_update_interval": 5.0, **online},
+    }
+
+
+def _run(tmp_path, registry, d):
+    mission = load_mission(d, registry)
+    plan = plan_mission(mission, registry)
+    return run_online(mission, plan, tmp_path, figures=False, registry=registry)
+
+
+def test_a_covered_room_finishes_with_its_target_met(tmp_path, registry):
+    result = _run(tmp_path, registry, _mission("met", {"polygon": ROOM}))
+    m = result.metrics
+    assert result.stop_reason == "finished" and result.target_met
+    assert m["run_outcome"] == "target met" and m["left_m2"] == 0.0
+    assert m["coverage_ratio_reachable"] >= 0.97 and m["collisions"] == 0
+    assert m["true_pose_in_obstacle"] == 0 and m["min_wall_clearance_m"] >= 0.0
+
+
+def test_a_time_budget_ends_short_and_says_what_is_left(tmp_path, registry):
+    result = _run(tmp_path, registry, _mission("budget", {"polygon": ROOM}, max_duration=15))
+    m = result.metrics
+    assert result.stop_reason.startswith("time budget (15 s): ")
+    assert "left, given up" in result.stop_reason
+    assert not result.target_met and m["run_outcome"] == "short" and m["left_m2"] > 1.0
+
+
+def test_a_leg_into_an_unmapped_obstacle_is_skipped_logged_and_left_to_do(tmp_path, registry):
+    """Re-planning off: the guard skips the legs the box blocks, events.json says where and why,
+    and the run ends short naming what is left (not 'finished')."""
+    boxed = {"polygon": ROOM, "holes": [[[1.3, 0.6], [1.7, 0.6], [1.7, 1.4], [1.3, 1.4]]]}
+    d = _mission("skip", {"polygon": ROOM}, boxed, replan=False)
+    result = _run(tmp_path, registry, d)
+    m = result.metrics
+    events = json.loads((tmp_path / "events.json").read_text())
+    assert m["skipped_legs"] >= 1 and len(events["skips"]) == m["skipped_legs"]
+    first = events["skips"][0]
+    assert {"t", "reason", "pose", "leg", "segment", "kind"} <= set(first)
+    assert first["reason"].startswith(("guard", "bumps")) and len(first["leg"]) >= 2
+    assert m["collisions"] == 0
+    assert result.stop_reason.startswith("finished short: ") and "re-planning is off" in result.stop_reason
+    assert not result.target_met
+
+
+def test_route_end_replans_what_is_left(tmp_path, registry):
+    """With re-planning on, what the skipped legs left is re-planned from where the robot is once
+    the route is driven, until nothing reachable is left (or re-plans stop gaining)."""
+    boxed = {"polygon": ROOM, "holes": [[[1.3, 0.6], [1.7, 0.6], [1.7, 1.4], [1.3, 1.4]]]}
+    result = _run(tmp_path, registry, _mission("todo", {"polygon": ROOM}, boxed, max_duration=600))
+    m = result.metrics
+    replans = json.loads((tmp_path / "replans.json").read_text())
+    assert m["collisions"] == 0
+    assert m["coverage_ratio_reachable"] >= 0.93
+    assert result.stop_reason.startswith("finished")
+    if result.target_met:
+        assert result.stop_reason == "finished"
+    else:  # short: it says so
+        assert "left" in result.stop_reason
+    assert all("action" in r for r in replans)
+
+
+def test_cli_run_exits_4_when_short(tmp_path):
+    from covplan.cli import cli
+
+    d = _mission("cli-short", {"polygon": ROOM}, max_duration=10)
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(d))
+    res = CliRunner().invoke(cli, ["run", str(path), "--out", str(tmp_path / "out"), "--no-figures", "--no-report"])
+    assert res.exit_code == 4, res.output
+    assert "coverage estimated" in res.output and "true" in res.output
+    assert "short of its target" in res.output
+
+
+def test_mission_world_from_a_map_is_the_exact_free_cells(tmp_path, registry, shared_data):
+    """A map_server map as the area: the simulator's world is its free cells (specks kept), not
+    the simplified polygon the planner uses."""
+    from covplan.online import CoverageLoop
+
+    src = shared_data("maps", "yujin_inno_room", "yujin_inno_room.yaml")
+    d = _mission("inno", {"file": str(src)})
+    d.pop("start")
+    mission = load_mission(d, registry)
+    plan = plan_mission(mission, registry)
+    loop = CoverageLoop(mission, plan, None, figures=False, registry=registry)
+    loop.build()
+    world = loop.world
+    assert len(world.interiors) > len(plan.area.interiors)
+    assert abs(world.area - plan.area.area) > 0.1
+    # the world's edges are cell edges: axis-parallel, on the 0.05 m lattice of the map origin
+    e = np.vstack([np.diff(np.asarray(r.coords), axis=0) for r in [world.exterior, *world.interiors]])
+    assert np.all((np.abs(e[:, 0]) < 1e-9) | (np.abs(e[:, 1]) < 1e-9))
