@@ -373,3 +373,39 @@ def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None) -> Pol
     if near is not None and not isinstance(geom, Polygon):
         geom = reachable_component(geom, np.asarray(near, float)) or geom
     return geom
+
+
+def keep_off_walls(points: np.ndarray, edges: np.ndarray, clearance: float, max_shift: float,
+                   tree=None) -> np.ndarray:
+    """``points`` (n, 2), each one nearer than ``clearance`` to an edge moved straight away from
+    its nearest edge until it is ``clearance`` off (a few rounds, for corners). A point that would
+    have to move more than ``max_shift`` stays where it is: it lies in a passage too narrow for
+    the clearance (or inside a wall), which is the guard's business, not a nudge's.
+
+    ``tree``: a shapely STRtree over the edges as line strings, when the caller has one.
+    """
+    import shapely
+
+    from covplan.geometry import project_onto_segments
+
+    p0 = np.asarray(points, float).reshape(-1, 2)
+    if not len(p0) or not len(edges):
+        return p0.copy()
+    if tree is None:
+        tree = shapely.STRtree(shapely.linestrings(edges.reshape(-1, 2, 2)))
+    p = p0.copy()
+    for _ in range(4):
+        idx, dist = tree.query_nearest(shapely.points(p), return_distance=True, all_matches=False)
+        k = np.empty(len(p), dtype=int)
+        k[idx[0]] = idx[1]
+        d = np.empty(len(p))
+        d[idx[0]] = dist
+        near = (d < clearance - 1e-6) & (d > 1e-9)
+        if not near.any():
+            break
+        _, q = project_onto_segments(p[near], edges[k[near], :2], edges[k[near], 2:])
+        away = (p[near] - q) / d[near, None]
+        p[near] += away * (clearance - d[near])[:, None]
+    moved = np.linalg.norm(p - p0, axis=1)
+    p[moved > max_shift] = p0[moved > max_shift]
+    return p

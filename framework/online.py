@@ -219,6 +219,10 @@ class CoverageLoop:
     guard_lookahead = 0.04
     guard_patience = 1.5
     guard_reach = 1.0
+    #: the route keeps ``follow_margin`` beyond the robot radius from the mapped walls: points
+    #: nearer are moved off, by at most ``follow_shift`` (see :meth:`_off_walls`)
+    follow_margin = 0.03
+    follow_shift = 0.1
     #: re-plans bounded by progress: one that is followed by less than ``replan_min_gain`` of
     #: coverage (ratio of the area) is fruitless; ``replans_without_gain`` fruitless ones in a
     #: row end the run short ("given up")
@@ -845,8 +849,36 @@ class CoverageLoop:
         self.last_replan_outcome = ""
         self.outcome: dict[str, Any] = {}
 
+    def _off_walls(self, segments: list[Segment]) -> list[Segment]:
+        """The segments with every point that lies within ``robot.radius + follow_margin`` of a
+        mapped wall (the exact map's) moved off it to that distance, by at most ``follow_shift``:
+        a route drawn on a simplified outline, or with a swath narrower than the robot, runs at
+        the radius or inside it, where the follower's few centimetres of error are contacts."""
+        walls = getattr(self, "_all_walls", None)
+        if walls is None or not len(walls):
+            return segments
+        tree = getattr(self, "_wall_tree", None)
+        if tree is None:
+            import shapely
+
+            tree = self._wall_tree = shapely.STRtree(shapely.linestrings(walls.reshape(-1, 2, 2)))
+        from covplan.area_update import keep_off_walls
+
+        lengths = [len(sg.points) for sg in segments]
+        if not sum(lengths):
+            return segments
+        pts = np.vstack([sg.points for sg in segments if len(sg.points)])
+        moved = keep_off_walls(pts, walls, self.mission.robot.radius + self.follow_margin, self.follow_shift, tree)
+        out, k = [], 0
+        for sg, n in zip(segments, lengths, strict=True):
+            out.append(sg if not n or np.array_equal(moved[k:k + n], sg.points)
+                       else Segment(sg.kind, moved[k:k + n], sg.cell))
+            k += n
+        return out
+
     def _set_route(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
         """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
+        segments = self._off_walls(segments)
         pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
         ends: list[float] = []
         total = 0.0
