@@ -125,10 +125,20 @@ class TrajectoryWriter:
             self._f = None
 
 
-def start_pose(plan: Plan) -> Pose2D:
-    """The plan's start point, heading toward the first path point that differs from it."""
+def start_pose(plan: Plan, clearance: float = 0.0) -> Pose2D:
+    """The plan's start point, heading toward the first path point that differs from it. With
+    ``clearance``, a start nearer than that to the area's walls (a default start is a boundary
+    vertex) is moved to the nearest point that far inside: a robot is not put down touching a wall."""
     path = plan.path
     p0 = np.asarray(plan.start, dtype=float)
+    if clearance > 0:
+        from shapely.geometry import Point
+
+        if plan.area.exterior.distance(Point(p0)) < clearance or any(
+                h.distance(Point(p0)) < clearance for h in plan.area.interiors):
+            inner = plan.area.buffer(-clearance)
+            if not inner.is_empty:
+                p0 = nearest_inside(inner, p0, inset=1e-3)
     for q in path[1:]:
         d = q - p0
         if math.hypot(d[0], d[1]) > 1e-6:
@@ -219,6 +229,9 @@ class CoverageLoop:
     guard_lookahead = 0.04
     guard_patience = 1.5
     guard_reach = 1.0
+    #: the guard reads the latest scan too: a point the step brings this much nearer (metres)
+    #: and within the radius stops it (range noise moves all of them alike, not the difference)
+    scan_guard_approach = 0.002
     #: the route keeps ``follow_margin`` beyond the robot radius from the mapped walls: points
     #: nearer are moved off, by at most ``follow_shift`` (see :meth:`_off_walls`)
     follow_margin = 0.03
@@ -274,7 +287,7 @@ class CoverageLoop:
         if self.controller is None:
             self.controller = instantiate(self.mission, "controller", self.registry)  # type: ignore[assignment]
         self.world = mission_world(self.mission, self.plan)
-        self.start = start_pose(self.plan)
+        self.start = start_pose(self.plan, clearance=self.mission.robot.radius + self.follow_margin)
         self._configure_robot()
         # the robot's own world where it has one (extra obstacles of its own): the ground truth
         robot_world = getattr(self.robot, "world", None)
@@ -414,6 +427,9 @@ class CoverageLoop:
             return np.array([[pose.x, pose.y],
                              [pose.x + step * math.cos(pose.theta), pose.y + step * math.sin(pose.theta)]])
 
+        if self._scan_blocks(step, radius):
+            self._guard_why = "an obstacle in the latest scan"
+            return True
         walls = self._walls_near(self.follow_pose())
         if len(walls):
             from covplan.area_update import distance_to_edges
@@ -428,6 +444,23 @@ class CoverageLoop:
         here, there = dist
         self._guard_why = "unmapped obstacle in the SLAM map"
         return bool(there < radius and there < here)
+
+    def _scan_blocks(self, step: float, radius: float) -> bool:
+        """True when the latest scan's points (brought to the current pose by the odometry since)
+        say that ``step`` m forward brings the footprint's centre within ``radius`` of one of
+        them and nearer than it is now: what the robot sees, whatever the SLAM pose's error."""
+        pts = getattr(self, "_scan_pts", None)
+        if pts is None or not len(pts):
+            return False
+        d = self._since_scan
+        c, s_ = math.cos(d.theta), math.sin(d.theta)
+        q = (pts - np.array([d.x, d.y])) @ np.array([[c, -s_], [s_, c]])
+        near = q[(np.abs(q[:, 1]) < radius + 0.05) & (q[:, 0] > -radius) & (q[:, 0] < step + radius + 0.05)]
+        if not len(near):
+            return False
+        here = np.hypot(near[:, 0], near[:, 1])
+        there = np.hypot(near[:, 0] - step, near[:, 1])
+        return bool(((there < radius) & (there < here - self.scan_guard_approach)).any())
 
     def _walls_near(self, pose: Pose2D) -> np.ndarray:
         """The mapped walls within ``guard_reach`` m of ``pose`` (re-selected once the robot has
@@ -477,8 +510,19 @@ class CoverageLoop:
     def _reach(self, grid, here: np.ndarray):
         """The free space the robot can reach from ``here`` as the SLAM map shows it (see
         :func:`_union_reach`): what re-plans and detours plan in."""
-        return _union_reach(self.plan.area, grid, self.safety_margin, here, self.mission.robot.radius,
-                            mapped=self.map_free, specks=self._map_specks)
+        import shapely
+
+        args = (grid, self.safety_margin, here, self.mission.robot.radius)
+        try:
+            return _union_reach(self.plan.area, *args, mapped=self.map_free, specks=self._map_specks)
+        except shapely.errors.GEOSException as exc:
+            # a robustness failure of the overlay: once more on a 1 mm grid, else the map's area
+            self.notes.append(f"t={self.robot.now() - self.t0:.1f} s: free space overlay failed ({exc}); retried")
+            try:
+                return shapely.set_precision(_union_reach(shapely.set_precision(self.plan.area, 1e-3), *args,
+                                                          mapped=self.map_free, specks=None), 1e-3)
+            except shapely.errors.GEOSException:
+                return self.plan.area
 
     def _skip_leg(self, reason: str) -> bool:
         """Give up the controller's current leg (when it can) and log what, where and why in
@@ -525,6 +569,10 @@ class CoverageLoop:
             self.slam.correct(scan)
             self._last_correct = scan.t
         self._senses += 1
+        if scan is not None:
+            self._scan_pts, self._since_scan = scan.points(), Pose2D(0.0, 0.0, 0.0)
+        elif getattr(self, "_scan_pts", None) is not None and odometry is not None:
+            self._since_scan = self._since_scan.compose(odometry.delta)
         self._absorb_slam_jump(before, odometry)
         self._update_wall_fix(scan)
 
@@ -673,8 +721,16 @@ class CoverageLoop:
             region = region.buffer(-width / 4).buffer(width / 4)
             return [g for g in getattr(region, "geoms", [region]) if isinstance(g, Polygon) and g.area >= width * width]
 
-        inside = pieces(reach)
-        beyond = pieces(self.plan.area.difference(reach.buffer(1e-6)))
+        try:
+            inside = pieces(reach)
+            beyond = pieces(self.plan.area.difference(reach.buffer(1e-6)))
+        except Exception:  # noqa: BLE001 - GEOS robustness: measured on a 1 mm grid instead
+            import shapely
+
+            covered = shapely.set_precision(covered, 1e-3)
+            reach = shapely.set_precision(reach, 1e-3)
+            inside = pieces(reach)
+            beyond = pieces(shapely.set_precision(self.plan.area, 1e-3).difference(reach))
         return {"left_m2": float(sum(g.area for g in inside)), "pieces_left": len(inside),
                 "unreachable_m2": float(sum(g.area for g in beyond)),
                 "skipped_legs": self.skipped_legs}
@@ -1277,12 +1333,18 @@ class CoverageLoop:
             m["coverage_ratio_actual"] = inside / reach.area
             driven = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
             m["overlap_ratio_actual"] = max(0.0, driven * width - sw.area) / reach.area
-            coverable = coverable_area(world, np.array([self.start.x, self.start.y]),
-                                       self.mission.robot.radius, width)
-            if coverable is not None and coverable.area > 0:
-                m["coverable_area_m2"] = coverable.area
-                m["coverage_ratio_reachable"] = min(1.0, sw.intersection(coverable).area / coverable.area)
-        m.update(footprint_contacts(world, xy, self.mission.robot.radius))
+            try:
+                coverable = coverable_area(world, np.array([self.start.x, self.start.y]),
+                                           self.mission.robot.radius, width)
+                if coverable is not None and coverable.area > 0:
+                    m["coverable_area_m2"] = coverable.area
+                    m["coverage_ratio_reachable"] = min(1.0, sw.intersection(coverable).area / coverable.area)
+            except Exception as exc:  # noqa: BLE001 - a metric must not lose a run
+                self.notes.append(f"coverage of the reachable area not measured: {exc}")
+        try:
+            m.update(footprint_contacts(world, xy, self.mission.robot.radius))
+        except Exception as exc:  # noqa: BLE001
+            self.notes.append(f"footprint contacts not measured: {exc}")
         home = np.array([self.start.x, self.start.y])
         if np.linalg.norm(tr[-1, 1:3] - home) < 1.0:
             m["loop_closure_error_m"] = float(np.hypot(tr[-1, 1] - tr[-1, 4], tr[-1, 2] - tr[-1, 5]))
