@@ -116,3 +116,35 @@ def test_mission_world_from_a_map_is_the_exact_free_cells(tmp_path, registry, sh
     # the world's edges are cell edges: axis-parallel, on the 0.05 m lattice of the map origin
     e = np.vstack([np.diff(np.asarray(r.coords), axis=0) for r in [world.exterior, *world.interiors]])
     assert np.all((np.abs(e[:, 0]) < 1e-9) | (np.abs(e[:, 1]) < 1e-9))
+
+
+def test_scan_guard_stops_a_step_onto_a_seen_point_not_one_beside(registry):
+    from covplan.online import CoverageLoop
+    from covplan.types import Pose2D
+
+    mission = load_mission(_mission("guard", {"polygon": ROOM}), registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    loop._since_scan = Pose2D(0.0, 0.0, 0.0)
+    loop._scan_pts = np.array([[0.20, 0.0]])  # 3 cm beyond the footprint, straight ahead
+    assert loop._scan_blocks(0.05, 0.17)
+    assert not loop._scan_blocks(0.02, 0.17)  # still 1 cm clear after the step
+    loop._scan_pts = np.array([[0.0, 0.18], [0.05, 0.18]])  # a wall alongside, parallel motion
+    assert not loop._scan_blocks(0.05, 0.17)
+    # the same point seen a scan ago, the robot has moved 2 cm forward since: now 1 cm clear
+    loop._scan_pts = np.array([[0.20, 0.0]])
+    loop._since_scan = Pose2D(0.02, 0.0, 0.0)
+    assert loop._scan_blocks(0.02, 0.17) and not loop._scan_blocks(0.005, 0.17)
+
+
+def test_a_default_start_on_a_wall_is_moved_inside(registry):
+    from shapely.geometry import Point
+
+    from covplan.online import start_pose
+
+    d = _mission("start", {"polygon": ROOM})
+    d["start"] = [0.0, 0.0]
+    mission = load_mission(d, registry)
+    plan = plan_mission(mission, registry)
+    s = start_pose(plan, clearance=0.2)
+    assert plan.area.exterior.distance(Point(s.x, s.y)) >= 0.2 - 1e-6
+    assert start_pose(plan).x == 0.0  # without a clearance: where the plan starts
