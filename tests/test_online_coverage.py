@@ -310,10 +310,13 @@ def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monke
     _, result = _run(tmp_path, registry, d)
     m = result.metrics
     replans = json.loads((tmp_path / "replans.json").read_text())
-    assert replans and all(r.get("action") == "kept the current route" for r in replans)
-    times = [r["t"] for r in replans]
+    during = [r for r in replans if not r["cause"].startswith("route driven")]
+    assert during and all(r.get("action") == "kept the current route" for r in during)
+    times = [r["t"] for r in during]
     assert all(b - a >= 5.0 - 1e-6 for a, b in zip(times, times[1:], strict=False))  # backed off
-    assert m["stop_reason"] == "finished" and m["collisions"] == 0
+    # the route driven, what is left cannot be re-planned either: the run says it ended short
+    assert m["stop_reason"].startswith("finished short: ") and "blocked" in m["stop_reason"]
+    assert not m["target_met"] and m["collisions"] == 0
     # the original route was driven to its end (its legs into the box skipped by the guard); an
     # emptied route would have stopped the run at the first re-plan, early on, with little covered
     assert times[0] < 0.25 * m["duration_s"] and m["coverage_ratio_actual"] >= 0.6
