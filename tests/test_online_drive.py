@@ -130,9 +130,14 @@ def test_time_budget_stops_the_run(reg, tmp_path):
 
 
 def test_unmapped_obstacle_is_a_counted_collision(reg, tmp_path):
+    """Without the guard (an ablation) the robot bumps into a box the map does not show, counts it
+    and gets past it; with the guard, which reads the latest scan, it never touches it."""
     world = {"polygon": [[0, 0], [4, 0], [4, 3], [0, 3]], "holes": [[[1.8, 0.1], [2.2, 0.1], [2.2, 0.6], [1.8, 0.6]]]}
     m = mission(reg, world=world, **PERFECT)
     m.online.max_duration = 60.0
+    guarded = run_online(m, plan_mission(m, reg), tmp_path / "guarded", figures=False, registry=reg)
+    assert guarded.metrics["collisions"] == 0
+    m.online.guard = False
     res = run_online(m, plan_mission(m, reg), tmp_path, figures=False, registry=reg)
     assert res.metrics["collisions"] >= 1
     from shapely import points
