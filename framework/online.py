@@ -168,13 +168,30 @@ def map_specks(area: Polygon, free) -> Polygon:
     differ along the walls are not among them."""
     from shapely.geometry import MultiPolygon
 
-    if free is area:
+    if free is area or free.equals(area):
         return Polygon()
     diff = area.difference(free)
     parts = [g for g in getattr(diff, "geoms", [diff]) if isinstance(g, Polygon) and g.area > 0]
     walls = area.boundary
     islands = [g for g in parts if not g.buffer(1e-6).intersects(walls)]
     return MultiPolygon(islands) if islands else Polygon()
+
+
+def reachable_component_of(geom, xy: np.ndarray):
+    """The polygon of ``geom`` holding ``xy`` (or the nearest), None for an empty one."""
+    from covplan.area_update import reachable_component
+
+    return reachable_component(geom, xy)
+
+
+def map_intrusions(area: Polygon, free, min_depth: float = 0.03):
+    """Where the exact map's walls stand inside the plan's (simplified) area by more than
+    ``min_depth``: the parts of ``area`` less ``free`` that survive an opening by half that.
+    Re-plans and detours keep their clearance from these too, as the guard does."""
+    if free is area or free.equals(area):
+        return Polygon()
+    diff = area.difference(free)
+    return diff.buffer(-min_depth / 2, join_style="mitre").buffer(min_depth / 2, join_style="mitre")
 
 
 def mission_world(mission: Mission, plan: Plan):
@@ -513,8 +530,15 @@ class CoverageLoop:
         import shapely
 
         args = (grid, self.safety_margin, here, self.mission.robot.radius)
+        area = getattr(self, "_planning_area", None)
+        if area is None:
+            area = self.plan.area
+            if not self._map_intrusions.is_empty:
+                cut = self.plan.area.difference(self._map_intrusions)
+                area = reachable_component_of(cut, np.array([self.start.x, self.start.y])) or self.plan.area
+            self._planning_area = area
         try:
-            return _union_reach(self.plan.area, *args, mapped=self.map_free, specks=self._map_specks)
+            return _union_reach(area, *args, mapped=self.map_free, specks=self._map_specks)
         except shapely.errors.GEOSException as exc:
             # a robustness failure of the overlay: once more on a 1 mm grid, else the map's area
             self.notes.append(f"t={self.robot.now() - self.t0:.1f} s: free space overlay failed ({exc}); retried")
@@ -890,6 +914,7 @@ class CoverageLoop:
             self._walls = map_edges(self.plan.area, min_length=0.6)
         self._all_walls = map_edges(self.map_free)
         self._map_specks = map_specks(self.plan.area, self.map_free)
+        self._map_intrusions = map_intrusions(self.plan.area, self.map_free)
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._wall_normals: np.ndarray | None = None
@@ -901,7 +926,7 @@ class CoverageLoop:
         self._stalled_replans = 0
         self._fruitless_replans = 0
         self._ratio_at_replan = 0.0
-        self._reach_planned = self.plan.area
+        self._reach_planned = None  # the reachable space the route was planned in (first: no SLAM map)
         self.last_replan_outcome = ""
         self.outcome: dict[str, Any] = {}
 
@@ -1136,6 +1161,8 @@ class CoverageLoop:
         # the map's outline has not. Re-plan only when the space the robot can reach shrank
         # (an obstacle, a closed door) by more than epsilon since the route was planned
         reach = self._reach(grid, np.array([e.x, e.y]))
+        if self._reach_planned is None:
+            self._reach_planned = self._reach(None, np.array([self.start.x, self.start.y]))
         lost = float(self._reach_planned.difference(reach).area)
         rec["reach_lost_m2"] = lost
         if lost <= self.epsilon:
@@ -1193,7 +1220,7 @@ class CoverageLoop:
             self._stalled_replans = 0
         self._fruitless_replans = 0
         self._ratio_at_replan = 0.0
-        self._reach_planned = self.plan.area
+        self._reach_planned = None  # the reachable space the route was planned in (first: no SLAM map)
         self.last_replan_outcome = ""
         self.outcome: dict[str, Any] = {}
         self._ratio_at_replan = ratio
