@@ -766,6 +766,10 @@ class CoverageLoop:
             left = self.left_to_cover()
         except Exception:  # noqa: BLE001
             left = {"left_m2": math.nan, "pieces_left": 0, "unreachable_m2": math.nan}
+        if left.get("left_m2") == 0.0 and not left.get("pieces_left"):
+            # stopped (a budget) just as the last of it was swept: nothing reachable is left
+            self.outcome = {"run_outcome": "target met", "target_met": True, **left}
+            return f"{head}: nothing reachable left to cover"
         parts = [f"{left['left_m2']:.2f} m^2 in {left['pieces_left']} piece(s) left, {why}"]
         if detail:
             parts[0] += f" ({detail})"
