@@ -148,3 +148,17 @@ def test_a_default_start_on_a_wall_is_moved_inside(registry):
     s = start_pose(plan, clearance=0.2)
     assert plan.area.exterior.distance(Point(s.x, s.y)) >= 0.2 - 1e-6
     assert start_pose(plan).x == 0.0  # without a clearance: where the plan starts
+
+
+def test_pure_pursuit_leg_points_start_at_the_progress():
+    from covplan.types import Pose2D
+    from covplan_plugins.controller.pure_pursuit import PurePursuit
+
+    c = PurePursuit()
+    c.reset(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0]]))  # two legs: the corner is a stop point
+    assert np.allclose(c.leg_points, [[0.0, 0.0], [2.0, 0.0]])
+    for _ in range(3):
+        c.command(Pose2D(0.5, 0.0, 0.0))
+    assert np.allclose(c.leg_points[0], [c.progress, 0.0]) and np.allclose(c.leg_points[-1], [2.0, 0.0])
+    c.skip_leg()
+    assert np.allclose(c.leg_points, [[2.0, 0.0], [2.0, 1.0]])
