@@ -167,6 +167,9 @@ def _run(mission: str, out: str | None, no_figures: bool, no_report: bool, offli
         click.echo(result.summary())
         if result.stop_reason == "interrupted":
             code = signals.exit_code or 130
+        elif not getattr(result, "target_met", True):
+            click.echo(f"the run ended short of its target: {result.stop_reason}", err=True)
+            code = 4
     click.echo(f"outputs in {out_dir} ({time.perf_counter() - t0:.1f} s)")
     _report(out_dir, not no_report)
     return code
