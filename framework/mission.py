@@ -291,6 +291,13 @@ def _validate_plugins(mission: Mission, registry: Registry, path: Path | None) -
             line = mission.line_of(loc) if (stage,) in mission._lines else None
             msg = str(exc) if line or path is None else f"{exc} (the default for '{stage}')"
             raise MissionError(msg, file=path, line=line, field=field_path(loc)) from None
+        if stage == "robot":
+            clash = sorted(set(entry.cls.Params.model_fields) & _ROBOT_CORE_KEYS)
+            if clash:
+                raise MissionError(
+                    f"robot plugin '{spec.plugin}' declares option(s) {', '.join(clash)} that are core robot "
+                    "keys; the plugin must rename them (a core key is read by every stage, an option by the plugin only)",
+                    file=path, line=mission.line_of(loc), field=field_path(loc))
         options = dict(spec.model_extra or {})
         if spec.preset is not None:
             presets = entry.cls.presets

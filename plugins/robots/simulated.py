@@ -28,8 +28,8 @@
   things in the world the mission's map does not know (furniture moved). ``world`` is the
   result, for the caller's ground-truth metrics.
 
-The footprint radius comes from the mission's core ``robot.radius``: the online loop passes it
-as ``configure(..., radius=...)``; the ``radius`` option overrides it when set.
+The footprint radius is the mission's core ``robot.radius``: the online loop passes it as
+``configure(..., radius=...)`` (a plugin option of the same name would shadow a core key).
 """
 
 from __future__ import annotations
@@ -51,9 +51,6 @@ class SimulatedParams(Options):
     step: float = Field(0.005, gt=0, le=0.1, description="internal integration step, seconds")
     wheel_base: float = Field(0.235, gt=0, description="distance between the wheels, metres")
     max_wheel_speed: float = Field(0.5, gt=0, description="wheel speed limit, m/s (Create 2: 0.5)")
-    radius: float | None = Field(
-        None, ge=0, description="footprint radius, metres; default the mission's robot.radius"
-    )
     odom_period: float = Field(0.05, gt=0, description="period of the odometry noise model, seconds")
     alpha1: float = Field(0.005, ge=0, description="rotation noise from rotation (rad^2/rad^2)")
     alpha2: float = Field(0.02, ge=0, description="rotation noise from translation (rad^2/m^2)")
@@ -277,7 +274,7 @@ class SimulatedRobot(Robot):
         """Set the true world, the start pose, the seed and (optionally) the footprint radius."""
         super().configure(world, start, seed)
         p = self.params
-        self.radius = p.radius if p.radius is not None else (radius if radius is not None else CREATE2_RADIUS)
+        self.radius = radius if radius is not None else CREATE2_RADIUS
         self.world = with_obstacles(world, p.obstacles)
         self._edges = world_edges(self.world)
         self._index = EdgeIndex(self._edges, reach=max(1.0, 2 * self.radius + 0.2))

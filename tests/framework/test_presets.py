@@ -73,3 +73,24 @@ def test_the_schema_knows_each_plugins_presets():
     assert validator.is_valid({**base, "slam": {"plugin": "particle_filter", "preset": "accurate"}})
     assert not validator.is_valid({**base, "slam": {"plugin": "particle_filter", "preset": "fastest"}})
     assert not validator.is_valid({**base, "slam": {"plugin": "odometry", "preset": "accurate"}})
+
+
+def test_a_robot_option_named_like_a_core_robot_key_is_refused():
+    from pydantic import Field
+
+    from covplan.interfaces import Options
+    from covplan.plugins import build_registry, get_plugin_manager
+
+    base = build_registry(get_plugin_manager()).get("robot", "simulated").cls
+
+    class ShadowParams(Options):
+        radius: float = Field(0.2, description="a footprint radius of its own")
+
+    shadowing = type("Shadowing", (base,), {"name": "shadowing", "Params": ShadowParams})
+    registry = build_registry(get_plugin_manager())
+    registry.add("robot", shadowing)
+    with pytest.raises(MissionError) as err:
+        covplan.load_mission({"name": "p", "area": AREA, "robot": {"plugin": "shadowing"}}, registry)
+    assert err.value.field == "robot.plugin" and "radius" in str(err.value) and "core robot key" in str(err.value)
+    # the built-in robots keep their options apart from the core keys
+    assert covplan.load_mission({"name": "p", "area": AREA, "robot": {"plugin": "simulated", "radius": 0.2}})
