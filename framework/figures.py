@@ -9,7 +9,8 @@ import numpy as np
 from covplan.types import Plan
 
 
-def _axes(title: str):
+def new_axes(title: str):
+    """A new figure with one equal-aspect axes titled ``title`` (the Agg backend: no screen)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -23,7 +24,8 @@ def _axes(title: str):
     return fig, ax
 
 
-def _draw_polygon(ax, poly, face="#dfe8f5", edge="#1f3b73", lw=1.5, label=None, alpha=1.0):
+def draw_polygon(ax, poly, face="#dfe8f5", edge="#1f3b73", lw=1.5, label=None, alpha=1.0):
+    """Fill and outline a polygon and its holes on ``ax`` as one patch."""
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path as MplPath
 
@@ -72,17 +74,17 @@ def write_plan_figures(out_dir: Path, plan: Plan, name: str = "") -> list[Path]:
 
     fdir = out_dir / "figures"
     written = []
-    fig, ax = _axes(f"{name}: area ({int(plan.metrics.get('n_vertices', 0))} vertices)")
-    _draw_polygon(ax, plan.area, label="area")
+    fig, ax = new_axes(f"{name}: area ({int(plan.metrics.get('n_vertices', 0))} vertices)")
+    draw_polygon(ax, plan.area, label="area")
     ax.plot(*plan.start, "r*", ms=12, label="start")
     _finish(fig, ax, plan, fdir / "area.png")
     written.append(fdir / "area.png")
 
-    fig, ax = _axes(f"{name}: decomposition ({len(plan.cells)} cells) and sweep patterns")
+    fig, ax = new_axes(f"{name}: decomposition ({len(plan.cells)} cells) and sweep patterns")
     colors = cm.tab20(np.linspace(0, 1, max(len(plan.cells), 2)))
     order = {v.cell: pos for pos, v in enumerate(plan.visits)}
     for i, (cell, pat) in enumerate(zip(plan.cells, plan.patterns, strict=True)):
-        _draw_polygon(ax, cell, face=colors[i % len(colors)], edge="k", lw=0.8, alpha=0.35,
+        draw_polygon(ax, cell, face=colors[i % len(colors)], edge="k", lw=0.8, alpha=0.35,
                       label="cells" if i == 0 else None)
         p = pat.variant(plan.visits[order[i]].variant if i in order else 0)
         ax.plot(p[:, 0], p[:, 1], "-", color="#333333", lw=0.6, label="sweeps" if i == 0 else None)
@@ -93,8 +95,8 @@ def write_plan_figures(out_dir: Path, plan: Plan, name: str = "") -> list[Path]:
     _finish(fig, ax, plan, fdir / "decomposition.png")
     written.append(fdir / "decomposition.png")
 
-    fig, ax = _axes(f"{name}: total path, {plan.metrics.get('path_length_m', 0):.1f} m")
-    _draw_polygon(ax, plan.area, label="area")
+    fig, ax = new_axes(f"{name}: total path, {plan.metrics.get('path_length_m', 0):.1f} m")
+    draw_polygon(ax, plan.area, label="area")
     styles = {"sweep": ("#1565c0", 0.9), "turn": ("#2e7d32", 0.9), "transit": ("#e65100", 1.6)}
     shown = set()
     for seg in plan.segments:

@@ -882,14 +882,14 @@ class CoverageLoop:
     def draw(self, path: Path) -> None:
         """Planned vs driven (true and estimated) path over the area (and the true world)."""
 
-        from covplan.figures import _axes, _draw_polygon, save_figure
+        from covplan.figures import draw_polygon, new_axes, save_figure
 
-        fig, ax = _axes(f"{self.mission.name}: planned vs driven")
-        _draw_polygon(ax, self.plan.area, label="area")
+        fig, ax = new_axes(f"{self.mission.name}: planned vs driven")
+        draw_polygon(ax, self.plan.area, label="area")
         world = getattr(self, "world", None)
         if world is not None and not world.equals(self.plan.area):
             for k, g in enumerate(getattr(world, "geoms", [world])):
-                _draw_polygon(ax, g, face="none", edge="#b22222", lw=0.6, label="true world" if k == 0 else None)
+                draw_polygon(ax, g, face="none", edge="#b22222", lw=0.6, label="true world" if k == 0 else None)
         p = self.plan.path
         ax.plot(p[:, 0], p[:, 1], color="#888888", lw=0.8, label="planned")
         tr = self.trajectory()
@@ -1431,9 +1431,9 @@ class CoverageLoop:
 
     def draw_map(self, path: Path, grid) -> None:
         """True and estimated trajectories over the final SLAM map (the paper's Fig. 8 g, h)."""
-        from covplan.figures import _axes, save_figure
+        from covplan.figures import new_axes, save_figure
 
-        fig, ax = _axes(f"{self.mission.name}: trajectories over the SLAM map")
+        fig, ax = new_axes(f"{self.mission.name}: trajectories over the SLAM map")
         if grid is not None:
             h, w = grid.shape
             x0, y0 = grid.origin
@@ -1450,9 +1450,9 @@ class CoverageLoop:
         save_figure(fig, path)
 
     def draw_coverage(self, path: Path) -> None:
-        from covplan.figures import _axes, save_figure
+        from covplan.figures import new_axes, save_figure
 
-        fig, ax = _axes(f"{self.mission.name}: coverage over time")
+        fig, ax = new_axes(f"{self.mission.name}: coverage over time")
         ax.set_aspect("auto")
         hist = np.asarray(self.coverage.history) if self.coverage.history else np.zeros((0, 2))
         target = self.coverage._target_area or 1.0
@@ -1475,12 +1475,12 @@ class CoverageLoop:
         matplotlib.use("Agg", force=True)
         import matplotlib.pyplot as plt
 
-        from covplan.figures import _draw_polygon, save_figure
+        from covplan.figures import draw_polygon, save_figure
 
         fig, (ax, tl) = plt.subplots(1, 2, figsize=(14, 6), dpi=100, gridspec_kw={"width_ratios": [3, 2]})
         ax.set_aspect("equal")
         ax.set_title(f"{self.mission.name}: skipped legs (red) and re-plans (x)")
-        _draw_polygon(ax, self.plan.area, lw=0.6)
+        draw_polygon(ax, self.plan.area, lw=0.6)
         tr = self.trajectory()
         if np.isfinite(tr[:, 1]).all():
             ax.plot(tr[:, 1], tr[:, 2], color="#1f77b4", lw=0.5, alpha=0.7, label="driven (true)")

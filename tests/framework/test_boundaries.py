@@ -1,4 +1,5 @@
-"""The architecture rules: the core imports no plugin; plugins import only covplan's public modules."""
+"""The architecture rules: the core imports no plugin; plugins import only covplan's public modules;
+no module imports another's private names."""
 
 from __future__ import annotations
 
@@ -46,3 +47,28 @@ def test_installed_names_only() -> None:
     code = "import importlib.util as u; print(u.find_spec('framework'), u.find_spec('plugins'))"
     out = subprocess.run([sys.executable, "-I", "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.strip() == "None None", f"'framework'/'plugins' are importable when installed: {out.stdout}"
+
+
+def _from_imports(path: Path) -> list[tuple[str, str, int]]:
+    """(module, imported name, line) of every absolute ``from module import name``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return [(node.module, a.name, node.lineno) for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 for a in node.names]
+
+
+SOURCES = sorted((REPO / "framework").rglob("*.py")) + sorted((REPO / "plugins").rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(REPO)))
+def test_no_private_name_is_imported_from_another_module(path: Path) -> None:
+    bad = [f"{mod}.{name} (line {line})" for mod, name, line in _from_imports(path)
+           if name.startswith("_") and not name.startswith("__")]
+    assert not bad, f"{path.relative_to(REPO)} imports private names {bad}: make them public where they live"
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "plugins").rglob("*.py")), ids=lambda p: str(p.relative_to(REPO)))
+def test_plugins_import_only_public_covplan_modules(path: Path) -> None:
+    bad = [f"{mod} (line {line})" for mod, _, line in _from_imports(path)
+           if mod.split(".")[0] == "covplan" and any(p.startswith("_") for p in mod.split(".")[1:])]
+    bad += [n for n in _imports(path) if n.split(".")[0] == "covplan" and any(p.startswith("_") for p in n.split(".")[1:])]
+    assert not bad, f"{path.relative_to(REPO)} imports covplan's private modules {bad}"
