@@ -114,7 +114,9 @@ class OnlineSpec(_Strict):
     area_update_interval: float = Field(10.0, gt=0, description="seconds between dynamic area updates")
     epsilon_th: float | None = Field(None, gt=0, description="area-error threshold m^2; default avg sweep x radius")
     replan: bool = Field(True, description="re-plan on area error, blocked path or large deviation")
-    max_replans: int = Field(20, ge=0, description="at most this many re-plans per run")
+    max_replans: int = Field(
+        20, ge=0, description="give up after this many re-plans that gained no coverage (re-plans that "
+        "make progress are not counted)")
     replan_min_interval: float = Field(5.0, ge=0, description="seconds between two re-plans at least")
     block_check_distance: float = Field(1.0, gt=0, description="metres of path ahead checked against the SLAM map")
     coverage_correction: bool = Field(True, description="shift each sweep sideways toward uncovered area (delta-A)")

@@ -209,11 +209,24 @@ def mission_world(mission: Mission, plan: Plan):
     """
     spec = mission.robot.world if mission.robot.world is not None else mission.area
     if spec.file is not None and Path(spec.file).suffix.lower() in (".yaml", ".yml"):
-        from covplan.area_update import exact_free_space
-        from covplan.grid import OccupancyGrid
+        import shapely
 
-        grid = OccupancyGrid.load_ros(mission.resolve_path(spec.file))
-        return exact_free_space(grid, near=np.asarray(plan.start, dtype=float))
+        from covplan.area_update import exact_free_space
+        from covplan.grid import load_map, read_map_yaml
+
+        meta = read_map_yaml(mission.resolve_path(spec.file))
+        pivot = np.asarray(meta.origin, dtype=float)
+        c, s = math.cos(meta.yaw), math.sin(meta.yaw)
+
+        def to_plan(xy: np.ndarray) -> np.ndarray:  # the map's own axes -> planning metres
+            world = (xy - pivot) @ np.array([[c, s], [-s, c]]) + pivot
+            return plan.frame.from_output(world)
+
+        def from_plan(xy: np.ndarray) -> np.ndarray:
+            return (plan.frame.to_output(xy) - pivot) @ np.array([[c, -s], [s, c]]) + pivot
+
+        near = from_plan(np.asarray(plan.start, dtype=float).reshape(1, 2))[0]
+        return shapely.transform(exact_free_space(load_map(meta), near=near), to_plan)
     if mission.robot.world is None:
         return plan.area
     from covplan.area import prepare_area
