@@ -110,8 +110,9 @@ def test_command_line_run_with_a_replay_mission(recording, tmp_path, monkeypatch
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(data))
     res = CliRunner().invoke(cli, ["run", str(tmp_path / "m.yaml"), "--out", str(tmp_path / "out"),
                                    "--no-report", "--no-figures"])
-    assert res.exit_code == 0, res.output
-    assert "stop: end of recording" in res.output
+    # five seconds of a recording cover a corner of the area: the run says it ended short (exit 4)
+    assert res.exit_code == 4, res.output
+    assert "stop: end of recording" in res.output and "short of its target" in res.output
     assert (tmp_path / "out" / "trajectory_est.tum").exists()
 
 
