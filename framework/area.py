@@ -275,6 +275,20 @@ def simplify(poly: Polygon, tolerance: float) -> Polygon:
     return normalise(out)
 
 
+def simplified_excess_depth(raw: Polygon, simplified: Polygon) -> float:
+    """How far the simplification reaches outside ``raw`` into a wall: the depth (from the
+    simplified boundary) of the deepest sliver a chord bridging a dent added. A path kept more
+    than this from the simplified walls stays inside ``raw``; 0 where nothing was added."""
+    if not raw.is_valid or raw.is_empty:
+        return 0.0
+    excess = simplified.difference(raw)
+    if excess.is_empty or excess.area <= 1e-12 * max(raw.area, 1e-300):
+        return 0.0
+    # a sliver lies between a chord and the wall's vertices: its deepest points are vertices
+    pts = shapely.points(shapely.get_coordinates(excess))
+    return float(shapely.distance(simplified.boundary, pts).max())
+
+
 def _keep_ring_origins(raw: Polygon, out: Polygon, tolerance: float) -> Polygon:
     """Put back each ring's first vertex where GEOS (>= 3.12) dropped it out of tolerance.
 

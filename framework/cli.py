@@ -119,6 +119,8 @@ def plan(mission: str, out: str | None, no_figures: bool, no_report: bool) -> No
     click.echo(f"planned {m.name}: {_summary(p)}")
     click.echo(f"outputs in {out_dir}")
     _report(out_dir, not no_report)
+    if p.metrics.get("coverage_met", 1.0) < 1.0:  # short of its coverage target: said in a note
+        sys.exit(4)
 
 
 @cli.command()

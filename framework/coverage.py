@@ -141,3 +141,38 @@ class CoverageGrid:
 
         geom = mask_to_polygons(self.covered & self.target, self.origin, self.resolution)
         return geom.simplify(simplify) if simplify else geom
+
+
+#: the coverage a plan aims at by default: this, or the reachable share less a margin
+COVERAGE_TARGET = 0.995
+REACH_MARGIN = 0.005
+
+
+def reachable_region(area: Polygon, width: float, clearance: float = 0.0, within=None):
+    """What a swath-wide disc can reach with its centre where the path runs: the area shrunk by
+    max(half the swath, the robot's radius) (and kept ``within`` a region, e.g. the piece of the
+    robot's space it can drive in), grown again by half the swath, within the area. Less than the
+    area where passages are narrower than that or corners sharper than the disc."""
+    inset = max(0.5 * width, clearance)
+    core = area.buffer(-inset, quad_segs=8)
+    if within is not None and not core.is_empty:
+        core = core.intersection(within)
+    if core.is_empty:
+        # an area narrower than that everywhere: the disc at its pole of inaccessibility, if the
+        # robot fits there
+        from shapely.ops import polylabel
+
+        pole = polylabel(area, tolerance=max(1e-4 * width, 1e-9))
+        if pole.distance(area.exterior) < clearance or any(pole.distance(r) < clearance for r in area.interiors):
+            return core
+        return pole.buffer(0.5 * width, quad_segs=8).intersection(area)
+    return core.buffer(0.5 * width, quad_segs=8).intersection(area)
+
+
+def coverage_target(area: Polygon, width: float, clearance: float = 0.0, within=None) -> tuple[float, float]:
+    """(reachable share, default coverage target): the target is min(:data:`COVERAGE_TARGET`,
+    reachable - :data:`REACH_MARGIN`), so a plan is held to what its swath can reach."""
+    if area.area <= 0:
+        return 0.0, 0.0
+    reach = float(reachable_region(area, width, clearance, within).area / area.area)
+    return reach, max(0.0, min(COVERAGE_TARGET, reach - REACH_MARGIN))

@@ -90,6 +90,8 @@ def path_feature_collection(plan: Plan) -> dict[str, Any]:
 
 
 def cells_feature_collection(plan: Plan) -> dict[str, Any]:
+    """Every cell of the decomposition: the swept ones in visiting order (``cell``), then those
+    that got no sweep line (``swept: false``, no order)."""
     order = {v.cell: pos for pos, v in enumerate(plan.visits)}
     features = []
     for i, (cell, pat) in enumerate(zip(plan.cells, plan.patterns, strict=True)):
@@ -103,7 +105,17 @@ def cells_feature_collection(plan: Plan) -> dict[str, Any]:
                     "sweep_angle_deg": math.degrees(pat.angle),
                     "n_lines": len(pat.lines),
                     "area_m2": cell.area,
+                    "swept": True,
                 },
+                "geometry": mapping(cell),
+            }
+        )
+    for cell in plan.unswept:  # the decomposition's cells that got no sweep line
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"cell": None, "decomposition_index": None, "variant": None,
+                               "sweep_angle_deg": None, "n_lines": 0, "area_m2": cell.area, "swept": False},
                 "geometry": mapping(cell),
             }
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import time
 from pathlib import Path
@@ -11,12 +12,14 @@ from typing import Any
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
+from shapely.ops import polylabel
 
-from covplan.area import PreparedArea, prepare_area
+from covplan.area import PreparedArea, prepare_area, simplified_excess_depth
+from covplan.coverage import coverage_target, reachable_region
 from covplan.errors import GeometryError, MissionError, NothingToCover, PlanningError
 from covplan.geometry import nearest_inside, partition_mismatch
 from covplan.interfaces import PlanContext, Plugin, TransitPlanner
-from covplan.metrics import plan_metrics
+from covplan.metrics import plan_metrics, swath
 from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
 from covplan.types import CellPattern, Plan, Segment, Visit
@@ -89,6 +92,13 @@ def plan_area(
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
                           clearance=clearance)
+    alternatives = getattr(decomposer, "alternatives", None)
+    if callable(alternatives):
+        # a decomposer offering candidates (``auto``): plan each, keep the best
+        kwargs = dict(stitcher=stitcher, transit=transit, spacing=spacing, width=width, seed=seed,
+                      clearance=clearance, check=check, keep_cell=keep_cell, start_fixed=start_fixed)
+        return best_of(alternatives(area, context), area, start, pattern, t0,
+                       getattr(decomposer, "time_budget_s", None), **kwargs)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
@@ -106,14 +116,29 @@ def plan_area(
             kept.append(c)
         else:
             unswept.append(c)
+    one_pass: list[str] = []
+    if patterns and area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
+        patterns = []  # narrower than a swath everywhere: no sweep keeps its swath inside; one pass
     if not patterns:
-        raise PlanningError("no cell is wide enough for a single sweep line")
+        # an area about the swath's size (or cells all too narrow): one pass where the robot fits
+        single = single_pass(area, clearance, width)
+        if single is None:
+            raise PlanningError(too_small(area, clearance))
+        patterns, kept = [single], [area]
+        length = float(np.hypot(*(single.lines[0][1] - single.lines[0][0])))
+        one_pass = [f"no cell holds a sweep line (the area is about the swath's size or narrower): one pass "
+                    f"{'of ' + format(length, '.2f') + ' m' if length > 0 else 'at one point'} through the "
+                    "middle of where the robot fits"]
+        unswept = [c for c in cells if not c.equals(area)]
     # transits keep half a swath from walls where they can (their swath then stays inside the
     # area), and at least the robot's clearance
     free, notes = transit_space(area, patterns, max(clearance, 0.49 * width))
     if notes and clearance > 0:
         free, notes = transit_space(area, patterns, clearance)
+    if one_pass:
+        notes = []  # one line: no transit between patterns to keep a clearance on
     separate = False
+    beyond: list[Polygon] = []  # cells beyond passages narrower than the robot
     if notes and clearance > 0:
         # a passage narrower than the robot splits its space: sweep the piece it can reach,
         # rather than run every transit along the walls through passages it cannot pass
@@ -121,6 +146,7 @@ def plan_area(
         if piece is not None:
             free, notes, separate = piece, left_out, True
             patterns = [dataclasses.replace(patterns[i], index=k) for k, i in enumerate(reach)]
+            beyond = [kept[i] for i in sorted(set(range(len(kept))) - set(reach))]
             kept = [kept[i] for i in reach]
     transit.prepare(free, seed)
     entry = start
@@ -153,10 +179,13 @@ def plan_area(
     # what the route is to cover: a re-plan's kept cells, else the area
     region = area if keep_cell is None else shapely.union_all(cells)
     segments = pattern.touch_up(segments, area, width, clearance, region)
-    lineless = [unswept_note(unswept, area)] if unswept else []
-    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments, notes=lineless + notes)
+    lineless = [unswept_note(unswept, area)] if unswept and not one_pass else []
+    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
+                notes=one_pass + lineless + notes, unswept=unswept + beyond)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
+    if score:
+        plan.notes += coverage_check(plan, width, clearance, free if separate else None)
     # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
     plan.metrics["planning_time_s"] = planned - t0
     plan.metrics["metrics_time_s"] = time.perf_counter() - planned
@@ -173,6 +202,109 @@ def unswept_note(cells: list[Polygon], area: Polygon) -> str:
     return (f"{len(cells)} cell(s) with no sweep line of their own (narrower than the robot fits between "
             f"walls, or, on a shared line grid, swept by their neighbours' lines) left out of the plan: "
             f"{lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
+
+
+def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
+            **kwargs) -> Plan:
+    """Plan every candidate (label, decomposer, pattern option overrides) and keep the shortest
+    plan that meets its coverage target, else the one covering the most; candidates after the
+    first are skipped once ``budget`` seconds have passed. The choice and every candidate's
+    figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
+    tried: list[tuple[str, Plan | None, str]] = []
+    for label, dec, overrides in candidates:
+        if tried and budget is not None and time.perf_counter() - t0 > budget:
+            tried.append((label, None, "skipped: over the time budget"))
+            continue
+        pat = pattern
+        if overrides:
+            fields = type(pattern.params).model_fields
+            pat = type(pattern)(pattern.params.model_copy(update={k: v for k, v in overrides.items() if k in fields}))
+        try:
+            tried.append((label, plan_area(area, start, decomposer=dec, pattern=pat, score=True, **kwargs), ""))
+        except (PlanningError, GeometryError) as exc:
+            tried.append((label, None, f"failed: {exc}"))
+    done = [(k, p) for k, (_, p, _) in enumerate(tried) if p is not None]
+    if not done:
+        raise PlanningError("no candidate decomposition gave a plan: "
+                            + "; ".join(f"{lab}: {why}" for lab, _, why in tried))
+    meeting = [(k, p) for k, p in done if p.metrics.get("coverage_met", 0.0) >= 1.0]
+    if meeting:
+        k, best = min(meeting, key=lambda kp: kp[1].metrics["path_length_m"])
+    else:
+        k, best = max(done, key=lambda kp: kp[1].metrics["coverage_ratio"])
+    figures = "; ".join(
+        f"{lab}: " + (f"path {p.metrics['path_length_m']:.1f} m, coverage {p.metrics['coverage_ratio']:.4f}, "
+                      f"{int(p.metrics['n_cells'])} cells, {p.metrics['planning_time_s']:.2f} s"
+                      if p is not None else why)
+        for lab, p, why in tried)
+    best.notes = [f"decomposition auto chose {tried[k][0]} (" + ("the shortest plan meeting the coverage target"
+                  if meeting else "none meets the coverage target: the one covering the most")
+                  + f"); candidates: {figures}"] + best.notes
+    best.metrics["auto_choice"] = float(k)
+    best.metrics["auto_candidates"] = float(len(tried))
+    best.metrics["planning_time_s"] = time.perf_counter() - t0 - best.metrics.get("metrics_time_s", 0.0)
+    return best
+
+
+def coverage_check(plan: Plan, width: float, clearance: float, within: Polygon | None = None) -> list[str]:
+    """Put the coverage target (min(0.995, reachable - 0.005)) and whether the route meets it in
+    the plan's metrics (``coverage_target``, ``reachable_ratio``, ``coverage_met``: 1 or 0); a plan
+    short of it gets a note naming the largest pieces left and why (beyond what a swath-wide disc
+    reaches where the path may run, or reachable but left by the pattern and its fills)."""
+    reach, target = coverage_target(plan.area, width, clearance, within)
+    got = plan.metrics["coverage_ratio"]
+    met = got >= target - 1e-9
+    plan.metrics.update(reachable_ratio=reach, coverage_target=target, coverage_met=float(met))
+    if met:
+        return []
+    left = plan.area.difference(swath(plan.path, width, quad_segs=8))
+    pieces = sorted((g for g in shapely.get_parts(left) if g.area > 0), key=lambda g: -g.area)
+    reachable = reachable_region(plan.area, width, clearance, within)
+    beyond = float(shapely.area(shapely.difference(left, reachable))) if not reachable.is_empty else left.area
+    where = ", ".join(f"{g.area:.2g} m2 at ({g.centroid.x:.2f}, {g.centroid.y:.2f})" for g in pieces[:3])
+    return [f"coverage {got:.4f} is short of the target {target:.4f} (reachable {reach:.4f}): "
+            f"{left.area:.3g} m2 unswept in {len(pieces)} piece(s), the largest {where}; "
+            f"{beyond:.3g} m2 of it lies beyond what a swath-wide disc reaches where the path may run "
+            f"(passages or corners narrower than max(half the swath, the robot's radius)), the rest is "
+            f"reachable but left by the pattern and its fills"]
+
+
+def single_pass(area: Polygon, clearance: float, width: float) -> CellPattern | None:
+    """One sweep line for an area no cell pattern found a line in: along the long axis of the
+    largest piece of the area shrunk by the clearance (where the robot's centre fits), through its
+    pole of inaccessibility; a point there where the piece is one. None where the robot fits nowhere."""
+    scale = max(1.0, *map(abs, area.bounds))
+    inset = max(clearance, 1e-7 * scale)
+    region = area.buffer(-inset)
+    parts = [g for g in shapely.get_parts(region) if isinstance(g, Polygon) and not g.is_empty]
+    if not parts:
+        return None
+    piece = max(parts, key=lambda g: g.area)
+    centre = polylabel(piece, tolerance=max(1e-3 * width, 1e-9 * scale))
+    c = np.array([centre.x, centre.y])
+    rect = np.asarray(piece.minimum_rotated_rectangle.exterior.coords)[:4]
+    sides = np.diff(np.vstack([rect, rect[:1]]), axis=0)[:2]
+    axis = sides[int(np.argmax(np.hypot(*sides.T)))]
+    n = float(np.hypot(*axis))
+    angle = float(math.atan2(axis[1], axis[0])) if n > 0 else 0.0
+    line = np.array([c, c])
+    if n > 0:
+        u = axis / n
+        reach = 2.0 * float(np.hypot(*(rect.max(axis=0) - rect.min(axis=0)))) + width
+        chord = shapely.linestrings([c - reach * u, c + reach * u]).intersection(piece)
+        pieces = [g for g in shapely.get_parts(chord) if g.geom_type == "LineString" and not g.is_empty]
+        if pieces:
+            best = min(pieces, key=lambda g: g.distance(centre))
+            line = np.asarray(best.coords)[[0, -1]]
+    return CellPattern(0, area, angle, [line.astype(float)], None)
+
+
+def too_small(area: Polygon, clearance: float) -> str:
+    """The error for an area the robot's centre fits nowhere in."""
+    r = float(polylabel(area, tolerance=1e-4 * max(1.0, area.length)).distance(area.boundary))
+    return (f"the area is too small for the robot: its widest inscribed circle has radius {r:.3g} m, "
+            f"the robot's radius (robot.radius) is {clearance:g} m, so it fits nowhere in the area "
+            f"({area.area:.3g} m2)")
 
 
 def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:
@@ -266,6 +398,10 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
     mission, registry = _as_mission(mission, registry)
     prepared = prepare(mission)
     area = prepared.polygon
+    # Douglas-Peucker's chords across a wall's dents add slivers outside the area given: a path
+    # kept deeper than them from the simplified walls stays inside the given area
+    depth = simplified_excess_depth(prepared.raw, area) if prepared.raw.is_valid else 0.0
+    clearance = max(mission.robot.radius, 1.05 * depth + 1e-9 * max(1.0, *map(abs, area.bounds)) if depth else 0.0)
     plan = plan_area(
         area,
         start_point(mission, area),
@@ -276,7 +412,7 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         spacing=mission.robot.spacing,
         width=mission.robot.coverage_width,
         seed=mission.seed,
-        clearance=mission.robot.radius,
+        clearance=clearance,
         start_fixed=mission.start is not None,
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]

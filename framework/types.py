@@ -239,6 +239,8 @@ class Plan:
     segments: list[Segment]
     metrics: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: the decomposition's cells that got no sweep line (left to their neighbours, or too narrow)
+    unswept: list[Polygon] = field(default_factory=list)
 
     @property
     def path(self) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import shapely
@@ -11,6 +11,7 @@ from pydantic import Field
 from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
+from covplan.coverage import coverage_target
 from covplan.geometry import msa_direction, point_segment_distance, ring_coords, rotate_points
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
@@ -89,15 +90,15 @@ class BoustrophedonParams(Options):
         "(heidelberg_corridors' 0.06 m junction slivers: 29 m, efficiency 1.469 -> 1.286); at worst it "
         "leaves half a swath squared unswept; 0: never",
     )
-    gap_spurs_to: float | None = Field(
-        None,
-        gt=0,
-        le=1,
+    gap_spurs_to: Literal["auto"] | Annotated[float, Field(gt=0, le=1)] | None = Field(
+        "auto",
         description="coverage the whole route must reach: after stitching, out-and-back spurs from the "
         "route into the largest pieces its swath left unswept (the wedges beside walls nearly along the "
-        "sweeps, the strips between cells at a hole's side), the most area per metre first, until the "
-        "coverage ratio reaches this (e.g. 0.996); None: off. A spur sweeps at most half a swath per "
-        "metre, so this lengthens the path relative to coverage: for a coverage a mission requires",
+        "sweeps, the strips between cells at a hole's side, corners), the most area per metre first, until "
+        "the coverage ratio reaches this; 'auto': the plan's coverage target, min(0.995, reachable - "
+        "0.005) where reachable is the share a swath-wide disc centred where the path may run reaches; "
+        "None: off (the paper's plain patterns). A spur sweeps at most half a swath per metre, so this "
+        "buys coverage with length",
     )
     corner_cuts: bool = Field(
         True,
@@ -761,6 +762,7 @@ class Boustrophedon(PatternPlanner):
         follow_sides: bool = True,
         area: Polygon | None = None,
         slack: float = 0.0,
+        margin: float = 0.0,
     ) -> tuple[float, np.ndarray, float]:
         """(angle, lines (n, 2, 2) in the world frame clipped to the cell's hull, the share of the
         cell's width a line dropped under ``slack`` leaves unswept (:func:`sweep_offsets`)).
@@ -768,6 +770,8 @@ class Boustrophedon(PatternPlanner):
         Lines are parallel to the sweep direction except the outermost ones, which follow a side
         edge nearly parallel to it (:func:`outer_side_line`): the swath then touches that side along
         its whole length instead of leaving a thin wedge the width of the side's slope.
+        ``margin`` moves the outermost lines that much further in (a robot wider than its swath:
+        its centre keeps its radius from the walls, so lines half a swath in would be trimmed away).
         """
         if self.params.line_grid == "shared" and area is not None and follow_sides:
             grid = self._grid_lines(cell, spacing, width, area, slack)
@@ -777,6 +781,8 @@ class Boustrophedon(PatternPlanner):
         hull = ring_ccw(cell.convex_hull)
         ring = rotate_points(hull, -angle)
         lo, hi = ring[:, 1].min(), ring[:, 1].max()
+        if margin > 0:
+            lo, hi = (lo + margin, hi - margin) if hi - lo > 2 * margin else ((lo + hi) / 2,) * 2
         max_tilt = math.radians(self.params.follow_side_deg) if follow_sides else 0.0
         sides: dict[int, np.ndarray] = {}
         if hi - lo > width + 1e-12 and max_tilt > 0:
@@ -1126,7 +1132,8 @@ class Boustrophedon(PatternPlanner):
         if grid is not None:
             angle, raw, dropped, ghosts = grid
         else:
-            angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack)
+            margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
+            angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack, margin=margin)
         concave = non_convex(cell)
         if concave:
             # a line across a jag of a nearly monotone cell is kept whole
@@ -1191,6 +1198,8 @@ class Boustrophedon(PatternPlanner):
         target = self.params.gap_spurs_to
         if target is None or not segments:
             return segments
+        if target == "auto":
+            target = coverage_target(area if region is None else region, width, clearance)[1]
         inset = max(width / 2.0, clearance)
         inner = self._inner(area, inset, True)
         loose = self._inner(area, max(clearance, inset * (1.0 - self.gap_spur_graze)), True)

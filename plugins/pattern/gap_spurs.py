@@ -145,6 +145,8 @@ def best_spur(piece: Polygon, inner, loose, a, b, tree, width: float, max_reach:
         pts = pts[np.linspace(0, len(pts) - 1, 24).round().astype(int)]
     tips = pts.copy()
     out = ~shapely.covers(inner, shapely.points(tips))
+    if out.any() and inner.is_empty:
+        return None
     if out.any():
         lines = shapely.shortest_line(inner, shapely.points(tips[out]))
         tips[out] = shapely.get_coordinates(shapely.get_point(lines, 0))

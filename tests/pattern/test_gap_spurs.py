@@ -33,6 +33,7 @@ def room_with_tilted_hole() -> Polygon:
 
 def plan(registry, area: Polygon, monkeypatch, **pattern):
     monkeypatch.setattr(BCD, "steep_cut_deg", 0.0)
+    pattern.setdefault("gap_spurs_to", None)  # the plain patterns, unless a test sets a target
     return plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
                      pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", **pattern)),
                      stitcher=registry.get("stitching", "modified_tsp").cls(),
@@ -133,6 +134,7 @@ def test_a_replan_spurs_only_into_the_cells_it_kept(registry, monkeypatch):
         return cell.centroid.x < 20.0
 
     def run(**pattern):
+        pattern.setdefault("gap_spurs_to", None)
         return plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
                          pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", **pattern)),
                          stitcher=registry.get("stitching", "modified_tsp").cls(),

@@ -1,0 +1,114 @@
+"""Properties of the default plan over generated families of areas (hypothesis): the route stays
+inside the area given, the plan meets its coverage target or says why not, the cells partition
+the simplified area, and planning finishes within a deadline (hypothesis' ``deadline``).
+
+The families are in ``tests/decomposition/plan_families.py``; ``benchmarks/bench_floors.py``
+runs many more of them and prints the failure rate per family.
+"""
+
+from __future__ import annotations
+
+import sys
+from datetime import timedelta
+from pathlib import Path
+
+import numpy as np
+import pytest
+import shapely
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
+from plan_families import FAMILIES  # noqa: E402
+
+import covplan  # noqa: E402
+from covplan.errors import PlanningError  # noqa: E402
+from covplan.geometry import partition_mismatch  # noqa: E402
+
+#: how far (metres, relative to the area's scale) the route may stray outside: rounding
+OUTSIDE_TOL = 1e-6
+
+EXAMPLES = {"star_holes": 4, "transformed": 4, "sliver": 40, "near_collinear": 40, "tiny": 100}
+
+
+def mission_of(poly, width: float, radius: float) -> dict:
+    return {"name": "prop",
+            "area": {"polygon": [list(map(float, p)) for p in poly.exterior.coords[:-1]],
+                     "holes": [[list(map(float, p)) for p in r.coords[:-1]] for r in poly.interiors]},
+            "robot": {"coverage_width": width, "radius": radius}}
+
+
+def check_plan(poly, width: float, radius: float, registry) -> None:
+    """The properties of one generated area's plan."""
+    try:
+        plan = covplan.plan(mission_of(poly, width, radius), registry)
+    except PlanningError as exc:
+        # the one refusal allowed: a robot that fits nowhere in the area, said so
+        assert "too small for the robot" in str(exc), str(exc)
+        inscribed = shapely.ops.polylabel(poly, tolerance=1e-4).distance(poly.boundary)
+        assert inscribed < radius + 0.1 + 1e-9  # the simplification may take up to its tolerance
+        return
+    scale = max(1.0, *map(abs, poly.bounds))
+    outside = float(shapely.distance(poly, shapely.points(plan.path)).max())
+    assert outside <= OUTSIDE_TOL * scale, f"route {outside:.3g} m outside the area given"
+    m = plan.metrics
+    assert 0.0 <= m["coverage_target"] <= 0.995
+    if m["coverage_met"] < 1.0:
+        assert any("short of the target" in n for n in plan.notes)
+    else:
+        assert m["coverage_ratio"] >= m["coverage_target"] - 1e-9
+    cells = list(plan.cells) + list(plan.unswept)
+    if len(cells) > 1 or not cells[0].equals(plan.area):
+        assert partition_mismatch(plan.area, cells) <= 1e-6 * plan.area.area + 1e-12
+
+
+def _family_test(name: str):
+    fam = FAMILIES[name]
+
+    @settings(max_examples=EXAMPLES[name], deadline=timedelta(seconds=20), derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow], database=None)
+    @given(seed=st.integers(0, 2**31 - 1))
+    def test(registry, seed):
+        poly, width, radius = fam(np.random.default_rng(seed))
+        check_plan(poly, width, radius, registry)
+
+    test.__name__ = f"test_{name}_plans_hold"
+    return test
+
+
+test_star_holes_plans_hold = _family_test("star_holes")
+test_transformed_plans_hold = _family_test("transformed")
+test_sliver_plans_hold = _family_test("sliver")
+test_near_collinear_plans_hold = _family_test("near_collinear")
+test_tiny_plans_hold = _family_test("tiny")
+
+
+def test_an_area_smaller_than_the_swath_gets_one_pass(registry):
+    s = 0.27
+    plan = covplan.plan(mission_of(shapely.box(0, 0, s, s), 0.5, 0.05), registry)
+    assert any("one pass" in n for n in plan.notes)
+    # flat-capped, the pass's swath leaves the strips at its ends: the plan says it falls short
+    assert plan.metrics["coverage_ratio"] >= 0.85
+    assert plan.metrics["coverage_met"] == 1.0 or any("short of the target" in n for n in plan.notes)
+
+
+def test_a_robot_that_fits_nowhere_is_a_clear_error(registry):
+    with pytest.raises(PlanningError, match="too small for the robot"):
+        covplan.plan(mission_of(shapely.box(0, 0, 0.27, 0.27), 0.5, 0.17), registry)
+
+
+def test_a_robot_wider_than_its_swath_keeps_its_radius_and_covers(registry):
+    # a Create 2 (radius 0.17 m) with a 0.3 m swath in a 1.2 x 0.9 m box
+    box = shapely.box(0, 0, 1.2, 0.9)
+    m = mission_of(box, 0.3, 0.17)
+    m["start"] = [0.3, 0.3]
+    plan = covplan.plan(m, registry)
+    for seg in plan.segments:
+        pts = np.asarray(seg.points)
+        t = np.linspace(0, 1, 25)[:, None]
+        q = np.vstack([a + (b - a) * t for a, b in zip(pts[:-1], pts[1:], strict=True)])
+        assert float(shapely.distance(box.boundary, shapely.points(q)).min()) >= 0.17 - 1e-6
+    # three lines where the lines half a swath in (inside the radius) used to leave one
+    assert plan.metrics["coverage_ratio"] >= 0.88
