@@ -1,0 +1,194 @@
+"""Floors and generated families: the default plan against the targets. Prints tables; not a test.
+
+1. Generated families (``tests/decomposition/plan_families.py``): ``--n`` areas per family, each
+   planned with the default mission (the family's swath and radius). Per family: planned, refused
+   (a robot that fits nowhere, said so), crashes (any other exception), hangs (over
+   ``--timeout`` s), route outside the area given (> 1e-6 of its scale), coverage target met,
+   short of it with a note, short without one; the failure rate = crashes + hangs + outside +
+   short without a note, and the rate at which the target is met.
+2. Real floors: every map_server map in ``../shared/data/maps/*/`` and ``maps/ipa/`` planned with
+   the default mission (robot radius 0.17 m, swath 0.5 m): coverage of the reachable share
+   (coverage / reachable), path / (reachable area / swath), transit share of the path, swath
+   outside the free space, planning time; each plan's figures go to ``--out``/<map>/figures.
+
+    .venv/bin/python benchmarks/bench_floors.py [--n 10000] [--families tiny,sliver] [--no-maps]
+        [--maps SUBSTR ...] [--decomposition NAME] [--out runs/bench_floors]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "decomposition"))
+
+from plan_families import FAMILIES  # noqa: E402
+
+import covplan  # noqa: E402
+from covplan.errors import CovplanError  # noqa: E402
+from covplan.plugins import default_registry  # noqa: E402
+
+
+def shared_data() -> Path:
+    for p in (os.environ.get("COVPLAN_SHARED_DATA"), REPO.parent / "shared" / "data", Path("/work/shared/data")):
+        if p and Path(p).is_dir():
+            return Path(p)
+    raise SystemExit("shared data not found: set COVPLAN_SHARED_DATA")
+
+
+class Timeout(Exception):
+    pass
+
+
+def _alarm(*_):
+    raise Timeout
+
+
+def mission_of(poly, width: float, radius: float, decomposition: str | None) -> dict:
+    m = {"name": "fam",
+         "area": {"polygon": [list(map(float, p)) for p in poly.exterior.coords[:-1]],
+                  "holes": [[list(map(float, p)) for p in r.coords[:-1]] for r in poly.interiors]},
+         "robot": {"coverage_width": width, "radius": radius}}
+    if decomposition:
+        m["decomposition"] = decomposition
+    return m
+
+
+def bench_families(args, registry) -> None:
+    names = args.families.split(",") if args.families else list(FAMILIES)
+    print(f"{'family':<16} {'n':>6} {'planned':>7} {'refused':>7} {'crash':>5} {'hang':>4} {'outside':>7} "
+          f"{'met':>6} {'noted':>5} {'silent':>6} {'fail %':>7} {'met %':>7} {'t_med s':>7} {'t_max s':>7}")
+    signal.signal(signal.SIGALRM, _alarm)
+    for name in names:
+        fam = FAMILIES[name]
+        c = dict(planned=0, refused=0, crash=0, hang=0, outside=0, met=0, noted=0, silent=0)
+        times, examples = [], []
+        for i in range(args.n):
+            poly, width, radius = fam(np.random.default_rng(args.seed + i))
+            t = time.perf_counter()
+            signal.alarm(args.timeout)
+            try:
+                plan = covplan.plan(mission_of(poly, width, radius, args.decomposition), registry)
+                signal.alarm(0)
+            except Timeout:
+                c["hang"] += 1
+                examples.append((i, "hang"))
+                continue
+            except CovplanError as exc:
+                signal.alarm(0)
+                if "too small for the robot" in str(exc):
+                    c["refused"] += 1
+                else:
+                    c["crash"] += 1
+                    examples.append((i, str(exc)[:80]))
+                continue
+            except Exception as exc:  # noqa: BLE001 - counted
+                signal.alarm(0)
+                c["crash"] += 1
+                examples.append((i, f"{type(exc).__name__}: {str(exc)[:80]}"))
+                continue
+            times.append(time.perf_counter() - t)
+            c["planned"] += 1
+            scale = max(1.0, *map(abs, poly.bounds))
+            if float(shapely.distance(poly, shapely.points(plan.path)).max()) > 1e-6 * scale:
+                c["outside"] += 1
+                examples.append((i, "outside"))
+            if plan.metrics["coverage_met"] >= 1.0:
+                c["met"] += 1
+            elif any("short of the target" in n for n in plan.notes):
+                c["noted"] += 1
+            else:
+                c["silent"] += 1
+        fail = c["crash"] + c["hang"] + c["outside"] + c["silent"]
+        print(f"{name:<16} {args.n:>6} {c['planned']:>7} {c['refused']:>7} {c['crash']:>5} {c['hang']:>4} "
+              f"{c['outside']:>7} {c['met']:>6} {c['noted']:>5} {c['silent']:>6} {100 * fail / args.n:>7.2f} "
+              f"{100 * c['met'] / max(1, c['planned']):>7.2f} "
+              f"{statistics.median(times) if times else float('nan'):>7.2f} {max(times, default=float('nan')):>7.2f}",
+              flush=True)
+        for i, what in examples[:5]:
+            print(f"    seed {args.seed + i}: {what}")
+
+
+def floor_maps(args) -> list[Path]:
+    root = shared_data() / "maps"
+    maps = sorted(root.glob("*/*.yaml")) + sorted((root / "ipa").glob("*.yaml"))
+    maps = [m for m in dict.fromkeys(maps)]
+    if args.maps:
+        maps = [m for m in maps if any(s in str(m) for s in args.maps)]
+    return maps
+
+
+def bench_maps(args, registry) -> None:
+    from covplan.figures import write_plan_figures
+
+    print(f"\n{'map':<28} {'area m2':>8} {'cells':>5} {'reach':>6} {'cov':>6} {'cov/reach':>9} {'path/lb':>7} "
+          f"{'transit':>7} {'outside':>7} {'plan s':>6}  target")
+    rows = []
+    for m in floor_maps(args):
+        mission = {"name": m.stem, "area": {"file": str(m)}}
+        if args.decomposition:
+            mission["decomposition"] = args.decomposition
+        t = time.perf_counter()
+        try:
+            plan = covplan.plan(mission, registry)
+        except Exception as exc:  # noqa: BLE001 - reported
+            print(f"{m.stem:<28} error: {type(exc).__name__}: {str(exc)[:90]}")
+            continue
+        wall = time.perf_counter() - t
+        mt = plan.metrics
+        width = 0.5
+        reach_area = mt["reachable_ratio"] * mt["area_m2"]
+        row = {"map": m.stem, "cov_reach": mt["coverage_ratio"] / max(mt["reachable_ratio"], 1e-12),
+               "path_lb": mt["path_length_m"] / (reach_area / width) if reach_area > 0 else float("nan"),
+               "transit": mt["transit_length_m"] / mt["path_length_m"], "outside": mt["outside_ratio"],
+               "time": mt["planning_time_s"], "area": mt["area_m2"]}
+        rows.append(row)
+        print(f"{m.stem[:28]:<28} {mt['area_m2']:>8.0f} {int(mt['n_cells']):>5} {mt['reachable_ratio']:>6.3f} "
+              f"{mt['coverage_ratio']:>6.3f} {row['cov_reach']:>9.3f} {row['path_lb']:>7.2f} {row['transit']:>7.3f} "
+              f"{row['outside']:>7.3f} {row['time']:>6.1f}  {'met' if mt['coverage_met'] else 'short'} "
+              f"(wall {wall:.1f} s)", flush=True)
+        if args.out:
+            write_plan_figures(Path(args.out) / m.stem, plan, m.stem)
+    if rows:
+        med = {k: statistics.median(r[k] for r in rows) for k in ("cov_reach", "path_lb", "transit", "outside", "time")}
+        worst = {"cov_reach": min(r["cov_reach"] for r in rows), "path_lb": max(r["path_lb"] for r in rows),
+                 "transit": max(r["transit"] for r in rows), "outside": max(r["outside"] for r in rows),
+                 "time": max(r["time"] for r in rows)}
+        print(f"\nmedian: coverage/reachable {med['cov_reach']:.3f} (target >= 0.98), path/(reachable/swath) "
+              f"{med['path_lb']:.2f} (<= 1.15), transit {med['transit']:.3f} (<= 0.08), outside {med['outside']:.3f} "
+              f"(<= 0.01), time {med['time']:.1f} s")
+        print(f"worst:  coverage/reachable {worst['cov_reach']:.3f}, path/(reachable/swath) {worst['path_lb']:.2f} "
+              f"(<= 1.30), transit {worst['transit']:.3f}, outside {worst['outside']:.3f}, time {worst['time']:.1f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=200, help="areas per generated family")
+    ap.add_argument("--seed", type=int, default=0, help="first seed")
+    ap.add_argument("--families", help="comma-separated family names (default all)")
+    ap.add_argument("--timeout", type=int, default=60, help="seconds before a plan counts as a hang")
+    ap.add_argument("--decomposition", help="decomposition plugin (default the mission's default)")
+    ap.add_argument("--maps", nargs="+", metavar="SUBSTR", help="only the maps whose path contains one of these")
+    ap.add_argument("--no-maps", action="store_true")
+    ap.add_argument("--no-families", action="store_true")
+    ap.add_argument("--out", default="runs/bench_floors", help="figures per map go here ('' : none)")
+    args = ap.parse_args(argv)
+    registry = default_registry()
+    if not args.no_families:
+        bench_families(args, registry)
+    if not args.no_maps:
+        bench_maps(args, registry)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
