@@ -257,7 +257,7 @@ def coverage_check(plan: Plan, width: float, clearance: float, within: Polygon |
     plan.metrics.update(reachable_ratio=reach, coverage_target=target, coverage_met=float(met))
     if met:
         return []
-    left = plan.area.difference(swath(plan.path, width, quad_segs=8))
+    left = plan.area.difference(swath(plan.path, width, quad_segs=4))  # an estimate, for the note
     pieces = sorted((g for g in shapely.get_parts(left) if g.area > 0), key=lambda g: -g.area)
     reachable = reachable_region(plan.area, width, clearance, within)
     beyond = float(shapely.area(shapely.difference(left, reachable))) if not reachable.is_empty else left.area

@@ -112,3 +112,33 @@ def test_a_robot_wider_than_its_swath_keeps_its_radius_and_covers(registry):
         assert float(shapely.distance(box.boundary, shapely.points(q)).min()) >= 0.17 - 1e-6
     # three lines where the lines half a swath in (inside the radius) used to leave one
     assert plan.metrics["coverage_ratio"] >= 0.88
+
+
+def test_cells_geojson_lists_every_cell_with_swept_false_where_no_line(registry):
+    from covplan.outputs import cells_feature_collection
+
+    # a room with a sliver spike narrower than the robot: its cell gets no line of its own
+    poly = shapely.Polygon([(0, 0), (6, 0), (6, 4), (3.1, 4), (3.1, 6), (3.0, 6), (3.0, 4), (0, 4)])
+    plan = covplan.plan(mission_of(poly, 0.5, 0.17), registry)
+    feats = cells_feature_collection(plan)["features"]
+    assert len(feats) == len(plan.cells) + len(plan.unswept)
+    swept = [f for f in feats if f["properties"]["swept"]]
+    assert len(swept) == len(plan.cells)
+    if plan.unswept:
+        assert all(f["properties"]["cell"] is None for f in feats if not f["properties"]["swept"])
+    total = sum(f["properties"]["area_m2"] for f in feats)
+    assert total == pytest.approx(plan.area.area, rel=1e-9)
+
+
+def test_plan_short_of_its_target_exits_4(tmp_path):
+    import yaml
+
+    from covplan.cli import main
+
+    mission = mission_of(shapely.box(0, 0, 0.27, 0.27), 0.5, 0.05)
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(mission))
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", str(path), "--out", str(tmp_path / "out"), "--no-figures", "--no-report"])
+    assert exc.value.code == 4
+    assert (tmp_path / "out" / "metrics.json").exists()
