@@ -210,7 +210,9 @@ def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, wid
 
     chosen: list[Spur] = []
     got, looked, nxt = 0.0, 0.0, 0
-    while got < need:
+    rounds = 0
+    while got < need and rounds < 8 * len(order) + 64:  # bounded: each round scores or sweeps once
+        rounds += 1
         while nxt < len(order) and (looked < 3.0 * (need - got) or not heap):
             score(order[nxt])
             looked += sizes[order[nxt]]
@@ -223,8 +225,11 @@ def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, wid
         if heap and unswept.gains(np.array([sw]))[0] / length < -heap[0][0] * 0.999:
             score(i)  # a spur chosen since swept part of its piece: score the piece again
             continue
+        swept = unswept.sweep(sw)
+        if swept <= 0.01 * min_piece:  # the piece's estimate promised what its swath cannot take
+            continue
         chosen.append(s)
-        got += unswept.sweep(sw)
+        got += swept
         score(i)  # what the spur left of its piece
     return chosen
 

@@ -29,6 +29,9 @@ def test_a_real_map_plans(map_file: Path, decomposition: str) -> None:
     mission = {"name": map_file.parent.name, "seed": 1, "area": {"file": str(map_file)},
                "robot": {"plugin": "simulated", "coverage_width": 0.5},
                "decomposition": {"plugin": decomposition}, "stitching": {"plugin": "modified_tsp"},
+               # the plain patterns: the coverage fills cost a multiple of the plan on these maps
+               # (benchmarks/bench_floors.py measures them)
+               "pattern": {"plugin": "boustrophedon", "gap_spurs_to": None},
                "transit": {"plugin": "visibility"}, "slam": {"plugin": "odometry"}}
     plan = covplan.plan(mission)
     area = plan.area
