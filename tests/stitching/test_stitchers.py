@@ -11,7 +11,7 @@ from shapely.geometry import LineString, Polygon, box
 
 from covplan.interfaces import Decomposer
 from covplan.planner import plan_area
-from covplan_plugins.pattern.boustrophedon import Boustrophedon
+from covplan_plugins.pattern.boustrophedon import Boustrophedon, BoustrophedonParams
 from covplan_plugins.stitching._tsp import (
     endpoint_table,
     gtsp_tables,
@@ -158,7 +158,7 @@ def test_u_shaped_hole_forces_transit_around(stitcher):
         area,
         np.array([0.5, 5.0]),
         decomposer=_TwoCells(),
-        pattern=Boustrophedon(),
+        pattern=Boustrophedon(BoustrophedonParams(gap_spurs_to=None)),  # no fills splitting the transit
         stitcher=stitcher,
         transit=tr,
         spacing=1.0,
