@@ -244,6 +244,8 @@ class Plan:
     #: how the caller's coordinates map to the plan's (:class:`covplan.frames.PlanningFrame`);
     #: the plan is in the planning frame, its outputs are written back in the caller's
     frame: PlanningFrame = IDENTITY
+    #: the decomposition's cells that got no sweep line (left to their neighbours, or too narrow)
+    unswept: list[Polygon] = field(default_factory=list)
 
     @property
     def path(self) -> np.ndarray:
