@@ -145,3 +145,30 @@ def project_onto_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The distance from ``p`` to segment a-b (arrays broadcasting to (..., 2))."""
     return np.linalg.norm(p - project_onto_segments(p, a, b)[1], axis=-1)
+
+
+#: a ring counts as monotone across a sweep direction up to jags this deep, in swath widths:
+#: the boustrophedon pattern and BCD's merge of monotone cells agree on it
+MONOTONE_JAG = 0.05
+
+
+def reversals(values: np.ndarray, tol: float = 0.0) -> int:
+    """How many times a cyclic sequence turns back by more than ``tol`` (hysteresis: a jag of at
+    most ``tol`` is not a turn): 2 for a ring monotone across the lines this measures against."""
+    v = np.asarray(values, dtype=float)
+    if len(v) < 3:
+        return 0
+    eps = max(tol, 1e-9 * max(float(np.ptp(v)), 1e-300))
+    v = np.roll(v, -int(np.argmin(v))).tolist() + [float(v.min())]
+    count, up, ext = 0, True, v[0]
+    for x in v[1:]:
+        if up:
+            if x > ext:
+                ext = x
+            elif x < ext - eps:
+                count, up, ext = count + 1, False, x
+        elif x < ext:
+            ext = x
+        elif x > ext + eps:
+            count, up, ext = count + 1, True, x
+    return count + (0 if up else 1)

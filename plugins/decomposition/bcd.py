@@ -70,6 +70,7 @@ import numpy as np
 from pydantic import Field
 from shapely.geometry import Polygon
 
+from covplan.geometry import MONOTONE_JAG, reversals
 from covplan.interfaces import Decomposer, Options, PlanContext
 from covplan_plugins.decomposition._polygon_utils import (
     exact_rotation,
@@ -81,7 +82,6 @@ from covplan_plugins.decomposition._polygon_utils import (
     oriented_rings,
     to_frame,
 )
-from covplan_plugins.pattern.boustrophedon import Boustrophedon, reversals
 
 
 class BCDParams(Options):
@@ -422,7 +422,7 @@ class BCD(Decomposer):
         world = self._world(p, pts, c, s)
         if merged:
             w = context.coverage_width
-            cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, Boustrophedon.monotone_jag * w,
+            cells = merge_monotone(cells, pts, context.spacing, 0.25 * w, MONOTONE_JAG * w,
                                    self._steep_vertices(pts, nxt, context.spacing))
         if convex:
             pattern, spacing, width = context.pattern, context.spacing, context.coverage_width

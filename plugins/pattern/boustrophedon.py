@@ -12,7 +12,14 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry.polygon import orient
 
 from covplan.coverage import coverage_target
-from covplan.geometry import msa_direction, point_segment_distance, ring_coords, rotate_points
+from covplan.geometry import (
+    MONOTONE_JAG,
+    msa_direction,
+    point_segment_distance,
+    reversals,
+    ring_coords,
+    rotate_points,
+)
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
@@ -543,28 +550,6 @@ def non_convex(cell: Polygon) -> bool:
     return hull - cell.area > 1e-9 * hull
 
 
-def reversals(values: np.ndarray, tol: float = 0.0) -> int:
-    """How many times a cyclic sequence turns back by more than ``tol`` (hysteresis: a jag of at
-    most ``tol`` is not a turn): 2 for a ring monotone across the lines this measures against."""
-    v = np.asarray(values, dtype=float)
-    if len(v) < 3:
-        return 0
-    eps = max(tol, 1e-9 * max(float(np.ptp(v)), 1e-300))
-    v = np.roll(v, -int(np.argmin(v))).tolist() + [float(v.min())]
-    count, up, ext = 0, True, v[0]
-    for x in v[1:]:
-        if up:
-            if x > ext:
-                ext = x
-            elif x < ext - eps:
-                count, up, ext = count + 1, False, x
-        elif x < ext:
-            ext = x
-        elif x > ext + eps:
-            count, up, ext = count + 1, True, x
-    return count + (0 if up else 1)
-
-
 def y_extrema(ring: np.ndarray, angle: float, tol: float = 0.0) -> int:
     """How many times the ring (n, 2) turns back across lines along ``angle`` by more than ``tol``
     (its local extrema across them): 2 when every such line meets the polygon in one segment
@@ -744,7 +729,7 @@ class Boustrophedon(PatternPlanner):
                 and area.area > self.sliver_area_min * width**2 and msa_direction(cell)[0] < w)
 
     #: a non-convex cell counts as monotone across the sweeps up to jags this deep (swath widths)
-    monotone_jag = 0.05
+    monotone_jag = MONOTONE_JAG
 
     def _angle(self, cell: Polygon, width: float = 0.0) -> float:
         if self.params.angle_deg is not None:

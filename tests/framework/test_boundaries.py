@@ -72,3 +72,14 @@ def test_plugins_import_only_public_covplan_modules(path: Path) -> None:
            if mod.split(".")[0] == "covplan" and any(p.startswith("_") for p in mod.split(".")[1:])]
     bad += [n for n in _imports(path) if n.split(".")[0] == "covplan" and any(p.startswith("_") for p in n.split(".")[1:])]
     assert not bad, f"{path.relative_to(REPO)} imports covplan's private modules {bad}"
+#: plugin packages that may import another: OMPL's transit falls back to the visibility graph
+CROSS_PLUGIN_FALLBACKS = {("transit", "transit")}
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "plugins").rglob("*.py")), ids=lambda p: str(p.relative_to(REPO)))
+def test_plugins_do_not_import_other_kinds_plugins(path: Path) -> None:
+    kind = path.relative_to(REPO / "plugins").parts[0]
+    others = {n.split(".")[1] for n in _imports(path) if n.startswith("covplan_plugins.") and len(n.split(".")) > 1}
+    bad = {o for o in others if o != kind and (kind, o) not in CROSS_PLUGIN_FALLBACKS}
+    assert not bad, (f"{path.relative_to(REPO)} imports the {sorted(bad)} plugins: shared code belongs in covplan "
+                     "(covplan.geometry), not in another plugin")

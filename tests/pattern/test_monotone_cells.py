@@ -10,12 +10,12 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon, box
 
+from covplan.geometry import reversals
 from covplan.metrics import coverage_figures
 from covplan_plugins.pattern.boustrophedon import (
     Boustrophedon,
     monotone_direction,
     non_convex,
-    reversals,
     ring_ccw,
 )
 
