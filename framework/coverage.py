@@ -45,6 +45,11 @@ class CoverageGrid:
         return cls(target, resolution, origin, width)
 
     @property
+    def target_area(self) -> float:
+        """The area to cover, m^2 (the target cells' area)."""
+        return self._target_area
+
+    @property
     def a_cov(self) -> float:
         """Covered target area, m^2."""
         return float((self.covered & self.target).sum()) * self._cell_area

@@ -1413,7 +1413,7 @@ class CoverageLoop:
         assert self.out_dir is not None
         hist = self.coverage.history
         step = max(1, len(hist) // 5000)
-        target = self.coverage._target_area or 1.0
+        target = self.coverage.target_area or 1.0
         lines = ["t,covered_ratio,covered_m2"] + [f"{t:.2f},{a / target:.5f},{a:.4f}" for t, a in hist[::step]]
         atomic_write_text(self.out_dir / "coverage.csv", "\n".join(lines) + "\n")
         poses = ("pose", "est", "true", "follow")  # in the caller's frame, as trajectory.csv
@@ -1468,7 +1468,7 @@ class CoverageLoop:
         fig, ax = new_axes(f"{self.mission.name}: coverage over time")
         ax.set_aspect("auto")
         hist = np.asarray(self.coverage.history) if self.coverage.history else np.zeros((0, 2))
-        target = self.coverage._target_area or 1.0
+        target = self.coverage.target_area or 1.0
         if len(hist):
             ax.plot(hist[:, 0], hist[:, 1] / target, lw=1.2, label="A_cov / A (estimated poses)")
         for r in self.replans:
@@ -1507,7 +1507,7 @@ class CoverageLoop:
         ax.legend(loc="upper right", fontsize=7)
         tl.set_title("timeline")
         hist = np.asarray(self.coverage.history) if self.coverage.history else np.zeros((0, 2))
-        target = self.coverage._target_area or 1.0
+        target = self.coverage.target_area or 1.0
         if len(hist):
             tl.plot(hist[:, 0], hist[:, 1] / target, lw=1.2, label="A_cov / A (estimated)")
         for i, r in enumerate(self.replans):
