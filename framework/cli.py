@@ -154,6 +154,8 @@ def _run(mission: str, out: str | None, no_figures: bool, no_report: bool, offli
         click.echo(f"note: {note}")
     click.echo(f"planned {m.name}: {_summary(p)}")
     code = None
+    if offline_only and p.metrics.get("coverage_met", 1.0) < 1.0:  # short of its target: said in a note
+        code = 4
     if not offline_only:
         from covplan.runner import drive_run
 
