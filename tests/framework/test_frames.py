@@ -325,7 +325,7 @@ def test_real_field_round_trips_through_lonlat(tmp_path, shared_data):
     # the cells: the lon/lat file read back is the metre file to 1 mm, and covers the area given
     cells_ll = json.loads((out / "cells.wgs84.geojson").read_text())["features"]
     cells_m = json.loads((out / "cells.geojson").read_text())["features"]
-    assert len(cells_ll) == len(cells_m) == len(plan.cells)
+    assert len(cells_ll) == len(cells_m) == len(plan.cells) + len(plan.unswept)  # unswept cells listed too
     for a, b in zip(cells_ll, cells_m, strict=True):
         back = plan.frame.to_local(np.asarray(a["geometry"]["coordinates"][0]))
         assert np.abs(back - np.asarray(b["geometry"]["coordinates"][0])).max() < 1e-3

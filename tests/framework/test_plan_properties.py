@@ -51,7 +51,8 @@ def check_plan(poly, width: float, radius: float, registry) -> None:
         assert inscribed < radius + 0.1 + 1e-9  # the simplification may take up to its tolerance
         return
     scale = max(1.0, *map(abs, poly.bounds))
-    outside = float(shapely.distance(poly, shapely.points(plan.path)).max())
+    route = plan.frame.to_output(plan.path)  # the plan is in its planning frame; the area given is not
+    outside = float(shapely.distance(poly, shapely.points(route)).max())
     assert outside <= OUTSIDE_TOL * scale, f"route {outside:.3g} m outside the area given"
     m = plan.metrics
     assert 0.0 <= m["coverage_target"] <= 0.995

@@ -2,8 +2,9 @@
 error with both decompositions, from the default start (the largest free component): noisy
 specks, ray-shaped spikes, grey walls read as unknown and furniture as holes included. The
 planner checks the partition itself; here the route stays in the area and the map's holes
-survive, and transits keep the robot's radius from walls. About 1.5 minutes in all (intel, 3552
-vertices and 302 holes, takes 13 s per plan)."""
+survive, and transits keep the robot's radius from walls. Every map of ../shared/data/maps and
+its ipa/ folder, with both decompositions: minutes in all, so marked slow (CI runs them after
+``make test``: ``pytest -m slow``)."""
 
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ MAP_FILES = sorted(MAPS.glob("*/*.yaml")) if MAPS.is_dir() else []
 WITH_HOLES = {"gdc_1n", "gdc_3ne", "intel", "willow", "nav2_tb3_sandbox", "nav2_depot"}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not MAP_FILES, reason=f"no maps at {MAPS} (../shared/data/maps is absent)")
 @pytest.mark.parametrize("decomposition", ["bcd", "msa_ear_clip"])
 @pytest.mark.parametrize("map_file", MAP_FILES, ids=lambda p: p.parent.name)
