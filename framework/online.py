@@ -1245,11 +1245,6 @@ class CoverageLoop:
             self._stalled_replans += 1
         else:
             self._stalled_replans = 0
-        self._fruitless_replans = 0
-        self._ratio_at_replan = 0.0
-        self._reach_planned = None  # the reachable space the route was planned in (first: no SLAM map)
-        self.last_replan_outcome = ""
-        self.outcome: dict[str, Any] = {}
         self._ratio_at_replan = ratio
 
     def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False,

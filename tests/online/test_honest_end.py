@@ -162,3 +162,25 @@ def test_pure_pursuit_leg_points_start_at_the_progress():
     assert np.allclose(c.leg_points[0], [c.progress, 0.0]) and np.allclose(c.leg_points[-1], [2.0, 0.0])
     c.skip_leg()
     assert np.allclose(c.leg_points, [[2.0, 0.0], [2.0, 1.0]])
+
+
+def test_fruitless_replans_add_up_to_max_replans():
+    """Re-plans that gain no coverage are counted across the run (max_replans), those in a row
+    separately (replans_without_gain); a gain resets only the second."""
+    from types import SimpleNamespace
+
+    from covplan.online import CoverageLoop
+
+    loop = SimpleNamespace(coverage=SimpleNamespace(ratio=0.5), replans=[{}], _ratio_at_replan=0.5,
+                           replan_min_gain=0.003, _fruitless_replans=0, _stalled_replans=0,
+                           online=SimpleNamespace(replan=True, max_replans=3), replans_without_gain=2)
+    for _ in range(2):
+        CoverageLoop._count_replan_gain(loop)
+    assert (loop._fruitless_replans, loop._stalled_replans) == (2, 2)
+    assert not CoverageLoop.replan_budget_left(loop)  # two in a row without gain
+    loop.coverage.ratio = 0.6
+    CoverageLoop._count_replan_gain(loop)
+    assert (loop._fruitless_replans, loop._stalled_replans) == (2, 0)
+    assert CoverageLoop.replan_budget_left(loop)
+    CoverageLoop._count_replan_gain(loop)  # no gain since 0.6: the third fruitless one
+    assert loop._fruitless_replans == 3 and not CoverageLoop.replan_budget_left(loop)
