@@ -99,7 +99,7 @@ def bench_families(args, registry) -> None:
             times.append(time.perf_counter() - t)
             c["planned"] += 1
             scale = max(1.0, *map(abs, poly.bounds))
-            if float(shapely.distance(poly, shapely.points(plan.path)).max()) > 1e-6 * scale:
+            if float(shapely.distance(poly, shapely.points(plan.frame.to_output(plan.path))).max()) > 1e-6 * scale:
                 c["outside"] += 1
                 examples.append((i, "outside"))
             if plan.metrics["coverage_met"] >= 1.0:
