@@ -18,7 +18,7 @@ from pydantic import (
 from covplan.errors import CovplanError, MissionError
 from covplan.interfaces import Options
 from covplan.registry import Registry
-from covplan.yamlfile import clean_loc, field_path, line_at, read_yaml
+from covplan.yamlfile import clean_loc, field_path, located_error, read_yaml
 
 Point = tuple[float, float]
 
@@ -237,16 +237,7 @@ def load_mission(
     try:
         mission = Mission.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = clean_loc(tuple(err["loc"]))
-        line = line_at(lines, loc)
-        msg = err["msg"]
-        if err["type"] == "extra_forbidden":
-            msg = f"unknown key '{loc[-1]}'" + _suggest(loc, data)
-        elif err["type"] == "missing":
-            msg = "this required key is missing"
-        more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
-        raise MissionError(msg + more, file=path, line=line, field=field_path(loc) or None) from None
+        raise located_error(exc, lines, path, lambda loc: _suggest(loc, data)) from None
     mission._source = path.resolve() if path else None
     mission._lines = lines
     _check_start(mission, path)

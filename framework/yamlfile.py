@@ -5,10 +5,12 @@ What mission and study files share so that an error names the file, the line and
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import ValidationError
 
 from covplan.errors import MissionError
 
@@ -92,3 +94,18 @@ def line_at(lines: dict[tuple, int], loc: tuple) -> int | None:
         if loc[:n] in lines:
             return lines[loc[:n]]
     return None
+
+
+def located_error(exc: ValidationError, lines: dict[tuple, int], path: Path | None,
+                  unknown_key_hint: Callable[[tuple], str] = lambda loc: "") -> MissionError:
+    """A pydantic error on a YAML document as a :class:`MissionError` at the first problem's
+    line and field; ``unknown_key_hint(loc)`` adds to an unknown key's message (a suggestion)."""
+    err = exc.errors()[0]
+    loc = clean_loc(tuple(err["loc"]))
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = f"unknown key '{loc[-1]}'" + unknown_key_hint(loc)
+    elif err["type"] == "missing":
+        msg = "this required key is missing"
+    more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
+    return MissionError(msg + more, file=path, line=line_at(lines, loc), field=field_path(loc) or None)

@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from covplan.errors import MissionError
 from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
-from covplan.yamlfile import clean_loc, field_path, line_at, read_yaml
+from covplan.yamlfile import field_path, line_at, located_error, read_yaml
 
 #: what a study reports when it names no ``metrics``
 DEFAULT_METRICS = ["path_length_m", "turns", "coverage_ratio", "planning_time_s"]
@@ -122,18 +122,9 @@ def show_value(v: Any) -> str:
     return v if isinstance(v, str) else json.dumps(v, sort_keys=True)
 
 
-def _study_error(exc: ValidationError, data: dict[str, Any], lines: dict[tuple, int], path: Path) -> MissionError:
-    err = exc.errors()[0]
-    loc = clean_loc(tuple(err["loc"]))
-    msg = err["msg"]
-    if err["type"] == "extra_forbidden":
-        close = difflib.get_close_matches(str(loc[-1]), list(Study.model_fields), n=1)
-        msg = f"unknown key '{loc[-1]}'" + (f"; did you mean '{close[0]}'?" if close else "")
-        msg += f" (a study has: {', '.join(Study.model_fields)})"
-    elif err["type"] == "missing":
-        msg = "this required key is missing"
-    more = f" ({len(exc.errors()) - 1} more problem(s) after this one)" if len(exc.errors()) > 1 else ""
-    return MissionError(msg + more, file=path, line=line_at(lines, loc), field=field_path(loc) or None)
+def _study_key_hint(loc: tuple) -> str:
+    close = difflib.get_close_matches(str(loc[-1]), list(Study.model_fields), n=1)
+    return (f"; did you mean '{close[0]}'?" if close else "") + f" (a study has: {', '.join(Study.model_fields)})"
 
 
 def load_study(path: str | Path) -> LoadedStudy:
@@ -148,7 +139,7 @@ def load_study(path: str | Path) -> LoadedStudy:
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
-        raise _study_error(exc, data, lines, path) from None
+        raise located_error(exc, lines, path, _study_key_hint) from None
 
     def fail(msg: str, loc: tuple) -> MissionError:
         return MissionError(msg, file=path, line=line_at(lines, loc), field=field_path(loc))
