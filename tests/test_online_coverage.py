@@ -244,7 +244,8 @@ def test_reach_past_a_closed_door_is_one_clean_room():
     """The free space re-planned after a closed door: the left room, no spikes into the doorway,
     simplified within the margin to a plain rectangle (one cell of straight sweeps)."""
     from covplan.grid import OccupancyGrid
-    from covplan.online import CoverageLoop, _union_reach
+    from covplan.online import CoverageLoop
+    from covplan.online.loop import _union_reach
 
     area = Polygon([[0, 0], [3, 0], [3, 1.2], [3.2, 1.2], [3.2, 0], [6.2, 0], [6.2, 3], [3.2, 3],
                     [3.2, 2.2], [3, 2.2], [3, 3], [0, 3]])
