@@ -264,6 +264,13 @@ class Controller(Plugin):
     #: metres along the path reached so far, and the path's length (None where not tracked)
     progress: float | None = None
     length: float | None = None
+    #: metres from the progress to the current leg's end, its stop point (None where not tracked)
+    leg_remaining: float | None = None
+
+    @property
+    def leg_points(self) -> np.ndarray:
+        """The current leg's vertices from the progress on, (n, 2); empty where not tracked."""
+        return np.zeros((0, 2))
 
     def skip_leg(self) -> bool:
         """Give up the current leg of the path (it is blocked) and go on with the next one.

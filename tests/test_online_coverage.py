@@ -200,19 +200,20 @@ def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, regi
 
 
 def test_return_link_keeps_the_robot_clear_of_hole_corners(registry):
-    from covplan.online import CoverageLoop
+    from covplan.online.route import transit_link
+    from covplan.online.settings import RouteSettings
 
     room = [[0, 0], [6, 0], [6, 4], [0, 4]]
     column = [[2.5, 1.5], [3.5, 1.5], [3.5, 2.5], [2.5, 2.5]]
     mission = load_mission(_mission("link", {"polygon": room, "holes": [column]}), registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    safety_margin = RouteSettings().safety_margin
     a, b = np.array([5.75, 3.75]), np.array([0.4, 0.4])  # a sweep end half a swath from two walls
-    link = loop._transit_link(a, b, Polygon(room, [column]))
+    link = transit_link(mission, registry, a, b, Polygon(room, [column]), safety_margin)
     assert link is not None
     assert np.allclose(link[0], a) and np.allclose(link[-1], b)
     line = LineString(link)
     r = mission.robot.radius
-    assert line.distance(Polygon(column)) >= r + 0.9 * loop.safety_margin  # not through the corner
+    assert line.distance(Polygon(column)) >= r + 0.9 * safety_margin  # not through the corner
     assert Polygon(room).buffer(-r).covers(line)
 
 
@@ -244,8 +245,8 @@ def test_reach_past_a_closed_door_is_one_clean_room():
     """The free space re-planned after a closed door: the left room, no spikes into the doorway,
     simplified within the margin to a plain rectangle (one cell of straight sweeps)."""
     from covplan.grid import OccupancyGrid
-    from covplan.online import CoverageLoop
-    from covplan.online.loop import _union_reach
+    from covplan.online.settings import RouteSettings
+    from covplan.online.world import union_reach as _union_reach
 
     area = Polygon([[0, 0], [3, 0], [3, 1.2], [3.2, 1.2], [3.2, 0], [6.2, 0], [6.2, 3], [3.2, 3],
                     [3.2, 2.2], [3, 2.2], [3, 3], [0, 3]])
@@ -258,10 +259,10 @@ def test_reach_past_a_closed_door_is_one_clean_room():
     lo[(ys > 1.2) & (ys < 2.2), door_col] = 3.0  # the closed door's face, seen from the left
     grid = OccupancyGrid(lo, res, origin)
     assert xs[door_col] == pytest.approx(3.025)
-    reach = _union_reach(area, grid, CoverageLoop.safety_margin, np.array([0.5, 0.5]), 0.17)
+    reach = _union_reach(area, grid, RouteSettings().safety_margin, np.array([0.5, 0.5]), 0.17)
     assert reach.bounds[2] <= 3.0 + 1e-6, "free space leaks into the doorway"
     assert reach.area > 0.95 * 9.0
-    simple = reach.simplify(CoverageLoop.safety_margin)
+    simple = reach.simplify(RouteSettings().safety_margin)
     assert len(simple.exterior.coords) - 1 <= 6 and not simple.interiors
 
 
@@ -281,15 +282,16 @@ def test_wall_fixes_see_the_wall_ahead_when_passing_a_corner():
 
 def test_delta_a_shift_never_brings_a_sweep_within_the_guard_of_a_wall(registry):
     """A sweep half a swath from a wall may not be shifted toward it (the guard would stop it)."""
-    from covplan.online import CoverageLoop
+    from covplan.online.replanner import correction_space
+    from covplan.online.settings import CorrectionSettings, GuardSettings
 
     mission = load_mission(_mission("shift", {"polygon": ROOM}), registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    free = loop._free_for_corrections()
+    plan = plan_mission(mission, registry)
     r = mission.robot.radius
+    free = correction_space(plan.area, r, CorrectionSettings().clearance)
     assert free.covers(LineString([[1, 0.25], [4, 0.25]]))  # as planned
     assert not free.covers(LineString([[1, 0.20], [4, 0.20]]))  # 5 cm toward the wall
-    assert Polygon(ROOM).exterior.distance(free.exterior) >= r + loop.guard_lookahead
+    assert Polygon(ROOM).exterior.distance(free.exterior) >= r + GuardSettings().lookahead
 
 
 def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monkeypatch):
@@ -334,7 +336,7 @@ def test_a_replan_with_nothing_left_ends_the_route(registry):
     loop.coverage.sweep(np.array([-1.0, 1.75]), np.array([6.0, 1.75]), t=0.0)  # pretend all is covered
     loop.coverage.covered_polygon = lambda: Polygon(ROOM).buffer(1.0)
     assert loop.replan("test", urgent=True)
-    assert len(loop._route_path) <= 2  # no route left: the run finishes
+    assert len(loop.parts.route.path) <= 2  # no route left: the run finishes
     assert "failures" not in loop.replans[-1]
 
 

@@ -118,22 +118,22 @@ def test_mission_world_from_a_map_is_the_exact_free_cells(tmp_path, registry, sh
     assert np.all((np.abs(e[:, 0]) < 1e-9) | (np.abs(e[:, 1]) < 1e-9))
 
 
-def test_scan_guard_stops_a_step_onto_a_seen_point_not_one_beside(registry):
-    from covplan.online import CoverageLoop
+def test_scan_guard_stops_a_step_onto_a_seen_point_not_one_beside():
+    from covplan.online.guard import scan_blocks
+    from covplan.online.settings import GuardSettings
     from covplan.types import Pose2D
 
-    mission = load_mission(_mission("guard", {"polygon": ROOM}), registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    loop._since_scan = Pose2D(0.0, 0.0, 0.0)
-    loop._scan_pts = np.array([[0.20, 0.0]])  # 3 cm beyond the footprint, straight ahead
-    assert loop._scan_blocks(0.05, 0.17)
-    assert not loop._scan_blocks(0.02, 0.17)  # still 1 cm clear after the step
-    loop._scan_pts = np.array([[0.0, 0.18], [0.05, 0.18]])  # a wall alongside, parallel motion
-    assert not loop._scan_blocks(0.05, 0.17)
+    approach = GuardSettings().scan_approach
+    since = Pose2D(0.0, 0.0, 0.0)
+    pts = np.array([[0.20, 0.0]])  # 3 cm beyond the footprint, straight ahead
+    assert scan_blocks(pts, since, 0.05, 0.17, approach)
+    assert not scan_blocks(pts, since, 0.02, 0.17, approach)  # still 1 cm clear after the step
+    pts = np.array([[0.0, 0.18], [0.05, 0.18]])  # a wall alongside, parallel motion
+    assert not scan_blocks(pts, since, 0.05, 0.17, approach)
     # the same point seen a scan ago, the robot has moved 2 cm forward since: now 1 cm clear
-    loop._scan_pts = np.array([[0.20, 0.0]])
-    loop._since_scan = Pose2D(0.02, 0.0, 0.0)
-    assert loop._scan_blocks(0.02, 0.17) and not loop._scan_blocks(0.005, 0.17)
+    pts = np.array([[0.20, 0.0]])
+    since = Pose2D(0.02, 0.0, 0.0)
+    assert scan_blocks(pts, since, 0.02, 0.17, approach) and not scan_blocks(pts, since, 0.005, 0.17, approach)
 
 
 def test_a_default_start_on_a_wall_is_moved_inside(registry):
@@ -167,20 +167,17 @@ def test_pure_pursuit_leg_points_start_at_the_progress():
 def test_fruitless_replans_add_up_to_max_replans():
     """Re-plans that gain no coverage are counted across the run (max_replans), those in a row
     separately (replans_without_gain); a gain resets only the second."""
-    from types import SimpleNamespace
+    from covplan.online.replanner import ReplanBudget
+    from covplan.online.settings import ReplanSettings
 
-    from covplan.online import CoverageLoop
-
-    loop = SimpleNamespace(coverage=SimpleNamespace(ratio=0.5), replans=[{}], _ratio_at_replan=0.5,
-                           replan_min_gain=0.003, _fruitless_replans=0, _stalled_replans=0,
-                           online=SimpleNamespace(replan=True, max_replans=3), replans_without_gain=2)
+    budget = ReplanBudget(ReplanSettings(min_gain=0.003, without_gain=2), replan=True, max_replans=3)
+    budget.count(0.5, previous=False)  # the first re-plan, at 0.5
     for _ in range(2):
-        CoverageLoop._count_replan_gain(loop)
-    assert (loop._fruitless_replans, loop._stalled_replans) == (2, 2)
-    assert not CoverageLoop.replan_budget_left(loop)  # two in a row without gain
-    loop.coverage.ratio = 0.6
-    CoverageLoop._count_replan_gain(loop)
-    assert (loop._fruitless_replans, loop._stalled_replans) == (2, 0)
-    assert CoverageLoop.replan_budget_left(loop)
-    CoverageLoop._count_replan_gain(loop)  # no gain since 0.6: the third fruitless one
-    assert loop._fruitless_replans == 3 and not CoverageLoop.replan_budget_left(loop)
+        budget.count(0.5, previous=True)
+    assert (budget.fruitless, budget.stalled) == (2, 2)
+    assert not budget.left()  # two in a row without gain
+    budget.count(0.6, previous=True)
+    assert (budget.fruitless, budget.stalled) == (2, 0)
+    assert budget.left()
+    budget.count(0.6, previous=True)  # no gain since 0.6: the third fruitless one
+    assert budget.fruitless == 3 and not budget.left()

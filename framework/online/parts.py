@@ -1,0 +1,79 @@
+"""The parts of one online run, built together (each with its own state and settings) and wired
+to what each needs of the others."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from covplan.coverage import CoverageGrid
+from covplan.interfaces import Controller, Robot, Slam
+from covplan.mission import Mission
+from covplan.online.context import Clock, Poses
+from covplan.online.ending import RunEnd
+from covplan.online.guard import BumpRecovery, Guard
+from covplan.online.replanner import AreaWatch, ReplanBudget, Replanner, SweepCorrector
+from covplan.online.route import Route
+from covplan.online.settings import LoopSettings
+from covplan.online.slam_map import SlamMap
+from covplan.online.wall_reference import WallReference
+from covplan.online.world import KnownMap
+from covplan.registry import Registry
+from covplan.types import Plan, Pose2D
+
+
+@dataclass
+class Parts:
+    """Everything one run keeps besides the plugins and the record."""
+
+    clock: Clock
+    coverage: CoverageGrid
+    known: KnownMap
+    wall: WallReference
+    poses: Poses
+    slam_map: SlamMap
+    route: Route
+    replanner: Replanner
+    guard: Guard
+    recovery: BumpRecovery
+    corrector: SweepCorrector
+    area_watch: AreaWatch
+    ending: RunEnd
+
+    @classmethod
+    def build(cls, mission: Mission, plan: Plan, settings: LoopSettings, *, robot: Robot, slam: Slam,
+              controller: Controller, start: Pose2D, clock: Clock, notes: list[str],
+              registry: Callable[[], Registry], driven_length: Callable[[], float]) -> Parts:
+        """The parts of a run that begins now (the robot connected, SLAM and the controller reset)."""
+        from covplan.area_update import default_epsilon
+
+        s, online = settings, mission.online
+        radius, width = mission.robot.radius, mission.robot.coverage_width
+        coverage = CoverageGrid.for_area(plan.area, width, online.coverage_resolution)
+        sweeps = [float(np.linalg.norm(ln[1] - ln[0])) for p in plan.patterns for ln in p.lines]
+        epsilon = online.epsilon_th or default_epsilon(sweeps, width)
+        known = KnownMap(mission, plan, start)
+        wall = WallReference(known.walls, s.wall, enabled=online.wall_reference)
+        poses = Poses(slam, wall)
+        slam_map = SlamMap(slam, clock, wall, known)
+        route = Route(controller, robot, clock, poses, known, radius, s.route)
+        budget = ReplanBudget(s.replan, replan=online.replan, max_replans=online.max_replans)
+        rp = Replanner(mission, plan, s.route, budget=budget, registry=registry, controller=controller,
+                       clock=clock, poses=poses, slam_map=slam_map, known=known, route=route, coverage=coverage,
+                       start=start, notes=notes)
+        guard = Guard(s.guard, dt=online.dt, radius=radius, controller=controller, robot=robot, clock=clock,
+                      poses=poses, slam_map=slam_map, all_walls=known.all_walls, route=route, detour=rp.detour,
+                      notes=notes)
+        recovery = BumpRecovery(s.recovery, controller=controller, robot=robot, clock=clock, poses=poses,
+                                route=route, notes=notes)
+        corrector = SweepCorrector(online, s.correction, plan=plan, radius=radius, clock=clock, poses=poses,
+                                   route=route, coverage=coverage)
+        area_watch = AreaWatch(online, plan=plan, radius=radius, epsilon=epsilon, controller=controller,
+                               clock=clock, poses=poses, slam_map=slam_map, route=route, replanner=rp, start=start)
+        ending = RunEnd(mission, plan, robot=robot, controller=controller, clock=clock, poses=poses,
+                        coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, replanner=rp,
+                        driven_length=driven_length)
+        return cls(clock, coverage, known, wall, poses, slam_map, route, rp, guard, recovery, corrector,
+                   area_watch, ending)

@@ -1,0 +1,417 @@
+"""Re-planning: the reachable free space, progress-bounded re-plans of what is left, detours
+around what blocks a transit, the dynamic area update and the blocked-path check that trigger
+re-plans, and the sideways sweep corrections (delta-A).
+
+* :class:`Replanner` re-plans what is left to cover and can be reached, from the current pose;
+* :class:`ReplanBudget` bounds re-plans by the coverage they gain, not by their number;
+* :class:`AreaWatch` registers the SLAM map to the mission map every ``area_update_interval``
+  (``E_area > epsilon`` re-plans when the reachable space shrank) and checks the route ahead
+  against the SLAM map's unexplained obstacles;
+* :class:`SweepCorrector` shifts a sweep sideways on entering it when that covers more.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from covplan.coverage import CoverageGrid
+from covplan.errors import CovplanError, NothingToCover
+from covplan.geometry import nearest_inside
+from covplan.interfaces import Controller
+from covplan.mission import Mission, OnlineSpec
+from covplan.online.context import Clock, Poses
+from covplan.online.route import Route, transit_link
+from covplan.online.settings import CorrectionSettings, ReplanSettings, RouteSettings
+from covplan.online.slam_map import SlamMap
+from covplan.online.world import KnownMap, shapely_line, union_reach
+from covplan.registry import Registry
+from covplan.types import Plan, Pose2D, Segment
+
+
+class ReplanBudget:
+    """Re-plans are bounded by progress, not by their number: ``online.max_replans`` counts only
+    the re-plans after which the coverage did not grow by ``min_gain`` (of the area) before the
+    next one, and ``without_gain`` such re-plans in a row give up."""
+
+    def __init__(self, settings: ReplanSettings, *, replan: bool, max_replans: int) -> None:
+        self.settings, self.replan, self.max_replans = settings, replan, max_replans
+        self.fruitless = 0  # re-plans that gained nothing, over the run
+        self.stalled = 0  # the same, in a row
+        self._ratio_at_replan = 0.0
+
+    def left(self) -> bool:
+        return self.replan and self.fruitless < self.max_replans and self.stalled < self.settings.without_gain
+
+    def count(self, ratio: float, previous: bool) -> None:
+        """Before a re-plan, at covered ``ratio``: did the coverage grow since the ``previous``
+        re-plan (if there was one)?"""
+        if previous and ratio - self._ratio_at_replan < self.settings.min_gain:
+            self.fruitless += 1
+            self.stalled += 1
+        else:
+            self.stalled = 0
+        self._ratio_at_replan = ratio
+
+    def why_not(self) -> str:
+        """Why :meth:`left` is False, for the stop reason."""
+        if self.stalled >= self.settings.without_gain:
+            return f"{self.stalled} re-plans in a row without coverage gain"
+        return f"{self.fruitless} re-plans without coverage gain (max_replans)"
+
+
+class Replanner:
+    """Re-plans what is left to cover and can be reached, from the current pose, with the
+    mission's planning plugins; links the robot to the new route; logs each re-plan (cause,
+    figures, action) in :attr:`replans`. Also re-links a blocked transit (:meth:`detour`) and
+    adds the way back to the start (``online.return_to_start``)."""
+
+    def __init__(self, mission: Mission, plan: Plan, settings: RouteSettings, *, budget: ReplanBudget,
+                 registry: Callable[[], Registry], controller: Controller, clock: Clock, poses: Poses,
+                 slam_map: SlamMap, known: KnownMap, route: Route, coverage: CoverageGrid, start: Pose2D,
+                 notes: list[str]) -> None:
+        self.mission, self.plan, self.online, self.settings = mission, plan, mission.online, settings
+        self.budget, self.registry, self.controller = budget, registry, controller
+        self.clock, self.poses, self.slam_map, self.known = clock, poses, slam_map, known
+        self.route, self.coverage, self.start, self.notes = route, coverage, start, notes
+        self.replans: list[dict[str, Any]] = []
+        self.last_outcome = ""  # of the last call: "planned", "nothing left", "failed" or "refused"
+        self.reach_planned: Polygon | None = None  # the reachable space the route was planned in
+        self.e_area_base = 0.0  # the area error the route was planned on (see AreaWatch)
+        self.e_area_last = 0.0  # the area error last measured
+        self._last = -math.inf  # robot time of the last re-plan
+        self._last_failed = False  # then even an urgent re-plan waits replan_min_interval
+
+    def reach(self, grid, here: np.ndarray):
+        """The free space the robot can reach from ``here`` as the SLAM map ``grid`` shows it
+        (see :func:`~covplan.online.world.union_reach`): what re-plans and detours plan in."""
+        import shapely
+
+        args = (grid, self.settings.safety_margin, here, self.mission.robot.radius)
+        area = self.known.planning_area
+        try:
+            return union_reach(area, *args, mapped=self.known.free, specks=self.known.specks)
+        except shapely.errors.GEOSException as exc:
+            # a robustness failure of the overlay: once more on a 1 mm grid, else the map's area
+            self.notes.append(f"t={self.clock.elapsed():.1f} s: free space overlay failed ({exc}); retried")
+            try:
+                return shapely.set_precision(union_reach(shapely.set_precision(self.plan.area, 1e-3), *args,
+                                                         mapped=self.known.free, specks=None), 1e-3)
+            except shapely.errors.GEOSException:
+                return self.plan.area
+
+    def link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
+        """A transit link from ``a`` to ``b`` in ``free`` (see :func:`~covplan.online.route.transit_link`)."""
+        return transit_link(self.mission, self.registry(), a, b, free, self.settings.safety_margin)
+
+    def detour(self, k: int) -> bool:
+        """Re-link transit ``k`` from the robot to its end around what the SLAM map shows."""
+        grid, _ = self.slam_map.read()
+        e = self.poses.follow()
+        here = np.array([e.x, e.y])
+        reach = self.reach(grid, here)
+        seg = self.route.segments[k]
+        link = self.link(here, seg.points[-1], reach)
+        if link is None:
+            return False
+        self.route.set([Segment("transit", link, seg.cell), *self.route.segments[k + 1:]], origin=here)
+        return True
+
+    def append_return(self) -> None:
+        """A transit from the route's end back to the start, for the loop-closure figures."""
+        if not len(self.route.path):
+            return
+        end = self.route.path[-1]
+        home = np.array([self.start.x, self.start.y])
+        if np.linalg.norm(end - home) < 1e-6:
+            return
+        link = self.link(end, home, self.plan.area)
+        if link is None:
+            self.notes.append("no way back to the start was found: the route ends where it ends")
+            return
+        self.route.set([*self.route.segments, Segment("transit", link)], reset=False)
+
+    def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False,
+               force: bool = False) -> bool:
+        """Re-plan what is left to cover and can be reached, from the current pose.
+
+        ``urgent`` (a blocked path) waits one second after the previous re-plan, not
+        ``replan_min_interval``; ``force`` (the route is driven) does not wait. Sets
+        :attr:`last_outcome`: "planned", "nothing left", "failed" or "refused".
+        """
+        now = self.clock.now()
+        self.last_outcome = "refused"
+        if not self.budget.left():
+            return False
+        wait = 0.0 if force else (1.0 if urgent and not self._last_failed else self.online.replan_min_interval)
+        if now - self._last < wait:
+            return False
+        self._last = now
+        self.budget.count(self.coverage.ratio, previous=bool(self.replans))
+        e = self.poses.follow()  # the mission frame the route is in
+        here = np.array([e.x, e.y])
+        t_wall = time.perf_counter()
+        self.slam_map.refresh()
+        grid, _ = self.slam_map.read()
+        self.e_area_base = self.e_area_last
+        width = self.mission.robot.coverage_width
+        # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
+        covered = self.coverage.covered_polygon()
+        reach = self.reach(grid, here)
+        left = reach.difference(covered) if not covered.is_empty else reach
+        segments, planned, failed = self._plan_left(here, reach, left)
+        pieces = [g for g in getattr(left, "geoms", [left]) if g.area >= width * width]
+        record: dict[str, Any] = {
+            "t": now - self.clock.t0,
+            "cause": cause,
+            "pose": [e.x, e.y, e.theta],
+            "covered_ratio": self.coverage.ratio,
+            "pieces_left": len(pieces),
+            "cells_planned": planned,
+            "remaining_m2": float(sum(p.area for p in pieces)),
+            "new_route_m": float(sum(sg.length for sg in segments)),
+            "planning_wall_s": time.perf_counter() - t_wall,
+            **(extra or {}),
+        }
+        if failed:
+            record["failures"] = failed[:5]
+        self.reach_planned = reach
+        if failed:
+            self.last_outcome = "failed"
+        elif segments:
+            self.last_outcome = "planned"
+        return self._adopt(record, segments, failed, here, cause, planned)
+
+    def _plan_left(self, here: np.ndarray, reach, left) -> tuple[list[Segment], int, list[str]]:
+        """(segments, cells planned, failures) of a plan over ``left`` in ``reach``, linked from
+        ``here``; sets :attr:`last_outcome` to "nothing left" when nothing is worth a sweep."""
+        from covplan.planner import instantiate, plan_area
+
+        width = self.mission.robot.coverage_width
+        reg = self.registry()
+        segments: list[Segment] = []
+        planned, failed = 0, []
+
+        def worth_sweeping(cell: Polygon) -> bool:
+            """A cell still worth a pattern: a fair part of it is not yet covered."""
+            return cell.intersection(left).area > max(0.05 * cell.area, width * width)
+
+        try:
+            sub = plan_area(
+                # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
+                # outline of a closed door leaves notches that split the room into slivers
+                reach.simplify(self.settings.safety_margin), nearest_inside(reach, here, inset=1e-3),
+                decomposer=instantiate(self.mission, "decomposition", reg),
+                pattern=instantiate(self.mission, "pattern", reg),
+                stitcher=instantiate(self.mission, "stitching", reg),
+                transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
+                spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
+                clearance=self.mission.robot.radius, check=False, keep_cell=worth_sweeping,
+            )
+            link = self.link(here, sub.path[0], reach)
+            if link is None:
+                raise CovplanError("the re-planned route cannot be reached from the current pose")
+            segments.append(Segment("transit", link))
+            segments.extend(sub.segments)
+            planned = len(sub.cells)
+        except NothingToCover:
+            self.last_outcome = "nothing left"  # an empty route finishes the run
+        except CovplanError as exc:
+            failed.append(str(exc))
+        return segments, planned, failed
+
+    def _adopt(self, record: dict[str, Any], segments: list[Segment], failed: list[str], here: np.ndarray,
+               cause: str, planned: int) -> bool:
+        """Log the re-plan and make its route the one driven; a failed one keeps the current route
+        while there is one (rather than stop with area left to cover)."""
+        if failed and len(self.route.path) and not self.controller.done:
+            record["action"] = "kept the current route"
+            self._last_failed = True
+            self.replans.append(record)
+            self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}) failed ({failed[0]}): kept the current route")
+            return False
+        self._last_failed = bool(failed)
+        record["action"] = {"planned": "new route", "nothing left": "nothing left to cover",
+                            "failed": "no route"}.get(self.last_outcome, "")
+        self.replans.append(record)
+        self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
+        if self.online.return_to_start:
+            self.route.set(segments, reset=False, origin=here)
+            self.append_return()
+            self.controller.reset(self.route.path)
+        else:
+            self.route.set(segments, origin=here)
+        if not segments:
+            self.controller.reset(np.array([here, here]))
+        return True
+
+
+class AreaWatch:
+    """What triggers a re-plan while driving: the dynamic area update (every
+    ``area_update_interval``), the blocked-path check (every half second) and a large deviation
+    from the path. Logs each area update in :attr:`updates`."""
+
+    def __init__(self, online: OnlineSpec, *, plan: Plan, radius: float, epsilon: float, controller: Controller,
+                 clock: Clock, poses: Poses, slam_map: SlamMap, route: Route, replanner: Replanner,
+                 start: Pose2D) -> None:
+        self.online, self.plan, self.radius, self.epsilon = online, plan, radius, epsilon
+        self.controller, self.clock, self.poses, self.slam_map = controller, clock, poses, slam_map
+        self.route, self.replanner, self.start = route, replanner, start
+        self.updates: list[dict[str, Any]] = []
+        self._last_update = clock.now()
+        self._last_block_check = -math.inf
+
+    def supervise(self) -> None:
+        """The dynamic area update and the blocked-path check; either may re-plan."""
+        now = self.clock.now()
+        if now - self._last_update >= self.online.area_update_interval:
+            self._last_update = now
+            self.area_update()
+        if now - self._last_block_check >= 0.5:
+            self._last_block_check = now
+            if self.path_blocked():
+                self.replanner.replan("blocked path: the SLAM map shows an obstacle on the route ahead", urgent=True)
+        cte = abs(float(self.controller.cross_track_error))
+        if cte > self.online.deviation_tolerance:
+            self.replanner.replan(f"deviation: {cte:.2f} m from the path")
+
+    def area_update(self) -> None:
+        """Register the SLAM map to the mission map (E_area); re-plan when it grew by more than
+        epsilon since the route was planned and the reachable space shrank by as much."""
+        from covplan.area_update import area_error
+
+        grid, _ = self.slam_map.read()
+        if grid is None:
+            return
+        rp = self.replanner
+        e = self.poses.follow()
+        upd = area_error(grid, self.plan.area, np.array([e.x, e.y]))
+        base = rp.e_area_base
+        rec = {"t": self.clock.elapsed(), **upd.as_dict(), "epsilon_m2": self.epsilon, "e_area_base_m2": base}
+        self.updates.append(rec)
+        rp.e_area_last = upd.e_area
+        # E_area measured against the map the current route was planned on: a discrepancy
+        # already planned around (at the last re-plan) does not trigger again
+        if upd.e_area - base <= self.epsilon:
+            return
+        # a real map's walls are noisy: E_area grows with every wiggle the SLAM boundary has and
+        # the map's outline has not. Re-plan only when the space the robot can reach shrank
+        # (an obstacle, a closed door) by more than epsilon since the route was planned
+        reach = rp.reach(grid, np.array([e.x, e.y]))
+        if rp.reach_planned is None:
+            rp.reach_planned = rp.reach(None, np.array([self.start.x, self.start.y]))
+        lost = float(rp.reach_planned.difference(reach).area)
+        rec["reach_lost_m2"] = lost
+        if lost <= self.epsilon:
+            rec["action"] = "no re-plan: the reachable free space is unchanged"
+            return
+        if rp.replan(
+            f"area error {upd.e_area:.2f} m^2 (+{upd.e_area - base:.2f} since the last plan) > epsilon {self.epsilon:.2f} m^2, "
+            f"{lost:.2f} m^2 of free space lost",
+            extra={**upd.as_dict(), "reach_lost_m2": lost},
+        ):
+            rp.e_area_base = upd.e_area
+
+    def path_blocked(self) -> bool:
+        """True when the next stretch of the route crosses an occupied cell of the SLAM map."""
+        progress = self.controller.progress
+        if progress is None or not len(self.route.path):
+            return False
+        um = self.slam_map.unmapped()
+        if um is None:
+            return False
+        grid, occ, _ = um
+        path = self.route.path
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        s = np.concatenate(([0.0], np.cumsum(seg)))
+        lo, hi = progress + self.radius, progress + self.online.block_check_distance
+        if hi <= lo or lo >= s[-1]:
+            return False
+        samples = np.arange(lo, min(hi, s[-1]), grid.resolution)
+        pts = np.column_stack([np.interp(samples, s, path[:, 0]), np.interp(samples, s, path[:, 1])])
+        # the footprint, in cells: the most occupied samples under any one offset of it
+        r = int(math.ceil(self.radius / grid.resolution))
+        dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+        disc = (dx * dx + dy * dy) <= r * r
+        offsets = np.column_stack([dx[disc], dy[disc]])
+        c = grid.world_to_cell(pts)[:, None, :] + offsets[None, :, :]
+        ok = grid.in_grid(c)
+        hit = np.zeros(ok.shape, dtype=bool)
+        hit[ok] = occ[c[..., 1][ok], c[..., 0][ok]]
+        return int(hit.sum(axis=0).max()) >= 2
+
+
+def correction_space(area: Polygon, radius: float, clearance: float):
+    """Where a shifted sweep may run: ``area`` shrunk by the robot radius plus ``clearance`` (the
+    guard's lookahead and a hair: a shifted sweep the guard would stop is no gain), prepared."""
+    import shapely
+
+    free = area.buffer(-(radius + clearance))
+    shapely.prepare(free)
+    return free
+
+
+class SweepCorrector:
+    """delta-A maximisation (``online.coverage_correction``): entering a sweep, shift it sideways
+    by the offset of ``online.correction_offsets`` that covers the most (with the next sweep of the
+    same cell), if that beats the unshifted sweep and keeps clear of the walls. Logs every sweep it
+    looked at in :attr:`records`."""
+
+    def __init__(self, online: OnlineSpec, settings: CorrectionSettings, *, plan: Plan, radius: float,
+                 clock: Clock, poses: Poses, route: Route, coverage: CoverageGrid) -> None:
+        self.online, self.settings, self.plan, self.radius = online, settings, plan, radius
+        self.clock, self.poses, self.route, self.coverage = clock, poses, route, coverage
+        self.records: list[dict[str, Any]] = []
+
+    def maybe_correct(self) -> None:
+        """Entering a sweep, shift it sideways if that covers more."""
+        if not self.online.coverage_correction:
+            return
+        route = self.route
+        k = route.current()
+        if k == route.index or k < 0 or k >= len(route.segments):
+            return
+        route.index = k
+        seg = route.segments[k]
+        if seg.kind != "sweep" or len(seg.points) != 2:
+            return
+        p, q = seg.points
+        free = self.free
+        offsets = np.asarray(self.online.correction_offsets, dtype=float)
+        following = next((sg for sg in route.segments[k + 1:] if sg.kind == "sweep" and len(sg.points) == 2
+                          and sg.cell == seg.cell), None)
+        then = (following.points[0], following.points[1]) if following is not None else None
+        base_gain = self.coverage.gain(p, q) if then is None else self.coverage.gain_with(p, q, then)
+        off, gain = self.coverage.best_offset(
+            p, q, offsets, blocked=lambda a, b: not free.covers(shapely_line(a, b)), then=then
+        )
+        t = self.clock.elapsed()
+        record = {"t": t, "segment": k, "offset_m": off, "gain_m2": gain, "gain_unshifted_m2": base_gain}
+        if off != 0.0 and gain > base_gain * 1.02 + 1e-3:
+            d = q - p
+            normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+            shifted = [*route.segments]
+            shifted[k] = Segment("sweep", np.array([p + off * normal, q + off * normal]), seg.cell)
+            if k + 1 < len(shifted) and len(shifted[k + 1].points):
+                nxt = shifted[k + 1].points.copy()
+                nxt[0] = q + off * normal
+                shifted[k + 1] = Segment(shifted[k + 1].kind, nxt, shifted[k + 1].cell)
+            e = self.poses.follow()
+            rest = shifted[k:]
+            route.set(rest, origin=np.array([e.x, e.y]))
+            route.index = 0
+            record["applied"] = True
+        else:
+            record["applied"] = False
+        self.records.append(record)
+
+    @cached_property
+    def free(self):
+        """Where a shifted sweep may run (see :func:`correction_space`)."""
+        return correction_space(self.plan.area, self.radius, self.settings.clearance)

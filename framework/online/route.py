@@ -1,0 +1,148 @@
+"""The route the online loop follows: its segments, where each ends along the path, which one the
+robot is on, the legs it gave up, and the transit links that join a route to the robot."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from covplan.errors import CovplanError
+from covplan.geometry import nearest_inside
+from covplan.interfaces import Controller, Robot
+from covplan.mission import Mission
+from covplan.online.context import Clock, Poses
+from covplan.online.settings import RouteSettings
+from covplan.online.world import KnownMap, dedupe
+from covplan.registry import Registry
+from covplan.types import Segment
+
+
+def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndarray, free,
+                 safety_margin: float) -> np.ndarray | None:
+    """A link from ``a`` to ``b`` in ``free`` with the mission's transit plugin, or None.
+
+    The link runs in ``free`` shrunk by the robot radius plus ``safety_margin`` (less margin
+    if that space falls apart); an end outside that space (a sweep end half a swath from a
+    wall) joins it by a short straight stub to its nearest point. Linking in ``free`` itself
+    would let the route graze hole corners with the robot's centre.
+    """
+    from covplan.planner import instantiate, transit_space
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    radius = mission.robot.radius
+    try:
+        transit = instantiate(mission, "transit", registry)
+    except CovplanError:
+        return None
+    for clearance in (radius + safety_margin, radius + safety_margin / 2, radius + 0.01):
+        space, notes = transit_space(free, [], clearance)
+        if notes or not isinstance(space, Polygon) or space.is_empty:
+            continue
+        a2, b2 = nearest_inside(space, a, inset=1e-3), nearest_inside(space, b, inset=1e-3)
+        if np.linalg.norm(a2 - a) > clearance or np.linalg.norm(b2 - b) > clearance:
+            continue  # an end in a pocket of its own: not joined by a short stub
+        try:
+            transit.prepare(space, mission.seed)
+            mid = transit.link(a2, b2)
+        except CovplanError:
+            continue
+        return dedupe(np.vstack([a.reshape(1, 2), mid, b.reshape(1, 2)]))
+    try:
+        transit.prepare(free, mission.seed)
+        return transit.link(a, b)
+    except CovplanError:
+        return None
+
+
+class Route:
+    """The segments the controller follows, as one path (``path``) with the arc length at which
+    each segment ends (``ends``). ``index`` is the segment the sweep corrections last looked at.
+    Setting a route moves its points off the mapped walls (see :meth:`off_walls`)."""
+
+    def __init__(self, controller: Controller, robot: Robot, clock: Clock, poses: Poses, known: KnownMap,
+                 radius: float, settings: RouteSettings) -> None:
+        self.controller, self.robot, self.clock, self.poses = controller, robot, clock, poses
+        self.known, self.radius, self.settings = known, radius, settings
+        self.segments: list[Segment] = []
+        self.ends = np.zeros(0)
+        self.path = np.zeros((0, 2))
+        self.index = -1
+        self.skips: list[dict[str, Any]] = []  # the legs given up: what, where and why
+
+    def set(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
+        """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
+        segments = self.off_walls(segments)
+        pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
+        ends: list[float] = []
+        total = 0.0
+        last = None if origin is None else np.asarray(origin, float)
+        for seg in segments:
+            p = seg.points
+            if last is not None and len(p) and np.allclose(p[0], last):
+                p = p[1:]
+            if len(p):
+                chain = np.vstack([last.reshape(1, 2), p]) if last is not None else p
+                total += float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
+                pts.append(p)
+                last = p[-1]
+            ends.append(total)
+        self.segments = segments
+        self.ends = np.asarray(ends)
+        self.path = np.vstack(pts) if pts else np.zeros((0, 2))
+        self.index = -1
+        if reset:
+            self.controller.reset(self.path)
+
+    def off_walls(self, segments: list[Segment]) -> list[Segment]:
+        """The segments with every point that lies within ``robot.radius + follow_margin`` of a
+        mapped wall (the exact map's) moved off it to that distance, by at most ``follow_shift``:
+        a route drawn on a simplified outline, or with a swath narrower than the robot, runs at
+        the radius or inside it, where the follower's few centimetres of error are contacts."""
+        walls = self.known.all_walls
+        if not len(walls):
+            return segments
+        tree = self.known.wall_tree
+        from covplan.area_update import keep_off_walls
+
+        lengths = [len(sg.points) for sg in segments]
+        if not sum(lengths):
+            return segments
+        pts = np.vstack([sg.points for sg in segments if len(sg.points)])
+        moved = keep_off_walls(pts, walls, self.radius + self.settings.follow_margin, self.settings.follow_shift, tree)
+        out, k = [], 0
+        for sg, n in zip(segments, lengths, strict=True):
+            out.append(sg if not n or np.array_equal(moved[k:k + n], sg.points)
+                       else Segment(sg.kind, moved[k:k + n], sg.cell))
+            k += n
+        return out
+
+    def current(self) -> int:
+        """The index of the segment the controller's progress is on (-1 where not tracked)."""
+        progress = self.controller.progress
+        if progress is None or not len(self.ends):
+            return -1
+        return int(np.searchsorted(self.ends, progress + 1e-6, side="right"))
+
+    def kind(self, k: int) -> str | None:
+        """The kind of segment ``k`` ("sweep", "transit"), None off the route."""
+        return self.segments[k].kind if 0 <= k < len(self.segments) else None
+
+    def skip_leg(self, reason: str) -> bool:
+        """Give up the controller's current leg and log what, where and why in :attr:`skips`: the
+        leg left undriven goes back to the to-do list as uncovered area, which the next re-plan
+        picks up if it is reachable."""
+        e, tp = self.poses.follow(), self.robot.true_pose()
+        k = self.current()
+        leg = np.asarray(self.controller.leg_points, float).reshape(-1, 2)
+        rec: dict[str, Any] = {
+            "t": self.clock.elapsed(), "reason": reason, "pose": [e.x, e.y, e.theta],
+            "true": [tp.x, tp.y, tp.theta] if tp is not None else None,
+            "segment": k, "kind": self.kind(k),
+            "leg": leg.round(3).tolist(),
+            "leg_m": float(np.linalg.norm(np.diff(leg, axis=0), axis=1).sum()) if len(leg) > 1 else 0.0,
+        }
+        self.skips.append(rec)
+        self.controller.skip_leg()
+        return True

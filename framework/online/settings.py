@@ -1,0 +1,91 @@
+"""The online loop's tuning, one pydantic model per part, gathered in :class:`LoopSettings`.
+
+These are the loop's internal constants, not mission options: a mission sets the loop through
+``online:`` (:class:`covplan.mission.OnlineSpec`). A caller may pass other values to
+:class:`covplan.online.CoverageLoop` (``settings=``) to study them.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RecoverySettings(_Settings):
+    """After a bump: back off at ``speed`` (m/s) for ``time`` (s), then turn away from the bumped
+    side by ``turn`` rad at ``omega`` rad/s before the controller takes over again. After
+    ``skip_after_bumps`` bumps without progress the current leg is skipped; after
+    ``max_bumps_without_progress`` the run gives up ("stuck")."""
+
+    speed: float = Field(0.1, gt=0)
+    time: float = Field(0.6, ge=0)
+    turn: float = Field(0.35, ge=0)
+    omega: float = Field(1.0, gt=0)
+    skip_after_bumps: int = Field(3, ge=1)
+    max_bumps_without_progress: int = Field(8, ge=1)
+
+
+class GuardSettings(_Settings):
+    """The motion guard (``online.guard``): no forward motion that brings the centre within the
+    robot radius of a mapped wall or an unexplained occupied cell ``lookahead`` m ahead; held
+    ``patience`` s without progress, a transit is re-linked around the obstacle and a sweep leg is
+    skipped. Only the walls within ``reach`` m are checked. A point of the latest scan that a step
+    brings ``scan_approach`` m nearer, and within the radius, stops it too (range noise moves all
+    points alike, not the difference)."""
+
+    lookahead: float = Field(0.04, ge=0)
+    patience: float = Field(1.5, ge=0)
+    reach: float = Field(1.0, gt=0)
+    scan_approach: float = Field(0.002, ge=0)
+
+
+class WallSettings(_Settings):
+    """The wall reference (``online.wall_reference``): each scan measures the distance to the
+    mapped walls within ``reach`` m, and the pose the follower steers by is the SLAM pose shifted
+    by the filtered difference (``gain`` per scan). Where no wall is seen the shift fades with the
+    distance from where one was last seen (1/e per ``fade_distance`` m): a SLAM map's error
+    changes with the place, not with time."""
+
+    gain: float = Field(0.5, gt=0, le=1)
+    reach: float = Field(2.0, gt=0)
+    fade_distance: float = Field(3.0, gt=0)
+
+
+class RouteSettings(_Settings):
+    """The route keeps ``follow_margin`` beyond the robot radius from the mapped walls (points
+    nearer are moved off by at most ``follow_shift``); links and re-plans keep ``safety_margin``
+    beyond the radius from obstacles."""
+
+    follow_margin: float = Field(0.03, ge=0)
+    follow_shift: float = Field(0.1, ge=0)
+    safety_margin: float = Field(0.1, ge=0)
+
+
+class ReplanSettings(_Settings):
+    """Re-plans bounded by progress: one followed by less than ``min_gain`` of coverage (ratio of
+    the area) is fruitless; ``without_gain`` fruitless ones in a row end the run short."""
+
+    min_gain: float = Field(0.003, ge=0)
+    without_gain: int = Field(3, ge=1)
+
+
+class CorrectionSettings(_Settings):
+    """A delta-A shift of a sweep keeps ``clearance`` beyond the robot radius from the walls."""
+
+    clearance: float = Field(0.06, ge=0)
+
+
+class LoopSettings(_Settings):
+    """Every part's tuning; the defaults are the loop's."""
+
+    recovery: RecoverySettings = Field(default_factory=RecoverySettings)
+    guard: GuardSettings = Field(default_factory=GuardSettings)
+    wall: WallSettings = Field(default_factory=WallSettings)
+    route: RouteSettings = Field(default_factory=RouteSettings)
+    replan: ReplanSettings = Field(default_factory=ReplanSettings)
+    correction: CorrectionSettings = Field(default_factory=CorrectionSettings)
+    #: control periods between two progress snapshots
+    progress_every: int = Field(10, ge=1)
