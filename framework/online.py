@@ -278,6 +278,9 @@ class CoverageLoop:
     replans_without_gain = 3
     #: a delta-A shift of a sweep keeps this much beyond the robot radius from the map's walls
     correction_clearance = 0.06
+    #: the route is cut where its centre would come nearer than the radius plus this to the
+    #: exact map's walls, and the gaps linked around (see :mod:`covplan.drivable`)
+    drive_clearance = 0.02
 
     def __init__(
         self,
@@ -942,6 +945,15 @@ class CoverageLoop:
         self._all_walls = map_edges(self.map_free)
         self._map_specks = map_specks(self.plan.area, self.map_free)
         self._map_intrusions = map_intrusions(self.plan.area, self.map_free)
+        from covplan.drivable import SpaceLinker, footprint_space
+        from covplan.planner import instantiate
+
+        radius = self.mission.robot.radius
+        self._drive_space = footprint_space(self.map_free, radius + self.drive_clearance,
+                                            near=np.array([self.start.x, self.start.y]))
+        self._drive_linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self._registry()),
+                                         self.map_free, radius, self.safety_margin, self.mission.seed)
+        self.route_cuts: list[dict[str, Any]] = []
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._wall_normals: np.ndarray | None = None
@@ -986,7 +998,7 @@ class CoverageLoop:
 
     def _set_route(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
         """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
-        segments = self._off_walls(segments)
+        segments = self._drivable(self._off_walls(segments), origin)
         pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
         ends: list[float] = []
         total = 0.0
@@ -1007,6 +1019,22 @@ class CoverageLoop:
         self._route_index = -1
         if reset:
             self.controller.reset(self._route_path)
+
+    def _drivable(self, segments: list[Segment], origin: np.ndarray | None) -> list[Segment]:
+        """``segments`` where the footprint fits in the exact map (see :mod:`covplan.drivable`):
+        what lies outside is dropped (it stays uncovered, on the to-do list) and the gaps are
+        linked inside; each cut is logged in ``route_cuts``."""
+        from covplan.drivable import drivable_route
+
+        space = getattr(self, "_drive_space", None)
+        if space is None or space.is_empty:
+            return segments
+        r = drivable_route(segments, space, self._drive_linker, origin=origin)
+        if r.total_cut_m > 0 or r.unlinked:
+            now = self.robot.now() - self.t0 if hasattr(self, "t0") else 0.0
+            self.route_cuts.append({"t": now, "cut_m": {k: round(v, 3) for k, v in r.cut_m.items()},
+                                    "links": r.links, "link_m": round(r.link_m, 3), "unlinked": r.unlinked})
+        return r.segments
 
     def _append_return(self) -> None:
         """A transit from the route's end back to the start, for the loop-closure figures."""
@@ -1357,6 +1385,7 @@ class CoverageLoop:
             "replans": len(self.replans),
             "sweep_corrections": sum(1 for c in self.corrections if c.get("applied")),
             "guard_stops": len(self.guard_log),
+            "route_cut_m": round(sum(sum(c["cut_m"].values()) for c in self.route_cuts), 3),
             "wall_reference_scans": self._wall_fix_count,
             "wall_reference_mean_m": self._wall_fix_sum / self._wall_fix_count if self._wall_fix_count else 0.0,
             "wall_reference_max_m": self._wall_fix_max,
@@ -1416,6 +1445,7 @@ class CoverageLoop:
         atomic_write_json(self.out_dir / "replans.json", replans)
         atomic_write_json(self.out_dir / "events.json", {
             "replans": replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
+            "route_cuts": self.route_cuts,
             "bumps": self.plan.frame.records_to_output(self.bump_log, poses),
             "guard": self.plan.frame.records_to_output(self.guard_log, poses),
             "skips": self.plan.frame.records_to_output(self.skip_log, poses), "notes": self.notes})
