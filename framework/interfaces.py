@@ -236,6 +236,13 @@ class Slam(Plugin):
     def trajectory(self) -> np.ndarray:
         """The estimated trajectory so far, rows (t, x, y, theta)."""
 
+    @property
+    def trajectory_revision(self) -> int:
+        """Grows each time past poses of :meth:`trajectory` moved (a pose graph's loop closure).
+        A caller that keeps what it derived from them (the coverage swept so far) re-derives it
+        when this changes. A filter, whose past poses never move, keeps 0."""
+        return 0
+
     @abstractmethod
     def occupancy_grid(self) -> OccupancyGrid:
         """The current map estimate."""

@@ -954,6 +954,8 @@ class CoverageLoop:
         self._drive_linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self._registry()),
                                          self.map_free, radius, self.safety_margin, self.mission.seed)
         self.route_cuts: list[dict[str, Any]] = []
+        self._slam_revision = self.slam.trajectory_revision
+        self.trajectory_corrections: list[dict[str, Any]] = []
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
         self._wall_normals: np.ndarray | None = None
@@ -1118,11 +1120,32 @@ class CoverageLoop:
 
     def update_coverage(self) -> None:
         """Sweep the swath from the previous estimated position to the current one (A_cov(t))."""
+        if self.slam.trajectory_revision != self._slam_revision:
+            self._follow_corrected_trajectory()
         e = self.follow_pose()
         cur = np.array([e.x, e.y])
         self.coverage.sweep(self._prev_est, cur, t=self.robot.now() - self.t0)
         self._prev_est = cur
         self._maybe_correct_sweep()
+
+    def _follow_corrected_trajectory(self) -> None:
+        """The SLAM moved past poses (a loop closure): the coverage swept so far is swept again
+        along the corrected trajectory, and the wall reference starts afresh (its shift measured
+        the old estimate's error). The route stays: it is anchored to the mission map."""
+        self._slam_revision = self.slam.trajectory_revision
+        tr = np.asarray(self.slam.trajectory(), float).reshape(-1, 4)
+        old = self.coverage
+        self.coverage = type(old).for_area(self.plan.area, old.width, old.resolution)
+        self.coverage.history = list(old.history)
+        for a, b in zip(tr[:-1], tr[1:], strict=False):
+            self.coverage.sweep(a[1:3], b[1:3])
+        self._wall_fix = np.zeros(2)
+        self._wall_fix_anchor = None
+        if len(tr):
+            self._prev_est = tr[-1, 1:3].copy()
+        self.trajectory_corrections.append({
+            "t": self.robot.now() - self.t0, "revision": self._slam_revision, "poses": len(tr),
+            "covered_before_m2": old.a_cov, "covered_after_m2": self.coverage.a_cov})
 
     def _current_segment(self) -> int:
         progress = getattr(self.controller, "progress", None)
@@ -1445,7 +1468,7 @@ class CoverageLoop:
         atomic_write_json(self.out_dir / "replans.json", replans)
         atomic_write_json(self.out_dir / "events.json", {
             "replans": replans, "area_updates": self.area_updates, "sweep_corrections": self.corrections,
-            "route_cuts": self.route_cuts,
+            "route_cuts": self.route_cuts, "trajectory_corrections": self.trajectory_corrections,
             "bumps": self.plan.frame.records_to_output(self.bump_log, poses),
             "guard": self.plan.frame.records_to_output(self.guard_log, poses),
             "skips": self.plan.frame.records_to_output(self.skip_log, poses), "notes": self.notes})

@@ -381,3 +381,60 @@ def test_wall_reference_absorbs_a_slam_jump_across_the_walls(registry):
                 worst = max(worst, abs(f.y - t.y))
     assert loop.slam.pose.y - loop.robot.true_pose().y > 0.1  # the SLAM did jump and stayed off
     assert worst < 0.03
+
+
+class _Revising:
+    """Dead reckoning that, at t = 15 s, moves every past pose 0.15 m sideways and counts a
+    trajectory revision: a pose graph's loop closure as the loop sees it."""
+
+    @classmethod
+    def make(cls):
+        from covplan_plugins.slam.odometry import OdometrySlam
+
+        class RevisingSlam(OdometrySlam):
+            name = "revising_odometry"
+
+            def reset(self, initial_pose, seed):
+                super().reset(initial_pose, seed)
+                self._revision = 0
+
+            @property
+            def trajectory_revision(self) -> int:
+                return self._revision
+
+            def correct(self, scan):
+                super().correct(scan)
+                if scan.t >= 15.0 and not self._revision:
+                    self._revision = 1
+                    self._rows = [(t, x, y + 0.15, th) for t, x, y, th in self._rows]
+
+        return RevisingSlam
+
+
+def test_coverage_follows_a_revised_trajectory(registry):
+    """A SLAM that moves past poses (a loop closure) gets the coverage swept again along them."""
+    from covplan.coverage import CoverageGrid
+    from covplan.online import CoverageLoop
+
+    reg = _registry_with(registry, _Revising.make())
+    d = _mission("revised", {"polygon": ROOM}, max_duration=40)
+    d["slam"] = "revising_odometry"
+    mission = load_mission(d, reg)
+    loop = CoverageLoop(mission, plan_mission(mission, reg), None, figures=False, registry=reg)
+    loop.build()
+    loop._configure_robot()
+    with loop.robot:
+        loop.begin()
+        before = None
+        while loop.robot.now() < 30.0 and not loop.trajectory_corrections:
+            before = loop.coverage.covered.copy()
+            assert loop.step() is None
+    assert len(loop.trajectory_corrections) == 1 and before is not None
+    rows = loop.slam.trajectory()
+    ref = CoverageGrid.for_area(loop.plan.area, loop.coverage.width, loop.coverage.resolution)
+    for a, b in zip(rows[:-1], rows[1:], strict=False):
+        ref.sweep(a[1:3], b[1:3])
+    f = loop.follow_pose()
+    ref.sweep(rows[-1, 1:3], np.array([f.x, f.y]))
+    np.testing.assert_array_equal(loop.coverage.covered, ref.covered)
+    assert (before & ~loop.coverage.covered).sum() > 20  # the old swath's edge is uncovered again

@@ -247,6 +247,10 @@ class GraphSlam(Slam):
         x = compose(self.graph.poses[k], rel)
         return np.column_stack((t, x))
 
+    @property
+    def trajectory_revision(self) -> int:
+        return self.revision
+
     def corrected_trajectory(self) -> tuple[int, np.ndarray]:
         """``(revision, trajectory())``: the past poses as the graph now has them. ``revision``
         grows each time an optimisation moved past poses, so a caller that keeps poses (coverage,
