@@ -955,6 +955,7 @@ class CoverageLoop:
                                          self.map_free, radius, self.safety_margin, self.mission.seed)
         self.route_cuts: list[dict[str, Any]] = []
         self._slam_revision = self.slam.trajectory_revision
+        self._rows_seen = np.zeros((0, 4))
         self.trajectory_corrections: list[dict[str, Any]] = []
         self._wall_fix = np.zeros(2)
         self._wall_fix_anchor: tuple[np.ndarray, np.ndarray] | None = None
@@ -1134,6 +1135,11 @@ class CoverageLoop:
         the old estimate's error). The route stays: it is anchored to the mission map."""
         self._slam_revision = self.slam.trajectory_revision
         tr = np.asarray(self.slam.trajectory(), float).reshape(-1, 4)
+        seen, self._rows_seen = self._rows_seen, tr
+        n = min(len(seen), len(tr))
+        moved = float(np.hypot(*(tr[:n, 1:3] - seen[:n, 1:3]).T).max()) if n else math.inf
+        if moved < self.coverage.resolution / 2:
+            return  # an optimisation that moved no past pose by half a coverage cell
         old = self.coverage
         self.coverage = type(old).for_area(self.plan.area, old.width, old.resolution)
         self.coverage.history = list(old.history)
@@ -1145,6 +1151,7 @@ class CoverageLoop:
             self._prev_est = tr[-1, 1:3].copy()
         self.trajectory_corrections.append({
             "t": self.robot.now() - self.t0, "revision": self._slam_revision, "poses": len(tr),
+            "moved_max_m": moved if math.isfinite(moved) else None,
             "covered_before_m2": old.a_cov, "covered_after_m2": self.coverage.a_cov})
 
     def _current_segment(self) -> int:
