@@ -28,6 +28,7 @@ class CoverageGrid:
 
     def __post_init__(self) -> None:
         self.covered = np.zeros_like(self.target, dtype=bool)
+        self._n_covered = 0  # covered target cells, counted as sweeps add them
         self._cell_area = self.resolution**2
         self._target_area = float(self.target.sum()) * self._cell_area
 
@@ -52,7 +53,7 @@ class CoverageGrid:
     @property
     def a_cov(self) -> float:
         """Covered target area, m^2."""
-        return float((self.covered & self.target).sum()) * self._cell_area
+        return self._n_covered * self._cell_area
 
     @property
     def ratio(self) -> float:
@@ -88,7 +89,9 @@ class CoverageGrid:
         (sy, sx), mask = self.swath_mask(np.asarray(p, float), np.asarray(q, float))
         new = mask & ~self.covered[sy, sx] & self.target[sy, sx]
         self.covered[sy, sx] |= mask
-        gain = float(new.sum()) * self._cell_area
+        n_new = int(new.sum())
+        self._n_covered += n_new
+        gain = n_new * self._cell_area
         if t is not None:
             self.history.append((t, self.a_cov))
         return gain

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
 from covplan.area_update import area_error, default_epsilon, remaining_area
@@ -106,3 +108,17 @@ def test_remaining_area_excludes_covered_and_obstacles():
     assert left.intersection(box(0, 0, 8, 1.8)).area < 0.5, "covered strip is not left to do"
     assert left.intersection(box(3.2, 2.2, 4.8, 3.8)).area == 0.0, "the box is not left to do"
     assert left.area > 20
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.floats(-1, 6), st.floats(-1, 5)), min_size=2, max_size=12))
+def test_covered_area_counted_as_swept_equals_a_recount(points):
+    from covplan.coverage import CoverageGrid
+
+    grid = CoverageGrid.for_area(Polygon([(0, 0), (5, 0), (5, 4), (0, 4)]), 0.5, 0.05)
+    total = 0.0
+    for p, q in zip(points[:-1], points[1:], strict=False):
+        total += grid.sweep(np.array(p), np.array(q))
+    recount = float((grid.covered & grid.target).sum()) * grid.resolution**2
+    assert grid.a_cov == pytest.approx(recount, abs=1e-9)
+    assert total == pytest.approx(recount, abs=1e-9)
