@@ -78,12 +78,30 @@ def free_space_polygon(grid: OccupancyGrid, near: np.ndarray, tolerance: float) 
 
 
 def _boundary_samples(area: Polygon, step: float) -> np.ndarray:
+    """Points every ``step`` m along the rings of ``area``."""
     pts = []
     for ring in [area.exterior, *area.interiors]:
         n = max(4, int(math.ceil(ring.length / step)))
         d = np.linspace(0, ring.length, n, endpoint=False)
         pts.append(shapely.get_coordinates(shapely.line_interpolate_point(ring, d)))
     return np.vstack(pts)
+
+
+_BOUNDARY_TREES: dict[tuple[int, float], tuple[Polygon, np.ndarray, cKDTree]] = {}
+
+
+def _boundary_tree(area: Polygon, step: float) -> tuple[np.ndarray, cKDTree]:
+    """:func:`_boundary_samples` and a k-d tree over them, kept for the last few areas: a run
+    compares every map update with the same mission area."""
+    key = (id(area), step)
+    hit = _BOUNDARY_TREES.get(key)
+    if hit is not None and hit[0] is area:
+        return hit[1], hit[2]
+    pts = _boundary_samples(area, step)
+    if len(_BOUNDARY_TREES) >= 4:
+        _BOUNDARY_TREES.pop(next(iter(_BOUNDARY_TREES)))
+    _BOUNDARY_TREES[key] = (area, pts, cKDTree(pts))
+    return pts, _BOUNDARY_TREES[key][2]
 
 
 def icp_2d(source: np.ndarray, target_tree: cKDTree, target: np.ndarray, iterations: int = 30,
@@ -137,8 +155,7 @@ def area_error(grid: OccupancyGrid, mission_area: Polygon, robot_xy: np.ndarray,
         return out
 
     walls = near_wall(allv)
-    target = _boundary_samples(mission_area, res / 2)
-    tree = cKDTree(target)
+    target, tree = _boundary_tree(mission_area, res / 2)
     resid = np.zeros(len(allv))
     transform = (0.0, 0.0, 0.0)
     if walls.sum() >= 3:
