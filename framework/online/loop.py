@@ -231,7 +231,13 @@ class CoverageLoop:
 
     def update_coverage(self) -> None:
         """Sweep the swath from the previous estimated position to the current one (A_cov(t)),
-        then let the sweep corrections look at the segment the robot is on."""
+        then let the sweep corrections look at the segment the robot is on. After the SLAM moved
+        past poses (a loop closure), the coverage is swept again along them first and the wall
+        reference starts afresh; the route stays: it is anchored to the mission map."""
+        p = self.parts
+        last = p.follow_revisions()
+        if last is not None:
+            self._prev_est = last
         e = self.follow_pose()
         cur = np.array([e.x, e.y])
         self.parts.coverage.sweep(self._prev_est, cur, t=self.parts.clock.elapsed())
@@ -252,6 +258,10 @@ class CoverageLoop:
     @property
     def replans(self) -> list[dict[str, Any]]:
         return self.parts.replanner.replans if self.parts is not None else []
+
+    @property
+    def trajectory_corrections(self) -> list[dict[str, Any]]:
+        return self.parts.revisions.log if self.parts is not None else []
 
     # ----- recording and results ---------------------------------------------------------
 
@@ -277,6 +287,7 @@ class CoverageLoop:
             "replans": len(p.replanner.replans),
             "sweep_corrections": sum(1 for r in p.corrector.records if r.get("applied")),
             "guard_stops": len(p.guard.log),
+            "route_cut_m": round(sum(sum(c["cut_m"].values()) for c in p.route.cuts), 3),
             **p.wall.metrics(),
         })
         m.update(self.recorder.ground_truth_metrics(self.world, self.start))
@@ -288,7 +299,9 @@ class CoverageLoop:
         metrics = self.metrics(reason)
         p = self.parts
         logs = RunLogs(replans=p.replanner.replans, area_updates=p.area_watch.updates,
-                       corrections=p.corrector.records, bumps=p.recovery.log, guard=p.guard.log, skips=p.route.skips)
+                       corrections=p.corrector.records, route_cuts=p.route.cuts,
+                       trajectory_corrections=p.revisions.log, bumps=p.recovery.log, guard=p.guard.log,
+                       skips=p.route.skips)
         return self.recorder.finish(reason, metrics, logs=logs, coverage=p.coverage, slam=self.slam,
                                     world=self.world, start=self.start)
 

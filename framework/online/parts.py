@@ -15,6 +15,7 @@ from covplan.online.context import Clock, Poses
 from covplan.online.ending import RunEnd
 from covplan.online.guard import BumpRecovery, Guard
 from covplan.online.replanner import AreaWatch, ReplanBudget, Replanner, SweepCorrector
+from covplan.online.revisions import TrajectoryRevisions
 from covplan.online.route import Route
 from covplan.online.settings import LoopSettings
 from covplan.online.slam_map import SlamMap
@@ -41,6 +42,7 @@ class Parts:
     corrector: SweepCorrector
     area_watch: AreaWatch
     ending: RunEnd
+    revisions: TrajectoryRevisions
 
     @classmethod
     def build(cls, mission: Mission, plan: Plan, settings: LoopSettings, *, robot: Robot, slam: Slam,
@@ -48,6 +50,8 @@ class Parts:
               registry: Callable[[], Registry], driven_length: Callable[[], float]) -> Parts:
         """The parts of a run that begins now (the robot connected, SLAM and the controller reset)."""
         from covplan.area_update import default_epsilon
+        from covplan.drivable import SpaceLinker, footprint_space
+        from covplan.planner import instantiate
 
         s, online = settings, mission.online
         radius, width = mission.robot.radius, mission.robot.coverage_width
@@ -55,10 +59,13 @@ class Parts:
         sweeps = [float(np.linalg.norm(ln[1] - ln[0])) for p in plan.patterns for ln in p.lines]
         epsilon = online.epsilon_th or default_epsilon(sweeps, width)
         known = KnownMap(mission, plan, start)
+        drive_space = footprint_space(known.free, radius + s.route.drive_clearance, near=np.array([start.x, start.y]))
+        drive_linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
+                                   s.route.safety_margin, mission.seed)
         wall = WallReference(known.walls, s.wall, enabled=online.wall_reference)
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)
-        route = Route(controller, robot, clock, poses, known, radius, s.route)
+        route = Route(controller, robot, clock, poses, known, radius, s.route, drive_space, drive_linker)
         budget = ReplanBudget(s.replan, replan=online.replan, max_replans=online.max_replans)
         rp = Replanner(mission, plan, s.route, budget=budget, registry=registry, controller=controller,
                        clock=clock, poses=poses, slam_map=slam_map, known=known, route=route, coverage=coverage,
@@ -76,4 +83,22 @@ class Parts:
                         coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, replanner=rp,
                         driven_length=driven_length)
         return cls(clock, coverage, known, wall, poses, slam_map, route, rp, guard, recovery, corrector,
-                   area_watch, ending)
+                   area_watch, ending, TrajectoryRevisions(slam, plan, clock))
+
+    def follow_revisions(self) -> np.ndarray | None:
+        """After the SLAM moved past poses: the coverage swept again along them and the wall
+        reference afresh (see :class:`TrajectoryRevisions`). Returns the position the coverage now
+        ends at, None when nothing changed."""
+        if not self.revisions.changed():
+            return None
+        followed = self.revisions.follow(self.coverage)
+        if followed is None:
+            return None
+        self.set_coverage(followed[0])
+        self.wall.restart()
+        return followed[1]
+
+    def set_coverage(self, coverage: CoverageGrid) -> None:
+        """Every part that reads the coverage reads ``coverage`` from now on."""
+        self.coverage = coverage
+        self.replanner.coverage = self.corrector.coverage = self.ending.coverage = coverage

@@ -106,6 +106,8 @@ class RunLogs:
     replans: list[dict[str, Any]]
     area_updates: list[dict[str, Any]]
     corrections: list[dict[str, Any]]
+    route_cuts: list[dict[str, Any]]
+    trajectory_corrections: list[dict[str, Any]]
     bumps: list[dict[str, Any]]
     guard: list[dict[str, Any]]
     skips: list[dict[str, Any]]
@@ -282,6 +284,7 @@ class Recorder:
         atomic_write_json(self.out_dir / "replans.json", replans)
         atomic_write_json(self.out_dir / "events.json", {
             "replans": replans, "area_updates": logs.area_updates, "sweep_corrections": logs.corrections,
+            "route_cuts": logs.route_cuts, "trajectory_corrections": logs.trajectory_corrections,
             "bumps": frame.records_to_output(logs.bumps, poses),
             "guard": frame.records_to_output(logs.guard, poses),
             "skips": frame.records_to_output(logs.skips, poses), "notes": self.notes})

@@ -62,9 +62,11 @@ class Route:
     Setting a route moves its points off the mapped walls (see :meth:`off_walls`)."""
 
     def __init__(self, controller: Controller, robot: Robot, clock: Clock, poses: Poses, known: KnownMap,
-                 radius: float, settings: RouteSettings) -> None:
+                 radius: float, settings: RouteSettings, drive_space=None, drive_linker=None) -> None:
         self.controller, self.robot, self.clock, self.poses = controller, robot, clock, poses
         self.known, self.radius, self.settings = known, radius, settings
+        self.drive_space, self.drive_linker = drive_space, drive_linker  # see drivable()
+        self.cuts: list[dict[str, Any]] = []  # where a route was cut to where the footprint fits
         self.segments: list[Segment] = []
         self.ends = np.zeros(0)
         self.path = np.zeros((0, 2))
@@ -73,7 +75,7 @@ class Route:
 
     def set(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
         """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
-        segments = self.off_walls(segments)
+        segments = self.drivable(self.off_walls(segments), origin)
         pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
         ends: list[float] = []
         total = 0.0
@@ -117,6 +119,21 @@ class Route:
                        else Segment(sg.kind, moved[k:k + n], sg.cell))
             k += n
         return out
+
+    def drivable(self, segments: list[Segment], origin: np.ndarray | None) -> list[Segment]:
+        """``segments`` where the footprint fits in the exact map (see :mod:`covplan.drivable`):
+        what lies outside is dropped (it stays uncovered, on the to-do list) and the gaps are
+        linked inside; each cut is logged in :attr:`cuts`."""
+        from covplan.drivable import drivable_route
+
+        space = self.drive_space
+        if space is None or space.is_empty:
+            return segments
+        r = drivable_route(segments, space, self.drive_linker, origin=origin)
+        if r.total_cut_m > 0 or r.unlinked:
+            self.cuts.append({"t": self.clock.elapsed(), "cut_m": {k: round(v, 3) for k, v in r.cut_m.items()},
+                              "links": r.links, "link_m": round(r.link_m, 3), "unlinked": r.unlinked})
+        return r.segments
 
     def current(self) -> int:
         """The index of the segment the controller's progress is on (-1 where not tracked)."""

@@ -96,6 +96,12 @@ class WallReference:
             away = float(np.hypot(e.x - where[0], e.y - where[1]))
             self.fix = fix * math.exp(-away / self.settings.fade_distance)
 
+    def restart(self) -> None:
+        """Start afresh (after the SLAM revised its past poses: the shift measured the old
+        estimate's error)."""
+        self.fix = np.zeros(2)
+        self._anchor = None
+
     def metrics(self) -> dict[str, Any]:
         return {
             "wall_reference_scans": self.scans,
