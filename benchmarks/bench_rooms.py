@@ -33,7 +33,7 @@ from covplan.metrics import coverage_figures  # noqa: E402
 from covplan.mission import load_mission  # noqa: E402
 from covplan.planner import prepare  # noqa: E402
 from covplan.plugins import default_registry  # noqa: E402
-from covplan.rooms import segment_rooms  # noqa: E402
+from covplan_plugins.decomposition._rooms_segmentation import segment_rooms  # noqa: E402
 
 WIDTH = 0.5
 RADIUS = 0.17

@@ -206,12 +206,13 @@ def unswept_note(cells: list[Polygon], area: Polygon) -> str:
 
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
             **kwargs) -> Plan:
-    """Plan every candidate (label, decomposer, pattern option overrides) and keep the shortest
-    plan that meets its coverage target, else the one covering the most; candidates after the
-    first are skipped once ``budget`` seconds have passed. The choice and every candidate's
-    figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
+    """Plan every candidate (label, decomposer, pattern option overrides[, stitcher]) and keep the
+    shortest plan that meets its coverage target, else the one covering the most; a candidate's
+    own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
+    Candidates after the first are skipped once ``budget`` seconds have passed. The choice and
+    every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
-    for label, dec, overrides in candidates:
+    for label, dec, overrides, *own in candidates:
         if tried and budget is not None and time.perf_counter() - t0 > budget:
             tried.append((label, None, "skipped: over the time budget"))
             continue
@@ -219,8 +220,9 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
         if overrides:
             fields = type(pattern.params).model_fields
             pat = type(pattern)(pattern.params.model_copy(update={k: v for k, v in overrides.items() if k in fields}))
+        args = dict(kwargs, stitcher=own[0]) if own and own[0] is not None else kwargs
         try:
-            tried.append((label, plan_area(area, start, decomposer=dec, pattern=pat, score=True, **kwargs), ""))
+            tried.append((label, plan_area(area, start, decomposer=dec, pattern=pat, score=True, **args), ""))
         except (PlanningError, GeometryError) as exc:
             tried.append((label, None, f"failed: {exc}"))
     done = [(k, p) for k, (_, p, _) in enumerate(tried) if p is not None]

@@ -13,7 +13,7 @@ from pydantic import Field
 from shapely.geometry import Polygon
 
 from covplan.interfaces import Decomposer, Options, PlanContext
-from covplan.rooms import (
+from covplan_plugins.decomposition._rooms_segmentation import (
     dominant_direction,
     geodesic_distances,
     order_rooms,
@@ -57,9 +57,9 @@ class RoomsParams(Options):
 
 
 class Rooms(Decomposer):
-    """Rooms and corridors first (:func:`covplan.rooms.segment_rooms`: distance-transform seeds
-    grown back through free space, cut at the narrowest place between them). In each room, cuts
-    on its regularised outline (:func:`covplan.rooms.regularise`: jags and door frames smoothed,
+    """Rooms and corridors first (:func:`._rooms_segmentation.segment_rooms`: distance-transform
+    seeds grown back through free space, cut at the narrowest place between them). In each room,
+    cuts on its regularised outline (:func:`._rooms_segmentation.regularise`: jags and door frames smoothed,
     each obstacle a swath wide or more kept): the room whole where that outline is nearly convex,
     else the convex or monotone BCD cells of it along or across its dominant wall direction,
     whichever the pattern's own cost prefers; cuts across the sweeps through the small obstacles

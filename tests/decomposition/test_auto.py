@@ -33,5 +33,5 @@ def test_auto_skips_candidates_not_installed(registry):
     from covplan_plugins.decomposition.auto import Auto, AutoParams
 
     auto = Auto(AutoParams(candidates=["no_such_plugin", "bcd"]))
-    labels = [lab for lab, _, _ in auto.alternatives(shapely.box(0, 0, 4, 4), None)]
+    labels = [lab for lab, *_ in auto.alternatives(shapely.box(0, 0, 4, 4), None)]
     assert labels == ["bcd"]

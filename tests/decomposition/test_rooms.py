@@ -17,7 +17,13 @@ import covplan
 from covplan.geometry import partition_mismatch
 from covplan.interfaces import PlanContext
 from covplan.planner import check_partition, plan_area
-from covplan.rooms import dominant_direction, order_rooms, path_cost, regularise, segment_rooms
+from covplan_plugins.decomposition._rooms_segmentation import (
+    dominant_direction,
+    order_rooms,
+    path_cost,
+    regularise,
+    segment_rooms,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from floors import synthetic_floor  # noqa: E402
@@ -212,7 +218,7 @@ def test_room_order_keeps_the_order_and_picks_the_best_variants() -> None:
 def test_room_distances_follow_the_doors() -> None:
     """Two rooms side by side whose door is at the far end: the way between them is longer than
     the straight line through the wall."""
-    from covplan.rooms import geodesic_distances, room_distances
+    from covplan_plugins.decomposition._rooms_segmentation import geodesic_distances, room_distances
 
     a, b = box(0, 0, 4, 10), box(4.2, 0, 8.2, 10)
     floor = a.union(b).union(box(4, 9, 4.2, 9.8))
