@@ -11,7 +11,7 @@ from pydantic import Field
 
 from covplan.interfaces import Options, Stitcher, TransitPlanner
 from covplan.types import CellPattern, Visit
-from covplan_plugins.stitching._tsp import endpoint_table, point_costs, variant_lengths
+from covplan_plugins.stitching._tsp import endpoint_table, pair_costs, point_costs, variant_lengths
 
 
 def hop_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -38,24 +38,50 @@ def hop_costs(transit: TransitPlanner, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return out
 
 
+def chain_hops(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner,
+               pairs: Sequence[tuple[int, int]]) -> dict[tuple[int, int], np.ndarray]:
+    """Transit costs (4 x 4: the first cell's variants' ends to the second's starts) of every pair
+    of consecutive cells in ``pairs`` (-1 standing for the start point: its row repeated), asked
+    of the transit in one elementwise batch where it answers such queries (the visibility
+    transit: free segments cost their length, the blocked ones share one search), else pair by
+    pair (:func:`hop_costs`)."""
+    pairs = list(dict.fromkeys(pairs))
+    if not pairs:
+        return {}
+    st, en = endpoint_table(patterns)
+    s0 = np.broadcast_to(np.asarray(start, dtype=float).reshape(1, 2), (4, 2))
+    ends = np.stack([s0 if a < 0 else en[a] for a, _ in pairs])  # (P, 4, 2)
+    starts = np.stack([st[b] for _, b in pairs])
+    if getattr(transit, "pair_costs", None) is None:
+        return {pair: hop_costs(transit, ends[k], starts[k]) for k, pair in enumerate(pairs)}
+    a = np.repeat(ends, 4, axis=1).reshape(-1, 2)  # row i of each block: end i to every start
+    b = np.tile(starts, (1, 4, 1)).reshape(-1, 2)
+    c = pair_costs(transit, a, b).reshape(len(pairs), 4, 4)
+    return {pair: c[k] for k, pair in enumerate(pairs)}
+
+
 def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner,
-                   order: Sequence[int] | None = None) -> tuple[list[Visit], float]:
+                   order: Sequence[int] | None = None,
+                   hops: dict[tuple[int, int], np.ndarray] | None = None) -> tuple[list[Visit], float]:
     """Every cell in ``order`` (default as given), with the variants (one of four per cell) that
     make the shortest route: transits between consecutive cells plus each variant's own length,
-    solved exactly by dynamic programming over the chain (16 transit costs per consecutive pair).
-    Also that route's cost."""
+    solved exactly by dynamic programming over the chain (16 transit costs per consecutive pair,
+    taken from ``hops`` where given, see :func:`chain_hops`). Also that route's cost."""
     order = list(range(len(patterns))) if order is None else list(order)
     n = len(order)
     if n == 0:
         return [], 0.0
-    st, en = endpoint_table(patterns)
+    need = [(-1, order[0])] + list(zip(order[:-1], order[1:], strict=True))
+    hops = dict(hops or {})
+    missing = [q for q in need if q not in hops]
+    if missing:
+        hops.update(chain_hops(patterns, start, transit, missing))
     w = variant_lengths(patterns)
-    cost = hop_costs(transit, np.asarray(start, dtype=float)[None, :], st[order[0]])[0] + w[order[0]]
+    cost = hops[(-1, order[0])][0] + w[order[0]]
     back = np.zeros((n, 4), dtype=int)
     for i in range(1, n):
         a, b = order[i - 1], order[i]
-        hop = hop_costs(transit, en[a], st[b])  # (4 previous variants, 4 variants)
-        total = cost[:, None] + hop
+        total = cost[:, None] + hops[(a, b)]  # (4 previous variants, 4 variants)
         back[i] = np.argmin(total, axis=0)
         cost = total[back[i], np.arange(4)] + w[b]
     k = int(np.argmin(cost))
@@ -156,9 +182,17 @@ class RoomOrder(Stitcher):
     description = "cells in decomposition order (rooms: room by room), variants jointly best for that order"
 
     def stitch(self, patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner) -> list[Visit]:
-        given, cost = order_variants(patterns, start, transit)
+        n = len(patterns)
+        if n == 0:
+            return []
+        given = list(range(n))
         moved = local_reorder(patterns, start, self.params.window)
-        if moved == list(range(len(patterns))):
-            return given
-        other, other_cost = order_variants(patterns, start, transit, moved)
-        return other if other_cost < cost else given
+        # the hops of both orders in one batch (they share most pairs)
+        pairs = [(-1, 0), (-1, moved[0]), *zip(given[:-1], given[1:], strict=True),
+                 *zip(moved[:-1], moved[1:], strict=True)]
+        hops = chain_hops(patterns, start, transit, pairs)
+        visits, cost = order_variants(patterns, start, transit, given, hops)
+        if moved == given:
+            return visits
+        other, other_cost = order_variants(patterns, start, transit, moved, hops)
+        return other if other_cost < cost else visits
