@@ -29,6 +29,7 @@ if not SHARED.is_dir():
     SHARED = Path("/work/shared/data")
 
 import covplan  # noqa: E402
+from covplan.geometry import partition_mismatch  # noqa: E402
 from covplan.metrics import coverage_figures  # noqa: E402
 from covplan.mission import load_mission  # noqa: E402
 from covplan.planner import prepare  # noqa: E402
@@ -87,10 +88,34 @@ def draw(out: Path, name: str, plan, rooms=None) -> None:
     plt.close(fig)
 
 
+def draw_rooms(out: Path, name: str, area, seg, seconds: float) -> None:
+    """The segmentation alone: each room in its own colour, each door's midpoint and width."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from shapely.plotting import plot_polygon
+
+    fig, ax = plt.subplots(figsize=(11, 8))
+    for i, r in enumerate(seg.rooms):
+        plot_polygon(r, ax=ax, add_points=False, alpha=0.45, color=plt.cm.tab20(i % 20), linewidth=0.6)
+        p = r.representative_point()
+        ax.annotate(str(i), (p.x, p.y), fontsize=6, ha="center", va="center")
+    for mid, _width in seg.doors.values():
+        ax.plot(mid[0], mid[1], "k^", ms=3)
+    ax.set_title(f"{name}: {len(seg.rooms)} rooms, {len(seg.doors)} doors, {area.area:.0f} m2, "
+                 f"segmented in {seconds:.2f} s CPU")
+    ax.set_aspect("equal")
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / f"{name}_segmentation.png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", nargs="*", help="only maps whose path contains one of these")
-    ap.add_argument("--decomps", nargs="*", default=["rooms", "bcd", "msa_ear_clip"])
+    ap.add_argument("--decomps", nargs="*", default=["rooms", "bcd", "msa_ear_clip"],
+                    help="decompositions to plan (none: the segmentation and its figure only)")
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "bench_rooms")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
@@ -109,6 +134,10 @@ def main() -> int:
         t0 = time.process_time()
         seg = segment_rooms(area)
         seg_time = time.process_time() - t0
+        mismatch = partition_mismatch(area, seg.rooms)
+        print(f"{f.stem:26s} {'(segment)':12s} {area.area:6.0f} {len(seg.rooms):5d} rooms, {len(seg.doors)} doors, "
+              f"partition mismatch {mismatch:.2g} m2, {seg_time:.2f} s CPU", flush=True)
+        draw_rooms(args.out, f.stem, area, seg, seg_time)
         for dec in args.decomps:
             try:
                 plan = covplan.plan(mission(f, dec))

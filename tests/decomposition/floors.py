@@ -77,3 +77,14 @@ def synthetic_floor(seed: int, n_rooms: int = 4, room_w: float = 4.0, room_d: fl
     area = shapely.geometry.polygon.orient(area, 1.0)
     assert isinstance(area, Polygon) and area.is_valid
     return Floor(area, rooms, corridor)
+
+
+def placed(floor: Floor, angle_deg: float = 0.0, offset: tuple[float, float] = (0.0, 0.0)) -> Floor:
+    """The same floor turned by ``angle_deg`` about the origin, then moved by ``offset`` (a
+    surveyed frame: UTM-sized offsets are what a floor plan or a field comes in)."""
+    from shapely import affinity
+
+    def move(g):
+        return affinity.translate(affinity.rotate(g, angle_deg, origin=(0.0, 0.0)), *offset)
+
+    return Floor(move(floor.area), [move(r) for r in floor.rooms], move(floor.corridor))

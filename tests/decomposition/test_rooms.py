@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Polygon, box
@@ -26,7 +27,7 @@ from covplan_plugins.decomposition._rooms_segmentation import (
 )
 
 sys.path.insert(0, str(Path(__file__).parent))
-from floors import synthetic_floor  # noqa: E402
+from floors import placed, synthetic_floor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 IPA = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared" / "data")) / "maps" / "ipa"
@@ -228,3 +229,97 @@ def test_room_distances_follow_the_doors() -> None:
     assert d[0, 1] > 1.5 * 4.2
     g = geodesic_distances(floor, np.array([[2.0, 1.0], [6.2, 1.0]]), 0.1)
     assert g[0, 1] > 16.0  # up to the door at y 9-9.8 and back down
+
+
+def _plan_guarded(mission: dict, seconds: int = 120):
+    """covplan.plan, failing (as a hang) past ``seconds``: planning must end on any floor."""
+    import signal
+
+    def hang(*_):
+        raise AssertionError(f"planning did not finish in {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(seconds)
+    try:
+        return covplan.plan(mission)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+
+
+placed_floors = st.builds(
+    placed,
+    floors,
+    angle_deg=st.sampled_from([0.0, 17.0, 90.0, 233.0]),
+    offset=st.sampled_from([(0.0, 0.0), (-40.0, 12.5), (512_345.0, 5_412_345.0)]),
+)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(placed_floors, st.sampled_from(["rooms", "auto"]))
+def test_a_floor_plan_stays_inside_and_meets_its_target_or_says_so(floor, decomposition) -> None:
+    """Turned and moved floors (up to UTM offsets): the route stays inside the area given (in the
+    caller's frame), the rooms partition it, and the plan meets the coverage target or a note
+    says by how much it falls short."""
+    area = floor.area
+    seg = segment_rooms(area, door_width=1.0)
+    assert partition_mismatch(area, seg.rooms) <= 1e-6 * area.area
+    start = floor.corridor.representative_point()
+    mission = {"name": "floor", "start": [start.x, start.y],
+               "area": {"polygon": [list(p) for p in area.exterior.coords[:-1]],
+                        "holes": [[list(p) for p in r.coords[:-1]] for r in area.interiors]},
+               "decomposition": decomposition,
+               "stitching": "room_order" if decomposition == "rooms" else "modified_tsp"}
+    plan = _plan_guarded(mission)
+    route = plan.frame.to_output(plan.path)
+    scale = max(1.0, *map(abs, area.bounds))
+    assert float(shapely.distance(area, shapely.points(route)).max()) <= 1e-6 * scale
+    if plan.metrics["coverage_met"] < 1.0:
+        assert any("short of the target" in n for n in plan.notes), plan.notes
+    else:
+        assert plan.metrics["coverage_ratio"] >= plan.metrics["coverage_target"] - 1e-9
+
+
+def test_auto_plans_rooms_in_its_own_room_order() -> None:
+    """auto's rooms candidate is stitched with room_order (a TSP stitcher would mix the rooms);
+    the other candidates use the mission's stitcher."""
+    from covplan_plugins.decomposition.auto import Auto
+    from covplan_plugins.stitching.room_order import RoomOrder
+
+    alts = {lab: own for lab, _, _, own in Auto().alternatives(box(0, 0, 6, 4), None)}
+    assert isinstance(alts["rooms"], RoomOrder)
+    assert alts["msa_ear_clip"] is None and alts["bcd"] is None
+    floor = synthetic_floor(11, n_rooms=4, specks=1)
+    start = floor.corridor.representative_point()
+    mission = {"name": "floor", "start": [start.x, start.y],
+               "area": {"polygon": [list(p) for p in floor.area.exterior.coords[:-1]],
+                        "holes": [[list(p) for p in r.coords[:-1]] for r in floor.area.interiors]}}
+    auto = covplan.plan({**mission, "decomposition": "auto"})
+    rooms = covplan.plan({**mission, "decomposition": "rooms", "stitching": "room_order"})
+    note = next(n for n in auto.notes if n.startswith("decomposition auto chose"))
+    assert f"rooms: path {rooms.metrics['path_length_m']:.1f} m" in note
+    assert auto.metrics["path_length_m"] <= rooms.metrics["path_length_m"] + 1e-6 or not rooms.metrics["coverage_met"]
+
+
+def test_chain_hops_are_the_transit_costs_pair_by_pair() -> None:
+    """The batched hop table equals the transit's 4 x 4 cost blocks asked pair by pair (around a
+    hole, where straight hops are blocked)."""
+    from covplan.plugins import default_registry
+    from covplan_plugins.stitching._tsp import endpoint_table
+    from covplan_plugins.stitching.room_order import chain_hops, hop_costs
+
+    reg = default_registry()
+    pattern = reg.get("pattern", "boustrophedon").cls()
+    area = box(0, 0, 12, 8).difference(box(5, 1, 7, 7))
+    cells = [box(0, 0, 5, 8), box(5, 7, 7, 8), box(7, 0, 12, 8), box(5, 0, 7, 1)]
+    pats = [pattern.pattern(c.intersection(area), 0.5, 0.5, i, area) for i, c in enumerate(cells)]
+    transit = reg.get("transit", "visibility").cls()
+    transit.prepare(area.buffer(-0.2), 0)
+    start = np.array([0.5, 0.5])
+    pairs = [(-1, 0), (0, 2), (2, 1), (1, 3), (0, 3)]
+    got = chain_hops(pats, start, transit, pairs)
+    st_, en = endpoint_table(pats)
+    for a, b in pairs:
+        src = np.repeat(start[None], 4, axis=0) if a < 0 else en[a]
+        assert np.allclose(got[(a, b)], hop_costs(transit, src, st_[b]), atol=1e-9), (a, b)
+    assert (got[(0, 2)] > np.linalg.norm(en[0][:, None] - st_[2][None], axis=2) + 1e-6).any()
