@@ -162,11 +162,115 @@ def local_reorder(patterns: Sequence[CellPattern], start: np.ndarray, window: in
     return order
 
 
+def _dp_tables(order: list[int], hops: dict, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward f[i, k] (the best route from the start through order[i] left in variant k) and
+    backward b[i, k] (order[i] entered in variant k, on to the end) over real hop costs."""
+    n = len(order)
+    f = np.zeros((n, 4))
+    f[0] = hops[(-1, order[0])][0] + w[order[0]]
+    for i in range(1, n):
+        f[i] = (f[i - 1][:, None] + hops[(order[i - 1], order[i])]).min(axis=0) + w[order[i]]
+    b = np.zeros((n, 4))
+    b[-1] = w[order[-1]]
+    for i in range(n - 2, -1, -1):
+        b[i] = w[order[i]] + (hops[(order[i], order[i + 1])] + b[i + 1][None, :]).min(axis=1)
+    return f, b
+
+
+def _through(seg: list[int], prev: int | None, f_prev: np.ndarray | None, nxt: int | None,
+             b_next: np.ndarray | None, hops: dict, w: np.ndarray) -> float:
+    """The route's cost with ``seg`` between a fixed prefix (ending at cell ``prev`` with forward
+    costs ``f_prev``; None: the start) and suffix (from ``nxt`` with backward costs ``b_next``)."""
+    cur = hops[(-1, seg[0])][0] + w[seg[0]] if prev is None else (
+        (f_prev[:, None] + hops[(prev, seg[0])]).min(axis=0) + w[seg[0]])
+    for a, c in zip(seg[:-1], seg[1:], strict=True):
+        cur = (cur[:, None] + hops[(a, c)]).min(axis=0) + w[c]
+    if nxt is None:
+        return float(cur.min())
+    return float((cur[:, None] + hops[(seg[-1], nxt)] + b_next[None, :]).min())
+
+
+def window_improve(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner,
+                   order: list[int], hops: dict, window: int = 7, passes: int = 2,
+                   budget: float = 10.0) -> list[int]:
+    """``order`` improved window by window: the ``window`` consecutive cells of each window are
+    re-ordered, with their variants, by exact Held-Karp between the fixed route before and after
+    them (on straight hops, which never exceed the transits), and a new order is kept where the
+    route with the real transits (asked of ``transit`` for the new pairs only) is shorter; at most
+    ``passes`` sweeps over the windows (the result does not depend on the machine's speed), and
+    none begun after ``budget`` seconds. ``hops`` (real 4 x 4 hop costs by cell pair) is filled
+    in as pairs are asked."""
+    import time
+
+    from covplan_plugins.stitching._tsp import INF, held_karp
+
+    n = len(order)
+    if n < 3 or window < 3:
+        return order
+    order = list(order)
+    st, en = endpoint_table(patterns)
+    w = variant_lengths(patterns)
+    s0 = np.asarray(start, dtype=float).reshape(1, 2)
+    deadline = time.perf_counter() + budget
+    f, b = _dp_tables(order, hops, w)
+    stride = max(1, window // 2)
+    improved, sweeps = True, 0
+    while improved and sweeps < passes and time.perf_counter() < deadline:
+        improved, sweeps = False, sweeps + 1
+        for lo in range(0, n - 2, stride):
+            if time.perf_counter() > deadline:
+                break
+            hi = min(n, lo + window)
+            seg = order[lo:hi]
+            k = len(seg)
+            prev = order[lo - 1] if lo > 0 else None
+            nxt = order[hi] if hi < n else None
+            ends = en[seg]  # (k, 4, 2)
+            starts = st[seg]
+            # straight-hop tables of the window plus a dummy last node carrying the way on
+            e = np.full((k + 1, 4, k + 1, 4), INF)
+            d = np.linalg.norm(ends[:, :, None, None, :] - starts[None, None, :, :, :], axis=-1)
+            e[:k, :, :k, :] = d + w[seg][None, None, :, :]
+            e[np.arange(k), :, np.arange(k), :] = INF
+            if nxt is None:
+                e[:k, :, k, 0] = 0.0
+            else:
+                out = np.linalg.norm(ends[:, :, None, :] - st[nxt][None, None, :, :], axis=-1)
+                e[:k, :, k, 0] = (out + b[hi][None, None, :]).min(axis=2)
+            v0 = np.full((k + 1, 4), INF)
+            if prev is None:
+                v0[:k] = np.linalg.norm(starts - s0[None], axis=-1) + w[seg]
+            else:
+                into = np.linalg.norm(en[prev][:, None, None, :] - starts[None], axis=-1)  # (4, k, 4)
+                v0[:k] = (f[lo - 1][:, None, None] + into).min(axis=0) + w[seg]
+            got, _, _ = held_karp(v0, e)
+            new = [seg[i] for i in got if i < k]
+            if new == seg:
+                continue
+            need = [(-1 if prev is None else prev, new[0]), *zip(new[:-1], new[1:], strict=True)]
+            if nxt is not None:
+                need.append((new[-1], nxt))
+            missing = [q for q in need if q not in hops]
+            if missing:
+                hops.update(chain_hops(patterns, start, transit, missing))
+            args = (prev, f[lo - 1] if lo > 0 else None, nxt, b[hi] if hi < n else None, hops, w)
+            if _through(new, *args) < _through(seg, *args) - 1e-9:
+                order[lo:hi] = new
+                f, b = _dp_tables(order, hops, w)
+                improved = True
+    return order
+
+
 class RoomOrderParams(Options):
     window: int = Field(
         6, ge=0, le=50, description="a cell may move this many places from where the decomposition put it "
         "(0: the decomposition's order exactly); the moved order is kept only where its route is shorter"
     )
+    exact_window: int = Field(
+        7, ge=0, le=11, description="then each run of this many consecutive cells is re-ordered exactly "
+        "(Held-Karp with the variants) where the real route gets shorter; 0: off"
+    )
+    passes: int = Field(2, ge=1, le=20, description="sweeps of the exact windows over the order")
 
 
 class RoomOrder(Stitcher):
@@ -192,7 +296,14 @@ class RoomOrder(Stitcher):
                  *zip(moved[:-1], moved[1:], strict=True)]
         hops = chain_hops(patterns, start, transit, pairs)
         visits, cost = order_variants(patterns, start, transit, given, hops)
-        if moved == given:
-            return visits
-        other, other_cost = order_variants(patterns, start, transit, moved, hops)
-        return other if other_cost < cost else visits
+        if moved != given:
+            other, other_cost = order_variants(patterns, start, transit, moved, hops)
+            if other_cost < cost:
+                visits, cost = other, other_cost
+        if self.params.exact_window >= 3 and n >= 3:
+            order = window_improve(patterns, start, transit, [v.cell for v in visits], hops,
+                                   self.params.exact_window, self.params.passes)
+            better, better_cost = order_variants(patterns, start, transit, order, hops)
+            if better_cost < cost - 1e-9:
+                visits = better
+        return visits

@@ -202,7 +202,7 @@ def test_room_order_keeps_the_order_and_picks_the_best_variants() -> None:
     transit.prepare(area, 0)
     start = np.array([0.1, 0.1])
     cls = reg.get("stitching", "room_order").cls
-    visits = cls(cls.Params(window=0)).stitch(pats, start, transit)
+    visits = cls(cls.Params(window=0, exact_window=0)).stitch(pats, start, transit)
     assert [v.cell for v in visits] == [0, 1, 2, 3]
     s0, a = transit_blocks(pats, start, transit)
     w = variant_lengths(pats)
@@ -210,7 +210,7 @@ def test_room_order_keeps_the_order_and_picks_the_best_variants() -> None:
     best = min(route_cost([Visit(i, k) for i, k in enumerate(ks)], v0, e)
                for ks in itertools.product(range(4), repeat=4))
     assert route_cost(visits, v0, e) == pytest.approx(best)
-    # local moves (the default window) never make the route longer
+    # local moves and exact windows (the defaults) never make the route longer
     moved = cls().stitch(pats, start, transit)
     assert sorted(v.cell for v in moved) == [0, 1, 2, 3]
     assert route_cost(moved, v0, e) <= best + 1e-9
