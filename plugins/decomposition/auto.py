@@ -11,14 +11,16 @@ from covplan.interfaces import Decomposer, Options, PlanContext, Stitcher
 
 class AutoParams(Options):
     candidates: list[str] = Field(
-        default_factory=lambda: ["msa_ear_clip", "rooms", "bcd", "bcd+shared_grid", "bcd+monotone_merged"],
+        default_factory=lambda: ["msa_ear_clip", "rooms", "bcd", "bcd+shared_grid", "bcd+monotone_merged",
+                                 "rooms+shared_grid"],
         description="decompositions to plan, by registry name; 'bcd+shared_grid' is bcd with the "
-        "pattern's shared line grid, 'bcd+monotone_merged' bcd's merged monotone cells on it; 'rooms' is "
-        "stitched in its own room order (stitching room_order, where installed); names not installed are skipped",
+        "pattern's shared line grid, 'bcd+monotone_merged' bcd's merged monotone cells on it, 'rooms+shared_grid' the rooms' "
+        "cells on it; 'rooms' is stitched in its own room order (stitching room_order, where installed); "
+        "names not installed are skipped",
     )
     max_vertices: int = Field(
         1500, ge=0, description="above this many vertices only the first installed candidate and the "
-        "rooms plugin are planned (the others cost seconds each on such areas)",
+        "rooms candidates are planned (the others cost seconds each on such areas)",
     )
     time_budget_s: float = Field(
         60.0, gt=0, description="candidates after the first are skipped once this many seconds have passed",
@@ -29,6 +31,7 @@ class AutoParams(Options):
 VARIANTS = {
     "bcd+shared_grid": ("bcd", {}, {"line_grid": "shared"}),
     "bcd+monotone_merged": ("bcd", {"cells": "monotone_merged"}, {"line_grid": "shared"}),
+    "rooms+shared_grid": ("rooms", {}, {"line_grid": "shared"}),
 }
 
 
@@ -74,7 +77,7 @@ class Auto(Decomposer):
             base, opts, pattern_opts = VARIANTS.get(label, (label, {}, {}))
             if base not in names:
                 continue
-            if out and n_vertices > self.params.max_vertices and label != "rooms":
+            if out and n_vertices > self.params.max_vertices and base != "rooms":
                 continue
             cls = registry.get("decomposition", base).cls
             out.append((label, cls(cls.Params(**opts)), pattern_opts, own_stitcher(base, registry)))
