@@ -94,11 +94,12 @@ def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: 
 
 
 def local_reorder(patterns: Sequence[CellPattern], start: np.ndarray, window: int = 6,
-                  budget: float = 1.0) -> list[int]:
+                  passes: int = 5, budget: float = 5.0) -> list[int]:
     """The given order improved by moving single cells at most ``window`` places (within a room's
     run of cells, as a room-wise decomposition emits them), each move judged by the route's
     length over the best variants with straight hops (forward and backward dynamic programmes:
-    a move costs only the few cells it touches)."""
+    a move costs only the few cells it touches). At most ``passes`` sweeps over the cells, so
+    that the result does not depend on the machine's speed; ``budget`` seconds only guard."""
     import time
 
     n = len(patterns)
@@ -138,9 +139,9 @@ def local_reorder(patterns: Sequence[CellPattern], start: np.ndarray, window: in
     deadline = time.perf_counter() + budget
     f, b = tables(order)
     total = float(f[-1].min())
-    improved = True
-    while improved and time.perf_counter() < deadline:
-        improved = False
+    improved, sweeps = True, 0
+    while improved and sweeps < passes and time.perf_counter() < deadline:
+        improved, sweeps = False, sweeps + 1
         for i in range(n):
             for j in range(max(0, i - window), min(n, i + window + 1)):
                 if j == i:
