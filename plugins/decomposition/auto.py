@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import shapely
 from pydantic import Field
 from shapely.geometry import Polygon
 
@@ -64,7 +67,7 @@ class Auto(Decomposer):
         super().__init__(params)
         self.time_budget_s = self.params.time_budget_s
 
-    def alternatives(self, area: Polygon, context: PlanContext) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
+    def candidates(self, area: Polygon) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """(label, decomposer, pattern option overrides, its own stitcher or None for the
         mission's) of each installed candidate."""
         from covplan.plugins import default_registry
@@ -83,12 +86,59 @@ class Auto(Decomposer):
             out.append((label, cls(cls.Params(**opts)), pattern_opts, own_stitcher(base, registry)))
         return out
 
+    def alternatives(self, area: Polygon, context: PlanContext | None) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
+        """The candidates to plan: each decomposed first (with its own pattern options), and one
+        that gives the same cells in the same order, with the same pattern options and stitcher,
+        as an earlier one is not planned again (its label joins the earlier one's, ``a=b``): the
+        plan would be the same. A candidate whose decomposition fails is left for the planner to
+        report. Without a context, :meth:`candidates` as they are."""
+        raw = self.candidates(area)
+        if context is None:
+            return raw
+        out: list[tuple[str, Decomposer, dict, Stitcher | None]] = []
+        seen: dict[tuple, int] = {}
+        for label, dec, pattern_opts, own in raw:
+            ctx = context
+            if pattern_opts and context.pattern is not None:
+                pat = context.pattern
+                fields = type(pat.params).model_fields
+                update = {k: v for k, v in pattern_opts.items() if k in fields}
+                ctx = dataclasses.replace(context, pattern=type(pat)(pat.params.model_copy(update=update)))
+            try:
+                cells = [c for c in dec.decompose(area, ctx) if c.area > 0]
+            except Exception:  # noqa: BLE001 - the planner plans it again and reports the failure
+                out.append((label, dec, pattern_opts, own))
+                continue
+            key = (tuple(shapely.normalize(c).wkb for c in cells), tuple(sorted(pattern_opts.items())),
+                   None if own is None else own.name)
+            if key in seen:
+                k = seen[key]
+                out[k] = (f"{out[k][0]}={label}", *out[k][1:])
+                continue
+            seen[key] = len(out)
+            out.append((label, Fixed(cells, dec), pattern_opts, own))
+        return out
+
     def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
         """The first candidate's cells (where a caller decomposes without planning)."""
-        alts = self.alternatives(area, context)
+        alts = self.candidates(area)
         if not alts:
             return [area]
         return alts[0][1].decompose(area, context)
+
+
+class Fixed(Decomposer):
+    """Cells decomposed already (by ``source``), handed to the planner as they are."""
+
+    name = "fixed"
+
+    def __init__(self, cells: list[Polygon], source: Decomposer) -> None:
+        super().__init__(source.params)
+        self.cells = list(cells)
+        self.source = source
+
+    def decompose(self, area: Polygon, context: PlanContext) -> list[Polygon]:
+        return list(self.cells)
 
 
 @hookimpl

@@ -19,7 +19,8 @@ def _mission(decomposition: str) -> dict:
 def test_auto_keeps_the_shortest_candidate_that_meets_the_target(registry):
     plan = covplan.plan(_mission("auto"), registry)
     note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
-    paths = {lab: float(p) for lab, p in re.findall(r"([a-z_+]+): path ([0-9.]+) m", note)}
+    # candidates giving the same cells are planned once, labelled "a=b"
+    paths = {lab: float(p) for labs, p in re.findall(r"([a-z_+=]+): path ([0-9.]+) m", note) for lab in labs.split("=")}
     assert {"bcd", "msa_ear_clip"} <= set(paths)
     assert plan.metrics["coverage_met"] == 1.0
     # the chosen plan is no longer than any candidate planned alone that meets the target
@@ -35,3 +36,19 @@ def test_auto_skips_candidates_not_installed(registry):
     auto = Auto(AutoParams(candidates=["no_such_plugin", "bcd"]))
     labels = [lab for lab, *_ in auto.alternatives(shapely.box(0, 0, 4, 4), None)]
     assert labels == ["bcd"]
+
+
+def test_auto_plans_candidates_with_the_same_cells_once(registry):
+    """On a rectangle every decomposition is the rectangle: bcd and msa_ear_clip plan once."""
+    from covplan.interfaces import PlanContext
+    from covplan_plugins.decomposition.auto import Auto
+
+    pattern = registry.get("pattern", "boustrophedon").cls()
+    ctx = PlanContext(start=[0.0, 0.0], spacing=0.5, coverage_width=0.5, seed=0, pattern=pattern)
+    labels = [lab for lab, *_ in Auto().alternatives(shapely.box(0, 0, 6, 4), ctx)]
+    assert "msa_ear_clip=bcd" in labels
+    assert len(labels) < len(Auto().candidates(shapely.box(0, 0, 6, 4)))
+    plan = covplan.plan({"name": "box", "area": {"polygon": [[0, 0], [6, 0], [6, 4], [0, 4]]}, "decomposition": "auto"},
+                        registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert "msa_ear_clip=bcd: path" in note and plan.metrics["coverage_met"] == 1.0
