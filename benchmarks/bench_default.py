@@ -43,7 +43,7 @@ from covplan.plugins import default_registry  # noqa: E402
 
 #: the configurations compared: mission stage overrides
 CONFIGS = {
-    "today": {"decomposition": "msa_ear_clip", "stitching": "modified_tsp"},
+    "today": {"decomposition": "msa_ear_clip", "stitching": "modified_tsp"},  # the default before auto
     "rooms": {"decomposition": "rooms", "stitching": "room_order"},
     "auto": {"decomposition": "auto", "stitching": "modified_tsp"},
     "bcd": {"decomposition": "bcd", "stitching": "modified_tsp"},
@@ -124,27 +124,34 @@ def run(args) -> None:
         print(json.dumps(row), flush=True)
 
 
-def summary(files: list[Path], base: str = "today") -> None:
+def _cell(r: dict | None, wide: bool) -> str:
+    if r is None:
+        return "-"
+    if not r["ok"]:
+        return f"error ({r['error'][:40]})"
+    met = "met" if r["met"] else "short"
+    if wide:
+        return (f"{r['path']:.0f} m / {r['path_lb']:.2f} / {r['coverage']:.3f} {met} / "
+                f"{100 * r['transit']:.1f} % / {r['plan_s']:.1f} s")
+    return f"{r['path']:.1f} / {r['coverage']:.3f} / {met}"
+
+
+def summary(files: list[Path], base: str = "today", wide: bool = False, relabel: dict | None = None) -> None:
     rows: dict[tuple[str, str], dict] = {}
+    relabel = {str(Path(k)): v for k, v in (relabel or {}).items()}
     for f in files:
         for line in Path(f).read_text().splitlines():
             if line.strip():
                 r = json.loads(line)
+                r["config"] = relabel.get(str(Path(f)), r["config"])
                 rows[(r["item"], r["config"])] = r
     items = list(dict.fromkeys(k[0] for k in rows))
-    configs = [c for c in CONFIGS if any(k[1] == c for k in rows)]
-    print("| item | " + " | ".join(f"{c} path / cov / met" for c in configs) + " | auto chose |")
+    configs = list(dict.fromkeys([c for c in CONFIGS if any(k[1] == c for k in rows)] + [k[1] for k in rows]))
+    what = "path / path/lb / coverage / transit / plan s" if wide else "path / cov / met"
+    print("| item | " + " | ".join(f"{c} {what}" for c in configs) + " | auto chose |")
     print("|---|" + "---|" * (len(configs) + 1))
     for it in items:
-        cells = []
-        for c in configs:
-            r = rows.get((it, c))
-            if r is None:
-                cells.append("-")
-            elif not r["ok"]:
-                cells.append(f"error ({r['error'][:40]})")
-            else:
-                cells.append(f"{r['path']:.1f} / {r['coverage']:.3f} / {'met' if r['met'] else 'short'}")
+        cells = [_cell(rows.get((it, c)), wide) for c in configs]
         chose = rows.get((it, "auto"), {}).get("chose", "")
         print(f"| {it} | " + " | ".join(cells) + f" | {chose} |")
     for c in configs:
@@ -193,9 +200,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jsonl", default="runs/bench_default/plans.jsonl", help="append one line per plan here")
     ap.add_argument("--figures", default="", help="write each plan's figures under this folder")
     ap.add_argument("--summary", nargs="+", type=Path, metavar="JSONL", help="summarise these files and exit")
+    ap.add_argument("--wide", action="store_true", help="summary: path/lb, transit share and planning time too")
+    ap.add_argument("--relabel", nargs=2, action="append", default=[], metavar=("FILE", "CONFIG"),
+                    help="summary: read FILE's plans as configuration CONFIG (a rerun of one config)")
     args = ap.parse_args(argv)
     if args.summary:
-        summary(args.summary)
+        summary(args.summary, wide=args.wide, relabel=dict(args.relabel))
         return 0
     shared_data()
     run(args)

@@ -147,7 +147,7 @@ class Mission(_Strict):
         None, description="start point, in the area's coordinates (its 'crs'); default the first boundary vertex"
     )
     robot: RobotSpec = Field(default_factory=RobotSpec)
-    decomposition: StageSpec = Field(default_factory=lambda: StageSpec(plugin="msa_ear_clip"))
+    decomposition: StageSpec = Field(default_factory=lambda: StageSpec(plugin="auto"))
     pattern: StageSpec = Field(default_factory=lambda: StageSpec(plugin="boustrophedon"))
     stitching: StageSpec = Field(default_factory=lambda: StageSpec(plugin="modified_tsp"))
     transit: StageSpec = Field(default_factory=lambda: StageSpec(plugin="visibility"))

@@ -121,8 +121,9 @@ def test_utm_offsets_plan_exactly_like_the_origin(shape, offset):
     assert far_plan.metrics["outside_ratio"] == pytest.approx(origin_plan.metrics["outside_ratio"], abs=1e-9)
     assert _outside_length(route, given_far) <= _outside_length(origin_plan.path, Polygon(ring, holes)) + TOL_M
     cells = [shapely.geometry.shape(f["geometry"]) for f in docs["cells.geojson"]["features"]]
-    assert len(cells) == len(origin_plan.cells)
-    assert sum(c.area for c in cells) == pytest.approx(sum(c.area for c in origin_plan.cells), rel=1e-9)
+    every = origin_plan.cells + origin_plan.unswept  # cells.geojson holds the unswept cells too
+    assert len(cells) == len(every)
+    assert sum(c.area for c in cells) == pytest.approx(sum(c.area for c in every), rel=1e-9)
 
 
 @PROPERTY
