@@ -98,7 +98,8 @@ def plan_area(
         kwargs = dict(stitcher=stitcher, transit=transit, spacing=spacing, width=width, seed=seed,
                       clearance=clearance, check=check, keep_cell=keep_cell, start_fixed=start_fixed)
         return best_of(alternatives(area, context), area, start, pattern, t0,
-                       getattr(decomposer, "time_budget_s", None), **kwargs)
+                       getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
+                       **kwargs)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
@@ -205,15 +206,15 @@ def unswept_note(cells: list[Polygon], area: Polygon) -> str:
 
 
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
-            **kwargs) -> Plan:
+            always: int = 1, **kwargs) -> Plan:
     """Plan every candidate (label, decomposer, pattern option overrides[, stitcher]) and keep the
     shortest plan that meets its coverage target, else the one covering the most; a candidate's
     own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
-    Candidates after the first are skipped once ``budget`` seconds have passed. The choice and
+    Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
     for label, dec, overrides, *own in candidates:
-        if tried and budget is not None and time.perf_counter() - t0 > budget:
+        if len(tried) >= always and budget is not None and time.perf_counter() - t0 > budget:
             tried.append((label, None, "skipped: over the time budget"))
             continue
         pat = pattern

@@ -26,7 +26,12 @@ class AutoParams(Options):
         "rooms candidates are planned (the others cost seconds each on such areas)",
     )
     time_budget_s: float = Field(
-        60.0, gt=0, description="candidates after the first are skipped once this many seconds have passed",
+        60.0, gt=0, description="candidates after the first always_planned are skipped once this many seconds "
+        "have passed",
+    )
+    always_planned: int = Field(
+        2, ge=1, description="the first this many installed candidates are planned whatever the time budget "
+        "(the default's first two: msa_ear_clip, whose plan auto never loses to, and rooms)",
     )
 
 
@@ -66,6 +71,7 @@ class Auto(Decomposer):
     def __init__(self, params: AutoParams | None = None) -> None:
         super().__init__(params)
         self.time_budget_s = self.params.time_budget_s
+        self.always_planned = self.params.always_planned
 
     def candidates(self, area: Polygon) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """(label, decomposer, pattern option overrides, its own stitcher or None for the

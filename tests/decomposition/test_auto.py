@@ -52,3 +52,13 @@ def test_auto_plans_candidates_with_the_same_cells_once(registry):
                         registry)
     note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
     assert "msa_ear_clip=bcd: path" in note and plan.metrics["coverage_met"] == 1.0
+
+
+def test_the_time_budget_never_skips_the_first_two_candidates(registry):
+    """msa_ear_clip (auto never loses to it) and rooms are planned however little time is left."""
+    mission = _mission("auto")
+    mission["decomposition"] = {"plugin": "auto", "time_budget_s": 1e-9}
+    plan = covplan.plan(mission, registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert re.search(r"msa_ear_clip[a-z_+=]*: path", note) and re.search(r"rooms[a-z_+=]*: path", note)
+    assert "skipped: over the time budget" in note
