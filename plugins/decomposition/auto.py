@@ -26,8 +26,9 @@ class AutoParams(Options):
         "rooms candidates are planned (the others cost seconds each on such areas)",
     )
     time_budget_s: float = Field(
-        60.0, gt=0, description="candidates after the first always_planned are skipped once this many seconds "
-        "have passed",
+        300.0, gt=0, description="candidates after the first always_planned are skipped once this many seconds "
+        "have passed (a guard: a plan that depends on the machine's speed is not reproducible, so the "
+        "candidates are bounded by max_vertices first)",
     )
     always_planned: int = Field(
         2, ge=1, description="the first this many installed candidates are planned whatever the time budget "
