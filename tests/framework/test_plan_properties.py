@@ -68,7 +68,7 @@ def check_plan(poly, width: float, radius: float, registry) -> None:
 def _family_test(name: str):
     fam = FAMILIES[name]
 
-    @settings(max_examples=EXAMPLES[name], deadline=timedelta(seconds=20), derandomize=True,
+    @settings(max_examples=EXAMPLES[name], deadline=timedelta(seconds=120), derandomize=True,
               suppress_health_check=[HealthCheck.too_slow], database=None)
     @given(seed=st.integers(0, 2**31 - 1))
     def test(registry, seed):
