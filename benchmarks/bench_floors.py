@@ -170,6 +170,94 @@ def bench_maps(args, registry) -> None:
               f"(<= 1.30), transit {worst['transit']:.3f}, outside {worst['outside']:.3f}, time {worst['time']:.1f} s")
 
 
+def route_breakdown(plan, width: float) -> dict:
+    """Where a plan's path goes: sweeps (how many, how many shorter than two swaths), turns
+    between sweeps (their straight part and what spurs add), out-and-back fills from the route
+    (three-point turn pieces that return to where they left), transits; in metres."""
+    out = dict(sweep=0.0, n_sweeps=0, short_sweeps=0, short_len=0.0, turn=0.0, turn_detour=0.0, fill=0.0,
+               n_fills=0, transit=0.0)
+    for seg in plan.segments:
+        p = np.asarray(seg.points, dtype=float)
+        if len(p) < 2:
+            continue
+        length = float(np.hypot(*np.diff(p, axis=0).T).sum())
+        if seg.kind == "sweep":
+            out["sweep"] += length
+            out["n_sweeps"] += 1
+            if length < 2 * width:
+                out["short_sweeps"] += 1
+                out["short_len"] += length
+        elif seg.kind == "transit":
+            out["transit"] += length
+        elif len(p) == 3 and np.allclose(p[0], p[-1]):
+            out["fill"] += length
+            out["n_fills"] += 1
+        else:
+            out["turn"] += length
+            out["turn_detour"] += length - float(np.hypot(*(p[-1] - p[0])))
+    return out
+
+
+class StageTimer:
+    """Wall time spent in the pattern's ``pattern`` and ``touch_up`` (patched on its class)."""
+
+    def __init__(self, cls) -> None:
+        self.cls, self.t = cls, {"pattern": 0.0, "touch_up": 0.0}
+        self.orig = {k: getattr(cls, k) for k in self.t}
+        for k, f in self.orig.items():
+            setattr(cls, k, self._wrap(k, f))
+
+    def _wrap(self, key, f):
+        def timed(*a, **kw):
+            t = time.perf_counter()
+            try:
+                return f(*a, **kw)
+            finally:
+                self.t[key] += time.perf_counter() - t
+        return timed
+
+    def reset(self) -> None:
+        self.t = dict.fromkeys(self.t, 0.0)
+
+
+def bench_breakdown(args, registry) -> None:
+    """Per map: cells, sweeps, and the path split into sweeps / turns / fills / transits (as shares
+    of the path and of the lower bound reachable area / swath), with the pattern's and the fills'
+    share of the planning time."""
+    from covplan_plugins.pattern.boustrophedon import Boustrophedon
+
+    timer = StageTimer(Boustrophedon)
+    width = 0.5
+    print(f"\n{'map':<24} {'opts':<10} {'cells':>5} {'sweeps':>6} {'short':>5} {'lb m':>7} {'path/lb':>7} "
+          f"{'sweep':>6} {'turn':>6} {'(spur)':>6} {'fill':>6} {'#fill':>5} {'transit':>7} {'cov/rch':>7} "
+          f"{'plan s':>6} {'pat s':>5} {'fill s':>6}")
+    variants = [("default", None)] + ([("no_fills", {"gap_spurs_to": None})] if args.breakdown_no_fills else [])
+    for m in floor_maps(args):
+        for label, pat in variants:
+            mission = {"name": m.stem, "area": {"file": str(m)}}
+            if args.decomposition:
+                mission["decomposition"] = args.decomposition
+            if args.stitching:
+                mission["stitching"] = args.stitching
+            if pat:
+                mission["pattern"] = {"plugin": "boustrophedon", **pat}
+            timer.reset()
+            try:
+                plan = covplan.plan(mission, registry)
+            except Exception as exc:  # noqa: BLE001 - reported
+                print(f"{m.stem:<24} {label:<10} error: {type(exc).__name__}: {str(exc)[:80]}")
+                continue
+            mt = plan.metrics
+            lb = mt["reachable_ratio"] * mt["area_m2"] / width
+            b = route_breakdown(plan, width)
+            path = mt["path_length_m"]
+            print(f"{m.stem[:24]:<24} {label:<10} {int(mt['n_cells']):>5} {b['n_sweeps']:>6} {b['short_sweeps']:>5} "
+                  f"{lb:>7.0f} {path / lb:>7.3f} {b['sweep'] / lb:>6.3f} {b['turn'] / lb:>6.3f} "
+                  f"{b['turn_detour'] / lb:>6.3f} {b['fill'] / lb:>6.3f} {b['n_fills']:>5} {b['transit'] / lb:>7.3f} "
+                  f"{mt['coverage_ratio'] / max(mt['reachable_ratio'], 1e-12):>7.3f} {mt['planning_time_s']:>6.1f} "
+                  f"{timer.t['pattern']:>5.1f} {timer.t['touch_up']:>6.1f}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=200, help="areas per generated family")
@@ -180,9 +268,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--maps", nargs="+", metavar="SUBSTR", help="only the maps whose path contains one of these")
     ap.add_argument("--no-maps", action="store_true")
     ap.add_argument("--no-families", action="store_true")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="per map: where the path goes (sweeps, turns, fills, transits) and the pattern's time")
+    ap.add_argument("--breakdown-no-fills", action="store_true", help="with --breakdown: also without fills")
+    ap.add_argument("--stitching", help="stitching plugin (default the mission's default)")
     ap.add_argument("--out", default="runs/bench_floors", help="figures per map go here ('' : none)")
     args = ap.parse_args(argv)
     registry = default_registry()
+    if args.breakdown:
+        bench_breakdown(args, registry)
+        return 0
     if not args.no_families:
         bench_families(args, registry)
     if not args.no_maps:

@@ -23,6 +23,7 @@ from covplan.geometry import (
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
+from covplan_plugins.pattern.pieces import chains, order_chains, reroute_blocked, reversed_chain
 
 
 class BoustrophedonParams(Options):
@@ -592,9 +593,8 @@ def monotone_direction(ring: np.ndarray, preferred: float, tol: float = 0.0, max
     return preferred
 
 
-def _longest_piece(pieces: list[LineString], direction: np.ndarray) -> np.ndarray:
-    """The end points (2, 2) of the longest of ``pieces``, ordered along ``direction``."""
-    c = np.asarray(max(pieces, key=lambda p: p.length).coords)[[0, -1]]
+def _oriented(c: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """A piece's end points (2, 2) ordered along ``direction``."""
     return c[::-1] if np.dot(c[1] - c[0], direction) < 0 else c
 
 
@@ -1085,17 +1085,17 @@ class Boustrophedon(PatternPlanner):
         unswept. ``rounded``: :meth:`_inner`'s."""
         bridge = self._inner(area, clearance, rounded)
         lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset, rounded), raw), return_index=True,
-                                    bridge=bridge)
+                                    bridge=bridge, pieces=True)
         lost = np.ones(len(raw), dtype=bool)
         lost[kept] = False
         missing = np.flatnonzero(lost)
         if len(missing):
             region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance), rounded), raw[missing])
-            more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge)
+            more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge, pieces=True)
             if len(more):
                 kept = np.concatenate([kept, missing[idx]])
                 lines = np.concatenate([lines, more]) if len(lines) else more
-                order = np.argsort(kept)
+                order = np.argsort(kept, kind="stable")
                 kept, lines = kept[order], lines[order]
         return lines, kept
 
@@ -1120,11 +1120,13 @@ class Boustrophedon(PatternPlanner):
             margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
             angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack, margin=margin)
         concave = non_convex(cell)
+        ids = np.arange(len(raw))  # which sweep line each piece lies on
         if concave:
-            # a line across a jag of a nearly monotone cell is kept whole
-            raw = self._clip_to(raw, cell, bridge=cell.buffer(self.monotone_jag * width))
+            # a line across a jag of a nearly monotone cell is kept whole; one the cell cuts, in pieces
+            raw, ids = self._clip_to(raw, cell, return_index=True, bridge=cell.buffer(self.monotone_jag * width),
+                                     pieces=True)
         elif not cell.equals(cell.convex_hull):
-            raw = self._clip_to(raw, cell)
+            raw, ids = self._clip_to(raw, cell, return_index=True)
         if area is not None and self.params.overlap_edges > 0 and len(raw):
             # run on past edges shared with other cells, so that the flat-capped swaths of two cells
             # swept at different angles leave no wedge between them (walls trim them back below)
@@ -1134,41 +1136,76 @@ class Boustrophedon(PatternPlanner):
             ext = np.stack([raw[:, 0] - e * d, raw[:, 1] + e * d], axis=1)
             # on the shared grid a line following a wall may run up to half a swath beside the cell
             reach = max(e, 0.51 * width) if ghosts is not None else e
-            raw = self._clip_to(ext, cell.buffer(reach, join_style="mitre", mitre_limit=2.0))
+            raw, k = self._clip_to(ext, cell.buffer(reach, join_style="mitre", mitre_limit=2.0), return_index=True)
+            ids = ids[k]
         if area is not None and self.params.corner_run_on > 0 and len(raw):
             raw = self._run_on_along_walls(raw, area, width)
-        lines = raw
-        spurs = None
-        if area is not None and len(raw):
-            # trim line ends at walls: half a swath (never less than the robot's clearance)
-            inset = max(width / 2.0, clearance)
-            rounded = ghosts is not None
+        if area is None or not len(raw):
+            return CellPattern(index, cell, angle, [ln.copy() for ln in raw], None)
+        # trim line ends at walls: half a swath (never less than the robot's clearance)
+        inset = max(width / 2.0, clearance)
+        rounded = ghosts is not None
+        lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
+        if not len(lines) and (clearance > 0 or concave):
+            # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
+            # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
+            inset = max(clearance, 0.1 * width)
             lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
-            if not len(lines) and (clearance > 0 or concave):
-                # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
-                # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
-                inset = max(clearance, 0.1 * width)
-                lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
-            inner = self._inner(area, inset * (1 - self.wall_tolerance), rounded)
-            trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
-            if self.params.spurs and trimmed.any():
-                spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
-            if self.params.spurs and ghosts is not None and trimmed.any():
-                spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, inset, spacing, width, area,
-                                          self.ghost_spur_slack * max(0.0, slack - dropped))
-            if self.params.spurs and len(lines):
-                spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
-                                           0.0 if ghosts is None else self.grid_corner_turn_deg)
-            if len(lines) >= 2:
-                # a non-convex cell's notch, or, in a convex one, a wall that lines run on past a
-                # shared edge end on both sides of (a map's thin obstacle spike), can stand across a turn
-                region = self._inner(area, inset / 10.0, rounded)
-                lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=ghosts is not None)
-        if self.params.corner_cuts and spurs is not None and area is not None and len(lines) >= 2:
+        trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
+        groups = chains(lines, ids[kept], angle, 1e-9 * max(1.0, width)) if len(lines) else []
+        if len(groups) <= 1:
+            lines, spurs, cuts = self._finish(cell, lines, trimmed, ghosts, angle, area, inset, rounded, spacing,
+                                              width, slack, dropped)
+            return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
+        # several chains: each swept as a pattern of its own, in boustrophedon order
+        done = []
+        for g in groups:
+            ln, sp, ct = self._finish(cell, lines[g], trimmed[g], ghosts, angle, area, inset, rounded, spacing,
+                                      width, slack, dropped)
+            if len(ln):
+                n = len(ln)
+                done.append((ln, np.full((n, 2, 2, 2), np.nan) if sp is None else sp,
+                             np.zeros((n, 2, 2)) if ct is None else ct))
+        if not done:
+            return CellPattern(index, cell, angle, [], None)
+        parts = []
+        for c, rev in order_chains([(ln[0], ln[-1], len(ln)) for ln, _, _ in done]):
+            ln, sp, ct = reversed_chain(*done[c]) if rev else done[c]
+            ct = ct.copy()
+            ct[0, :, 0] = 0.0  # the joins between chains are no turns to cut a corner along
+            ct[-1, :, 1] = 0.0
+            parts.append((ln, sp, ct))
+        all_lines = np.concatenate([p[0] for p in parts])
+        spurs = np.concatenate([p[1] for p in parts])
+        cuts = np.concatenate([p[2] for p in parts])
+        return CellPattern(index, cell, angle, [ln.copy() for ln in all_lines],
+                           spurs if np.isfinite(spurs).any() else None, cuts if (cuts > 0).any() else None)
+
+    def _finish(self, cell: Polygon, lines: np.ndarray, trimmed: np.ndarray, ghosts, angle: float, area: Polygon,
+                inset: float, rounded: bool, spacing: float, width: float, slack: float, dropped: float
+                ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Spurs, safe turns and corner cuts of one chain of lines (in sweep order) clipped to the
+        area: (lines, spurs or None, cuts or None)."""
+        spurs = None
+        inner = self._inner(area, inset * (1 - self.wall_tolerance), rounded)
+        if self.params.spurs and trimmed.any():
+            spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
+        if self.params.spurs and ghosts is not None and trimmed.any():
+            spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, inset, spacing, width, area,
+                                      self.ghost_spur_slack * max(0.0, slack - dropped))
+        if self.params.spurs and len(lines):
+            spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
+                                       0.0 if ghosts is None else self.grid_corner_turn_deg)
+        if len(lines) >= 2:
+            # a non-convex cell's notch, or, in a convex one, a wall that lines run on past a
+            # shared edge end on both sides of (a map's thin obstacle spike), can stand across a turn
+            region = self._inner(area, inset / 10.0, rounded)
+            lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=ghosts is not None)
+        if self.params.corner_cuts and spurs is not None and len(lines) >= 2:
             cuts = corner_cut_depths(lines, spurs, width, inner)
             if (cuts > 0).any():
-                return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs, cuts)
-        return CellPattern(index, cell, angle, [ln.copy() for ln in lines], spurs)
+                return lines, spurs, cuts
+        return lines, spurs, None
 
     #: gap spurs: pieces under this many swaths squared are left; a spur is at most this many
     #: swaths long and runs this share of a half swath off the walls (its swath grazes them)
@@ -1178,14 +1215,24 @@ class Boustrophedon(PatternPlanner):
 
     def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0,
                  region: Polygon | None = None) -> list[Segment]:
-        """Gap spurs (``gap_spurs_to``) into ``region`` (default the area): see
+        """Joins between a cell's chains of line pieces that cross an obstacle driven round it
+        (:func:`~covplan_plugins.pattern.pieces.reroute_blocked`), then gap spurs
+        (``gap_spurs_to``) into ``region`` (default the area): see
         :mod:`covplan_plugins.pattern.gap_spurs`."""
+        if not segments:
+            return segments
+        inset = max(width / 2.0, clearance)
+        # what :meth:`_safe_turns` keeps a cell's turns in; a join leaving it goes round
+        check = self._inner(area, inset / 10.0, True)
+        ways = [self._inner(area, inset * (1 - self.wall_tolerance), True)]
+        if clearance > 0:
+            ways.append(self._inner(area, clearance, True))
+        segments = reroute_blocked(segments, check, ways, width)
         target = self.params.gap_spurs_to
-        if target is None or not segments:
+        if target is None:
             return segments
         if target == "auto":
             target = coverage_target(area if region is None else region, width, clearance)[1]
-        inset = max(width / 2.0, clearance)
         inner = self._inner(area, inset, True)
         loose = self._inner(area, max(clearance, inset * (1.0 - self.gap_spur_graze)), True)
         spurs = choose_gap_spurs(segments, area if region is None else region, inner, loose, width, target,
@@ -1281,38 +1328,38 @@ class Boustrophedon(PatternPlanner):
         return out
 
     @staticmethod
-    def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None):
-        """Each line clipped to ``region``, the longest piece kept (lines are convex-cell chords);
-        lines missing the region are dropped. Where ``bridge`` covers the segment from a line's
-        first piece to its last, that whole segment is kept instead. With ``return_index`` also
-        the kept lines' indices."""
+    def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None, pieces: bool = False):
+        """Each line clipped to ``region``: the longest piece kept, or with ``pieces`` every piece
+        (in order along the line, each a line of its own); lines missing the region are dropped.
+        Where ``bridge`` covers the segment from a line's first piece to its last, that whole
+        segment is kept instead. With ``return_index`` also each kept line's input index."""
         if not len(lines):
             return (lines, np.zeros(0, dtype=int)) if return_index else lines
-        geoms = shapely.linestrings(lines)
-        clipped = shapely.intersection(geoms, region)
-        out = lines.copy()
-        split: list[int] = []
+        clipped = shapely.intersection(shapely.linestrings(lines), region)
+        out: list[np.ndarray] = []
+        index: list[int] = []
         for i, g in enumerate(clipped):
-            pieces = [p for p in getattr(g, "geoms", [g]) if isinstance(p, LineString) and not p.is_empty]
-            if not pieces:
-                out[i] = np.nan
+            parts = [p for p in getattr(g, "geoms", [g]) if isinstance(p, LineString) and not p.is_empty]
+            parts = [p for p in parts if p.length > 0]
+            if not parts:
                 continue
             d = lines[i, 1] - lines[i, 0]
-            if bridge is not None and len(pieces) > 1:
-                ends = np.vstack([np.asarray(p.coords)[[0, -1]] for p in pieces])
-                t = (ends - lines[i, 0]) @ d
-                out[i] = ends[[np.argmin(t), np.argmax(t)]]
-                split.append(i)
-                continue
-            out[i] = _longest_piece(pieces, d)
-        if split:  # whole spans where the robot fits along them, the longest piece elsewhere
-            fits = shapely.covers(bridge, shapely.linestrings(out[split]))
-            for i, ok in zip(split, fits, strict=True):
-                if not ok:
-                    pieces = [p for p in getattr(clipped[i], "geoms", [clipped[i]]) if isinstance(p, LineString)]
-                    out[i] = _longest_piece(pieces, lines[i, 1] - lines[i, 0])
-        ok = np.isfinite(out).all(axis=(1, 2))
-        return (out[ok], np.flatnonzero(ok)) if return_index else out[ok]
+            ends = [_oriented(np.asarray(p.coords)[[0, -1]], d) for p in parts]
+            if len(parts) > 1 and bridge is not None:
+                flat = np.vstack(ends)
+                t = (flat - lines[i, 0]) @ d
+                span = flat[[np.argmin(t), np.argmax(t)]]
+                if shapely.covers(bridge, shapely.linestrings(span)):
+                    ends = [span]
+            if len(ends) > 1:
+                if pieces:
+                    ends.sort(key=lambda c: float((c[0] - lines[i, 0]) @ d))
+                else:
+                    ends = [max(ends, key=lambda c: float(np.hypot(*(c[1] - c[0]))))]
+            out.extend(ends)
+            index.extend([i] * len(ends))
+        arr = np.array(out, dtype=float).reshape(-1, 2, 2)
+        return (arr, np.array(index, dtype=int)) if return_index else arr
 
     def _corners(self, area: Polygon, inset: float, width: float, min_turn_deg: float = 0.0) -> np.ndarray:
         """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners: the

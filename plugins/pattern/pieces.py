@@ -1,0 +1,206 @@
+"""Sweep lines that the free space cuts into pieces: chains of pieces swept back and forth, the
+chains joined in boustrophedon order, and the joins driven through the free space.
+
+A cell that is not monotone across its sweeps (a room with furniture, a corridor round a pillar)
+cuts a sweep line into several pieces. Keeping only the longest piece loses the rest; keeping
+every piece needs an order: pieces of consecutive lines that overlap along the sweeps, one to
+one, form a chain (a monotone run, swept as a plain boustrophedon); chains are visited nearest
+entry first, each in the direction that brings its entry nearest. A join between two chains can
+cross an obstacle: :func:`reroute_blocked` replaces such a straight join by the shortest way
+through the free space (a visibility graph of the region's reflex corners near the join).
+
+Pure functions over arrays and shapely geometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
+
+from covplan.types import Segment
+
+
+def chains(lines: np.ndarray, offset_ids: np.ndarray, angle: float, tol: float = 1e-9) -> list[np.ndarray]:
+    """Pieces (m, 2, 2) grouped into monotone chains, each an index array in sweep order.
+
+    ``offset_ids`` (m,) says which sweep line each piece lies on (non-decreasing, pieces of one
+    line in order along it). A piece continues the chain of a piece on the previous line when
+    their extents along the sweeps (direction ``angle``) overlap and neither overlaps another
+    piece of the other's line: where a line splits round an obstacle, or two pieces merge past
+    it, the chains end and new ones start (the cells of a boustrophedon decomposition)."""
+    if not len(lines):
+        return []
+    u = np.array([np.cos(angle), np.sin(angle)])
+    x = lines @ u  # (m, 2) positions of both ends along the sweeps
+    lo, hi = x.min(axis=1), x.max(axis=1)
+    out: list[list[int]] = []
+    prev: list[int] = []  # pieces of the previous line, each the end of chain owner[piece]
+    owner: dict[int, int] = {}
+    ids = np.asarray(offset_ids)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    for s, e in zip(starts, np.r_[starts[1:], len(ids)], strict=True):
+        cur = list(range(int(s), int(e)))
+        if prev:
+            p, q = np.array(prev), np.array(cur)
+            over = np.minimum(hi[p][:, None], hi[q][None, :]) - np.maximum(lo[p][:, None], lo[q][None, :]) > tol
+        for k, j in enumerate(cur):
+            c = None
+            if prev:
+                col = np.flatnonzero(over[:, k])
+                if len(col) == 1 and over[col[0]].sum() == 1:
+                    c = owner[prev[col[0]]]
+            if c is None:
+                out.append([j])
+                c = len(out) - 1
+            else:
+                out[c].append(j)
+            owner[j] = c
+        prev = cur
+    return [np.array(c, dtype=int) for c in out]
+
+
+def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], start_index: int = 0
+                 ) -> list[tuple[int, bool]]:
+    """The order to sweep chains in, and whether each is reversed: nearest entry first.
+
+    ``ends[c]`` = (first line (2, 2), last line (2, 2), number of lines) of chain ``c`` in its
+    own order. Lines are swept alternately forward and back over the whole pattern, so where a
+    chain starts (its position's parity) fixes which end of its first line it is entered at; of
+    the chains left, the one (and its direction) entered nearest to where the last one ended
+    comes next."""
+    left = set(range(len(ends)))
+    order: list[tuple[int, bool]] = []
+    pos = 0
+    c = start_index if start_index in left else min(left)
+
+    def entry_exit(c: int, rev: bool, pos: int) -> tuple[np.ndarray, np.ndarray]:
+        first, last, n = ends[c]
+        if rev:
+            first, last = last, first
+        a = first[0] if pos % 2 == 0 else first[1]
+        b = last[1] if (pos + n - 1) % 2 == 0 else last[0]
+        return a, b
+
+    rev = False
+    while True:
+        left.discard(c)
+        order.append((c, rev))
+        _, here = entry_exit(c, rev, pos)
+        pos += ends[c][2]
+        if not left:
+            return order
+        best = None
+        for k in sorted(left):
+            for r in (False, True):
+                a, _ = entry_exit(k, r, pos)
+                d = float(np.hypot(*(a - here)))
+                if best is None or d < best[0] - 1e-12:
+                    best = (d, k, r)
+        _, c, rev = best
+
+
+def reversed_chain(lines: np.ndarray, spurs: np.ndarray, cuts: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A chain's lines, spurs and cuts in the opposite order: the line before becomes the one
+    after, so the spurs' and cuts' sides swap."""
+    return lines[::-1].copy(), spurs[::-1, :, ::-1].copy(), cuts[::-1, :, ::-1].copy()
+
+
+def _reflex_nodes(poly: Polygon) -> np.ndarray:
+    """The vertices of ``poly`` where its free space turns round an obstacle (interior angle
+    over 180 degrees): the only places a shortest path inside it bends."""
+    out = []
+    for ring in (poly.exterior, *poly.interiors):
+        p = np.asarray(ring.coords)[:-1]
+        if len(p) < 3:
+            continue
+        a, b = p - np.roll(p, 1, axis=0), np.roll(p, -1, axis=0) - p
+        out.append(p[a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] < 0])
+    return np.vstack(out) if out else np.zeros((0, 2))
+
+
+def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int = 160) -> np.ndarray | None:
+    """The shortest polyline from ``a`` to ``b`` inside ``region`` (a polygon, prepared or not),
+    searched in growing windows round the two points: (k, 2) points, or None where no way is
+    found (the points lie in separate pieces of the region).
+
+    Visibility graph: ``a``, ``b`` and the window's reflex corners (of its outline simplified
+    until at most ``max_nodes`` remain), edges where the straight way lies in the window."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if shapely.covers(region, shapely.linestrings([a, b])):
+        return np.array([a, b])
+    d = float(np.hypot(*(b - a)))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    pa, pb = shapely.points(a), shapely.points(b)
+    for grow in (1.0, 3.0, 10.0):
+        m = grow * max(d, 4.0 * width)
+        local = shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
+        part = next((g for g in shapely.get_parts(local) if g.geom_type == "Polygon" and g.covers(pa)), None)
+        if part is None or not part.covers(pb):
+            continue
+        part = orient(part, 1.0)
+        tol, nodes = 0.0, _reflex_nodes(part)
+        while len(nodes) > max_nodes:
+            tol = 0.02 * width if tol == 0 else 2.0 * tol
+            simple = part.simplify(tol, preserve_topology=True)
+            nodes = _reflex_nodes(orient(simple, 1.0)) if simple.geom_type == "Polygon" else nodes[:0]
+        pts = np.vstack([a, b, nodes])
+        i, j = np.triu_indices(len(pts), k=1)
+        shapely.prepare(part)
+        vis = shapely.covers(part, shapely.linestrings(np.stack([pts[i], pts[j]], axis=1)))
+        i, j = i[vis], j[vis]
+        w = np.hypot(*(pts[i] - pts[j]).T)
+        graph = coo_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(len(pts), len(pts))).tocsr()
+        dist, pred = dijkstra(graph, indices=0, return_predecessors=True)
+        if not np.isfinite(dist[1]):
+            continue
+        way, k = [1], 1
+        while k != 0:
+            k = int(pred[k])
+            way.append(k)
+        return pts[way[::-1]]
+    return None
+
+
+def reroute_blocked(segments: list[Segment], check, regions: list, width: float) -> list[Segment]:
+    """The route with every non-transit edge that leaves ``check`` (a join between two chains
+    across an obstacle) replaced by a transit through the first of ``regions`` that links its
+    ends (:func:`free_path`); an edge no region links stays as it is."""
+    edges = [(k, j) for k, seg in enumerate(segments) if seg.kind != "transit" and len(seg.points) >= 2
+             for j in range(len(seg.points) - 1)]
+    if not edges:
+        return segments
+    ks, js = np.array(edges).T
+    a = np.array([segments[k].points[j] for k, j in edges], dtype=float)
+    b = np.array([segments[k].points[j + 1] for k, j in edges], dtype=float)
+    moved = np.hypot(*(b - a).T) > 1e-9
+    bad = np.zeros(len(edges), dtype=bool)
+    bad[moved] = ~shapely.covers(check, shapely.linestrings(np.stack([a[moved], b[moved]], axis=1)))
+    if not bad.any():
+        return segments
+    ways: dict[tuple[int, int], np.ndarray] = {}
+    for e in np.flatnonzero(bad):
+        for region in regions:
+            way = free_path(region, a[e], b[e], width)
+            if way is not None:
+                ways[(int(ks[e]), int(js[e]))] = way
+                break
+    out: list[Segment] = []
+    for k, seg in enumerate(segments):
+        cut = sorted(j for (kk, j) in ways if kk == k)
+        if not cut:
+            out.append(seg)
+            continue
+        p, s = np.asarray(seg.points, dtype=float), 0
+        for j in cut:
+            if j > s:
+                out.append(Segment(seg.kind, p[s: j + 1], seg.cell))
+            out.append(Segment("transit", ways[(k, j)]))
+            s = j + 1
+        if s < len(p) - 1:
+            out.append(Segment(seg.kind, p[s:], seg.cell))
+    return out
