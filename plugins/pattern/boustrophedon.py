@@ -27,47 +27,12 @@ from covplan_plugins.pattern.pieces import chains, order_chains, reroute_blocked
 
 
 class BoustrophedonParams(Options):
+    """The choices a user makes: the sweep direction, one line grid or one per cell, and the
+    coverage the route must reach. How the pattern reaches walls and corners is fixed (the
+    class constants of :class:`Boustrophedon`)."""
+
     angle_deg: float | None = Field(
         None, description="fixed sweep direction in degrees; default: each cell's MSA direction"
-    )
-    spurs: bool = Field(True, description="sweep the corners at wall-side line ends with short spurs")
-    spur_fraction: float = Field(
-        0.5, ge=0, le=1, description="longest spur, as a fraction of the way to the neighbouring line's end"
-    )
-    cell_cost: float = Field(
-        1.0,
-        ge=0,
-        le=10,
-        description="what :meth:`Boustrophedon.cost` adds per cell, in spacings: the way into and out of "
-        "a cell that the paper's Eq. 4 leaves out, so that a decomposition weighs the cell change a "
-        "merge saves",
-    )
-    pack_lines: bool = Field(
-        True,
-        description="lines exactly sweep_spacing apart from the side with the longer outer line, the "
-        "leftover gap at the shorter one (instead of evenly spread): the same coverage, shorter lines "
-        "where a cell tapers",
-    )
-    coverage_slack: float = Field(
-        0.001,
-        ge=0,
-        le=0.05,
-        description="share of a cell's area the pattern may leave unswept to save length: a last line "
-        "for a strip thinner than this share of the cell's width is dropped, and spurs are shortened "
-        "while what they leave (estimated per gap) stays within it; 0: full spurs, every line",
-    )
-    overlap_edges: float = Field(
-        0.25, ge=0, le=2, description="lines run this many swath widths past edges shared with other cells"
-    )
-    corner_run_on: float = Field(
-        6.0,
-        ge=0,
-        le=20,
-        description="the outermost lines run on past shared cell edges along a wall, up to this many "
-        "swath widths, into the corner a neighbouring cell's sweeps cannot reach; 0: never",
-    )
-    follow_shared_sides: bool = Field(
-        True, description="where no wall side is followed, follow an edge shared with another cell"
     )
     line_grid: Literal["cell", "shared"] = Field(
         "cell",
@@ -77,26 +42,6 @@ class BoustrophedonParams(Options):
         "with another cell: a BCD's slices), each cell sweeping the grid lines it holds, inset lines only "
         "at walls: stacked cells no longer double the lines along their shared sides. For uni-directional "
         "decompositions (bcd)",
-    )
-    follow_side_deg: float = Field(
-        10.0,
-        ge=0,
-        le=45,
-        description="the outermost line on a side runs parallel to that side's edge when it is within this "
-        "angle of the sweep direction (a nearly parallel wall otherwise leaves a wedge uncovered); 0: never. "
-        "Above 10 degrees the tilted line costs more than the spurs that sweep the wedge instead (bench "
-        "width, 15 -> 10: random_1000_h20 shared grid 1.486 -> 1.371, f2c_test_2_cell_1 msa_ear_clip "
-        "1.058 -> 1.040 with coverage 0.9959 -> 0.9975; 5 loses the bar on random_100_h0 and random_1000_h20)",
-    )
-    sliver_width: float = Field(
-        0.25,
-        ge=0,
-        le=1,
-        description="a cell narrower than this many swath widths (its MSA width, as far as overlap_edges' "
-        "run-on) and under half a swath squared gets no lines (line_grid 'cell'): neighbours' lines "
-        "running on past the shared edges sweep it, and a visit to it can cost a long transit "
-        "(heidelberg_corridors' 0.06 m junction slivers: 29 m, efficiency 1.469 -> 1.286); at worst it "
-        "leaves half a swath squared unswept; 0: never",
     )
     gap_spurs_to: Literal["auto"] | Annotated[float, Field(gt=0, le=1)] | None = Field(
         "auto",
@@ -108,14 +53,12 @@ class BoustrophedonParams(Options):
         "None: off (the paper's plain patterns). A spur sweeps at most half a swath per metre, so this "
         "buys coverage with length",
     )
-    corner_cuts: bool = Field(
-        True,
-        description="where a turn joins two line ends along a straight wall, a spur pointing away from "
-        "the turn is swept by a diagonal from up to half a swath before the line's end to the spur's "
-        "tip instead of out and back: the turn's swath sweeps what the line's last half swath did, so "
-        "the swath is a superset for less length (checked per spur: every point the cut piece swept "
-        "stays within half a swath of the diagonal or the turn, the diagonal inside the inset area)",
-    )
+
+
+#: the pattern's fixed rules (:class:`Boustrophedon` attributes), which :meth:`Boustrophedon.tuned`
+#: may change for an experiment or a test
+TUNING = ("spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
+          "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts")
 
 
 def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -663,36 +606,80 @@ class Boustrophedon(PatternPlanner):
     walls (never of edges shared with other cells) so the swath does not spill outside the area.
 
     :meth:`cost` is the paper's plain pattern length (Eq. 4), what the decompositions compare.
-    The drawn pattern adds what a flat-capped swath needs to reach every wall and corner, each an
-    option: an outermost line parallel to a nearly parallel wall (``follow_side_deg``), lines
-    running on past shared edges (``overlap_edges``) and, along a wall, into a corner a diagonal
-    cut off (``corner_run_on``), spurs at trimmed line ends and into corners no line reaches
-    (``spurs``), and lines kept whole past a hole corner that only grazes their swath.
+    The drawn pattern adds what a flat-capped swath needs to reach every wall and corner (fixed
+    rules, class constants): an outermost line parallel to a nearly parallel wall, lines running
+    on past shared edges and, along a wall, into a corner a diagonal cut off, spurs at trimmed line
+    ends and into corners no line reaches, and lines kept whole past a hole corner that only
+    grazes their swath. A line the free space cuts (furniture in a room) keeps every piece: the
+    pieces form chains swept one after another (:mod:`covplan_plugins.pattern.pieces`), and a
+    join between chains that crosses an obstacle is driven round it in :meth:`touch_up`.
 
-    ``coverage_slack`` spends a small share of each cell's area on length: a line for a strip
-    thinner than that share of the cell's width is dropped, and spurs stop where the rest of the way
-    sweeps almost nothing (their last quarter sweeps hundredths of a swath squared per gap for a
-    whole swath of path: on a 20 x 10 swath room, 0.05 % of the area for 4 % of the path).
-
-    ``line_grid: shared`` (off by default) is for uni-directional decompositions (bcd): cells
-    stacked across the sweeps otherwise each round their line count up and sweep the strip along
-    every shared side twice (random_100_h5 at the benchmark's 2.2 m swath: 97 lines for 68 cells,
-    sweeps 1.50 times the lower bound). On one grid every cell sweeps the grid lines it holds, an
-    inset line only at its walls, a line along a wall nearly parallel to the sweeps (even one
-    beside a sliver cell) and spurs along the wall toward the neighbour's offset across shared sides
-    (the wall strip between two cells' lines has no turn), the path kept the inset from every wall
-    point (rounded, not mitred at a hole's corners): random_100_h5 62-78 lines, sweeps 0.97,
-    efficiency 1.663 -> 1.22 with coverage 0.998; random_1000_h20 (650 cells, 188 holding a line)
-    1.51 with 0.996. Lines are parallel to the slices, so a cell narrower than a spacing may hold
-    none (its neighbours' lines sweep it) and is left out of the plan."""
+    ``line_grid: shared`` is for uni-directional decompositions (bcd): cells stacked across the
+    sweeps otherwise each round their line count up and sweep the strip along every shared side
+    twice. On one grid every cell sweeps the grid lines it holds, an inset line only at its walls,
+    a line along a wall nearly parallel to the sweeps and spurs along the wall toward the
+    neighbour's offset across shared sides, the path kept the inset from every wall point (rounded,
+    not mitred at a hole's corners). Lines are parallel to the slices, so a cell narrower than a
+    spacing may hold none (its neighbours' lines sweep it) and is left out of the plan."""
 
     name = "boustrophedon"
     description = "boustrophedon sweeps in each cell's Minimum-Sum-of-Altitudes direction"
     Params = BoustrophedonParams
 
+    #: spurs at wall-side line ends and into corners no line reaches: the corners a flat-capped
+    #: swath misses where a line ends short of a wall, for the length of the spur out and back
+    spurs = True
+    #: the longest spur, as a fraction of the way to the neighbouring line's end (its neighbour's
+    #: spur does the rest of the gap)
+    spur_fraction = 0.5
+    #: what :meth:`cost` adds per cell, in spacings: the way into and out of a cell that the
+    #: paper's Eq. 4 leaves out, so that a decomposition weighs the cell change a merge saves
+    cell_cost = 1.0
+    #: lines exactly a spacing apart from the side with the longer outer line, the leftover gap at
+    #: the shorter one (instead of evenly spread): the same coverage, shorter lines where a cell tapers
+    pack_lines = True
+    #: share of a cell's area the pattern may leave unswept to save length: a last line for a strip
+    #: thinner than this share of the cell's width is dropped, and spurs are shortened while what
+    #: they leave (estimated per gap) stays within it
+    coverage_slack = 0.001
+    #: lines run this many swath widths past edges shared with other cells, so that two cells'
+    #: flat-capped swaths at different angles leave no wedge between them
+    overlap_edges = 0.25
+    #: the outermost lines run on past shared cell edges along a wall, up to this many swath widths,
+    #: into the corner a neighbouring cell's sweeps cannot reach
+    corner_run_on = 6.0
+    #: where no wall side is followed, an outer line follows an edge shared with another cell
+    follow_shared_sides = True
+    #: the outermost line on a side runs parallel to that side's edge when it is within this angle
+    #: (degrees) of the sweep direction: a nearly parallel wall otherwise leaves a wedge; steeper,
+    #: the tilted line costs more than the spurs that sweep the wedge instead
+    follow_side_deg = 10.0
+    #: a cell narrower than this many swath widths (its MSA width) and under :attr:`sliver_area`
+    #: swaths squared gets no lines (per-cell grid): its neighbours' run-on lines sweep it, where a
+    #: visit to it would cost a transit
+    sliver_width = 0.25
+    #: where a turn joins two line ends along a straight wall, a spur pointing away from the turn is
+    #: swept by a diagonal from up to half a swath before the line's end to its tip instead of out
+    #: and back, where that sweeps a superset (:func:`corner_cut_depths`)
+    corner_cuts = True
+
     def __init__(self, params: BoustrophedonParams | None = None) -> None:
         super().__init__(params)
         self._area_cache: dict = {}
+
+    @classmethod
+    def tuned(cls, **rules) -> Boustrophedon:
+        """An instance with some of its fixed rules (:data:`TUNING`) changed, and its options
+        (:class:`BoustrophedonParams`) given alongside: for experiments and tests that compare the
+        pattern with and without one of its rules."""
+        fields = set(cls.Params.model_fields)
+        unknown = sorted(set(rules) - set(TUNING) - fields)
+        if unknown:
+            raise TypeError(f"not a rule of the boustrophedon pattern: {', '.join(unknown)} (rules: {', '.join(TUNING)})")
+        obj = cls(cls.Params(**{k: rules.pop(k) for k in list(rules) if k in fields}))
+        for k, v in rules.items():
+            setattr(obj, k, v)
+        return obj
 
     def _per_area(self, area: Polygon, key: tuple, build):
         """``build()`` cached for this ``area`` object and ``key``; the cache holds the area itself,
@@ -724,7 +711,7 @@ class Boustrophedon(PatternPlanner):
     def _sliver(self, cell: Polygon, area: Polygon, width: float) -> bool:
         """A cell left to its neighbours' run-on lines (``sliver_width``): per-cell grid only (the
         shared grid leaves out the cells that hold no grid line), narrow and of a small area."""
-        w = self.params.sliver_width * width
+        w = self.sliver_width * width
         return (self.params.line_grid == "cell" and w > 0 and cell.area < self.sliver_area * width**2
                 and area.area > self.sliver_area_min * width**2 and msa_direction(cell)[0] < w)
 
@@ -768,7 +755,7 @@ class Boustrophedon(PatternPlanner):
         lo, hi = ring[:, 1].min(), ring[:, 1].max()
         if margin > 0:
             lo, hi = (lo + margin, hi - margin) if hi - lo > 2 * margin else ((lo + hi) / 2,) * 2
-        max_tilt = math.radians(self.params.follow_side_deg) if follow_sides else 0.0
+        max_tilt = math.radians(self.follow_side_deg) if follow_sides else 0.0
         sides: dict[int, np.ndarray] = {}
         if hi - lo > width + 1e-12 and max_tilt > 0:
             walls = None if area is None else wall_edges(hull, self._boundary(area))
@@ -780,7 +767,7 @@ class Boustrophedon(PatternPlanner):
                     flat, flat_walls = merge_flat_runs(ring, walls, width)
                     if len(flat) < len(ring):
                         chord = outer_side_line(flat, top, width, max_tilt, followable=flat_walls)
-                if chord is None and walls is not None and self.params.follow_shared_sides:
+                if chord is None and walls is not None and self.follow_shared_sides:
                     # a shared side that drops more than four spacings across the sweeps meets their
                     # ends, which run on past it, as the neighbour's do: nothing to follow there
                     chord = outer_side_line(ring, top, width, max_tilt, 4.0 * spacing, followable=~walls)
@@ -794,7 +781,7 @@ class Boustrophedon(PatternPlanner):
         ys = sweep_offsets(lo, hi, spacing, width, 0.0 if sides else slack)
         n_full = 1 if hi - lo <= width + 1e-12 else int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
         dropped = dropped_strip(hi - lo, spacing, width) / (hi - lo) if len(ys) < n_full else 0.0
-        if self.params.pack_lines and follow_sides and not sides and len(ys) >= 3 and len(ys) == n_full:
+        if self.pack_lines and follow_sides and not sides and len(ys) >= 3 and len(ys) == n_full:
             ys = packed_offsets(ring, lo, hi, spacing, width)
         if sides and len(ys) >= 2:
             # the inner lines stay where they are unless a tilted outer line leaves more than a
@@ -898,7 +885,7 @@ class Boustrophedon(PatternPlanner):
                 if wall:
                     local[k] = run_into_tails(ring, local[k], width)
         local = local[ok]
-        max_tilt = math.radians(self.params.follow_side_deg)
+        max_tilt = math.radians(self.follow_side_deg)
         if max_tilt > 0:
             # a wall nearly along the lines: a line follows it half a swath in (the grid lines
             # cross it at a shallow angle, or, beside a sliver cell, miss it)
@@ -918,8 +905,7 @@ class Boustrophedon(PatternPlanner):
 
     #: on the shared grid, corner spurs only into corners where the wall turns by at least this
     #: (degrees; a room's right-angled corner turns by 90): a blunter corner leaves hundredths of a
-    #: swath squared, and spurs into those of a jagged wall (turning by 15 degrees or more) cost
-    #: random_1000_h20 (bench width) 0.18 of its lower bound for 0.05 % of its area
+    #: swath squared, and spurs into every corner of a jagged wall cost far more length than that
     grid_corner_turn_deg = 80.0
 
     #: ghost spurs walk along the wall's inset ring up to this fraction of the offsets to the
@@ -930,9 +916,8 @@ class Boustrophedon(PatternPlanner):
     ghost_spur_fraction = 0.5
     ghost_spur_reach = 2.0
     #: the multiple of ``coverage_slack`` the ghost spurs of a cell may leave unswept of the area
-    #: between its outer lines and the neighbours' (:func:`pooled_spur_fractions`): at 1.5,
-    #: random_1000_h20 / random_100_h5 at the bench width cover 0.9958 / 0.9979 at length ratios
-    #: 1.504 / 1.217; at 0.1, 0.9971 / 0.9985 at 1.571 / 1.254
+    #: between its outer lines and the neighbours' (:func:`pooled_spur_fractions`): more leaves a
+    #: little more of the wall strips for less length
     ghost_spur_slack = 1.5
     #: a ghost spur may come this share of the inset closer to a wall than the lines: a straight spur
     #: along a ring bending round a hole's corner cuts the corner's arc (its swath grazes the hole)
@@ -956,7 +941,7 @@ class Boustrophedon(PatternPlanner):
         the lines needs a quarter of the way, a shallow one half)."""
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
-        f = min(self.params.spur_fraction, self.ghost_spur_fraction)
+        f = min(self.spur_fraction, self.ghost_spur_fraction)
         if f <= 0:
             return spurs
         rings = self._rings(area, inner)
@@ -1022,16 +1007,16 @@ class Boustrophedon(PatternPlanner):
         path length: straight lines only, no spurs, no side-following outer lines), plus
         ``cell_cost`` spacings for the way into and out of the cell: O(n + lines).
 
-        Without that term two triangles can undercut the square they make by centimetres (Heidelberg
-        room 107: 42.45 m against 42.63 m) while the drawn patterns differ by a tenth (46.5 m against
-        42.3 m: the triangles' lines meet every wall at 45 degrees) and the cell change is a transit."""
+        Without that term two triangles can undercut the square they make by centimetres while
+        the drawn patterns differ by a tenth (the triangles' lines meet every wall at 45 degrees)
+        and the cell change is a transit."""
         lines = self._plain_lines(cell, spacing, width)
         if len(lines) == 0:
             return 0.0
         sweep = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1).sum()
         ends = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[:-1, 1], lines[:-1, 0])
         starts = np.where((np.arange(len(lines) - 1) % 2 == 0)[:, None], lines[1:, 1], lines[1:, 0])
-        return float(sweep + np.linalg.norm(starts - ends, axis=1).sum() + self.params.cell_cost * spacing)
+        return float(sweep + np.linalg.norm(starts - ends, axis=1).sum() + self.cell_cost * spacing)
 
     def _plain_lines(self, cell: Polygon, spacing: float, width: float) -> np.ndarray:
         """The lines (n, 2, 2) :meth:`_raw_lines` draws without following sides (``follow_sides``
@@ -1108,7 +1093,7 @@ class Boustrophedon(PatternPlanner):
         area: Polygon | None = None,
         clearance: float = 0.0,
     ) -> CellPattern:
-        slack = self.params.coverage_slack if area is not None else 0.0
+        slack = self.coverage_slack if area is not None else 0.0
         if area is not None and self._sliver(cell, area, width):
             return CellPattern(index, cell, self._angle(cell, width), [], None)
         ghosts: tuple[float, float] | None = None
@@ -1127,10 +1112,10 @@ class Boustrophedon(PatternPlanner):
                                      pieces=True)
         elif not cell.equals(cell.convex_hull):
             raw, ids = self._clip_to(raw, cell, return_index=True)
-        if area is not None and self.params.overlap_edges > 0 and len(raw):
+        if area is not None and self.overlap_edges > 0 and len(raw):
             # run on past edges shared with other cells, so that the flat-capped swaths of two cells
             # swept at different angles leave no wedge between them (walls trim them back below)
-            e = self.params.overlap_edges * width
+            e = self.overlap_edges * width
             d = raw[:, 1] - raw[:, 0]
             d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
             ext = np.stack([raw[:, 0] - e * d, raw[:, 1] + e * d], axis=1)
@@ -1138,7 +1123,7 @@ class Boustrophedon(PatternPlanner):
             reach = max(e, 0.51 * width) if ghosts is not None else e
             raw, k = self._clip_to(ext, cell.buffer(reach, join_style="mitre", mitre_limit=2.0), return_index=True)
             ids = ids[k]
-        if area is not None and self.params.corner_run_on > 0 and len(raw):
+        if area is not None and self.corner_run_on > 0 and len(raw):
             raw = self._run_on_along_walls(raw, area, width)
         if area is None or not len(raw):
             return CellPattern(index, cell, angle, [ln.copy() for ln in raw], None)
@@ -1188,12 +1173,12 @@ class Boustrophedon(PatternPlanner):
         area: (lines, spurs or None, cuts or None)."""
         spurs = None
         inner = self._inner(area, inset * (1 - self.wall_tolerance), rounded)
-        if self.params.spurs and trimmed.any():
+        if self.spurs and trimmed.any():
             spurs = self._spurs(lines, trimmed, spacing, width, inner, max(0.0, slack - dropped))
-        if self.params.spurs and ghosts is not None and trimmed.any():
+        if self.spurs and ghosts is not None and trimmed.any():
             spurs = self._ghost_spurs(lines, trimmed, spurs, ghosts, angle, inner, inset, spacing, width, area,
                                       self.ghost_spur_slack * max(0.0, slack - dropped))
-        if self.params.spurs and len(lines):
+        if self.spurs and len(lines):
             spurs = self._corner_spurs(cell, lines, spurs, area, inset, width, inner,
                                        0.0 if ghosts is None else self.grid_corner_turn_deg)
         if len(lines) >= 2:
@@ -1201,7 +1186,7 @@ class Boustrophedon(PatternPlanner):
             # shared edge end on both sides of (a map's thin obstacle spike), can stand across a turn
             region = self._inner(area, inset / 10.0, rounded)
             lines, spurs = self._safe_turns(lines, spurs, region, width, reach_back=ghosts is not None)
-        if self.params.corner_cuts and spurs is not None and len(lines) >= 2:
+        if self.corner_cuts and spurs is not None and len(lines) >= 2:
             cuts = corner_cut_depths(lines, spurs, width, inner)
             if (cuts > 0).any():
                 return lines, spurs, cuts
@@ -1222,8 +1207,9 @@ class Boustrophedon(PatternPlanner):
         if not segments:
             return segments
         inset = max(width / 2.0, clearance)
-        # what :meth:`_safe_turns` keeps a cell's turns in; a join leaving it goes round
-        check = self._inner(area, inset / 10.0, True)
+        # where the robot fits (and what :meth:`_safe_turns` keeps a cell's turns in): a join
+        # between chains leaving it goes round
+        check = self._inner(area, max(clearance, inset / 10.0), True)
         ways = [self._inner(area, inset * (1 - self.wall_tolerance), True)]
         if clearance > 0:
             ways.append(self._inner(area, clearance, True))
@@ -1303,7 +1289,7 @@ class Boustrophedon(PatternPlanner):
         wall can. The walls trim it back to half a swath afterwards."""
         band = self._wall_band(area, width)
         out = raw.copy()
-        reach = self.params.corner_run_on * width
+        reach = self.corner_run_on * width
         local = None
         for i in sorted({0, len(raw) - 1}):
             a, b = raw[i]
@@ -1432,7 +1418,7 @@ class Boustrophedon(PatternPlanner):
         """
         n = len(lines)
         spurs = np.full((n, 2, 2, 2), np.nan)
-        f = self.params.spur_fraction
+        f = self.spur_fraction
         if f <= 0 or n < 2:
             return spurs
         where = np.array([(i, e, side, j) for i, e in np.argwhere(trimmed)

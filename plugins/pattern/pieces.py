@@ -63,44 +63,68 @@ def chains(lines: np.ndarray, offset_ids: np.ndarray, angle: float, tol: float =
     return [np.array(c, dtype=int) for c in out]
 
 
-def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], start_index: int = 0
-                 ) -> list[tuple[int, bool]]:
-    """The order to sweep chains in, and whether each is reversed: nearest entry first.
+def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: int = 7) -> list[tuple[int, bool]]:
+    """The order to sweep chains in, and whether each is reversed, for the least straight-line
+    length of the joins between them.
 
     ``ends[c]`` = (first line (2, 2), last line (2, 2), number of lines) of chain ``c`` in its
     own order. Lines are swept alternately forward and back over the whole pattern, so where a
-    chain starts (its position's parity) fixes which end of its first line it is entered at; of
-    the chains left, the one (and its direction) entered nearest to where the last one ended
-    comes next."""
-    left = set(range(len(ends)))
-    order: list[tuple[int, bool]] = []
-    pos = 0
-    c = start_index if start_index in left else min(left)
+    chain starts (its position's parity: the lines of the chains before it) fixes which end of
+    its first line it is entered at. Exact (dynamic programming over subsets, which also fix the
+    parity) for up to ``exact_up_to`` chains, else nearest entry first from the first chain."""
+    n = len(ends)
 
     def entry_exit(c: int, rev: bool, pos: int) -> tuple[np.ndarray, np.ndarray]:
-        first, last, n = ends[c]
+        first, last, k = ends[c]
         if rev:
             first, last = last, first
         a = first[0] if pos % 2 == 0 else first[1]
-        b = last[1] if (pos + n - 1) % 2 == 0 else last[0]
+        b = last[1] if (pos + k - 1) % 2 == 0 else last[0]
         return a, b
 
-    rev = False
+    sizes = [e[2] for e in ends]
+    if n <= exact_up_to:
+        pos_of = [sum(sizes[i] for i in range(n) if m >> i & 1) for m in range(1 << n)]
+        best: dict[tuple[int, int, bool], tuple[float, tuple[int, int, bool] | None]] = {}
+        for c in range(n):
+            for r in (False, True):
+                best[(1 << c, c, r)] = (0.0, None)
+        for m in range(1, 1 << n):
+            for c in range(n):
+                for r in (False, True):
+                    key = (m, c, r)
+                    if key not in best:
+                        continue
+                    cost = best[key][0]
+                    _, here = entry_exit(c, r, pos_of[m] - sizes[c])
+                    for k in range(n):
+                        if m >> k & 1:
+                            continue
+                        for rk in (False, True):
+                            a, _ = entry_exit(k, rk, pos_of[m])
+                            nk = (m | 1 << k, k, rk)
+                            v = cost + float(np.hypot(*(a - here)))
+                            if nk not in best or v < best[nk][0] - 1e-12:
+                                best[nk] = (v, key)
+        full = (1 << n) - 1
+        key = min(((full, c, r) for c in range(n) for r in (False, True)), key=lambda k: best[k][0])
+        out = []
+        while key is not None:
+            out.append((key[1], key[2]))
+            key = best[key][1]
+        return out[::-1]
+    left = set(range(n))
+    order: list[tuple[int, bool]] = []
+    pos, c, rev = 0, 0, False
     while True:
         left.discard(c)
         order.append((c, rev))
         _, here = entry_exit(c, rev, pos)
-        pos += ends[c][2]
+        pos += sizes[c]
         if not left:
             return order
-        best = None
-        for k in sorted(left):
-            for r in (False, True):
-                a, _ = entry_exit(k, r, pos)
-                d = float(np.hypot(*(a - here)))
-                if best is None or d < best[0] - 1e-12:
-                    best = (d, k, r)
-        _, c, rev = best
+        cand = [(float(np.hypot(*(entry_exit(k, r, pos)[0] - here))), k, r) for k in sorted(left) for r in (False, True)]
+        _, c, rev = min(cand)
 
 
 def reversed_chain(lines: np.ndarray, spurs: np.ndarray, cuts: np.ndarray
@@ -123,20 +147,21 @@ def _reflex_nodes(poly: Polygon) -> np.ndarray:
     return np.vstack(out) if out else np.zeros((0, 2))
 
 
-def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int = 160) -> np.ndarray | None:
+def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int = 48) -> np.ndarray | None:
     """The shortest polyline from ``a`` to ``b`` inside ``region`` (a polygon, prepared or not),
     searched in growing windows round the two points: (k, 2) points, or None where no way is
     found (the points lie in separate pieces of the region).
 
     Visibility graph: ``a``, ``b`` and the window's reflex corners (of its outline simplified
-    until at most ``max_nodes`` remain), edges where the straight way lies in the window."""
+    until at most ``max_nodes`` remain, six times as many where that finds no way), edges where
+    the straight way lies in the window."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if shapely.covers(region, shapely.linestrings([a, b])):
         return np.array([a, b])
     d = float(np.hypot(*(b - a)))
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     pa, pb = shapely.points(a), shapely.points(b)
-    for grow in (1.0, 3.0, 10.0):
+    for grow, budget in ((1.0, max_nodes), (3.0, max_nodes), (3.0, 6 * max_nodes), (10.0, 6 * max_nodes)):
         m = grow * max(d, 4.0 * width)
         local = shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
         part = next((g for g in shapely.get_parts(local) if g.geom_type == "Polygon" and g.covers(pa)), None)
@@ -144,8 +169,8 @@ def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int
             continue
         part = orient(part, 1.0)
         tol, nodes = 0.0, _reflex_nodes(part)
-        while len(nodes) > max_nodes:
-            tol = 0.02 * width if tol == 0 else 2.0 * tol
+        while len(nodes) > budget:
+            tol = 0.05 * width if tol == 0 else 2.0 * tol
             simple = part.simplify(tol, preserve_topology=True)
             nodes = _reflex_nodes(orient(simple, 1.0)) if simple.geom_type == "Polygon" else nodes[:0]
         pts = np.vstack([a, b, nodes])

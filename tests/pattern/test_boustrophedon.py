@@ -24,7 +24,7 @@ CONVERGING_CORRIDOR = Polygon([(0, 0), (1.7, 0), (1.45, 24.3), (0.2, 24.3)])
 
 
 def _cover(cell: Polygon, width: float, **params) -> float:
-    pattern = Boustrophedon(BoustrophedonParams(**params)).pattern(cell, width, width, 0, cell)
+    pattern = Boustrophedon.tuned(**params).pattern(cell, width, width, 0, cell)
     return coverage_figures(pattern.variant(0), cell, width)["coverage_ratio"]
 
 
@@ -66,7 +66,7 @@ def test_no_side_is_followed_on_a_curve_or_a_steep_side():
 
 def test_cost_is_the_plain_msa_pattern_length():
     """Eq. 4's cost does not depend on the coverage refinements of the drawn pattern."""
-    plain = Boustrophedon(BoustrophedonParams(follow_side_deg=0.0))
+    plain = Boustrophedon.tuned(follow_side_deg=0.0)
     assert Boustrophedon().cost(LEANING_ROOM, 0.5, 0.5) == pytest.approx(plain.cost(LEANING_ROOM, 0.5, 0.5))
 
 
@@ -94,7 +94,7 @@ def test_inner_lines_end_at_the_swath_edge_of_a_followed_side():
     outer = min(pattern.lines, key=lambda ln: wall.distance(LineString(ln)) + LineString(ln).hausdorff_distance(wall))
     assert LineString(outer).hausdorff_distance(wall) < 0.5 * width + 0.8  # runs along the wall
     chord = LineString(outer)
-    run_on = BoustrophedonParams().overlap_edges * width  # line ends run on this far past cell edges
+    run_on = Boustrophedon.overlap_edges * width  # line ends run on this far past cell edges
     for ln in pattern.lines:
         if ln is not outer:
             assert chord.distance(LineString(ln)) >= width / 2 - run_on - 1e-6  # not inside its swath
@@ -110,7 +110,7 @@ def test_the_line_along_a_wall_runs_on_into_the_corner_a_diagonal_cut_off():
     width = 0.5
     bottom = min(Boustrophedon().pattern(cell, width, width, 0, area).lines, key=lambda ln: ln[:, 1].max())
     assert bottom[:, 0].max() == pytest.approx(12 - width / 2, abs=1e-5)
-    plain = Boustrophedon(BoustrophedonParams(corner_run_on=0.0)).pattern(cell, width, width, 0, area)
+    plain = Boustrophedon.tuned(corner_run_on=0.0).pattern(cell, width, width, 0, area)
     assert min(plain.lines, key=lambda ln: ln[:, 1].max())[:, 0].max() < 11.0
     # a line in the open (not along a wall) stops at the shared edge as before
     upper = max(Boustrophedon().pattern(cell, width, width, 0, area).lines, key=lambda ln: ln[:, 1].min())
@@ -152,7 +152,7 @@ def test_a_sliver_between_two_cells_is_covered_when_shared_sides_are_followed():
     width = 0.5
 
     def cover(**params) -> float:
-        b = Boustrophedon(BoustrophedonParams(angle_deg=0.0, **params))
+        b = Boustrophedon.tuned(angle_deg=0.0, **params)
         path = np.vstack([b.pattern(c, width, width, i, area).variant(0) for i, c in enumerate((lower, upper))])
         return coverage_figures(path, area, width)["coverage_ratio"]
 

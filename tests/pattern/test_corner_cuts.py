@@ -11,7 +11,6 @@ from covplan.geometry import polyline_length
 from covplan.metrics import coverage_figures, swath
 from covplan_plugins.pattern.boustrophedon import (
     Boustrophedon,
-    BoustrophedonParams,
     corner_cut_depths,
 )
 
@@ -25,7 +24,7 @@ CELLS = {
 
 
 def _pattern(cell: Polygon, width: float, **params):
-    return Boustrophedon(BoustrophedonParams(**params)).pattern(cell, width, width, 0, cell)
+    return Boustrophedon.tuned(**params).pattern(cell, width, width, 0, cell)
 
 
 @pytest.mark.parametrize("name", list(CELLS))

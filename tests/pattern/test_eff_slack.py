@@ -16,7 +16,6 @@ from covplan_plugins.pattern.boustrophedon import (
     SPUR_FRACTIONS,
     SPUR_GAP_LOSS,
     Boustrophedon,
-    BoustrophedonParams,
     pooled_spur_fractions,
     sweep_offsets,
 )
@@ -24,7 +23,7 @@ from covplan_plugins.pattern.boustrophedon import (
 
 def _figures(cell: Polygon, width: float, **params) -> tuple[float, float, int]:
     """(path length, coverage ratio, lines) of the cell's own pattern, the cell as the area."""
-    pattern = Boustrophedon(BoustrophedonParams(**params)).pattern(cell, width, width, 0, cell)
+    pattern = Boustrophedon.tuned(**params).pattern(cell, width, width, 0, cell)
     path = pattern.variant(0)
     return polyline_length(path), coverage_figures(path, cell, width)["coverage_ratio"], len(pattern.lines)
 
@@ -35,7 +34,7 @@ def test_slack_shortens_the_spurs_within_its_share_of_the_area(cell):
     width = 1.0
     full_len, full_cov, _ = _figures(cell, width, coverage_slack=0.0)
     len_, cov, _ = _figures(cell, width)
-    slack = BoustrophedonParams().coverage_slack
+    slack = Boustrophedon.coverage_slack
     assert len_ < full_len * 0.97  # the spurs' last tenths are most of their length
     assert cov >= full_cov - slack - 1e-4  # and leave no more than the slack allows
     assert cov >= 0.995
@@ -44,7 +43,7 @@ def test_slack_shortens_the_spurs_within_its_share_of_the_area(cell):
 def test_no_slack_keeps_the_full_spurs():
     """coverage_slack 0 is the pattern as it was: every spur spur_fraction of the way."""
     cell = box(0, 0, 20, 10)
-    pattern = Boustrophedon(BoustrophedonParams(coverage_slack=0.0)).pattern(cell, 1.0, 1.0, 0, cell)
+    pattern = Boustrophedon.tuned(coverage_slack=0.0).pattern(cell, 1.0, 1.0, 0, cell)
     ok = np.isfinite(pattern.spurs[..., 0])
     i, e, side = np.nonzero(ok)
     tips = pattern.spurs[ok]
@@ -62,7 +61,7 @@ def test_a_hair_thin_strip_gets_no_line_of_its_own():
     _, cov, n = _figures(hair, width)
     _, cov0, n0 = _figures(hair, width, coverage_slack=0.0)
     assert (n, n0) == (10, 11)
-    assert cov >= cov0 - BoustrophedonParams().coverage_slack - 1e-4  # the strip and shorter spurs together
+    assert cov >= cov0 - Boustrophedon.coverage_slack - 1e-4  # the strip and shorter spurs together
     ys = sweep_offsets(0.0, 10.005, width, width, slack=0.001)
     assert np.diff(ys).max() <= width + 1e-9  # never more than the spacing apart
     assert ys[0] == pytest.approx(width / 2 + 0.0025) and ys[-1] == pytest.approx(10.005 - width / 2 - 0.0025)
@@ -108,8 +107,8 @@ def test_cell_cost_keeps_a_room_one_cell():
     room = Polygon([(0, 0), (4, 0), (4.03, 4.35), (0.02, 4.36)])
     width = 0.5
     out = {}
-    for cc in (0.0, BoustrophedonParams().cell_cost):
-        pattern = Boustrophedon(BoustrophedonParams(cell_cost=cc))
+    for cc in (0.0, Boustrophedon.cell_cost):
+        pattern = Boustrophedon.tuned(cell_cost=cc)
         ctx = PlanContext(start=np.zeros(2), spacing=width, coverage_width=width, seed=0, pattern=pattern)
         cells = MSAEarClip().decompose(room, ctx)
         path = np.vstack([pattern.pattern(c, width, width, i, room).variant(0) for i, c in enumerate(cells)])
@@ -125,8 +124,8 @@ def test_packed_lines_put_the_leftover_where_the_cell_is_short():
     lines are shorter."""
     width = 1.0
     tri = Polygon([(0, 0), (40, 0), (26, 10.6), (20, 10.6)])
-    packed = Boustrophedon(BoustrophedonParams(coverage_slack=0.0)).pattern(tri, width, width, 0, tri)
-    even = Boustrophedon(BoustrophedonParams(coverage_slack=0.0, pack_lines=False)).pattern(tri, width, width, 0, tri)
+    packed = Boustrophedon.tuned(coverage_slack=0.0).pattern(tri, width, width, 0, tri)
+    even = Boustrophedon.tuned(coverage_slack=0.0, pack_lines=False).pattern(tri, width, width, 0, tri)
     assert len(packed.lines) == len(even.lines) == 11
     ys = np.array([ln[0, 1] for ln in packed.lines])
     assert np.diff(ys).max() <= width + 1e-9
