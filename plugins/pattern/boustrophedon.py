@@ -57,7 +57,7 @@ class BoustrophedonParams(Options):
 
 #: the pattern's fixed rules (:class:`Boustrophedon` attributes), which :meth:`Boustrophedon.tuned`
 #: may change for an experiment or a test
-TUNING = ("spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
+TUNING = ("piece_min", "spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
           "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts")
 
 
@@ -658,6 +658,9 @@ class Boustrophedon(PatternPlanner):
     #: swaths squared gets no lines (per-cell grid): its neighbours' run-on lines sweep it, where a
     #: visit to it would cost a transit
     sliver_width = 0.25
+    #: a piece of a line the free space cuts, besides its longest, is swept where it is at least this
+    #: many insets (half swaths) long: a shorter one sweeps less than the join to it costs
+    piece_min = 1.0
     #: where a turn joins two line ends along a straight wall, a spur pointing away from the turn is
     #: swept by a diagonal from up to half a swath before the line's end to its tip instead of out
     #: and back, where that sweeps a superset (:func:`corner_cut_depths`)
@@ -1059,7 +1062,7 @@ class Boustrophedon(PatternPlanner):
         return self._per_area(area, ("inner", inset, rounded), build)
 
     def _clip_lines(self, raw: np.ndarray, area: Polygon, inset: float, clearance: float = 0.0,
-                    rounded: bool = False):
+                    rounded: bool = False, pieces: bool = True):
         """Lines clipped to the area shrunk by ``inset``; a line that misses it entirely is
         clipped with ``wall_tolerance`` slack instead (a nearly parallel wall must not drop it).
 
@@ -1067,16 +1070,18 @@ class Boustrophedon(PatternPlanner):
         comes within ``inset`` of its middle) is kept whole from its first piece to its last where
         the robot still fits along it (the area shrunk by ``clearance``): only the swath's edge
         grazes the corner, where keeping the longest piece would leave the rest of the line
-        unswept. ``rounded``: :meth:`_inner`'s."""
+        unswept. Elsewhere it keeps its longest piece and, with ``pieces``, every other one at
+        least :attr:`piece_min` insets long. ``rounded``: :meth:`_inner`'s."""
         bridge = self._inner(area, clearance, rounded)
+        least = self.piece_min * inset if pieces else None
         lines, kept = self._clip_to(raw, near_lines(self._inner(area, inset, rounded), raw), return_index=True,
-                                    bridge=bridge, pieces=True)
+                                    bridge=bridge, pieces=least)
         lost = np.ones(len(raw), dtype=bool)
         lost[kept] = False
         missing = np.flatnonzero(lost)
         if len(missing):
             region = near_lines(self._inner(area, inset * (1 - self.wall_tolerance), rounded), raw[missing])
-            more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge, pieces=True)
+            more, idx = self._clip_to(raw[missing], region, return_index=True, bridge=bridge, pieces=least)
             if len(more):
                 kept = np.concatenate([kept, missing[idx]])
                 lines = np.concatenate([lines, more]) if len(lines) else more
@@ -1109,7 +1114,7 @@ class Boustrophedon(PatternPlanner):
         if concave:
             # a line across a jag of a nearly monotone cell is kept whole; one the cell cuts, in pieces
             raw, ids = self._clip_to(raw, cell, return_index=True, bridge=cell.buffer(self.monotone_jag * width),
-                                     pieces=True)
+                                     pieces=self.piece_min * width / 2.0)
         elif not cell.equals(cell.convex_hull):
             raw, ids = self._clip_to(raw, cell, return_index=True)
         if area is not None and self.overlap_edges > 0 and len(raw):
@@ -1130,12 +1135,14 @@ class Boustrophedon(PatternPlanner):
         # trim line ends at walls: half a swath (never less than the robot's clearance)
         inset = max(width / 2.0, clearance)
         rounded = ghosts is not None
-        lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
+        # a convex cell's line cut by the walls keeps its longest piece: its neighbours' lines and
+        # the fills sweep the rest for less than the joins between pieces cost
+        lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave)
         if not len(lines) and (clearance > 0 or concave):
             # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
             # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
             inset = max(clearance, 0.1 * width)
-            lines, kept = self._clip_lines(raw, area, inset, clearance, rounded)
+            lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave)
         trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
         groups = chains(lines, ids[kept], angle, 1e-9 * max(1.0, width)) if len(lines) else []
         if len(groups) <= 1:
@@ -1154,7 +1161,7 @@ class Boustrophedon(PatternPlanner):
         if not done:
             return CellPattern(index, cell, angle, [], None)
         parts = []
-        for c, rev in order_chains([(ln[0], ln[-1], len(ln)) for ln, _, _ in done]):
+        for c, rev in order_chains([(ln[0], ln[-1], len(ln)) for ln, _, _ in done], first=0, last=len(done) - 1):
             ln, sp, ct = reversed_chain(*done[c]) if rev else done[c]
             ct = ct.copy()
             ct[0, :, 0] = 0.0  # the joins between chains are no turns to cut a corner along
@@ -1314,9 +1321,11 @@ class Boustrophedon(PatternPlanner):
         return out
 
     @staticmethod
-    def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None, pieces: bool = False):
-        """Each line clipped to ``region``: the longest piece kept, or with ``pieces`` every piece
-        (in order along the line, each a line of its own); lines missing the region are dropped.
+    def _clip_to(lines: np.ndarray, region, return_index: bool = False, bridge=None, pieces: float | None = None):
+        """Each line clipped to ``region``: the longest piece kept and, with ``pieces`` (a length),
+        every other piece at least that long (in order along the line, each a line of its own: a
+        shorter one sweeps less than the way to it and back costs, and is left to the fills);
+        lines missing the region are dropped.
         Where ``bridge`` covers the segment from a line's first piece to its last, that whole
         segment is kept instead. With ``return_index`` also each kept line's input index."""
         if not len(lines):
@@ -1338,10 +1347,10 @@ class Boustrophedon(PatternPlanner):
                 if shapely.covers(bridge, shapely.linestrings(span)):
                     ends = [span]
             if len(ends) > 1:
-                if pieces:
-                    ends.sort(key=lambda c: float((c[0] - lines[i, 0]) @ d))
-                else:
-                    ends = [max(ends, key=lambda c: float(np.hypot(*(c[1] - c[0]))))]
+                size = [float(np.hypot(*(c[1] - c[0]))) for c in ends]
+                top = int(np.argmax(size))
+                ends = [c for k, c in enumerate(ends) if k == top or (pieces is not None and size[k] >= pieces)]
+                ends.sort(key=lambda c: float((c[0] - lines[i, 0]) @ d))
             out.extend(ends)
             index.extend([i] * len(ends))
         arr = np.array(out, dtype=float).reshape(-1, 2, 2)

@@ -63,9 +63,12 @@ def chains(lines: np.ndarray, offset_ids: np.ndarray, angle: float, tol: float =
     return [np.array(c, dtype=int) for c in out]
 
 
-def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: int = 7) -> list[tuple[int, bool]]:
+def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: int = 7, first: int | None = None,
+                 last: int | None = None) -> list[tuple[int, bool]]:
     """The order to sweep chains in, and whether each is reversed, for the least straight-line
-    length of the joins between them.
+    length of the joins between them; starting with chain ``first`` and ending with ``last``
+    where given (the chains holding a cell's outermost lines: the pattern then starts and ends at
+    its sides, as the stitcher expects of a boustrophedon).
 
     ``ends[c]`` = (first line (2, 2), last line (2, 2), number of lines) of chain ``c`` in its
     own order. Lines are swept alternately forward and back over the whole pattern, so where a
@@ -86,7 +89,7 @@ def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: in
     if n <= exact_up_to:
         pos_of = [sum(sizes[i] for i in range(n) if m >> i & 1) for m in range(1 << n)]
         best: dict[tuple[int, int, bool], tuple[float, tuple[int, int, bool] | None]] = {}
-        for c in range(n):
+        for c in range(n) if first is None else [first]:
             for r in (False, True):
                 best[(1 << c, c, r)] = (0.0, None)
         for m in range(1, 1 << n):
@@ -98,7 +101,7 @@ def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: in
                     cost = best[key][0]
                     _, here = entry_exit(c, r, pos_of[m] - sizes[c])
                     for k in range(n):
-                        if m >> k & 1:
+                        if m >> k & 1 or (k == last and m | 1 << k != (1 << n) - 1 and n > 1):
                             continue
                         for rk in (False, True):
                             a, _ = entry_exit(k, rk, pos_of[m])
@@ -107,7 +110,9 @@ def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: in
                             if nk not in best or v < best[nk][0] - 1e-12:
                                 best[nk] = (v, key)
         full = (1 << n) - 1
-        key = min(((full, c, r) for c in range(n) for r in (False, True)), key=lambda k: best[k][0])
+        ends_at = range(n) if last is None or n == 1 else [last]
+        key = min(((full, c, r) for c in ends_at for r in (False, True) if (full, c, r) in best),
+                  key=lambda k: best[k][0])
         out = []
         while key is not None:
             out.append((key[1], key[2]))
@@ -115,7 +120,7 @@ def order_chains(ends: list[tuple[np.ndarray, np.ndarray, int]], exact_up_to: in
         return out[::-1]
     left = set(range(n))
     order: list[tuple[int, bool]] = []
-    pos, c, rev = 0, 0, False
+    pos, c, rev = 0, 0 if first is None else first, False
     while True:
         left.discard(c)
         order.append((c, rev))
@@ -169,10 +174,16 @@ def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int
             continue
         part = orient(part, 1.0)
         tol, nodes = 0.0, _reflex_nodes(part)
-        while len(nodes) > budget:
+        for _ in range(8):  # simplified up to 6.4 swaths; holes keep their corners whatever the tolerance
+            if len(nodes) <= budget:
+                break
             tol = 0.05 * width if tol == 0 else 2.0 * tol
             simple = part.simplify(tol, preserve_topology=True)
-            nodes = _reflex_nodes(orient(simple, 1.0)) if simple.geom_type == "Polygon" else nodes[:0]
+            if simple.geom_type == "Polygon":
+                nodes = _reflex_nodes(orient(simple, 1.0))
+        if len(nodes) > budget:  # the corners nearest the way
+            near = shapely.distance(shapely.linestrings([a, b]), shapely.points(nodes))
+            nodes = nodes[np.argsort(near, kind="stable")[:budget]]
         pts = np.vstack([a, b, nodes])
         i, j = np.triu_indices(len(pts), k=1)
         shapely.prepare(part)
