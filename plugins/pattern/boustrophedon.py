@@ -23,7 +23,13 @@ from covplan.geometry import (
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
-from covplan_plugins.pattern.pieces import chains, order_chains, reroute_blocked, reversed_chain
+from covplan_plugins.pattern.pieces import (
+    chains,
+    free_path,
+    order_chains,
+    reroute_blocked,
+    reversed_chain,
+)
 
 
 class BoustrophedonParams(Options):
@@ -1109,12 +1115,34 @@ class Boustrophedon(PatternPlanner):
         else:
             margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
             angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack, margin=margin)
+        split = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index, True)
+        if not isinstance(split, float):
+            return split
+        plain = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index, False)
+        if split < math.inf:
+            # the pieces against the joins round obstacles they need: a fill sweeping what the
+            # pieces do drives about twice their length (half a swath a metre), the pieces their
+            # length and the joins
+            pieces = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index,
+                                 True, accept=True)
+            if split <= pieces.sweep_length - plain.sweep_length:
+                return pieces
+        return plain
+
+    def _build(self, cell: Polygon, raw: np.ndarray, angle: float, ghosts, area: Polygon | None, clearance: float,
+               spacing: float, width: float, slack: float, dropped: float, index: int, pieces: bool,
+               accept: bool = False) -> CellPattern | float:
+        """The pattern from the cell's raw lines: clipped to the cell and the walls, spurs, turns.
+        With ``pieces``, a line the free space cuts keeps its pieces (chains joined in order); where
+        a join between chains would cross an obstacle, unless ``accept``, the length of the ways
+        round (the longer of a join's two variants, inf where none is found) comes back instead."""
+
         concave = non_convex(cell)
         ids = np.arange(len(raw))  # which sweep line each piece lies on
         if concave:
             # a line across a jag of a nearly monotone cell is kept whole; one the cell cuts, in pieces
             raw, ids = self._clip_to(raw, cell, return_index=True, bridge=cell.buffer(self.monotone_jag * width),
-                                     pieces=self.piece_min * width / 2.0)
+                                     pieces=self.piece_min * width / 2.0 if pieces else None)
         elif not cell.equals(cell.convex_hull):
             raw, ids = self._clip_to(raw, cell, return_index=True)
         if area is not None and self.overlap_edges > 0 and len(raw):
@@ -1137,14 +1165,14 @@ class Boustrophedon(PatternPlanner):
         rounded = ghosts is not None
         # a convex cell's line cut by the walls keeps its longest piece: its neighbours' lines and
         # the fills sweep the rest for less than the joins between pieces cost
-        lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave)
+        lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave and pieces)
         if not len(lines) and (clearance > 0 or concave):
             # a cell everywhere narrower than a swath at the walls: run where the robot fits (a
             # non-convex cell's sliver along a wall has no neighbour whose lines reach it)
             inset = max(clearance, 0.1 * width)
-            lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave)
+            lines, kept = self._clip_lines(raw, area, inset, clearance, rounded, concave and pieces)
         trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
-        groups = chains(lines, ids[kept], angle, 1e-9 * max(1.0, width)) if len(lines) else []
+        groups = chains(lines, ids[kept], angle, 1e-9 * max(1.0, width)) if len(lines) and pieces else []
         if len(groups) <= 1:
             lines, spurs, cuts = self._finish(cell, lines, trimmed, ghosts, angle, area, inset, rounded, spacing,
                                               width, slack, dropped)
@@ -1167,6 +1195,21 @@ class Boustrophedon(PatternPlanner):
             ct[0, :, 0] = 0.0  # the joins between chains are no turns to cut a corner along
             ct[-1, :, 1] = 0.0
             parts.append((ln, sp, ct))
+        # a join links the same ends of two lines (which, depends on the variant): both must be clear
+        a = np.stack([p[0][-1] for p in parts[:-1]])
+        b = np.stack([p[0][0] for p in parts[1:]])
+        joins = shapely.linestrings(np.concatenate([np.stack([a[:, 0], b[:, 0]], axis=1),
+                                                    np.stack([a[:, 1], b[:, 1]], axis=1)]))
+        blocked = ~shapely.covers(self._inner(area, inset / 10.0, rounded), joins)
+        if blocked.any() and not accept:
+            ends = shapely.get_coordinates(joins).reshape(-1, 2, 2)
+            region = self._inner(area, inset * (1 - self.wall_tolerance), True)
+            ways = [free_path(region, e[0], e[1], width) for e in ends[blocked]]
+            if any(w is None for w in ways):
+                return math.inf
+            cost = np.zeros(len(ends))
+            cost[blocked] = [float(np.hypot(*np.diff(w, axis=0).T).sum()) for w in ways]
+            return float(cost.reshape(2, -1).max(axis=0).sum())
         all_lines = np.concatenate([p[0] for p in parts])
         spurs = np.concatenate([p[1] for p in parts])
         cuts = np.concatenate([p[2] for p in parts])
@@ -1214,9 +1257,8 @@ class Boustrophedon(PatternPlanner):
         if not segments:
             return segments
         inset = max(width / 2.0, clearance)
-        # where the robot fits (and what :meth:`_safe_turns` keeps a cell's turns in): a join
-        # between chains leaving it goes round
-        check = self._inner(area, max(clearance, inset / 10.0), True)
+        # what :meth:`_safe_turns` keeps a cell's turns in: a join between chains leaving it goes round
+        check = self._inner(area, inset / 10.0, True)
         ways = [self._inner(area, inset * (1 - self.wall_tolerance), True)]
         if clearance > 0:
             ways.append(self._inner(area, clearance, True))
