@@ -1115,7 +1115,9 @@ class Boustrophedon(PatternPlanner):
         else:
             margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
             angle, raw, dropped = self._raw_lines(cell, spacing, width, area=area, slack=slack, margin=margin)
-        split = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index, True)
+        plain_only = area is None or not len(cell.interiors)  # pieces round what stands inside the cell
+        split = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index,
+                            not plain_only)
         if not isinstance(split, float):
             return split
         plain = self._build(cell, raw, angle, ghosts, area, clearance, spacing, width, slack, dropped, index, False)

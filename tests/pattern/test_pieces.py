@@ -89,17 +89,18 @@ def test_reroute_leaves_free_edges_alone():
     assert reroute_blocked(segs, region, [region], 0.5) == segs
 
 
-@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000))
 def test_furnished_rooms_as_one_cell(seed):
-    """A furnished room swept as one cell: the route keeps the turns' distance from the walls, every join
-    added round the furniture too, and the swath reaches most of what a swath-wide disc can (the
-    strips along a box's sides across the sweeps, thinner than a spacing, are left to the fills)."""
+    """A furnished room swept as one cell, with the fills: the route keeps the turns' distance
+    from the walls (every join round the furniture too), and pieces or fills sweep what a
+    swath-wide disc can reach (where the joins round the furniture cost more than fills, the
+    pattern keeps each line's longest piece and leaves the rest to the fills)."""
     area = furnished_room(np.random.default_rng(seed))
-    segs = route_of(Boustrophedon(BoustrophedonParams(gap_spurs_to=None)), area, area)
+    segs = route_of(Boustrophedon(), area, area)
     route = np.vstack([s.points for s in segs])
     inside = area.buffer(-(WIDTH / 20 - 1e-6))  # where the pattern keeps its turns
     assert shapely.covers(inside, shapely.linestrings(route))
     reach = area.buffer(-WIDTH / 2).buffer(WIDTH / 2).area / area.area
     cov = swath(route, WIDTH).intersection(area).area / area.area
-    assert cov >= reach - 0.06
+    assert cov >= reach - 0.02
