@@ -1137,7 +1137,9 @@ class Boustrophedon(PatternPlanner):
         """The pattern from the cell's raw lines: clipped to the cell and the walls, spurs, turns.
         With ``pieces``, a line the free space cuts keeps its pieces (chains joined in order); where
         a join between chains would cross an obstacle, unless ``accept``, the length of the ways
-        round (the longer of a join's two variants, inf where none is found) comes back instead."""
+        round (the mean of a join's two variants, inf where none is found nearby or where the
+        straight ways alone cost more than the pieces sweep beyond each line's longest) comes back
+        instead."""
 
         concave = non_convex(cell)
         ids = np.arange(len(raw))  # which sweep line each piece lies on
@@ -1205,13 +1207,20 @@ class Boustrophedon(PatternPlanner):
         blocked = ~shapely.covers(self._inner(area, inset / 10.0, rounded), joins)
         if blocked.any() and not accept:
             ends = shapely.get_coordinates(joins).reshape(-1, 2, 2)
+            cost = np.where(blocked, np.hypot(*(ends[:, 1] - ends[:, 0]).T), 0.0)
+            size = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+            longest = np.zeros(int(ids[kept].max()) + 1)
+            np.maximum.at(longest, ids[kept], size)
+            extra = float(size.sum() - longest.sum())  # what the pieces sweep beyond each line's longest
+            if cost.reshape(2, -1).mean(axis=0).sum() > extra:
+                return math.inf  # the straight ways alone cost more than the pieces could save
             region = self._inner(area, inset * (1 - self.wall_tolerance), True)
-            ways = [free_path(region, e[0], e[1], width) for e in ends[blocked]]
+            # the nearest window only: a join that needs a longer search costs more than it saves
+            ways = [free_path(region, e[0], e[1], width, tries=1) for e in ends[blocked]]
             if any(w is None for w in ways):
                 return math.inf
-            cost = np.zeros(len(ends))
             cost[blocked] = [float(np.hypot(*np.diff(w, axis=0).T).sum()) for w in ways]
-            return float(cost.reshape(2, -1).max(axis=0).sum())
+            return float(cost.reshape(2, -1).mean(axis=0).sum())
         all_lines = np.concatenate([p[0] for p in parts])
         spurs = np.concatenate([p[1] for p in parts])
         cuts = np.concatenate([p[2] for p in parts])

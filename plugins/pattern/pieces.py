@@ -152,21 +152,22 @@ def _reflex_nodes(poly: Polygon) -> np.ndarray:
     return np.vstack(out) if out else np.zeros((0, 2))
 
 
-def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int = 48) -> np.ndarray | None:
+def free_path(region, a: np.ndarray, b: np.ndarray, width: float, max_nodes: int = 48, tries: int = 4
+              ) -> np.ndarray | None:
     """The shortest polyline from ``a`` to ``b`` inside ``region`` (a polygon, prepared or not),
     searched in growing windows round the two points: (k, 2) points, or None where no way is
     found (the points lie in separate pieces of the region).
 
     Visibility graph: ``a``, ``b`` and the window's reflex corners (of its outline simplified
     until at most ``max_nodes`` remain, six times as many where that finds no way), edges where
-    the straight way lies in the window."""
+    the straight way lies in the window; ``tries``: how many of the growing windows to search."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if shapely.covers(region, shapely.linestrings([a, b])):
         return np.array([a, b])
     d = float(np.hypot(*(b - a)))
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     pa, pb = shapely.points(a), shapely.points(b)
-    for grow, budget in ((1.0, max_nodes), (3.0, max_nodes), (3.0, 6 * max_nodes), (10.0, 6 * max_nodes)):
+    for grow, budget in ((1.0, max_nodes), (3.0, max_nodes), (3.0, 6 * max_nodes), (10.0, 6 * max_nodes))[:tries]:
         m = grow * max(d, 4.0 * width)
         local = shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
         part = next((g for g in shapely.get_parts(local) if g.geom_type == "Polygon" and g.covers(pa)), None)
