@@ -14,7 +14,7 @@ from covplan.coverage import CoverageGrid
 from covplan.interfaces import Controller, Robot
 from covplan.mission import Mission
 from covplan.online.context import Clock, Poses
-from covplan.online.guard import BumpRecovery
+from covplan.online.guard import BumpRecovery, Guard
 from covplan.online.replanner import Replanner
 from covplan.online.route import Route
 from covplan.online.slam_map import SlamMap
@@ -27,11 +27,12 @@ class RunEnd:
 
     def __init__(self, mission: Mission, plan: Plan, *, robot: Robot, controller: Controller, clock: Clock,
                  poses: Poses, coverage: CoverageGrid, slam_map: SlamMap, route: Route, recovery: BumpRecovery,
-                 replanner: Replanner, driven_length: Callable[[], float]) -> None:
+                 guard: Guard, replanner: Replanner, driven_length: Callable[[], float]) -> None:
         self.mission, self.plan, self.online = mission, plan, mission.online
         self.robot, self.controller, self.clock, self.poses = robot, controller, clock, poses
         self.coverage, self.slam_map, self.route = coverage, slam_map, route
-        self.recovery, self.replanner, self.driven_length = recovery, replanner, driven_length
+        self.recovery, self.guard = recovery, guard
+        self.replanner, self.driven_length = replanner, driven_length
         self.outcome: dict[str, Any] = {}
 
     def stop_reason(self) -> str | None:
@@ -50,6 +51,8 @@ class RunEnd:
             return self.short(f"distance budget ({online.max_distance:g} m)", "given up")
         if self.recovery.stuck:
             return self.short(f"stuck ({self.recovery.bumps_here} bumps without progress)", "blocked")
+        if self.guard.stuck:
+            return self.short(f"stuck ({self.guard.stops_at_spot} guard stops at one spot)", "blocked")
         return None
 
     def route_done(self) -> str | None:

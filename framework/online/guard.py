@@ -58,6 +58,11 @@ class Guard:
         self._scan: np.ndarray | None = None  # the latest scan's points, in its robot frame
         self._since_scan = Pose2D(0.0, 0.0, 0.0)  # the odometry since that scan
         self._near: tuple[np.ndarray, np.ndarray] | None = None  # (where selected, walls near)
+        self.stops_at_spot = 0  # consecutive stops (detour or skip) within spot_radius of each other
+        self._spot: np.ndarray | None = None
+        #: set when the robot is wedged: the turn direction (+1 left, -1 right) of a back-off the
+        #: loop should drive now; cleared by whoever takes it
+        self.back_off: float | None = None
 
     def see(self, scan: Scan | None, odometry: Odometry | None) -> None:
         """Keep the newest scan, or move the one kept by the odometry since."""
@@ -116,8 +121,13 @@ class Guard:
         return cached[1]
 
     def clear(self) -> None:
-        """A step was allowed: the patience starts again at the next refusal."""
+        """A step was allowed: the patience starts again at the next refusal; a robot that got
+        well away from the spot of its last stops is no longer wedged there."""
         self._since = -math.inf
+        if self._spot is not None:
+            f = self.poses.follow()
+            if math.hypot(f.x - self._spot[0], f.y - self._spot[1]) > 3 * self.settings.spot_radius:
+                self._spot, self.stops_at_spot = None, 0
 
     def refused(self, now: float) -> None:
         """Forward motion refused; held too long without progress: detour or skip the leg."""
@@ -147,8 +157,31 @@ class Guard:
         else:
             skipped = self.route.skip_leg(f"guard: {why or 'an obstacle'} within the robot radius ahead")
             rec["action"] = "skip leg" if skipped else "none"
+        self._count_at_spot(here, rec)
         self.log.append(rec)
         self.notes.append(f"t={rec['t']:.1f} s: the SLAM map blocks the {kind or 'route'} ahead: {rec['action']}")
+
+    def _count_at_spot(self, here: np.ndarray, rec: dict[str, Any]) -> None:
+        """Count the stops at one spot; from ``back_off_after`` of them, ask for a back-off turning
+        away from the nearest point of the latest scan (the side the robot is wedged against)."""
+        s = self.settings
+        if self._spot is not None and float(np.hypot(*(here - self._spot))) <= s.spot_radius:
+            self.stops_at_spot += 1
+        else:
+            self._spot, self.stops_at_spot = here.copy(), 1
+        if self.stops_at_spot >= s.back_off_after:
+            pts = self._scan
+            side = 0.0
+            if pts is not None and len(pts):
+                nearest = pts[int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))]
+                side = -1.0 if nearest[1] > 0 else 1.0  # obstacle on the left: turn right
+            self.back_off = side
+            rec["back_off"] = True
+
+    @property
+    def stuck(self) -> bool:
+        """Stopped ``max_stops_at_spot`` times at one spot, backing off between: the run gives up."""
+        return self.stops_at_spot >= self.settings.max_stops_at_spot
 
 
 class BumpRecovery:
@@ -214,6 +247,14 @@ class BumpRecovery:
         self._turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)
         turn = s.turn / s.omega if self._turn_dir else 0.0
         self._turn_until = self._back_until + turn
+
+    def back_off(self, turn_dir: float) -> None:
+        """Back off and turn by ``turn_dir`` (+1 left, -1 right, 0 none) as after a bump, without
+        counting one: the guard found the robot wedged."""
+        s = self.settings
+        self._back_until = self.robot.now() + s.time
+        self._turn_dir = float(np.sign(turn_dir))
+        self._turn_until = self._back_until + (s.turn / s.omega if self._turn_dir else 0.0)
 
     @property
     def stuck(self) -> bool:

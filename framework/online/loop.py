@@ -201,7 +201,11 @@ class CoverageLoop:
         v, w = self.controller.command(pose)
         self.recorder.cte.append(float(self.controller.cross_track_error))
         if v > 0 and self.online.guard and self.parts.guard.blocks(v):
-            self.parts.guard.refused(now)
+            guard = self.parts.guard
+            guard.refused(now)
+            if guard.back_off is not None:  # wedged: back off and turn away, as after a bump
+                self.parts.recovery.back_off(guard.back_off)
+                guard.back_off = None
             return 0.0, w
         self.parts.guard.clear()
         return v, w

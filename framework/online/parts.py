@@ -80,7 +80,7 @@ class Parts:
         area_watch = AreaWatch(online, plan=plan, radius=radius, epsilon=epsilon, controller=controller,
                                clock=clock, poses=poses, slam_map=slam_map, route=route, replanner=rp, start=start)
         ending = RunEnd(mission, plan, robot=robot, controller=controller, clock=clock, poses=poses,
-                        coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, replanner=rp,
+                        coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, guard=guard, replanner=rp,
                         driven_length=driven_length)
         return cls(clock, coverage, known, wall, poses, slam_map, route, rp, guard, recovery, corrector,
                    area_watch, ending, TrajectoryRevisions(slam, plan, clock))

@@ -34,12 +34,17 @@ class GuardSettings(_Settings):
     ``patience`` s without progress, a transit is re-linked around the obstacle and a sweep leg is
     skipped. Only the walls within ``reach`` m are checked. A point of the latest scan that a step
     brings ``scan_approach`` m nearer, and within the radius, stops it too (range noise moves all
-    points alike, not the difference)."""
+    points alike, not the difference). A robot the guard keeps stopping at one spot (within
+    ``spot_radius`` m) is wedged: from the ``back_off_after``-th stop there it backs off and turns
+    away from the nearest scan point; ``max_stops_at_spot`` stops there end the run ("stuck")."""
 
     lookahead: float = Field(0.04, ge=0)
     patience: float = Field(1.5, ge=0)
     reach: float = Field(1.0, gt=0)
     scan_approach: float = Field(0.002, ge=0)
+    spot_radius: float = Field(0.15, gt=0)
+    back_off_after: int = Field(3, ge=1)
+    max_stops_at_spot: int = Field(12, ge=1)
 
 
 class WallSettings(_Settings):

@@ -139,6 +139,54 @@ def test_guard_refusals_on_a_transit_detour_first():
     assert detours == [0] and controller.skips == 0 and guard.log[-1]["action"] == "detour"
 
 
+def _stop_at(guard: Guard, t: float) -> None:
+    """One guard stop: a refusal, then one held past the patience."""
+    guard.refused(now=t)
+    guard.refused(now=t + GuardSettings().patience)
+
+
+def test_a_robot_the_guard_keeps_stopping_at_one_spot_backs_off_then_is_stuck():
+    guard, controller, route = _guard(Pose2D(0.2, 1.0, math.pi))
+    route.set([Segment("sweep", np.array([[3.5, 1.0], [0.2, 1.0]]))], reset=False)
+    s = GuardSettings()
+    for k in range(s.back_off_after - 1):
+        _stop_at(guard, 10.0 * k)
+        assert guard.back_off is None
+    _stop_at(guard, 100.0)
+    assert guard.back_off is not None and guard.log[-1].get("back_off")
+    guard.back_off = None
+    for k in range(s.max_stops_at_spot - s.back_off_after - 1):
+        _stop_at(guard, 200.0 + 10.0 * k)
+        assert not guard.stuck
+    _stop_at(guard, 1000.0)
+    assert guard.stuck and guard.stops_at_spot == s.max_stops_at_spot
+
+
+def test_guard_stops_no_longer_add_up_once_the_robot_left_the_spot():
+    guard, controller, route = _guard(Pose2D(0.2, 1.0, math.pi))
+    route.set([Segment("sweep", np.array([[3.5, 1.0], [0.2, 1.0]]))], reset=False)
+    for k in range(GuardSettings().back_off_after - 1):
+        _stop_at(guard, 10.0 * k)
+    assert guard.stops_at_spot == GuardSettings().back_off_after - 1
+    # the robot drives off (an allowed step far from the spot): the count starts again
+    guard.poses = _poses(Pose2D(2.0, 1.0, 0.0))[0]
+    guard.clear()
+    assert guard.stops_at_spot == 0
+
+
+def test_a_back_off_asked_by_the_guard_reverses_then_turns_without_counting_a_bump():
+    robot, controller = _Robot(), _Controller()
+    poses, _, _ = _poses(Pose2D(1.0, 1.0, 0.0))
+    rec = BumpRecovery(RecoverySettings(), controller=controller, robot=robot, clock=_clock(robot),
+                       poses=poses, route=_route(controller, robot, poses), notes=[])
+    rec.back_off(-1.0)
+    v, w = rec.command(0.0)
+    assert v < 0 and w == 0
+    v, w = rec.command(RecoverySettings().time + 0.01)
+    assert v == 0 and w < 0
+    assert rec.bumps == 0 and not rec.log
+
+
 def test_guard_reads_the_latest_scan_moved_by_the_odometry_since():
     from covplan.types import Odometry, Scan
 
