@@ -441,3 +441,34 @@ def test_coverage_follows_a_revised_trajectory(registry):
     ref.sweep(rows[-1, 1:3], np.array([f.x, f.y]))
     np.testing.assert_array_equal(loop.coverage.covered, ref.covered)
     assert (before & ~loop.coverage.covered).sum() > 20  # the old swath's edge is uncovered again
+
+
+def test_reach_is_reused_while_the_unexplained_obstacles_stay_the_same(registry):
+    """The reachable free space is computed again only when the SLAM map's unexplained occupied
+    cells change (or the robot left the piece): the same answer, without the overlays."""
+    from covplan.online import CoverageLoop
+    from covplan.online.world import union_reach
+
+    box_world = {"polygon": ROOM, "holes": [[[2.0, 1.4], [2.6, 1.4], [2.6, 2.0], [2.0, 2.0]]]}
+    d = _mission("reach-cache", {"polygon": ROOM}, world=box_world, max_duration=60)
+    mission = load_mission(d, registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    loop.build()
+    loop._configure_robot()
+    with loop.robot:
+        loop.begin()
+        while loop.robot.now() < 25.0 and loop.step() is None:
+            pass
+        parts = loop.parts
+        grid, _ = parts.slam_map.read()
+        assert parts.slam_map.unmapped()[1].any()  # the box is in the SLAM map, not in the mission map
+        f = loop.follow_pose()
+        here = np.array([f.x, f.y])
+        first = parts.replanner.reach(grid, here)
+        reused = parts.replanner.reach_reused
+        again = parts.replanner.reach(grid, here)
+        assert parts.replanner.reach_reused == reused + 1 and again is first
+        fresh = union_reach(parts.known.planning_area, grid, parts.replanner.settings.safety_margin, here,
+                            mission.robot.radius, mapped=parts.known.free, specks=parts.known.specks)
+        assert fresh.symmetric_difference(first).area < 1e-9
+        assert first.area < Polygon(ROOM).area - 0.3  # the box is kept out

@@ -240,8 +240,9 @@ class BumpRecovery:
         self._back_until = self.robot.now() + s.time
         if self.bumps_here >= s.skip_after_bumps and self.route.skip_leg(
                 f"bumps: {self.bumps_here} without progress"):
+            # the count goes on (the next bump at no further progress skips the next leg) until
+            # the progress moves on or the run is stuck
             self.notes.append(f"t={self.robot.now():.1f} s: skipped an unreachable leg after {self.bumps_here} bumps")
-            self.bumps_here = 0
             after = self.controller.progress
             self._progress_at_bump = after if after is not None else -math.inf
         self._turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)

@@ -87,16 +87,28 @@ class Replanner:
         self.e_area_last = 0.0  # the area error last measured
         self._last = -math.inf  # robot time of the last re-plan
         self._last_failed = False  # then even an urgent re-plan waits replan_min_interval
+        #: (key of the SLAM map's unexplained occupied cells, the reachable space computed for them)
+        self._reach_cache: tuple[tuple, Polygon] | None = None
+        self.reach_reused = 0  # reach() answered from that cache
 
     def reach(self, grid, here: np.ndarray):
         """The free space the robot can reach from ``here`` as the SLAM map ``grid`` shows it
         (see :func:`~covplan.online.world.union_reach`): what re-plans and detours plan in."""
         import shapely
+        from shapely.geometry import Point
 
+        key = self._reach_key(grid)
+        hit = self._reach_cache
+        if key is not None and hit is not None and hit[0] == key and hit[1].covers(Point(here)):
+            self.reach_reused += 1
+            return hit[1]  # the same unexplained obstacles, the robot in the same piece
         args = (grid, self.settings.safety_margin, here, self.mission.robot.radius)
         area = self.known.planning_area
         try:
-            return union_reach(area, *args, mapped=self.known.free, specks=self.known.specks)
+            out = union_reach(area, *args, mapped=self.known.free, specks=self.known.specks)
+            if key is not None and isinstance(out, Polygon):
+                self._reach_cache = (key, out)
+            return out
         except shapely.errors.GEOSException as exc:
             # a robustness failure of the overlay: once more on a 1 mm grid, else the map's area
             self.notes.append(f"t={self.clock.elapsed():.1f} s: free space overlay failed ({exc}); retried")
@@ -105,6 +117,20 @@ class Replanner:
                                                          mapped=self.known.free, specks=None), 1e-3)
             except shapely.errors.GEOSException:
                 return self.plan.area
+
+    def _reach_key(self, grid) -> tuple | None:
+        """What :func:`union_reach` reads of the SLAM map ``grid``: its unexplained occupied cells
+        (and where the grid lies). None where that is not the map the SLAM map part holds."""
+        if grid is None:
+            return None
+        um = self.slam_map.unmapped()
+        if um is None or um[0] is not grid:
+            return None
+        import hashlib
+
+        occ = np.asarray(um[1], bool)
+        digest = hashlib.blake2b(np.packbits(occ).tobytes(), digest_size=16).digest()
+        return (tuple(np.asarray(grid.origin, float).ravel()), float(grid.resolution), occ.shape, digest)
 
     def link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
         """A transit link from ``a`` to ``b`` in ``free`` (see :func:`~covplan.online.route.transit_link`)."""
@@ -404,7 +430,8 @@ class SweepCorrector:
                 shifted[k + 1] = Segment(shifted[k + 1].kind, nxt, shifted[k + 1].cell)
             e = self.poses.follow()
             rest = shifted[k:]
-            route.set(rest, origin=np.array([e.x, e.y]))
+            # only the shifted sweep and the segment after it are new: the rest was set before
+            route.set(rest, origin=np.array([e.x, e.y]), prepared_from=2)
             route.index = 0
             record["applied"] = True
         else:

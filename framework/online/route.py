@@ -73,9 +73,16 @@ class Route:
         self.index = -1
         self.skips: list[dict[str, Any]] = []  # the legs given up: what, where and why
 
-    def set(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None) -> None:
-        """Make ``segments`` the route; the controller follows it from ``origin`` (default its start)."""
-        segments = self.drivable(self.off_walls(segments), origin)
+    def set(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None,
+            prepared_from: int | None = None) -> None:
+        """Make ``segments`` the route; the controller follows it from ``origin`` (default its start).
+        ``prepared_from``: the segments from this index on were set before (moved off the walls,
+        kept drivable) and are taken as they are, after the one that joins them to the new ones."""
+        if prepared_from is not None and prepared_from + 1 < len(segments):
+            head = self.drivable(self.off_walls(segments[:prepared_from + 1]), origin)
+            segments = head + list(segments[prepared_from + 1:])
+        else:
+            segments = self.drivable(self.off_walls(segments), origin)
         pts: list[np.ndarray] = [] if origin is None else [np.asarray(origin, float).reshape(1, 2)]
         ends: list[float] = []
         total = 0.0
@@ -149,7 +156,9 @@ class Route:
     def skip_leg(self, reason: str) -> bool:
         """Give up the controller's current leg and log what, where and why in :attr:`skips`: the
         leg left undriven goes back to the to-do list as uncovered area, which the next re-plan
-        picks up if it is reachable."""
+        picks up if it is reachable. False (nothing logged) when the route is already done."""
+        if self.controller.done:
+            return False
         e, tp = self.poses.follow(), self.robot.true_pose()
         k = self.current()
         leg = np.asarray(self.controller.leg_points, float).reshape(-1, 2)

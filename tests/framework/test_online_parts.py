@@ -43,6 +43,7 @@ class _Controller:
         self.leg_remaining: float | None = None
         self.leg_points = np.array([[0.5, 1.0], [3.5, 1.0]])
         self.skips = 0
+        self.done = False
         self.resets: list[np.ndarray] = []
 
     def skip_leg(self) -> bool:
@@ -232,7 +233,18 @@ def test_bumps_without_progress_skip_the_leg():
         robot.t = float(i)
         rec.on_bump()
     assert controller.skips == 1 and len(route.skips) == 1 and route.skips[0]["reason"].startswith("bumps")
-    assert rec.bumps_here == 0 and not rec.stuck
+    assert rec.bumps_here == s.skip_after_bumps and not rec.stuck
+
+
+def test_bumps_that_go_on_after_skips_without_progress_end_stuck_with_the_defaults():
+    s = RecoverySettings()
+    rec, controller, robot, route = _recovery()
+    for i in range(s.max_bumps_without_progress):
+        assert not rec.stuck
+        robot.t = float(i)
+        rec.on_bump()  # the controller stand-in's progress never moves on
+    assert rec.stuck
+    assert controller.skips == s.max_bumps_without_progress - s.skip_after_bumps + 1
 
 
 def test_bumps_without_progress_past_the_limit_are_stuck():
@@ -346,6 +358,44 @@ def test_route_points_near_a_mapped_wall_are_moved_off_it():
     assert np.allclose(y, RADIUS + s.follow_margin, atol=1e-6)
     route.set([Segment("sweep", np.array([[1.0, 1.0], [3.0, 1.0]]))], reset=False)  # in the open
     assert np.array_equal(route.segments[0].points, [[1.0, 1.0], [3.0, 1.0]])
+
+
+def test_a_route_set_again_with_its_prepared_tail_equals_one_set_whole():
+    from covplan.drivable import footprint_space
+    from covplan.online.world import KnownMap
+
+    known = SimpleNamespace(all_walls=map_edges(ROOM))
+    known.wall_tree = KnownMap.wall_tree.func(known)
+    space = footprint_space(ROOM, RADIUS + 0.02)
+
+    def make():
+        robot, controller = _Robot(), _Controller()
+        poses, _, _ = _poses(Pose2D(0.5, 0.5, 0.0))
+        return Route(controller, robot, _clock(robot), poses, known, RADIUS, RouteSettings(), space,
+                     lambda a, b: np.array([a, b]))
+
+    ys = [0.15, 0.6, 1.1, 1.6, 1.85]  # the first and the last at the radius: moved off the walls
+    segs = []
+    for i, y in enumerate(ys):
+        xs = (0.3, 3.7) if i % 2 == 0 else (3.7, 0.3)
+        segs.append(Segment("sweep", np.array([[xs[0], y], [xs[1], y]]), 0))
+        if i + 1 < len(ys):
+            segs.append(Segment("turn", np.array([[xs[1], y], [xs[1], ys[i + 1]]]), 0))
+    first = make()
+    first.set(segs, reset=False)
+    shifted = [Segment("sweep", first.segments[0].points + [0.0, 0.05], 0), *first.segments[1:]]
+    whole, tail = make(), make()
+    whole.set(shifted, reset=False)
+    seen: list[int] = []
+    off_walls = tail.off_walls
+    tail.off_walls = lambda sgs: seen.append(len(sgs)) or off_walls(sgs)
+    tail.set(shifted, reset=False, prepared_from=1)
+    assert seen == [2]  # only the new segment and the one joining it to the prepared tail
+    assert len(whole.segments) == len(tail.segments)
+    for a, b in zip(whole.segments, tail.segments, strict=True):
+        assert a.kind == b.kind
+        np.testing.assert_allclose(a.points, b.points, atol=1e-9)
+    np.testing.assert_allclose(whole.ends, tail.ends)
 
 
 # ----- the settings ------------------------------------------------------------------------
