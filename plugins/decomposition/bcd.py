@@ -23,18 +23,14 @@ cost (paper Eq. 4) does not grow. The cuts are still all parallel: a uni-directi
 
 A jagged wall (a scanned room, a noisy map, a finely sampled curve) has a reflex vertex every few
 centimetres, and exact convexity needs a cut at each: hundreds of cells thinner than a swath, each
-swept by a line of its own (the benchmark's random_1000_h0: 499 cells, a path 9.3 times the
-lower bound). ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by
+swept by a line of its own. ``merge_concavity`` (a fraction of the coverage width; 0, exact convex cells, by
 default) then merges neighbours further while the union stays within that distance of its convex
 hull, with two spacings of slack on the MSA criterion (the cell change a merge saves is a transit
-out of one cell and into the next): at 0.02 the same polygon gives 45 cells and a path 1.6 times
-the bound, coverage 0.9997 -> 0.9978 (benchmarks/bench_decomposition.py has the rows). Such cells
-are **nearly convex** (within that distance of their hull); the boustrophedon pattern keeps their
+out of one cell and into the next): a tenth of the cells or fewer on a jagged outline, for a little
+coverage. Such cells are **nearly convex** (within that distance of their hull); the boustrophedon pattern keeps their
 path inside the area by pulling back the line ends whose straight turn would cross a wall notch.
-On the benchmark's 48 areas 0.02 meets the coverage bar on the same areas as exact convexity and
-never lengthens the path relative to coverage, but it is off by default: the merge is about
-quadratic in the cells (a jagged 1000-vertex polygon decomposes in 0.85 s instead of 0.02 s, 2000
-vertices in 3 s, 4000 in 9 s: exact convexity grows as n log n).
+It is off by default: the merge is about quadratic in the cells, where exact convexity grows as
+n log n (docs/results.md has the figures).
 
 ``cells: monotone_merged`` keeps Choset's monotone cells instead (slicing also where a reflex wall
 corner turns by more than ``reflex_cut_deg``, 30 degrees: a room's corner, not a jag) and merges
@@ -43,10 +39,9 @@ vertex of its floor or ceiling lies more than a quarter swath inside the chord a
 side (a notch, or the step a hole's first vertex leaves, that a boustrophedon turn would cross).
 Such cells are **monotone, not convex**; the boustrophedon pattern sweeps a non-convex cell along
 a direction it is monotone across and pulls back line ends whose turn would leave the area. On a
-jagged outline this gives a handful of cells where ``convex`` gives hundreds (random_1000_h0: 4
-cells, path 1.08 times the lower bound, coverage 0.9956). Off by default: around holes its cells
-leave wedges at the holes' sides (random_1000_h20 coverage 0.985), and on some real areas a wall
-bent by a hair leaves its outer line short (heidelberg_corridors 0.92).
+jagged outline this gives a handful of cells where ``convex`` gives hundreds. Off by default:
+around holes its cells leave wedges at the holes' sides, and a wall bent by a hair can leave its
+outer line short.
 
 ``angle_deg: auto`` tries the area's edge directions (the longest total length first, at most
 ``max_candidates``), sweeps each (monotone cells), estimates the plan's turns from the cells' MSA
@@ -445,10 +440,7 @@ class BCD(Decomposer):
     #: ``monotone_merged`` keeps the slices at both ends of a wall edge within this angle of the
     #: slices (degrees; the pattern's ``follow_side_deg``) and at least ``steep_min_len`` spacings
     #: long: inside a merged cell such an edge lies beside a line that passes it and leaves a wedge
-    #: up to a swath wide (a hole's side), as a cell's side the pattern follows it. Over the bench's
-    #: 48 areas at its width (both monotone_merged rows) the bar is met on 88 rows instead of 84;
-    #: random_100_h5 shared grid 1.154 (coverage 0.9947) -> 1.139 (0.9957), random_1000_h20 1.230
-    #: (0.9921) -> 1.207 (0.9925)
+    #: up to a swath wide (a hole's side), as a cell's side the pattern follows it
     steep_cut_deg = 10.0
     steep_min_len = 0.5
 
