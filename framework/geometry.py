@@ -29,6 +29,24 @@ def is_convex(poly: Polygon, tol: float = 1e-9) -> bool:
     return bool(np.all(s * cross >= -tol * scale))
 
 
+def edge_directions(points: np.ndarray, nxt: np.ndarray, max_candidates: int | None = None) -> list[float]:
+    """The directions (radians in [0, pi)) of the edges ``points[i] -> points[nxt[i]]``, the
+    longest total edge length first (ties in edge order): a polygon's candidate sweep directions,
+    since a wall is best swept along. At most ``max_candidates`` of them."""
+    d = points[nxt] - points
+    length = np.hypot(d[:, 0], d[:, 1])
+    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
+    ang[ang >= math.pi - 1e-12] = 0.0
+    key = np.round(ang / 1e-9).astype(np.int64)
+    uniq, inv = np.unique(key, return_inverse=True)
+    inv = inv.ravel()
+    total = np.bincount(inv, weights=length)
+    rep = np.zeros(len(uniq))
+    rep[inv] = ang
+    order = np.argsort(-total, kind="stable")
+    return [float(rep[i]) for i in (order if max_candidates is None else order[:max_candidates])]
+
+
 def msa_direction(poly: Polygon) -> tuple[float, float]:
     """(width, angle) of the Minimum-Sum-of-Altitudes sweep direction (paper Eq. 3).
 

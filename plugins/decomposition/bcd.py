@@ -65,7 +65,7 @@ import numpy as np
 from pydantic import Field
 from shapely.geometry import Polygon
 
-from covplan.geometry import MONOTONE_JAG, reversals
+from covplan.geometry import MONOTONE_JAG, edge_directions, reversals
 from covplan.interfaces import Decomposer, Options, PlanContext
 from covplan_plugins.decomposition._polygon_utils import (
     exact_rotation,
@@ -462,17 +462,7 @@ class BCD(Decomposer):
 
     def candidate_angles(self, p: np.ndarray, nxt: np.ndarray) -> list[float]:
         """Edge directions (mod 180 degrees), the longest total length first."""
-        d = p[nxt] - p
-        length = np.hypot(d[:, 0], d[:, 1])
-        ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
-        ang[ang >= math.pi - 1e-12] = 0.0
-        key = np.round(ang / 1e-9).astype(np.int64)
-        uniq, inv = np.unique(key, return_inverse=True)
-        total = np.bincount(inv, weights=length)
-        rep = np.zeros(len(uniq))
-        rep[inv] = ang
-        best = np.argsort(-total, kind="stable")[: self.params.max_candidates]
-        return [float(rep[i]) for i in best]
+        return edge_directions(p, nxt, self.params.max_candidates)
 
     def estimated_turns(self, cells: list[list[int]], pts: np.ndarray, context: PlanContext) -> float:
         """Turns of the plan over these cells: sweep reversals (lines - 1 per cell, lines from each

@@ -14,6 +14,7 @@ from shapely.geometry.polygon import orient
 from covplan.coverage import coverage_target
 from covplan.geometry import (
     MONOTONE_JAG,
+    edge_directions,
     msa_direction,
     point_segment_distance,
     reversals,
@@ -517,15 +518,7 @@ def monotone_direction(ring: np.ndarray, preferred: float, tol: float = 0.0, max
 
     Lines clipped to a cell that is not monotone across them keep one piece each and lose the
     rest; across a monotone cell they lose nothing, and the turns follow its two chains."""
-    d = np.roll(ring, -1, axis=0) - ring
-    length = np.hypot(d[:, 0], d[:, 1])
-    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
-    key = np.round(ang / 1e-9).astype(np.int64)
-    uniq, inv = np.unique(key, return_inverse=True)
-    total = np.bincount(inv.ravel(), weights=length)
-    rep = np.zeros(len(uniq))
-    rep[inv.ravel()] = ang
-    candidates = [float(rep[k]) for k in np.argsort(-total, kind="stable")[:max_candidates]]
+    candidates = edge_directions(ring, np.roll(np.arange(len(ring)), -1), max_candidates)
     for t in sorted({0.0, tol}):
         if y_extrema(ring, preferred, t) <= 2:
             return preferred
