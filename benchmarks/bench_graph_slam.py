@@ -30,7 +30,7 @@ DEFAULT_DATA = Path(os.environ.get("COVPLAN_SHARED_DATA", REPO.parent / "shared"
 PLUGINS = ("particle_filter", "graph")
 
 
-def _rss_mb() -> float:
+def rss_mb() -> float:
     with open("/proc/self/status") as f:
         for line in f:
             if line.startswith("VmRSS:"):
@@ -93,7 +93,7 @@ def worker(name: str, log_path: Path, rel_path: Path, options: dict, seed: int, 
     rel = read_relations(rel_path)
     entry = default_registry().get("slam", name)
     slam = entry.cls(entry.cls.Params(**options))
-    rss0 = _rss_mb()
+    rss0 = rss_mb()
     w0, c0 = time.perf_counter(), time.process_time()
     traj = run_slam(log, slam, seed=seed)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_graph_slam import rss_mb  # the benchmarks' folder is the script's: resident memory, MB
 
 REPO = Path(__file__).resolve().parents[1]
 PLUGINS = ("particle_filter", "graph")
@@ -60,14 +61,6 @@ def corridor_floor(width: float = 60.0, height: float = 40.0, corridor: float = 
     return floor.buffer(0)
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return float(line.split()[1]) / 1024
-    return float("nan")
-
-
 def worker(name: str, options: dict, seed: int, max_time: float, keep: Path | None = None) -> dict:
     from covplan.mission import load_mission
     from covplan.online import CoverageLoop
@@ -84,7 +77,7 @@ def worker(name: str, options: dict, seed: int, max_time: float, keep: Path | No
         "online": {"max_duration": max_time, "return_to_start": True},
     })
     plan = plan_mission(mission)
-    rss0 = _rss_mb()
+    rss0 = rss_mb()
     t0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as tmp:
         out = keep / name if keep is not None else Path(tmp)
@@ -99,7 +92,7 @@ def worker(name: str, options: dict, seed: int, max_time: float, keep: Path | No
         "loop_m": m.get("loop_closure_error_m"), "cov_true": m.get("coverage_ratio_actual"),
         "sim_s": m.get("duration_s"), "wall_s": wall, "cpu_s": cpu,
         "x_real": (m.get("duration_s") or 0.0) / wall if wall else None,
-        "rss_growth_mb": _rss_mb() - rss0, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_growth_mb": rss_mb() - rss0, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "stop": result.stop_reason, **counts,
     }
 

@@ -20,6 +20,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon
 
 from covplan.errors import CovplanError
+from covplan.geometry import dedupe, polyline_length
 from covplan.types import Segment
 
 #: a link planner: a polyline from ``a`` to ``b`` inside the footprint space, or None
@@ -67,7 +68,7 @@ def inside_runs(points: np.ndarray, space, tol: float = 1e-9) -> list[np.ndarray
                 runs.append(current)
         if not pieces or pieces[-1][1] < 1.0 - tol:
             current = None
-    return [_dedupe(np.array(r)) for r in runs]
+    return [dedupe(np.array(r), 1e-12) for r in runs]
 
 
 def _edge_pieces(a: np.ndarray, b: np.ndarray, space, edge) -> list[tuple[float, float]]:
@@ -127,9 +128,9 @@ def drivable_route(segments: list[Segment], space, link: Linker, origin: np.ndar
         last = o  # from outside the space, the link is the linker's business (a short stub in)
     for seg in segments:
         pts = np.asarray(seg.points, float).reshape(-1, 2)
-        runs = [r for r in inside_runs(pts, space) if _length(r) >= min_run or len(pts) == 1]
-        kept = sum(_length(r) for r in runs)
-        cut = _length(pts) - kept
+        runs = [r for r in inside_runs(pts, space) if polyline_length(r) >= min_run or len(pts) == 1]
+        kept = sum(polyline_length(r) for r in runs)
+        cut = polyline_length(pts) - kept
         if cut > 1e-6:
             result.cut_m[seg.kind] = result.cut_m.get(seg.kind, 0.0) + cut
         if len(runs) == 1 and cut <= 1e-6:
@@ -143,7 +144,7 @@ def drivable_route(segments: list[Segment], space, link: Linker, origin: np.ndar
                     result.unlinked += 1
                 else:
                     result.links += 1
-                    result.link_m += _length(bridge)
+                    result.link_m += polyline_length(bridge)
                 out.append(Segment("transit", np.asarray(bridge, float), seg.cell))
             out.append(Segment(seg.kind, r, seg.cell))
             last = r[-1]
@@ -152,16 +153,6 @@ def drivable_route(segments: list[Segment], space, link: Linker, origin: np.ndar
 
 def _straight_inside(a: np.ndarray, b: np.ndarray, space) -> bool:
     return bool(space.covers(shapely.linestrings([a, b])))
-
-
-def _length(p: np.ndarray) -> float:
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
-
-
-def _dedupe(p: np.ndarray) -> np.ndarray:
-    keep = np.ones(len(p), bool)
-    keep[1:] = np.linalg.norm(np.diff(p, axis=0), axis=1) > 1e-12
-    return p[keep]
 
 
 class SpaceLinker:
@@ -218,5 +209,5 @@ class SpaceLinker:
                 mid = transit.link(a2, b2)  # type: ignore[attr-defined]
             except CovplanError:  # no path at this clearance: try a smaller one
                 continue
-            return _dedupe(np.vstack([a.reshape(1, 2), np.asarray(mid, float), b.reshape(1, 2)]))
+            return dedupe(np.vstack([a.reshape(1, 2), np.asarray(mid, float), b.reshape(1, 2)]), 1e-12)
         return None

@@ -93,6 +93,13 @@ def rotate_points(p: np.ndarray, angle: float) -> np.ndarray:
     return p @ np.array([[c, s], [-s, c]])
 
 
+def dedupe(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """``path`` without consecutive points less than ``tol`` apart (repeats)."""
+    keep = np.ones(len(path), bool)
+    keep[1:] = np.linalg.norm(np.diff(path, axis=0), axis=1) > tol
+    return path[keep]
+
+
 def polyline_length(p: np.ndarray) -> float:
     p = np.asarray(p, dtype=float)
     if len(p) < 2:

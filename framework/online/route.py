@@ -9,12 +9,12 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from covplan.errors import CovplanError
-from covplan.geometry import nearest_inside
+from covplan.geometry import dedupe, nearest_inside
 from covplan.interfaces import Controller, Robot
 from covplan.mission import Mission
 from covplan.online.context import Clock, Poses
 from covplan.online.settings import RouteSettings
-from covplan.online.world import KnownMap, dedupe
+from covplan.online.world import KnownMap
 from covplan.registry import Registry
 from covplan.types import Segment
 

@@ -213,12 +213,6 @@ def footprint_contacts(world, xy: np.ndarray, radius: float) -> dict[str, Any]:
     return {"true_pose_in_obstacle": int((~inside).sum()), "min_wall_clearance_m": float(clearance.min())}
 
 
-def dedupe(path: np.ndarray) -> np.ndarray:
-    """``path`` without consecutive repeated points."""
-    keep = np.concatenate(([True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-9))
-    return path[keep]
-
-
 class KnownMap:
     """The mission map as the robot knows it, prepared once per run: its free space (a map_server
     area's exact cells, see :func:`mission_map`), the long walls the wall reference measures
