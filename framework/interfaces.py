@@ -150,6 +150,14 @@ class Robot(Plugin):
 
     #: contacts with the world so far (simulators count them; a real robot counts its bumps)
     collisions: int = 0
+    #: the true world the robot moves in (set by :meth:`configure`; a simulator may replace it with
+    #: its own, e.g. with obstacles the map lacks); None for a real robot
+    world: Polygon | None = None
+
+    @property
+    def recording_ended(self) -> bool:
+        """True once a robot that plays back a recording has played all of it (the run stops)."""
+        return False
 
     def configure(self, world: Polygon | None, start: Pose2D, seed: int, *, radius: float | None = None) -> None:
         """Called before ``__enter__`` with the true world (simulators only), the start pose, the

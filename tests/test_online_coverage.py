@@ -331,7 +331,6 @@ def test_a_replan_with_nothing_left_ends_the_route(registry):
     mission = load_mission(_mission("done", {"polygon": ROOM}), registry)
     loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
     loop.build()
-    loop._configure_robot()
     loop.begin()
     loop.coverage.sweep(np.array([-1.0, 1.75]), np.array([6.0, 1.75]), t=0.0)  # pretend all is covered
     loop.coverage.covered_polygon = lambda: Polygon(ROOM).buffer(1.0)
@@ -374,7 +373,6 @@ def test_wall_reference_absorbs_a_slam_jump_across_the_walls(registry):
     mission = load_mission(d, reg)
     loop = CoverageLoop(mission, plan_mission(mission, reg), None, figures=False, registry=reg)
     loop.build()
-    loop._configure_robot()
     worst = 0.0
     with loop.robot:
         loop.begin()
@@ -425,7 +423,6 @@ def test_coverage_follows_a_revised_trajectory(registry):
     mission = load_mission(d, reg)
     loop = CoverageLoop(mission, plan_mission(mission, reg), None, figures=False, registry=reg)
     loop.build()
-    loop._configure_robot()
     with loop.robot:
         loop.begin()
         before = None
@@ -454,7 +451,6 @@ def test_reach_is_reused_while_the_unexplained_obstacles_stay_the_same(registry)
     mission = load_mission(d, registry)
     loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
     loop.build()
-    loop._configure_robot()
     with loop.robot:
         loop.begin()
         while loop.robot.now() < 25.0 and loop.step() is None:

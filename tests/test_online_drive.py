@@ -181,6 +181,33 @@ def test_robot_fault_stops_keeps_the_record_and_reraises(reg, tmp_path):
     assert (tmp_path / "figures" / "driven.png").exists()
 
 
+def test_a_robot_that_does_not_connect_raises_its_fault_and_says_so(reg, tmp_path):
+    """A fault before the first control period (no serial port): the fault reaches the caller,
+    not an internal error, and metrics.json says the run never began."""
+    from covplan_plugins.robots.simulated import SimulatedRobot
+
+    class Unplugged(SimulatedRobot):
+        name = "unplugged"
+
+        def connect(self):
+            raise RobotFault("cannot open the port")
+
+    r2 = Registry()
+    for e in reg.entries():
+        r2.add(e.kind, e.cls)
+    r2.add("robot", Unplugged)
+    m = mission(r2)
+    m.robot.plugin = "unplugged"
+    p = plan_mission(m, r2)
+    write_metrics(tmp_path, {"path_length_m": p.metrics["path_length_m"]})
+    with pytest.raises(RobotFault, match="cannot open the port"):
+        run_online(m, p, tmp_path, registry=r2)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["run_outcome"] == "never began" and metrics["target_met"] is False
+    assert metrics["stop_reason"] == "robot fault: cannot open the port"
+    assert metrics["path_length_m"] == p.metrics["path_length_m"]  # the plan's metrics are kept
+
+
 def test_no_ground_truth_leaves_true_columns_empty(reg, tmp_path):
     from covplan_plugins.robots.simulated import SimulatedRobot
 

@@ -40,7 +40,7 @@ class RunEnd:
         online = self.online
         if self.controller.done:
             return None  # the next step decides (route_done): re-plan what is left, or end
-        if getattr(self.robot, "recording_ended", False):  # a replayed recording is over
+        if self.robot.recording_ended:  # a replayed recording is over
             return "end of recording"
         if online.coverage_target < 1.0 and self.coverage.ratio >= online.coverage_target:
             self.outcome = {"run_outcome": "target met", "target_met": True}

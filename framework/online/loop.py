@@ -117,22 +117,11 @@ class CoverageLoop:
             self.controller = instantiate(self.mission, "controller", self.registry)  # type: ignore[assignment]
         self.world = mission_world(self.mission, self.plan)
         self.start = start_pose(self.plan, clearance=self.mission.robot.radius + self.settings.route.follow_margin)
-        self._configure_robot()
+        configure_robot(self.robot, self.world, self.start, self.mission.seed, self.mission.robot.radius)
         # the robot's own world where it has one (extra obstacles of its own): the ground truth
-        robot_world = getattr(self.robot, "world", None)
+        robot_world = self.robot.world
         if robot_world is not None and not robot_world.is_empty:
             self.world = robot_world
-
-    def _configure_robot(self) -> None:
-        """``configure(world, start, seed)``, plus ``radius=`` (core robot.radius) if it takes it."""
-        kwargs: dict[str, Any] = {}
-        try:
-            params = inspect.signature(self.robot.configure).parameters
-            if "radius" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
-                kwargs["radius"] = self.mission.robot.radius
-        except (TypeError, ValueError):
-            pass
-        self.robot.configure(self.world, self.start, self.mission.seed, **kwargs)
 
     def begin(self) -> None:
         """Reset SLAM and the controller, open the trajectory file, build the parts and set the
@@ -360,10 +349,26 @@ class CoverageLoop:
         except KeyboardInterrupt as exc:
             error, reason = exc, "interrupted"
         finally:
-            result = self.finish(reason)
+            if self.parts is None:  # it never began (the robot did not connect): nothing to record
+                self.recorder.never_began(reason)
+            else:
+                result = self.finish(reason)
         if error is not None:
             raise error
         return result
+
+
+def configure_robot(robot: Robot, world: Any, start: Pose2D, seed: int, radius: float) -> None:
+    """``robot.configure(world, start, seed)``, plus ``radius=`` (the core's robot.radius) where
+    the plugin's ``configure`` takes it (older plugins do not)."""
+    kwargs: dict[str, Any] = {}
+    try:
+        params = inspect.signature(robot.configure).parameters
+        if "radius" in params or any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            kwargs["radius"] = radius
+    except (TypeError, ValueError):
+        pass
+    robot.configure(world, start, seed, **kwargs)
 
 
 def run_online(

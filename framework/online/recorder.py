@@ -235,19 +235,19 @@ class Recorder:
                 (tr[-1, 3] - tr[-1, 6] + math.pi) % (2 * math.pi) - math.pi)))
         return m
 
+    def never_began(self, reason: str) -> None:
+        """A run that stopped before its first control period: close what is open and say why
+        in metrics.json (the plan's outputs stay as written)."""
+        self.close()
+        if self.out_dir is not None:
+            _merge_metrics(self.out_dir, {"stop_reason": reason, "run_outcome": "never began",
+                                          "target_met": False, "driven_length_m": 0.0})
+
     def finish(self, reason: str, metrics: dict[str, Any], *, logs: RunLogs, coverage, slam, world,
                start: Pose2D) -> RunResult:
         """Merge the metrics into metrics.json, write the outputs, draw the figures."""
         if self.out_dir is not None:
-            merged: dict[str, Any] = {}
-            mpath = self.out_dir / "metrics.json"
-            if mpath.exists():
-                try:
-                    merged = json.loads(mpath.read_text(encoding="utf-8"))
-                except (OSError, json.JSONDecodeError):
-                    merged = {}
-            merged.update(metrics)
-            write_metrics(self.out_dir, merged)
+            _merge_metrics(self.out_dir, metrics)
             from covplan.tum import write_run_tum
 
             write_run_tum(self.out_dir, self.trajectory())  # TUM files for evo & co.
@@ -307,3 +307,16 @@ class Recorder:
                 draw_events(fig / "events.png", name, self.plan.area, tr, coverage, logs)
             except Exception as exc:  # noqa: BLE001 - a figure must not lose a run
                 self.notes.append(f"online figures not drawn: {exc}")
+
+
+def _merge_metrics(out_dir: Path, metrics: dict[str, Any]) -> None:
+    """Merge ``metrics`` into out_dir/metrics.json (the plan's metrics are already there)."""
+    mpath = out_dir / "metrics.json"
+    merged: dict[str, Any] = {}
+    if mpath.exists():
+        try:
+            merged = json.loads(mpath.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            merged = {}
+    merged.update(metrics)
+    write_metrics(out_dir, merged)
