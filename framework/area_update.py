@@ -36,6 +36,9 @@ class AreaUpdate:
     rms: float
     boundary: Polygon | None
     outliers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: root of the summed squared distances of the inlier wall vertices from their centroid, m:
+    #: the ICP rotation's standard error is about ``rms / spread`` rad
+    spread: float = 0.0
 
     def as_dict(self) -> dict:
         return {
@@ -46,6 +49,7 @@ class AreaUpdate:
             "icp_dy_m": self.transform[1],
             "icp_dtheta_deg": math.degrees(self.transform[2]),
             "icp_rms_m": self.rms,
+            "icp_spread_m": self.spread,
         }
 
 
@@ -177,9 +181,11 @@ def area_error(grid: OccupancyGrid, mission_area: Polygon, robot_xy: np.ndarray,
         holes = [r for r in kept_rings[1:] if r is not None]
         cand = Polygon(shell, holes)
         inl_area = cand.area if cand.is_valid else cand.buffer(0).area
-    rms = float(np.sqrt(np.mean(resid[walls & ~outlier] ** 2))) if (walls & ~outlier).any() else 0.0
+    good = walls & ~outlier
+    rms = float(np.sqrt(np.mean(resid[good] ** 2))) if good.any() else 0.0
+    spread = float(np.sqrt(np.sum((allv[good] - allv[good].mean(axis=0)) ** 2))) if good.any() else 0.0
     return AreaUpdate(abs(full - inl_area), int((~outlier).sum()), int(outlier.sum()), transform, rms, poly,
-                      allv[outlier])
+                      allv[outlier], spread)
 
 
 def default_epsilon(sweep_lengths: list[float], coverage_width: float) -> float:

@@ -68,7 +68,7 @@ class RunEnd:
             return "finished"
         if not online.replan:
             return self.short("finished short", "given up", "re-planning is off")
-        if not rp.budget.left():
+        if not rp.budget.left(self.coverage.ratio):
             return self.short("finished short", "given up", rp.budget.why_not())
         rp.replan(f"route driven with {left['left_m2']:.2f} m^2 in {left['pieces_left']} piece(s) left",
                   force=True)

@@ -261,7 +261,7 @@ class CoverageLoop:
     def _record(self, v: float, w: float) -> None:
         t = self.parts.clock.elapsed()
         tp = self.robot.true_pose()
-        self.recorder.record(t, tp, self.slam_pose(), v, w)
+        self.recorder.record(t, tp, self.slam_pose(), v, w, follow=self.follow_pose())
 
     def trajectory(self) -> np.ndarray:
         return self.recorder.trajectory()

@@ -62,7 +62,7 @@ class Parts:
         drive_space = footprint_space(known.free, radius + s.route.drive_clearance, near=np.array([start.x, start.y]))
         drive_linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
                                    s.route.safety_margin, mission.seed)
-        wall = WallReference(known.walls, s.wall, enabled=online.wall_reference)
+        wall = WallReference(known.walls, s.wall, enabled=online.wall_reference, alignment=s.alignment)
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)
         route = Route(controller, robot, clock, poses, known, radius, s.route, drive_space, drive_linker)
@@ -78,7 +78,8 @@ class Parts:
         corrector = SweepCorrector(online, s.correction, plan=plan, radius=radius, clock=clock, poses=poses,
                                    route=route, coverage=coverage)
         area_watch = AreaWatch(online, plan=plan, radius=radius, epsilon=epsilon, controller=controller,
-                               clock=clock, poses=poses, slam_map=slam_map, route=route, replanner=rp, start=start)
+                               clock=clock, poses=poses, slam_map=slam_map, route=route, replanner=rp, start=start,
+                               wall=wall)
         ending = RunEnd(mission, plan, robot=robot, controller=controller, clock=clock, poses=poses,
                         coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, guard=guard, replanner=rp,
                         driven_length=driven_length)

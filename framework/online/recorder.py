@@ -123,6 +123,8 @@ class Recorder:
         self.notes = notes
         self.rows: list[tuple[float, ...]] = []
         self.cte: list[float] = []
+        #: per period, metres between the pose the follower steers by and the true pose
+        self.follow_errors: list[float] = []
         self.wall0: float | None = None
         self._writer: TrajectoryWriter | None = None
 
@@ -131,8 +133,11 @@ class Recorder:
         self._writer = TrajectoryWriter(self.out_dir / "trajectory.csv" if self.out_dir else None, self.plan.frame)
         self.wall0 = time.perf_counter()
 
-    def record(self, t: float, true: Pose2D | None, est: Pose2D, v: float, w: float) -> None:
+    def record(self, t: float, true: Pose2D | None, est: Pose2D, v: float, w: float,
+               follow: Pose2D | None = None) -> None:
         nan = math.nan
+        if true is not None and follow is not None:
+            self.follow_errors.append(math.hypot(follow.x - true.x, follow.y - true.y))
         row = (
             t,
             true.x if true else nan, true.y if true else nan, true.theta if true else nan,
@@ -203,6 +208,8 @@ class Recorder:
         tr = self.trajectory()
         if not len(tr) or not np.isfinite(tr[:, 1]).all():
             return m
+        if self.follow_errors:  # the pose the route is followed and the coverage swept by
+            m["follow_error_rmse_m"] = float(np.sqrt(np.mean(np.square(self.follow_errors))))
         from covplan.area_update import reachable_component
         from covplan.metrics import swath
 

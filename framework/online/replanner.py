@@ -30,6 +30,7 @@ from covplan.online.context import Clock, Poses
 from covplan.online.route import Route, transit_link
 from covplan.online.settings import CorrectionSettings, ReplanSettings, RouteSettings
 from covplan.online.slam_map import SlamMap
+from covplan.online.wall_reference import WallReference
 from covplan.online.world import KnownMap, shapely_line, union_reach
 from covplan.registry import Registry
 from covplan.types import Plan, Pose2D, Segment
@@ -46,8 +47,13 @@ class ReplanBudget:
         self.stalled = 0  # the same, in a row
         self._ratio_at_replan = 0.0
 
-    def left(self) -> bool:
-        return self.replan and self.fruitless < self.max_replans and self.stalled < self.settings.without_gain
+    def left(self, ratio: float) -> bool:
+        """May the run re-plan now, at covered ``ratio``? Coverage gained since the last re-plan
+        ends a stall: re-plans that gained nothing early in a run do not forbid later ones."""
+        return self.replan and self.fruitless < self.max_replans and self._stalled_now(ratio) < self.settings.without_gain
+
+    def _stalled_now(self, ratio: float) -> int:
+        return 0 if ratio - self._ratio_at_replan >= self.settings.min_gain else self.stalled
 
     def count(self, ratio: float, previous: bool) -> None:
         """Before a re-plan, at covered ``ratio``: did the coverage grow since the ``previous``
@@ -173,7 +179,7 @@ class Replanner:
         """
         now = self.clock.now()
         self.last_outcome = "refused"
-        if not self.budget.left():
+        if not self.budget.left(self.coverage.ratio):
             return False
         wait = 0.0 if force else (1.0 if urgent and not self._last_failed else self.online.replan_min_interval)
         if now - self._last < wait:
@@ -285,8 +291,9 @@ class AreaWatch:
 
     def __init__(self, online: OnlineSpec, *, plan: Plan, radius: float, epsilon: float, controller: Controller,
                  clock: Clock, poses: Poses, slam_map: SlamMap, route: Route, replanner: Replanner,
-                 start: Pose2D) -> None:
+                 start: Pose2D, wall: WallReference | None = None) -> None:
         self.online, self.plan, self.radius, self.epsilon = online, plan, radius, epsilon
+        self.wall = wall  # takes each registration into its map alignment
         self.controller, self.clock, self.poses, self.slam_map = controller, clock, poses, slam_map
         self.route, self.replanner, self.start = route, replanner, start
         self.updates: list[dict[str, Any]] = []
@@ -320,6 +327,9 @@ class AreaWatch:
         upd = area_error(grid, self.plan.area, np.array([e.x, e.y]))
         base = rp.e_area_base
         rec = {"t": self.clock.elapsed(), **upd.as_dict(), "epsilon_m2": self.epsilon, "e_area_base_m2": base}
+        if self.wall is not None:
+            rec["aligned"] = self.wall.align(upd.transform, n_inliers=upd.n_inliers, rms=upd.rms, spread=upd.spread,
+                                             applied=self.slam_map.shift, at=self.poses.slam())
         self.updates.append(rec)
         rp.e_area_last = upd.e_area
         # E_area measured against the map the current route was planned on: a discrepancy

@@ -59,6 +59,21 @@ class WallSettings(_Settings):
     fade_distance: float = Field(3.0, gt=0)
 
 
+class AlignmentSettings(_Settings):
+    """The map alignment (with ``online.wall_reference``): the SLAM map's rigid offset from the
+    mission map, from each dynamic area update's ICP that has ``min_inliers`` wall vertices, an
+    RMS residual under ``max_rms`` m, a rotation under ``max_deg`` and a rotation standard error
+    (RMS over the inliers' spread) under ``max_se_deg``; blended in by ``gain``. A SLAM map grown
+    a little rotated about the start is off by distance x angle far from it; the alignment takes
+    that out everywhere, the wall reference what is left where walls are seen."""
+
+    gain: float = Field(0.5, gt=0, le=1)
+    min_inliers: int = Field(6, ge=4)
+    max_rms: float = Field(0.1, gt=0)
+    max_deg: float = Field(3.0, gt=0)
+    max_se_deg: float = Field(0.25, gt=0)
+
+
 class RouteSettings(_Settings):
     """The route keeps ``follow_margin`` beyond the robot radius from the mapped walls (points
     nearer are moved off by at most ``follow_shift``); links and re-plans keep ``safety_margin``
@@ -92,6 +107,7 @@ class LoopSettings(_Settings):
     recovery: RecoverySettings = Field(default_factory=RecoverySettings)
     guard: GuardSettings = Field(default_factory=GuardSettings)
     wall: WallSettings = Field(default_factory=WallSettings)
+    alignment: AlignmentSettings = Field(default_factory=AlignmentSettings)
     route: RouteSettings = Field(default_factory=RouteSettings)
     replan: ReplanSettings = Field(default_factory=ReplanSettings)
     correction: CorrectionSettings = Field(default_factory=CorrectionSettings)

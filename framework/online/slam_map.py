@@ -20,6 +20,7 @@ class SlamMap:
     def __init__(self, slam: Slam, clock: Clock, wall: WallReference, known: KnownMap) -> None:
         self._slam, self._clock, self._wall, self._known = slam, clock, wall, known
         self._grid: tuple | None = None  # (time read, grid, states)
+        self.shift = np.zeros(2)  # the wall reference's shift the grid was last read with
         self._unmapped: tuple | None = None  # (states, grid, mask, tree)
 
     def read(self):
@@ -37,6 +38,7 @@ class SlamMap:
             try:
                 grid = self._slam.occupancy_grid()
                 fix = self._wall.fix
+                self.shift = fix.copy()
                 if fix.any():
                     # into the mission frame near the robot, as the follower sees it
                     grid = dataclasses.replace(grid, origin=(grid.origin[0] + float(fix[0]),

@@ -175,9 +175,11 @@ def test_fruitless_replans_add_up_to_max_replans():
     for _ in range(2):
         budget.count(0.5, previous=True)
     assert (budget.fruitless, budget.stalled) == (2, 2)
-    assert not budget.left()  # two in a row without gain
+    assert not budget.left(0.5)  # two in a row without gain, and none since
+    assert not budget.left(0.502)  # less than min_gain since
+    assert budget.left(0.6)  # the coverage grew since the stall: a re-plan may try again
     budget.count(0.6, previous=True)
     assert (budget.fruitless, budget.stalled) == (2, 0)
-    assert budget.left()
+    assert budget.left(0.6)
     budget.count(0.6, previous=True)  # no gain since 0.6: the third fruitless one
-    assert budget.fruitless == 3 and not budget.left()
+    assert budget.fruitless == 3 and not budget.left(0.9)  # max_replans is over the whole run
