@@ -9,21 +9,29 @@ import numpy as np
 import shapely
 from pydantic import Field
 from shapely.geometry import LineString, Polygon
-from shapely.geometry.polygon import orient
 
 from covplan.coverage import coverage_target
-from covplan.geometry import (
-    MONOTONE_JAG,
-    edge_directions,
-    msa_direction,
-    point_segment_distance,
-    reversals,
-    ring_coords,
-    rotate_points,
-)
+from covplan.geometry import MONOTONE_JAG, msa_direction, ring_coords, rotate_points
 from covplan.interfaces import Options, PatternPlanner
 from covplan.types import CellPattern, Segment
+from covplan_plugins.pattern.clip import near_lines, oriented
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
+from covplan_plugins.pattern.grid import grid_offsets, wall_side_chord
+from covplan_plugins.pattern.lines import (
+    clip_beyond_chord,
+    dropped_strip,
+    line_spans,
+    merge_flat_runs,
+    monotone_direction,
+    non_convex,
+    outer_side_line,
+    packed_offsets,
+    ring_ccw,
+    run_into_tails,
+    segments_cross,
+    sweep_offsets,
+    wall_edges,
+)
 from covplan_plugins.pattern.pieces import (
     chains,
     free_path,
@@ -31,6 +39,23 @@ from covplan_plugins.pattern.pieces import (
     reroute_blocked,
     reversed_chain,
 )
+from covplan_plugins.pattern.spurs import (
+    SPUR_ANGLES_DEG,
+    SPUR_FRACTIONS,
+    SPUR_GAP_LOSS,
+    convex_corners,
+    pooled_spur_fractions,
+    walk_ring,
+)
+from covplan_plugins.pattern.turns import corner_cut_depths
+
+#: the plugin's surface, and the stages' helpers that callers imported from here before the
+#: pattern was split into its stage modules
+__all__ = [
+    "SPUR_ANGLES_DEG", "SPUR_FRACTIONS", "SPUR_GAP_LOSS", "TUNING", "Boustrophedon", "BoustrophedonParams",
+    "corner_cut_depths", "grid_offsets", "merge_flat_runs", "monotone_direction", "non_convex",
+    "outer_side_line", "pooled_spur_fractions", "ring_ccw", "run_into_tails", "sweep_offsets", "walk_ring",
+]
 
 
 class BoustrophedonParams(Options):
@@ -66,537 +91,6 @@ class BoustrophedonParams(Options):
 #: may change for an experiment or a test
 TUNING = ("piece_min", "spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
           "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts")
-
-
-def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """For a convex ring in a frame where lines are horizontal: (len(ys), 2) x-extent at each y.
-
-    Rows where the line misses the ring are NaN. Vectorised over edges and lines (``fmin`` /
-    ``fmax`` reductions skip the NaNs of the edges a line misses: :func:`numpy.nanmin` without
-    its all-NaN warning).
-    """
-    b = np.concatenate((ring[1:], ring[:1]))
-    y0, y1 = ring[:, 1][None, :], b[:, 1][None, :]
-    x0, x1 = ring[:, 0][None, :], b[:, 0][None, :]
-    y = ys[:, None]
-    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
-    hit = (y >= lo) & (y <= hi) & (hi > lo)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = (y - y0) / (y1 - y0)
-    x = np.where(hit, x0 + t * (x1 - x0), np.nan)
-    left, right = np.fmin.reduce(x, axis=1), np.fmax.reduce(x, axis=1)
-    level = np.abs(y0 - y1) <= 1e-12
-    if level.any():
-        # horizontal edges lying on the line contribute both end points
-        flat = level & (np.abs(y - y0) <= 1e-12)
-        left = np.fmin(left, np.fmin.reduce(np.where(flat, np.minimum(x0, x1), np.nan), axis=1))
-        right = np.fmax(right, np.fmax.reduce(np.where(flat, np.maximum(x0, x1), np.nan), axis=1))
-    return np.column_stack((left, right))
-
-
-def sweep_offsets(lo: float, hi: float, spacing: float, width: float, slack: float = 0.0) -> np.ndarray:
-    """Line positions across [lo, hi]: outermost lines half a swath in, at most ``spacing`` apart.
-
-    With ``slack`` > 0, one line fewer at exactly ``spacing`` (centred) where the strip it leaves
-    unswept is at most ``slack`` of the span: the last line of a cell a hair wider than a whole
-    number of spacings sweeps a whole line's length for that hair (:func:`dropped_strip`)."""
-    span = hi - lo
-    if span <= width + 1e-12:
-        return np.array([(lo + hi) / 2.0])
-    n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
-    strip = dropped_strip(span, spacing, width)
-    if slack > 0 and n >= 3 and strip <= slack * span:
-        inset = (width + strip) / 2.0
-        return np.linspace(lo + inset, hi - inset, n - 1)
-    return np.linspace(lo + width / 2.0, hi - width / 2.0, n)
-
-
-def packed_offsets(ring: np.ndarray, lo: float, hi: float, spacing: float, width: float) -> np.ndarray:
-    """:func:`sweep_offsets`' lines (three or more), but exactly ``spacing`` apart from the side whose
-    outer line is the longer, the one closer gap (what a whole number of spacings leaves over) at
-    the other: the same coverage, and where the cell tapers the line that sweeps the leftover is
-    the short one (evenly spread lines all move toward the short side, each a little longer).
-    Chords of a convex cell are concave across it, so the leftover belongs at an end."""
-    n = int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
-    even = np.linspace(lo + width / 2.0, hi - width / 2.0, n)
-    ends = line_spans(ring, even[[0, -1]])
-    chords = np.where(np.isfinite(ends).all(axis=1), ends[:, 1] - ends[:, 0], 0.0)
-    steps = lo + width / 2.0 + spacing * np.arange(n - 1)
-    ys = np.append(steps, hi - width / 2.0)
-    if chords[1] > chords[0]:  # the long side on top: pack from there down
-        ys = (lo + hi) - ys[::-1]
-    return ys
-
-
-def dropped_strip(span: float, spacing: float, width: float) -> float:
-    """Width of the strip one line fewer than :func:`sweep_offsets` needs (at ``spacing``) leaves."""
-    if span <= width + 1e-12:
-        return math.inf
-    n = int(math.ceil((span - width) / spacing - 1e-9)) + 1
-    return span - width - (n - 2) * spacing
-
-
-def grid_offsets(lo: float, hi: float, phase: float, spacing: float, width: float, sides: tuple[str, str],
-                 next_out: tuple[float, float], tol: float, slack: float = 0.0) -> np.ndarray:
-    """Line positions across a cell spanning [lo, hi] on the shared grid ``phase + k * spacing``:
-    the grid lines in [lo - tol, hi - tol) (a line on a side shared by two cells is the upper one's).
-
-    ``sides`` (bottom, top) are "shared" (slices: the neighbour's lines continue the grid), "wall",
-    "mixed" (a slice continued by a wall) or "dip" (a non-convex cell's wall dipping past a slice
-    of that side by less than half a swath: the grid lines stay, as the neighbour across the slice
-    relies on them, and a line half a swath in is added only where the nearest leaves a strip along
-    the dip wider than ``slack`` of the span). At a wall, grid lines within half a swath of it go
-    (the wall would trim them); at a wall or a mixed side a line half a swath in is added where the
-    nearest grid line at least that far in (or, past a shared side, ``next_out``: the neighbour's
-    first) leaves a strip along it wider than ``slack`` of the span; a mixed side keeps its nearer
-    grid line, which sweeps the shared part for the neighbour. A cell between walls at most a swath
-    apart gets one line in its middle, as :func:`sweep_offsets` gives it."""
-    if sides == ("wall", "wall") and hi - lo <= width + 1e-12:
-        return np.array([(lo + hi) / 2.0])
-    k = np.arange(math.floor((lo - phase) / spacing) - 1, math.ceil((hi - phase) / spacing) + 2)
-    ys = phase + spacing * k
-    ys = ys[(ys >= lo - tol) & (ys < hi - tol)]
-    extra = []
-    for kind, side, sign, beyond in ((sides[0], lo, 1.0, next_out[1]), (sides[1], hi, -1.0, next_out[0])):
-        if kind == "shared":
-            continue
-        inset = side + sign * min(width / 2.0, (hi - lo) / 2.0)
-        if kind == "dip":
-            held = sign * (ys - side) >= -tol
-            near = (ys[held].min() if sign > 0 else ys[held].max()) if held.any() else beyond
-            if sign * (near - inset) > max(tol, slack * (hi - lo)):
-                extra.append(inset)
-            continue
-        deep = sign * (ys - inset) >= -tol
-        if kind == "wall":
-            ys = ys[deep]
-            deep = deep[deep]
-        near = (ys[deep].min() if sign > 0 else ys[deep].max()) if deep.any() else beyond
-        if sign * (near - inset) > max(tol, slack * (hi - lo)):
-            extra.append(inset)
-    return np.unique(np.concatenate([ys, extra])) if extra else ys
-
-
-def wall_side_chord(ring: np.ndarray, top: bool, width: float, max_tilt: float, walls: np.ndarray,
-                    min_length: float) -> np.ndarray | None:
-    """The longest wall edge (``walls``) on one side of a convex CCW ring in the sweep frame (the
-    upper chain for ``top``), at least ``min_length`` long and tilted from the lines by more than
-    nothing and at most ``max_tilt``, offset half a swath inward: (2, 2), left to right. Unlike
-    :func:`outer_side_line` it is not clipped to the ring: a sliver between a slice and a nearly
-    parallel wall is thinner than half a swath, and the line sweeping its wall runs beside it."""
-    d = np.roll(ring, -1, axis=0) - ring
-    length = np.hypot(d[:, 0], d[:, 1])
-    on_side = (d[:, 0] < 0) if top else (d[:, 0] > 0)
-    tilt = np.arctan2(np.abs(d[:, 1]), np.abs(d[:, 0]))
-    ok = on_side & walls & (tilt > 1e-9) & (tilt <= max_tilt) & (length >= min_length)
-    if not ok.any():
-        return None
-    k = int(np.flatnonzero(ok)[np.argmax(length[ok])])
-    normal = np.array([-d[k, 1], d[k, 0]]) / length[k]  # inward: left of a CCW edge
-    chord = np.array([ring[k], ring[k] + d[k]]) + width / 2.0 * normal
-    return chord[np.argsort(chord[:, 0])]
-
-
-def walk_ring(rings: list, base: np.ndarray, angle: float, sign: float, y_stop: float, max_len: float,
-              tol: float) -> np.ndarray | None:
-    """The way along the nearest of ``rings`` from ``base`` (within ``tol`` of it) on which the
-    offset across lines along ``angle`` moves by ``sign``: its vertices while it keeps moving so, up
-    to ``max_len`` along it, ending where it reaches the offset ``y_stop`` or turns back: (k, 2)
-    world points, the furthest last; None where neither way moves so (or no ring is near).
-
-    A line ending at a wall that meets the lines at a shallow angle stops far short of where the
-    wall turns; the wedge between is swept by a spur along the wall's inset ring, not one aimed
-    across the cell."""
-    pa = shapely.points(base)
-    dist = shapely.distance(np.array(rings, dtype=object), pa)
-    k = int(np.argmin(dist))
-    if dist[k] > tol:
-        return None
-    ring = rings[k]
-    v = shapely.get_coordinates(ring)[:-1]
-    m = len(v)
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(np.vstack([v, v[:1]]), axis=0).T))])
-    e = int(np.clip(np.searchsorted(cum, ring.project(pa), side="right") - 1, 0, m - 1))  # on v[e] -> v[e + 1]
-    y0 = float(rotate_points(base[None, :], -angle)[0, 1])
-    best, best_gain = None, 0.0
-    for idx in ((e + 1 + np.arange(m)) % m, (e - np.arange(m)) % m):
-        pts = np.vstack([base[None, :], v[idx]])
-        run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        n = int(np.searchsorted(run, max_len, side="right"))  # vertices within max_len along it
-        if n < len(pts):
-            t = (max_len - run[n - 1]) / max(run[n] - run[n - 1], 1e-300)
-            pts = np.vstack([pts[:n], pts[n - 1] + t * (pts[n] - pts[n - 1])])
-        y = rotate_points(pts, -angle)[:, 1]
-        dy = sign * np.diff(y)
-        if not len(dy) or dy[0] <= 0:
-            continue
-        back = np.flatnonzero(dy < -1e-9)
-        end = int(back[0]) if len(back) else len(dy)
-        pts, y = pts[: end + 1], y[: end + 1]
-        past = np.flatnonzero(sign * (y - y_stop) >= 0)
-        if len(past):
-            j = int(past[0])
-            t = (y_stop - y[j - 1]) / (y[j] - y[j - 1])
-            pts, y = np.vstack([pts[:j], pts[j - 1] + t * (pts[j] - pts[j - 1])]), np.append(y[:j], y_stop)
-        if len(pts) >= 2 and sign * (y[-1] - y0) > best_gain:
-            best, best_gain = pts[1:], sign * (y[-1] - y0)
-    return best
-
-
-def ring_ccw(poly: Polygon) -> np.ndarray:
-    """The exterior ring of ``poly`` counter-clockwise, without the closing point, (n, 2)."""
-    ring = ring_coords(poly)
-    return ring if poly.exterior.is_ccw else ring[::-1]
-
-
-#: spur fractions (of the way to the neighbouring line's end) and, per angle between the wall and
-#: the lines' normal (:data:`SPUR_ANGLES_DEG`), what a gap between two lines' ends leaves unswept
-#: beyond what full spurs (0.5 each) leave, in swath widths squared (spacing = width). Measured with
-#: the metrics' swath (flat caps, round joins) on 40 x 20 swath parallelograms whose end walls lean
-#: by that angle, per gap: without spurs a gap at a square wall leaves 0.149 w^2, spurs of 0.25 leave
-#: 0.011, while the last quarter of the way costs a whole swath of path per gap
-SPUR_FRACTIONS = np.array([0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5])
-SPUR_ANGLES_DEG = np.array([0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0])
-SPUR_GAP_LOSS = np.array([
-    [0.1492, 0.0724, 0.0485, 0.0315, 0.0194, 0.0111, 0.0056, 0.0024, 0.0007, 0.0001, 0.0],
-    [0.1569, 0.0765, 0.0511, 0.0331, 0.0203, 0.0116, 0.0059, 0.0025, 0.0008, 0.0001, 0.0],
-    [0.1813, 0.0908, 0.0598, 0.0384, 0.0235, 0.0134, 0.0068, 0.0029, 0.0009, 0.0001, 0.0],
-    [0.2265, 0.1275, 0.0795, 0.0502, 0.0305, 0.0172, 0.0087, 0.0037, 0.0011, 0.0002, 0.0],
-    [0.3019, 0.1954, 0.1301, 0.0764, 0.0453, 0.0252, 0.0126, 0.0053, 0.0016, 0.0002, 0.0],
-    [0.4271, 0.3080, 0.2302, 0.1524, 0.0825, 0.0443, 0.0217, 0.0090, 0.0027, 0.0004, 0.0],
-    [0.6492, 0.5079, 0.4079, 0.3079, 0.2079, 0.1079, 0.0485, 0.0194, 0.0056, 0.0007, 0.0],
-    [1.1111, 0.9236, 0.7774, 0.6312, 0.4851, 0.3389, 0.1927, 0.0662, 0.0179, 0.0022, 0.0],
-])
-
-
-def pooled_spur_fractions(angle_deg: np.ndarray, reach: np.ndarray, unit_loss: np.ndarray,
-                          budget: float) -> np.ndarray:
-    """Spur fractions (of :data:`SPUR_FRACTIONS`) for spurs of one cell that together leave at most
-    ``budget`` (m^2) unswept at the least spur length: each spur's length is its fraction of
-    ``reach`` (the way to the neighbouring line's end, out and back), what it leaves is its gap's
-    :data:`SPUR_GAP_LOSS` times ``unit_loss`` (m^2 per swath squared of table). One price per
-    square metre (Lagrange) for the whole cell: a steep wall's long spurs are cut back before a
-    square wall's short ones."""
-    a = np.clip(np.asarray(angle_deg, dtype=float), 0.0, SPUR_ANGLES_DEG[-1])
-    loss = np.stack([np.interp(a, SPUR_ANGLES_DEG, SPUR_GAP_LOSS[:, k]) for k in range(len(SPUR_FRACTIONS))],
-                    axis=1) * unit_loss[:, None]
-    length = 2.0 * SPUR_FRACTIONS[None, :] * reach[:, None]
-    steep = np.asarray(angle_deg) > SPUR_ANGLES_DEG[-1]
-    full = np.full(len(a), SPUR_FRACTIONS[-1])
-    if budget <= 0 or not len(a):
-        return full
-    scale = float(np.median(reach)) / max(float(np.median(unit_loss)), 1e-300)
-    for price in scale * np.geomspace(1e-3, 1e4, 57):  # cheapest first: the first within budget wins
-        k = np.argmin(length + price * loss, axis=1)
-        k[steep] = len(SPUR_FRACTIONS) - 1
-        if loss[np.arange(len(a)), k].sum() <= budget:
-            return SPUR_FRACTIONS[k]
-    return full
-
-
-#: an edge is followed only if it borders this fraction of its side (of its walls), along the sweeps
-DOMINANT_SIDE = 0.75
-
-
-def outer_side_line(
-    ring: np.ndarray,
-    top: bool,
-    width: float,
-    max_tilt: float,
-    max_drop: float = math.inf,
-    followable: np.ndarray | None = None,
-) -> np.ndarray | None:
-    """The outermost sweep line on one side of a convex CCW ring in the sweep frame, tilted.
-
-    Of the edges on that side (the upper chain for ``top``; only those ``followable`` marks, e.g.
-    walls, if given), the longest within ``max_tilt`` of the sweep direction whose drop across the
-    sweeps (length x sin tilt) is at most ``max_drop`` is taken (a steeper side meets the line ends
-    and the turns along it sweep it); if it is not parallel to it, the returned chord (2, 2), left to
-    right, is that edge offset half a swath into the ring and clipped to it (convexity keeps the
-    whole side within half a swath of it). None where no such edge exists, where the edge is
-    shorter than half the straight outer line (a short chamfer or a facet of a curve is not a side
-    to follow), where it is less than :data:`DOMINANT_SIDE` of the side, or where the straight
-    line would be longer by a swath.
-    """
-    ys = ring[:, 1]
-    extreme = ys.max() if top else ys.min()
-    a_all, b_all = ring, np.roll(ring, -1, axis=0)
-    d_all = b_all - a_all
-    lengths = np.hypot(d_all[:, 0], d_all[:, 1])
-    # a CCW ring runs right to left along its upper chain, left to right along its lower one
-    on_side = (d_all[:, 0] < 0) if top else (d_all[:, 0] > 0)
-    tilts = np.arctan2(np.abs(d_all[:, 1]), np.abs(d_all[:, 0]))
-    ok = on_side & (tilts <= max_tilt) & (lengths * np.sin(tilts) <= max_drop) & (lengths > 1e-12)
-    if followable is not None:
-        ok &= followable
-    candidates = np.flatnonzero(ok)
-    if not len(candidates):
-        return None
-    k = int(candidates[np.argmax(lengths[candidates])])
-    if tilts[k] <= 1e-9:
-        return None  # the longest side edge is parallel to the sweeps: the straight line follows it
-    a, u = a_all[k], d_all[k] / lengths[k]
-    theta = math.atan2(u[1], u[0])
-    frame = rotate_points(ring, -theta)  # the edge runs along +x there; CCW: inside is +y
-    y_line = rotate_points(a[None, :], -theta)[0, 1] + width / 2.0
-    span = line_spans(frame, np.array([y_line]))[0]
-    if not np.isfinite(span).all() or span[1] - span[0] <= 1e-9:
-        return None
-    chord = rotate_points(np.array([[span[0], y_line], [span[1], y_line]]), theta)
-    chord = chord[np.argsort(chord[:, 0])]
-    level = extreme - width / 2.0 if top else extreme + width / 2.0
-    straight = line_spans(ring, np.array([level]))[0]
-    if np.isfinite(straight).all():
-        straight_length = straight[1] - straight[0]
-        if straight_length > float(np.hypot(*(chord[1] - chord[0]))) + width or lengths[k] < straight_length / 2:
-            return None
-    # one edge must make the side: following it where the side bends would open a wedge elsewhere
-    side = on_side if followable is None else on_side & followable
-    reach = np.abs(d_all[:, 0])  # how much of the sweeps' length each edge borders
-    if reach[k] < DOMINANT_SIDE * float((reach * side).sum()):
-        return None
-    return chord
-
-
-#: :func:`merge_flat_runs`: the largest turn (degrees) and bulge (swath widths) of a merged run
-FLAT_TURN_DEG = 3.0
-FLAT_BULGE = 0.1
-
-
-def merge_flat_runs(ring: np.ndarray, walls: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
-    """A convex ring (n, 2) with runs of nearly collinear edges (each turn at most
-    :data:`FLAT_TURN_DEG`, no vertex more than :data:`FLAT_BULGE` swaths outside the run's chord)
-    replaced by their chords, and which of the new edges are walls (a chord is a wall where any of
-    its edges is): the side an outer line may follow, within a tenth of a swath of the real one.
-    The merged ring lies inside the original (convexity)."""
-    n = len(ring)
-    if n < 4:
-        return ring, walls
-    d = np.roll(ring, -1, axis=0) - ring
-    heading = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.abs((heading - np.roll(heading, 1) + np.pi) % (2 * np.pi) - np.pi)  # at each vertex
-    flat = np.degrees(turn) <= FLAT_TURN_DEG
-    if flat.all() or not flat.any():
-        return ring, walls
-    start = int(np.flatnonzero(~flat)[0])  # walk from a vertex that stays
-    keep, wall_out = [start], []
-    run_wall = bool(walls[start])
-    for step in range(1, n + 1):
-        j = (start + step) % n
-        a = ring[keep[-1]]
-        # would dropping vertex j (joining keep[-1] to j + 1) bulge the run too much?
-        nxt = ring[(j + 1) % n]
-        chord = nxt - a
-        length = float(np.hypot(*chord))
-        inner = ring[[(keep[-1] + k) % n for k in range(1, (j - keep[-1]) % n + 1)]]
-        bulge = np.abs((inner[:, 0] - a[0]) * chord[1] - (inner[:, 1] - a[1]) * chord[0]) / max(length, 1e-12)
-        if j != start and flat[j] and bulge.max() <= FLAT_BULGE * width:
-            run_wall |= bool(walls[j])
-            continue
-        if j == start:
-            wall_out.append(run_wall)
-            break
-        wall_out.append(run_wall)
-        keep.append(j)
-        run_wall = bool(walls[j])
-    return ring[keep], np.array(wall_out, dtype=bool)
-
-
-def run_into_tails(ring: np.ndarray, line: np.ndarray, width: float) -> np.ndarray:
-    """A horizontal outer line (2, 2) of the sweep frame run on to the ring's extreme x at either
-    end where all of the ring beyond that end lies within the line's swath.
-
-    A cell tapering to a point (a sliver triangle, an acute corner) is thinner than half a swath
-    beyond where the outer line leaves it: that tail is swept only if the line runs on, outside
-    the cell, over it (into the neighbour or up to a wall, which trims it)."""
-    y = line[0, 1]
-    out = line.copy()
-    xs, ys = ring[:, 0], ring[:, 1]
-    a, b = ring, np.concatenate((ring[1:], ring[:1]))
-    for end, beyond, extreme in ((0, xs < line[0, 0], xs.min()), (1, xs > line[1, 0], xs.max())):
-        if not beyond.any():
-            continue
-        # the ring beyond x = x_end: its vertices there and where its edges cross that x
-        x_end = line[end, 0]
-        crosses = (a[:, 0] - x_end) * (b[:, 0] - x_end) < 0
-        t = (x_end - a[crosses, 0]) / (b[crosses, 0] - a[crosses, 0])
-        y_cross = a[crosses, 1] + t * (b[crosses, 1] - a[crosses, 1])
-        if np.all(np.abs(np.concatenate([ys[beyond], y_cross]) - y) <= width / 2.0 + 1e-9):
-            out[end, 0] = extreme
-    return out
-
-
-def clip_beyond_chord(lines: np.ndarray, chord: np.ndarray, top: bool, width: float) -> np.ndarray:
-    """Horizontal lines (n, 2, 2) of the sweep frame cut where they enter the swath of a tilted
-    outer ``chord`` (above it for ``top``): the chord sweeps that band along the side, the inner
-    lines end at its edge as they would at a wall. Lines wholly inside it come back NaN."""
-    (x0, y0), (x1, y1) = chord
-    slope = (y1 - y0) / (x1 - x0)
-    half = width / 2.0 * math.hypot(1.0, slope)  # half a swath, measured across the horizontal lines
-    out = lines.copy()
-    y = lines[:, 0, 1]
-    # keep y <= chord(x) - half (top) or y >= chord(x) + half (bottom): a bound on x per line
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_edge = x0 + ((y + half if top else y - half) - y0) / slope
-    keep_right = (slope > 0) == top  # the chord rises to the right above the line: keep the right part
-    lo = np.where(keep_right, np.maximum(lines[:, 0, 0], x_edge), lines[:, 0, 0])
-    hi = np.where(keep_right, lines[:, 1, 0], np.minimum(lines[:, 1, 0], x_edge))
-    gone = hi <= lo + 1e-9
-    out[:, 0, 0], out[:, 1, 0] = lo, hi
-    out[gone] = np.nan
-    return out
-
-
-def wall_edges(ring: np.ndarray, boundary) -> np.ndarray:
-    """Which edges of ``ring`` (n, 2) lie on ``boundary`` (an area's walls): (n,) bool."""
-    b = np.roll(ring, -1, axis=0)
-    probe = np.concatenate([ring, (ring + b) / 2.0, b])
-    scale = max(1.0, float(np.abs(ring).max()))
-    near = shapely.distance(boundary, shapely.points(probe)) <= 1e-7 * scale
-    return near.reshape(3, -1).all(axis=0)
-
-
-def convex_corners(area: Polygon, inset: float, width: float, min_turn_deg: float = 0.0) -> np.ndarray:
-    """(corner, deepest reachable point) pairs (m, 2, 2) of the area's convex corners (of its free
-    space, holes included): the point ``inset`` from both walls, on the bisector; corners whose
-    point lies more than three swaths deep (very acute ones), or where the wall turns by less than
-    ``min_turn_deg`` (a jagged wall's jitter), are left out."""
-    out = []
-    free_left = orient(area, 1.0)  # exterior CCW, holes CW: the free space left of every edge
-    for ring in [free_left.exterior, *free_left.interiors]:
-        pts = ring_coords(Polygon(ring))
-        if len(pts) < 3:
-            continue
-        prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
-        u = (pts - prev) / np.linalg.norm(pts - prev, axis=1, keepdims=True)
-        v = (nxt - pts) / np.linalg.norm(nxt - pts, axis=1, keepdims=True)
-        convex = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0] > 1e-9
-        bis = v - u  # points into the free space at a convex corner
-        bis /= np.maximum(np.linalg.norm(bis, axis=1, keepdims=True), 1e-12)
-        half_sin = np.sqrt(np.clip((1 - np.einsum("ij,ij->i", -u, v)) / 2, 1e-12, 1))  # sin(theta/2)
-        depth = inset / half_sin
-        keep = convex & (depth <= 3.0 * width)
-        if min_turn_deg > 0:
-            keep &= np.einsum("ij,ij->i", u, v) <= math.cos(math.radians(min_turn_deg))
-        q = pts + bis * depth[:, None]
-        out.append(np.stack([pts[keep], q[keep]], axis=1))
-    return np.concatenate(out) if out else np.zeros((0, 2, 2))
-
-
-def near_lines(region, lines: np.ndarray, reach: float = 0.0):
-    """``region`` clipped to the bounding box of ``lines`` (n, 2, 2) grown by ``reach`` plus a
-    margin: an overlay of the lines (extended by up to ``reach``) with it gives what one with the
-    whole region would (the box's sides lie away from every line), without the cost of the
-    region's every edge, per line (a 1000-vertex area: most of a cell's pattern time)."""
-    pts = lines.reshape(-1, 2)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    m = reach + 0.05 * float(np.max(hi - lo)) + 1e-6 * max(1.0, float(np.abs(pts).max()))
-    return shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
-
-
-def non_convex(cell: Polygon) -> bool:
-    """Is the cell truly non-convex (its hull larger by more than rounding: a convex decomposition's
-    cells can miss their hull by 1e-13 of its area)?"""
-    hull = cell.convex_hull.area
-    return hull - cell.area > 1e-9 * hull
-
-
-def y_extrema(ring: np.ndarray, angle: float, tol: float = 0.0) -> int:
-    """How many times the ring (n, 2) turns back across lines along ``angle`` by more than ``tol``
-    (its local extrema across them): 2 when every such line meets the polygon in one segment
-    (monotone; with ``tol``, up to jags of that depth)."""
-    c, s = math.cos(angle), math.sin(angle)
-    return reversals(ring[:, 1] * c - ring[:, 0] * s, tol)
-
-
-def monotone_direction(ring: np.ndarray, preferred: float, tol: float = 0.0, max_candidates: int = 16) -> float:
-    """A sweep direction for a non-convex cell (CCW ring (n, 2)) in which each sweep line meets
-    it in one segment: ``preferred`` (the hull's MSA direction) when the cell is monotone across
-    it, else the narrowest such direction among the cell's edge directions (longest total first:
-    a BCD cell's slices are edges of it); failing those, the same up to jags of ``tol``;
-    ``preferred`` when none is.
-
-    Lines clipped to a cell that is not monotone across them keep one piece each and lose the
-    rest; across a monotone cell they lose nothing, and the turns follow its two chains."""
-    candidates = edge_directions(ring, np.roll(np.arange(len(ring)), -1), max_candidates)
-    for t in sorted({0.0, tol}):
-        if y_extrema(ring, preferred, t) <= 2:
-            return preferred
-        best, best_span = None, math.inf
-        for a in candidates:
-            if y_extrema(ring, a, t) > 2:
-                continue
-            c, s = math.cos(a), math.sin(a)
-            span = float(np.ptp(ring[:, 1] * c - ring[:, 0] * s))
-            if span < best_span - 1e-12:
-                best, best_span = a, span
-        if best is not None:
-            return best
-    return preferred
-
-
-def _oriented(c: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """A piece's end points (2, 2) ordered along ``direction``."""
-    return c[::-1] if np.dot(c[1] - c[0], direction) < 0 else c
-
-
-def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
-    """Do two segments (2, 2) cross or touch?"""
-    return bool(shapely.intersects(LineString(s), LineString(t)))
-
-
-def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner) -> np.ndarray:
-    """For each spur ``spurs[i, e, side]``: how far back along line ``i`` from its end ``e`` the
-    path may leave it for a diagonal to the spur's tip when that end is joined by a turn to the
-    neighbour on the other side (``side`` 0: line ``i + 1``), instead of visiting the tip and
-    returning (0: no cut). A cut needs the spur tip, the line end and the turn's far end on one
-    straight line (the turn then passes the end: its swath sweeps the end's disc and, within
-    half a swath of the turn, the line's last piece on the turn's side); the piece's swath on the
-    spur's side must lie within half a swath of the diagonal, and the diagonal inside ``inner``.
-    Tried at 1/2, 3/8, 1/4 and 1/8 of a swath, every spur at once; shape (n, 2, 2)."""
-    n = len(lines)
-    depth = np.zeros((n, 2, 2))
-    if n < 2 or spurs is None:
-        return depth
-    h = width / 2.0
-    tol = 1e-9 * (1.0 + width)
-    i, e, side = np.argwhere(~np.isnan(spurs[:, :, :, 0])).T
-    j = np.where(side == 0, i + 1, i - 1)
-    ok = (j >= 0) & (j < n)
-    i, e, side, j = i[ok], e[ok], side[ok], j[ok]
-    p, s, t = lines[i, e], spurs[i, e, side], lines[j, e]
-    ln = np.hypot(*(lines[i, 1] - lines[i, 0]).T)
-    ds, dt = s - p, t - p
-    ls, lt = np.hypot(*ds.T), np.hypot(*dt.T)
-    ok = (ls >= 1e-9 * width) & (lt >= 1e-9 * width) & (ln >= 1e-9)
-    ok &= np.abs(ds[:, 0] * dt[:, 1] - ds[:, 1] * dt[:, 0]) <= 1e-6 * width * lt
-    ok &= np.einsum("ki,ki->k", ds, dt) < 0
-    i, e, side, j, p, s, t, ln = i[ok], e[ok], side[ok], j[ok], p[ok], s[ok], t[ok], ln[ok]
-    if not len(i):
-        return depth
-    u = (lines[i, 1 - e] - p) / ln[:, None]
-    nrm = np.column_stack([-u[:, 1], u[:, 0]])
-    nrm[np.einsum("ki,ki->k", nrm, t - p) < 0] *= -1.0
-    todo = np.ones(len(i), dtype=bool)
-    for f in (0.5, 0.375, 0.25, 0.125):
-        a = f * width
-        k = np.flatnonzero(todo & (a <= 0.45 * ln))
-        if not len(k):
-            continue
-        q = p[k] + a * u[k]
-        hn = h * nrm[k]
-        turn_side = np.stack([q, p[k], q + hn, p[k] + hn], axis=1)
-        spur_side = np.stack([q, p[k], q - hn, p[k] - hn], axis=1)
-        fits = ((point_segment_distance(turn_side, s[k, None], t[k, None]) <= h + tol).all(axis=1)
-                & (point_segment_distance(spur_side, q[:, None], s[k, None]) <= h + tol).all(axis=1))
-        k, q = k[fits], q[fits]
-        if not len(k):
-            continue
-        inside = shapely.covers(inner, shapely.linestrings(np.stack([q, s[k]], axis=1)))
-        k = k[inside]
-        depth[i[k], e[k], side[k]] = a
-        todo[k] = False
-    return depth
 
 
 class Boustrophedon(PatternPlanner):
@@ -1385,7 +879,7 @@ class Boustrophedon(PatternPlanner):
             if not parts:
                 continue
             d = lines[i, 1] - lines[i, 0]
-            ends = [_oriented(np.asarray(p.coords)[[0, -1]], d) for p in parts]
+            ends = [oriented(np.asarray(p.coords)[[0, -1]], d) for p in parts]
             if len(parts) > 1 and bridge is not None:
                 flat = np.vstack(ends)
                 t = (flat - lines[i, 0]) @ d

@@ -6,7 +6,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from covplan.metrics import coverage_figures
-from covplan_plugins.pattern import boustrophedon
+from covplan_plugins.pattern import lines
 from covplan_plugins.pattern.boustrophedon import (
     Boustrophedon,
     BoustrophedonParams,
@@ -30,7 +30,7 @@ def _cover() -> float:
 
 def test_a_side_bent_by_a_hair_is_followed_as_one_edge(monkeypatch):
     merged = _cover()
-    monkeypatch.setattr(boustrophedon, "FLAT_TURN_DEG", 0.0)  # no merging: the straight outer line
+    monkeypatch.setattr(lines, "FLAT_TURN_DEG", 0.0)  # no merging: the straight outer line
     straight = _cover()
     assert merged >= 0.995
     assert merged > straight + 0.001
