@@ -1,7 +1,7 @@
-"""Gap spurs: out-and-back detours from a finished route into the largest pieces its swath left
-unswept, cheapest per square metre first, until the route's coverage reaches a target.
+"""Gap spurs: out-and-back detours from a finished route into what its swath left unswept.
 
-A cell's pattern only knows its own cell: the wedges a wall nearly along the sweeps leaves
+The largest unswept pieces get one, cheapest per square metre first, until the route's coverage
+reaches a target. A cell's pattern only knows its own cell: the wedges a wall nearly along the sweeps leaves
 beside a line that passes it, or the strips between two cells' lines at a hole's side, belong to
 no pattern's turn. Measured on the whole route's swath, each such piece gets the straight spur
 (from the route's nearest point, or one near the piece, to a point of the piece kept half a swath

@@ -1,4 +1,4 @@
-"""Sweep lines of one cell: their offsets across it, their direction, and outer lines that follow a side.
+"""Sweep lines of one cell: offsets across it, direction, and outer lines that follow a side.
 
 Pure functions over rings in the sweep frame (lines horizontal) and shapely geometry.
 """
@@ -11,7 +11,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from covplan.geometry import edge_directions, reversals, ring_coords, rotate_points
+from covplan.geometry import edge_directions, msa_direction, reversals, ring_coords, rotate_points
 
 
 def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -294,3 +294,115 @@ def wall_edges(ring: np.ndarray, boundary) -> np.ndarray:
 def segments_cross(s: np.ndarray, t: np.ndarray) -> bool:
     """Do two segments (2, 2) cross or touch?"""
     return bool(shapely.intersects(LineString(s), LineString(t)))
+
+
+def sweep_angle(cell: Polygon, angle_deg: float | None, jag: float) -> float:
+    """A cell's sweep direction: ``angle_deg`` where given, else its MSA direction (paper Eq. 3),
+    which a non-convex cell keeps only where it is monotone across it up to jags of ``jag``
+    (:func:`monotone_direction`)."""
+    if angle_deg is not None:
+        return math.radians(angle_deg)
+    angle = msa_direction(cell)[1]
+    if not non_convex(cell):
+        return angle
+    return monotone_direction(ring_ccw(cell), angle, jag)
+
+
+def plain_lines(cell: Polygon, spacing: float, width: float, angle_deg: float | None, jag: float) -> np.ndarray:
+    """The plain pattern's lines (n, 2, 2) over the cell's hull: evenly spread, no side followed, no
+    area: what a decomposition's cost asks for every candidate cell (:func:`sweep_angle`'s
+    arithmetic with one hull less)."""
+    hull = cell.convex_hull
+    if angle_deg is not None:
+        angle = math.radians(angle_deg)
+    else:
+        angle = msa_direction(cell)[1]
+        if hull.area - cell.area > 1e-9 * hull.area:  # non_convex(cell)
+            angle = monotone_direction(ring_ccw(cell), angle, jag)
+    ring = rotate_points(ring_ccw(hull), -angle)
+    ys = sweep_offsets(ring[:, 1].min(), ring[:, 1].max(), spacing, width)
+    spans = line_spans(ring, ys)
+    ok = np.isfinite(spans).all(axis=1) & (np.abs(spans[:, 1] - spans[:, 0]) > 1e-9)
+    local = np.stack([np.column_stack((spans[ok, 0], ys[ok])), np.column_stack((spans[ok, 1], ys[ok]))], axis=1)
+    return rotate_points(local.reshape(-1, 2), angle).reshape(-1, 2, 2)
+
+
+def followed_sides(ring: np.ndarray, hull: np.ndarray, spacing: float, width: float, max_tilt: float,
+                   boundary=None, follow_shared: bool = True) -> dict[int, np.ndarray]:
+    """The outer lines that follow a side of the hull (``ring``: the hull ``hull`` in the sweep
+    frame), by side (0 bottom, 1 top): a wall side (of ``boundary``, when given) within
+    ``max_tilt`` of the sweeps (:func:`outer_side_line`), one bent by a hair taken as the straight
+    edge it nearly is (:func:`merge_flat_runs`), else, with ``follow_shared``, an edge shared with
+    another cell. Of two outer lines that would cross (a thin wedge), the flatter stays."""
+    sides: dict[int, np.ndarray] = {}
+    walls = None if boundary is None else wall_edges(hull, boundary)
+    for top in (False, True):
+        chord = outer_side_line(ring, top, width, max_tilt, followable=walls)
+        if chord is None and walls is not None:
+            # a side bent by a hair where a wall meets a shared edge (or at a facet) is
+            # followed as the one straight edge it nearly is
+            flat, flat_walls = merge_flat_runs(ring, walls, width)
+            if len(flat) < len(ring):
+                chord = outer_side_line(flat, top, width, max_tilt, followable=flat_walls)
+        if chord is None and walls is not None and follow_shared:
+            # a shared side that drops more than four spacings across the sweeps meets their
+            # ends, which run on past it, as the neighbour's do: nothing to follow there
+            chord = outer_side_line(ring, top, width, max_tilt, 4.0 * spacing, followable=~walls)
+        if chord is not None:
+            sides[int(top)] = chord
+    if len(sides) == 2 and segments_cross(sides[0], sides[1]):
+        # a thin wedge: tilting both outer lines would cross them; keep the flatter one
+        slope = {k: abs(math.atan2(*(c[1] - c[0])[::-1])) for k, c in sides.items()}
+        del sides[max(slope, key=slope.get)]
+    return sides
+
+
+def cell_lines(cell: Polygon, spacing: float, width: float, angle: float, max_tilt: float, boundary=None,
+               follow_shared: bool = True, pack: bool = True, slack: float = 0.0, margin: float = 0.0
+               ) -> tuple[np.ndarray, float]:
+    """(lines (n, 2, 2) in the world frame clipped to the cell's hull, the share of the cell's
+    width a line dropped under ``slack`` leaves unswept (:func:`sweep_offsets`)): the cell's
+    own lines along ``angle``.
+
+    Lines are parallel to the sweep direction except the outermost ones, which follow a side
+    edge within ``max_tilt`` of it (:func:`followed_sides`): the swath then touches that side
+    along its whole length instead of leaving a thin wedge the width of the side's slope. With
+    ``pack``, lines are packed from the longer outer line (:func:`packed_offsets`). ``margin``
+    moves the outermost lines that much further in (a robot wider than its swath: its centre
+    keeps its radius from the walls, so lines half a swath in would be trimmed away)."""
+    hull = ring_ccw(cell.convex_hull)
+    ring = rotate_points(hull, -angle)
+    lo, hi = ring[:, 1].min(), ring[:, 1].max()
+    if margin > 0:
+        lo, hi = (lo + margin, hi - margin) if hi - lo > 2 * margin else ((lo + hi) / 2,) * 2
+    sides: dict[int, np.ndarray] = {}
+    if hi - lo > width + 1e-12 and max_tilt > 0:
+        sides = followed_sides(ring, hull, spacing, width, max_tilt, boundary, follow_shared)
+    # a followed side fixes its outer line: the slack drops no line next to it
+    ys = sweep_offsets(lo, hi, spacing, width, 0.0 if sides else slack)
+    n_full = 1 if hi - lo <= width + 1e-12 else int(math.ceil((hi - lo - width) / spacing - 1e-9)) + 1
+    dropped = dropped_strip(hi - lo, spacing, width) / (hi - lo) if len(ys) < n_full else 0.0
+    if pack and not sides and len(ys) >= 3 and len(ys) == n_full:
+        ys = packed_offsets(ring, lo, hi, spacing, width)
+    if sides and len(ys) >= 2:
+        # the inner lines stay where they are unless a tilted outer line leaves more than a
+        # spacing to its neighbour somewhere; then they are spread again up to it
+        gap_lo = ys[1] - sides[0][:, 1].min() if 0 in sides else 0.0
+        gap_hi = sides[1][:, 1].max() - ys[-2] if 1 in sides else 0.0
+        if max(gap_lo, gap_hi) > spacing + 1e-9:
+            lo_eff = sides[0][:, 1].min() - width / 2.0 if 0 in sides else lo
+            hi_eff = sides[1][:, 1].max() + width / 2.0 if 1 in sides else hi
+            ys = sweep_offsets(lo_eff, hi_eff, spacing, width)
+    spans = line_spans(ring, ys)
+    local = np.stack([np.column_stack((spans[:, 0], ys)), np.column_stack((spans[:, 1], ys))], axis=1)
+    if len(ys) >= 2:
+        for top, chord in sides.items():
+            local[1:-1] = clip_beyond_chord(local[1:-1], chord, top, width)
+            local[-1 if top else 0] = chord
+    ok = np.isfinite(local).all(axis=(1, 2)) & (np.abs(local[:, 1, 0] - local[:, 0, 0]) > 1e-9)
+    if ok.any():
+        outer = [int(np.flatnonzero(ok)[0]), int(np.flatnonzero(ok)[-1])]
+        for k in sorted({i for i, top in zip(outer, (0, 1), strict=True) if top not in sides}):
+            local[k] = run_into_tails(ring, local[k], width)
+    world = rotate_points(local[ok].reshape(-1, 2), angle).reshape(-1, 2, 2)
+    return world, dropped

@@ -1,5 +1,4 @@
-"""Sweep lines that the free space cuts into pieces: chains of pieces swept back and forth, the
-chains joined in boustrophedon order, and the joins driven through the free space.
+"""Line pieces the free space cuts: chains swept in order, their joins driven round obstacles.
 
 A cell that is not monotone across its sweeps (a room with furniture, a corridor round a pillar)
 cuts a sweep line into several pieces. Keeping only the longest piece loses the rest; keeping
@@ -13,6 +12,8 @@ Pure functions over arrays and shapely geometry.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import shapely
@@ -241,3 +242,68 @@ def reroute_blocked(segments: list[Segment], check, regions: list, width: float)
         if s < len(p) - 1:
             out.append(Segment(seg.kind, p[s:], seg.cell))
     return out
+
+
+def ordered_chains(done: list[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
+                   ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """A cell's finished chains (lines, spurs or None, corner cuts or None; empty ones left out)
+    in boustrophedon order (:func:`order_chains`, each reversed where that brings its entry
+    nearer), with full spur and cut arrays and no corner cut at a chain's first and last ends:
+    the joins between chains are no turns to cut a corner along."""
+    full = []
+    for ln, sp, ct in done:
+        if len(ln):
+            n = len(ln)
+            full.append((ln, np.full((n, 2, 2, 2), np.nan) if sp is None else sp,
+                         np.zeros((n, 2, 2)) if ct is None else ct))
+    if not full:
+        return []
+    parts = []
+    for c, rev in order_chains([(ln[0], ln[-1], len(ln)) for ln, _, _ in full], first=0, last=len(full) - 1):
+        ln, sp, ct = reversed_chain(*full[c]) if rev else full[c]
+        ct = ct.copy()
+        ct[0, :, 0] = 0.0
+        ct[-1, :, 1] = 0.0
+        parts.append((ln, sp, ct))
+    return parts
+
+
+def join_detour(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], lines: np.ndarray, line_ids: np.ndarray,
+                clear, region, width: float) -> float | None:
+    """What the joins between ordered chains (``parts``) cost where one crosses an obstacle:
+    None where every join lies inside ``clear``; else the length of the ways round through
+    ``region`` (:func:`free_path`, the nearest window only: a join that needs a longer search
+    costs more than it saves), the mean of a join's two variants, or inf where a way is not found
+    or where the straight ways alone cost more than the pieces of ``lines`` (with their sweep
+    line ``line_ids``) sweep beyond each line's longest."""
+    # a join links the same ends of two lines (which, depends on the variant): both must be clear
+    a = np.stack([p[0][-1] for p in parts[:-1]])
+    b = np.stack([p[0][0] for p in parts[1:]])
+    joins = shapely.linestrings(np.concatenate([np.stack([a[:, 0], b[:, 0]], axis=1),
+                                                np.stack([a[:, 1], b[:, 1]], axis=1)]))
+    blocked = ~shapely.covers(clear, joins)
+    if not blocked.any():
+        return None
+    ends = shapely.get_coordinates(joins).reshape(-1, 2, 2)
+    cost = np.where(blocked, np.hypot(*(ends[:, 1] - ends[:, 0]).T), 0.0)
+    size = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+    longest = np.zeros(int(line_ids.max()) + 1)
+    np.maximum.at(longest, line_ids, size)
+    extra = float(size.sum() - longest.sum())  # what the pieces sweep beyond each line's longest
+    if cost.reshape(2, -1).mean(axis=0).sum() > extra:
+        return math.inf  # the straight ways alone cost more than the pieces could save
+    ways = [free_path(region, e[0], e[1], width, tries=1) for e in ends[blocked]]
+    if any(w is None for w in ways):
+        return math.inf
+    cost[blocked] = [float(np.hypot(*np.diff(w, axis=0).T).sum()) for w in ways]
+    return float(cost.reshape(2, -1).mean(axis=0).sum())
+
+
+def joined_chains(parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+                  ) -> tuple[list[np.ndarray], np.ndarray | None, np.ndarray | None]:
+    """Ordered chains as one cell pattern's (lines, spurs or None, corner cuts or None)."""
+    all_lines = np.concatenate([p[0] for p in parts])
+    spurs = np.concatenate([p[1] for p in parts])
+    cuts = np.concatenate([p[2] for p in parts])
+    return ([ln.copy() for ln in all_lines], spurs if np.isfinite(spurs).any() else None,
+            cuts if (cuts > 0).any() else None)

@@ -132,3 +132,177 @@ def convex_corners(area: Polygon, inset: float, width: float, min_turn_deg: floa
         q = pts + bis * depth[:, None]
         out.append(np.stack([pts[keep], q[keep]], axis=1))
     return np.concatenate(out) if out else np.zeros((0, 2, 2))
+
+
+def end_spurs(lines: np.ndarray, trimmed: np.ndarray, width: float, inner, slack: float,
+              fraction: float) -> np.ndarray:
+    """Spur tips (n, 2, 2, 2: line, end, side toward line i - 1 or i + 1, point; NaN: none) at the
+    trimmed (wall-side) ends of the lines.
+
+    The spur at end ``e`` of line ``i`` runs toward the same end of the neighbouring line, up to
+    ``fraction`` of the way: along the wall, whatever angle the lines meet it at, so the two
+    spurs of neighbouring lines sweep the strip the boustrophedon turn leaves out. With a
+    ``slack`` (a share of the area between the lines), the spurs are as short as
+    :func:`pooled_spur_fractions` finds leaves at most that share of the cell unswept: the last
+    tenths of a spur sweep hundredths of a swath squared. Spurs leaving ``inner`` (where the path
+    may run) are shortened by halves, then dropped.
+    """
+    n = len(lines)
+    spurs = np.full((n, 2, 2, 2), np.nan)
+    f = fraction
+    if f <= 0 or n < 2:
+        return spurs
+    where = np.array([(i, e, side, j) for i, e in np.argwhere(trimmed)
+                      for side, j in ((0, i - 1), (1, i + 1)) if 0 <= j < n], dtype=int).reshape(-1, 4)
+    if not len(where):
+        return spurs
+    base = lines[where[:, 0], where[:, 1]]
+    toward = lines[where[:, 3], where[:, 1]]
+    fracs = np.full(len(where), f)
+    if slack > 0:
+        d = toward - base
+        u = lines[where[:, 0], 1] - lines[where[:, 0], 0]
+        lengths = np.hypot(u[:, 0], u[:, 1])
+        u /= np.maximum(lengths, 1e-12)[:, None]
+        along = np.abs(d[:, 0] * u[:, 0] + d[:, 1] * u[:, 1])
+        across = np.abs(d[:, 0] * u[:, 1] - d[:, 1] * u[:, 0])
+        ln = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+        between = (ln[where[:, 0]] + ln[where[:, 3]]) / 2.0 * across  # area between the two lines
+        # a gap has a spur from both of its lines and a variant uses half the candidates: a
+        # candidate's share of what the cell leaves is a quarter of its gap's loss, and the area
+        # between two lines is counted by four candidates
+        fracs = np.minimum(f, pooled_spur_fractions(np.degrees(np.arctan2(along, across)),
+                                                    np.hypot(d[:, 0], d[:, 1]),
+                                                    across * width / 4.0,
+                                                    slack * between.sum() / 4.0))
+    todo = fracs > 0
+    for scale in (1.0, 0.5, 0.25):
+        if not todo.any():
+            break
+        tips = base + (scale * fracs)[:, None] * (toward - base)
+        segs = shapely.linestrings(np.stack([base[todo], tips[todo]], axis=1))
+        idx = np.flatnonzero(todo)[shapely.covers(inner, segs)]
+        i, e, side = where[idx, 0], where[idx, 1], where[idx, 2]
+        spurs[i, e, side] = tips[idx]
+        todo[idx] = False
+    return spurs
+
+
+def ghost_spurs(lines: np.ndarray, trimmed: np.ndarray, spurs: np.ndarray | None, ghosts: tuple[float, float],
+                angle: float, rings: list, loose, spacing: float, width: float, slack: float, fraction: float,
+                reach: float, walk_inside: bool = True) -> np.ndarray:
+    """Spurs from the wall ends of a cell's first and last lines toward the neighbour's nearest
+    grid line past a shared side (``ghosts``: its offsets, bottom and top, in the frame turned
+    by -angle): the strip along a wall between two cells' lines has no turn, and where the wall
+    meets the lines at a shallow angle it is long. Each runs along ``rings`` (the edge of the area
+    shrunk by the inset: :func:`walk_ring`), up to ``fraction`` of the offsets toward the
+    neighbour's and ``reach`` spacings along the ring, to the furthest point of that way it
+    reaches in a straight line inside ``loose`` (the area shrunk by a little less than the inset:
+    a straight spur along a ring bending round a hole's corner cuts the corner's arc). With
+    ``walk_inside``, the same walk sweeps the cell's own gaps where :func:`end_spurs` found no
+    straight spur. With a ``slack`` (a share of the area between the cell's lines and the
+    neighbours'), as far as :func:`pooled_spur_fractions` finds the gaps' share of the budget
+    allows (a wall square to the lines needs a quarter of the way, a shallow one half)."""
+    n = len(lines)
+    spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
+    f = fraction
+    if f <= 0:
+        return spurs
+    todo = []  # (line, end, side, offset of the line, of the neighbour's)
+    ys = rotate_points(lines.reshape(-1, 2), -angle)[:, 1].reshape(n, 2)  # each end's offset
+    for i, side, y in ((0, 0, ghosts[0]), (n - 1, 1, ghosts[1])):
+        if not math.isfinite(y):
+            continue
+        for e in (0, 1):
+            if trimmed[i, e] and not np.isfinite(spurs[i, e, side]).all():
+                todo.append((i, e, side, float(ys[i, e]), y))
+    if walk_inside:
+        # the cell's own gaps where :func:`end_spurs` found no straight spur (a jag of the wall
+        # in the way): the same walk toward the neighbouring line's end offset
+        for i, e in np.argwhere(trimmed):
+            for side, j in ((0, i - 1), (1, i + 1)):
+                if 0 <= j < n and not np.isfinite(spurs[i, e, side]).all():
+                    todo.append((int(i), int(e), side, float(ys[i, e]), float(ys[j, e])))
+    if not todo:
+        return spurs
+
+    def walk(i: int, e: int, side: int, y_line: float, y: float, frac: float) -> np.ndarray | None:
+        way = walk_ring(rings, lines[i, e], angle, 1.0 if side else -1.0, y_line + frac * (y - y_line),
+                        reach * spacing, 0.05 * spacing)
+        if way is None:
+            return None
+        fits = shapely.covers(loose, shapely.linestrings(
+            np.stack([np.broadcast_to(lines[i, e], way.shape), way], axis=1)))
+        return way[int(np.flatnonzero(fits)[-1])] if fits.any() else None
+
+    tips = [walk(*t, f) for t in todo]
+    if slack > 0 and any(tp is not None for tp in tips):
+        got = [k for k, tp in enumerate(tips) if tp is not None]
+        d = np.array([rotate_points((tips[k] - lines[todo[k][0], todo[k][1]])[None, :], -angle)[0] for k in got])
+        across = np.array([abs(todo[k][4] - todo[k][3]) for k in got])
+        length = np.hypot(*(lines[:, 1] - lines[:, 0]).T)
+        between = np.array([length[todo[k][0]] for k in got]) * across
+        fracs = pooled_spur_fractions(np.degrees(np.arctan2(np.abs(d[:, 0]), np.abs(d[:, 1]))),
+                                      2.0 * np.hypot(d[:, 0], d[:, 1]) * SPUR_FRACTIONS[-1] / f,
+                                      across * width / 4.0, slack * between.sum() / 4.0)
+        for k, fr in zip(got, fracs, strict=True):
+            if fr <= 0:
+                tips[k] = None
+            elif fr < f - 1e-12:
+                tips[k] = walk(*todo[k], fr)
+    for (i, e, side, _, _), tp in zip(todo, tips, strict=True):
+        if tp is not None:
+            spurs[i, e, side] = tp
+    return spurs
+
+
+def corner_spurs(cell: Polygon, lines: np.ndarray, spurs: np.ndarray | None, corners: np.ndarray, width: float,
+                 inner) -> np.ndarray | None:
+    """Spurs from the outermost lines' ends into the area's ``corners`` (:func:`convex_corners`)
+    near the cell that no line or spur comes near: where two walls meet, only a path into the
+    corner sweeps it.
+
+    The corner's deepest reachable point (half a swath from both walls) counts as reached
+    when the pattern passes within a quarter swath of it; otherwise the nearest free spur
+    slot on the outer side of the first or last line whose straight way there (inside ``inner``)
+    is clear gets it. Neighbouring cells may both reach for a corner they share: that overlap is
+    small. The distances and clear ways are tested for all corners at once (only which slots are
+    still free depends on the corners before)."""
+    if not len(corners):
+        return spurs
+    # a corner more than a swath outside the cell's bounding box is more than a swath from it
+    x0, y0, x1, y1 = cell.bounds
+    m = 1.01 * width
+    cx, cy = corners[:, 0, 0], corners[:, 0, 1]
+    cand = np.flatnonzero((cx >= x0 - m) & (cx <= x1 + m) & (cy >= y0 - m) & (cy <= y1 + m))
+    near = cand[shapely.distance(cell, shapely.points(corners[cand, 0])) <= width]
+    if not len(near):
+        return spurs
+    n = len(lines)
+    spurs = np.full((n, 2, 2, 2), np.nan) if spurs is None else spurs.copy()
+    segs = [ln for ln in lines] + [np.stack([lines[i, e], spurs[i, e, sd]])
+                                    for i, e, sd in np.argwhere(np.isfinite(spurs[..., 0]))]
+    path = shapely.multilinestrings([np.asarray(sg) for sg in segs])
+    qs = corners[near, 1]
+    qs = qs[shapely.distance(path, shapely.points(qs)) > width / 4.0]
+    if not len(qs):
+        return spurs
+    slots = np.array([(0, 0, 0), (0, 1, 0), (n - 1, 0, 1), (n - 1, 1, 1)])  # (line, end, side)
+    ends = lines[slots[:, 0], slots[:, 1]]
+    d = ends[None, :, :] - qs[:, None, :]
+    dist = np.hypot(d[..., 0], d[..., 1])  # (corners, slots)
+    reach = dist <= 3.0 * width
+    clear = np.zeros_like(reach)
+    k, j = np.nonzero(reach)
+    if len(k):
+        clear[k, j] = shapely.covers(inner, shapely.linestrings(np.stack([ends[j], qs[k]], axis=1)))
+    free = np.isnan(spurs[slots[:, 0], slots[:, 1], slots[:, 2]]).any(axis=1)
+    for k in np.flatnonzero(clear.any(axis=1)):  # the nearest free slot within reach, if clear
+        for j in np.argsort(dist[k], kind="stable"):
+            if not reach[k, j]:
+                break
+            if free[j] and clear[k, j]:
+                spurs[tuple(slots[j])] = qs[k]
+                free[j] = False
+                break
+    return spurs

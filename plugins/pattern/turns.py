@@ -1,4 +1,7 @@
-"""Turns between sweep lines: corner cuts that replace a spur's out-and-back by a diagonal."""
+"""Turns between sweep lines kept inside the free space, and corner cuts in place of spurs.
+
+A turn a wall stands across has its line ends pulled back; a spur pointing away from a turn along a
+straight wall is swept by a diagonal instead of out and back."""
 
 from __future__ import annotations
 
@@ -60,3 +63,48 @@ def corner_cut_depths(lines: np.ndarray, spurs: np.ndarray, width: float, inner)
         depth[i[k], e[k], side[k]] = a
         todo[k] = False
     return depth
+
+
+def safe_turns(lines: np.ndarray, spurs: np.ndarray | None, region, width: float, reach_back: bool = False
+               ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Line ends pulled back, a quarter swath at a time (for three swaths, then by 15 % of
+    what is left), where the
+    straight turn joining them to a neighbouring line's same end would leave ``region`` (the
+    area shrunk by a tenth of the inset): in a non-convex cell a wall between two lines' ends
+    (a notch, a step, a hole's corner) can stand across it. Either variant may join an end to
+    either neighbour, so both gaps at each end are checked. A line pulled back to nothing is
+    dropped; the spurs of a moved end are dropped, or with ``reach_back`` (the shared grid, where
+    no neighbour's lines sweep what the pulled line leaves) replaced by one back along the line to
+    where it ended (either side: whichever the variant leaves free)."""
+    lines = lines.copy()
+    start = lines.copy()
+    spurs = None if spurs is None else spurs.copy()
+    for rnd in range(60):
+        n = len(lines)
+        if n < 2:
+            break
+        gaps = np.array([(i, e) for i in range(n - 1) for e in (0, 1)], dtype=int)
+        segs = shapely.linestrings(np.stack([lines[gaps[:, 0], gaps[:, 1]],
+                                             lines[gaps[:, 0] + 1, gaps[:, 1]]], axis=1))
+        bad = gaps[~shapely.covers(region, segs)]
+        if not len(bad):
+            break
+        d = lines[:, 1] - lines[:, 0]
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.maximum(length, 1e-12)[:, None]
+        pull = np.zeros((n, 2))
+        for i, e in bad:
+            for j in (i, i + 1):
+                pull[j, e] = width / 4.0 if rnd < 12 else max(width / 4.0, 0.15 * length[j])
+        gone = pull.sum(axis=1) >= length - 1e-9
+        lines[:, 0] += pull[:, 0, None] * u
+        lines[:, 1] -= pull[:, 1, None] * u
+        if spurs is not None:
+            spurs[pull > 0] = np.nan
+            spurs = spurs[~gone]
+        lines, start = lines[~gone], start[~gone]
+    moved = np.hypot(*(lines - start).transpose(2, 0, 1)) > 1e-9
+    if reach_back and moved.any():
+        spurs = np.full((len(lines), 2, 2, 2), np.nan) if spurs is None else spurs
+        spurs[moved] = start[moved][:, None, :]
+    return lines, spurs

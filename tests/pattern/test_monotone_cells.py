@@ -12,6 +12,7 @@ from shapely.geometry import LineString, Polygon, box
 
 from covplan.geometry import reversals
 from covplan.metrics import coverage_figures
+from covplan_plugins.pattern import boustrophedon
 from covplan_plugins.pattern.boustrophedon import (
     Boustrophedon,
     monotone_direction,
@@ -71,7 +72,7 @@ def test_turns_across_a_notch_are_pulled_back_inside(k):
 def test_without_the_pull_back_a_turn_crosses_the_slot(monkeypatch):
     """The check above is not vacuous: with the ends left where the walls trim them, a turn of
     some variant leaves the room."""
-    monkeypatch.setattr(Boustrophedon, "_safe_turns", staticmethod(lambda lines, spurs, region, width, reach_back=False: (lines, spurs)))
+    monkeypatch.setattr(boustrophedon, "safe_turns", lambda lines, spurs, region, width, reach_back=False: (lines, spurs))
     pattern = Boustrophedon(Boustrophedon.Params(angle_deg=90.0)).pattern(SLOT, 0.5, 0.5, 0, SLOT)
     free = SLOT.buffer(1e-6)
     assert not all(free.covers(LineString(pattern.variant(k))) for k in range(4))

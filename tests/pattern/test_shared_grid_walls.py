@@ -21,6 +21,10 @@ from covplan_plugins.pattern.boustrophedon import (
     grid_offsets,
     walk_ring,
 )
+from covplan_plugins.pattern.clip import clip_lines
+from covplan_plugins.pattern.regions import AreaGeometry
+from covplan_plugins.pattern.spurs import end_spurs, ghost_spurs
+from covplan_plugins.pattern.turns import safe_turns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
 from decomp_shapes import random_area, width_for  # noqa: E402
@@ -95,9 +99,9 @@ def test_a_pulled_back_line_end_keeps_a_spur_to_where_it_ended():
     which no neighbour's line would sweep."""
     region = Polygon(shapely.box(0, 0, 10, 4).exterior.coords, [shapely.box(8.8, 1.3, 9.8, 1.7).exterior.coords])
     lines = np.array([[[0.5, 1.0], [9.5, 1.0]], [[0.5, 2.0], [9.5, 2.0]]])
-    plain, spurs = Boustrophedon._safe_turns(lines, None, region, 1.0)
+    plain, spurs = safe_turns(lines, None, region, 1.0)
     assert plain[:, 1, 0].max() < 8.8 and spurs is None
-    kept, spurs = Boustrophedon._safe_turns(lines, None, region, 1.0, reach_back=True)
+    kept, spurs = safe_turns(lines, None, region, 1.0, reach_back=True)
     assert np.allclose(kept, plain)
     assert np.allclose(spurs[:, 1], np.repeat(lines[:, 1][:, None, :], 2, axis=1))  # both sides
     assert np.isnan(spurs[:, 0]).all()  # the unmoved ends get none
@@ -117,14 +121,17 @@ def test_a_jag_between_two_line_ends_is_walked_round():
     """A bump of the wall between two lines' ends blocks the straight spur from one toward the
     other; on the shared grid a spur walks round it along the inset ring instead."""
     area = Polygon([(0, 0), (10, 0), (10, 1.3), (9.75, 1.5), (10, 1.7), (10, 3), (0, 3)])
-    pat = Boustrophedon(BoustrophedonParams(line_grid="shared"))
+    rules = Boustrophedon(BoustrophedonParams(line_grid="shared"))
+    geo = AreaGeometry(area)
     raw = np.array([[[0.0, 1.0], [10.0, 1.0]], [[0.0, 2.0], [10.0, 2.0]]])
-    lines, kept = pat._clip_lines(raw, area, 0.5, 0.0, True)
-    inner = pat._inner(area, 0.5 * (1 - pat.wall_tolerance), True)
+    inner = geo.inner(0.5 * (1 - rules.wall_tolerance), True)
+    lines, kept = clip_lines(raw, geo.inner(0.5, True), inner, geo.inner(0.0, True), rules.piece_min * 0.5)
     trimmed = np.linalg.norm(lines - raw[kept], axis=2) > 1e-7
-    straight = pat._spurs(lines, trimmed, 1.0, 1.0, inner, 0.0)
+    straight = end_spurs(lines, trimmed, 1.0, inner, 0.0, rules.spur_fraction)
     assert np.isnan(straight[:, 1]).all()  # at the right ends: the bump is in the way
-    spurs = pat._ghost_spurs(lines, trimmed, straight, (math.nan, math.nan), 0.0, inner, 0.5, 1.0, 1.0, area)
+    loose = geo.inner(0.5 * (1.0 - rules.ghost_spur_graze), True)
+    spurs = ghost_spurs(lines, trimmed, straight, (math.nan, math.nan), 0.0, geo.rings(inner), loose, 1.0, 1.0,
+                        0.0, min(rules.spur_fraction, rules.ghost_spur_fraction), rules.ghost_spur_reach)
     up, down = spurs[0, 1, 1], spurs[1, 1, 0]
     assert 1.0 < up[1] <= 1.5 and 1.5 <= down[1] < 2.0  # each toward the other line, at most halfway
     assert up[0] < lines[0, 1, 0] and down[0] < lines[1, 1, 0]  # round the bump, not through it
