@@ -243,6 +243,7 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
     best.notes = [f"decomposition auto chose {tried[k][0]} (" + ("the shortest plan meeting the coverage target"
                   if meeting else "none meets the coverage target: the one covering the most")
                   + f"); candidates: {figures}"] + best.notes
+    best.chosen = tried[k][0]
     best.metrics["auto_choice"] = float(k)
     best.metrics["auto_candidates"] = float(len(tried))
     best.metrics["planning_time_s"] = time.perf_counter() - t0 - best.metrics.get("metrics_time_s", 0.0)

@@ -246,6 +246,8 @@ class Plan:
     frame: PlanningFrame = IDENTITY
     #: the decomposition's cells that got no sweep line (left to their neighbours, or too narrow)
     unswept: list[Polygon] = field(default_factory=list)
+    #: the candidate a choosing decomposer (``auto``) kept, by its label; "" otherwise
+    chosen: str = ""
 
     @property
     def path(self) -> np.ndarray:

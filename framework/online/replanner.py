@@ -234,12 +234,16 @@ class Replanner:
             """A cell still worth a pattern: a fair part of it is not yet covered."""
             return cell.intersection(left).area > max(0.05 * cell.area, width * width)
 
+        decomposer = instantiate(self.mission, "decomposition", reg)
+        narrowed = getattr(decomposer, "narrowed", None)  # a choosing decomposer: what the plan chose
+        if callable(narrowed) and self.plan.chosen:
+            decomposer = narrowed(self.plan.chosen)
         try:
             sub = plan_area(
                 # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
                 # outline of a closed door leaves notches that split the room into slivers
                 reach.simplify(self.settings.safety_margin), nearest_inside(reach, here, inset=1e-3),
-                decomposer=instantiate(self.mission, "decomposition", reg),
+                decomposer=decomposer,
                 pattern=instantiate(self.mission, "pattern", reg),
                 stitcher=instantiate(self.mission, "stitching", reg),
                 transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]

@@ -93,6 +93,15 @@ class Auto(Decomposer):
             out.append((label, cls(cls.Params(**opts)), pattern_opts, own_stitcher(base, registry)))
         return out
 
+    def narrowed(self, chosen: str) -> Auto:
+        """This decomposer with only the candidate ``chosen`` (a plan's label, ``a=b`` for
+        candidates that gave the same cells): for re-plans, which must be quick and sweep what
+        is left of the same floor; the offline plan already compared the candidates."""
+        first = chosen.split("=")[0]
+        if first not in self.params.candidates:
+            return self
+        return type(self)(self.params.model_copy(update={"candidates": [first], "always_planned": 1}))
+
     def alternatives(self, area: Polygon, context: PlanContext | None) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """The candidates to plan: each decomposed first (with its own pattern options), and one
         that gives the same cells in the same order, with the same pattern options and stitcher,

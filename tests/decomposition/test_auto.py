@@ -62,3 +62,21 @@ def test_the_time_budget_never_skips_the_first_two_candidates(registry):
     note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
     assert re.search(r"msa_ear_clip[a-z_+=]*: path", note) and re.search(r"rooms[a-z_+=]*: path", note)
     assert "skipped: over the time budget" in note
+
+
+def test_the_plan_names_its_choice_and_a_narrowed_auto_plans_only_it(registry):
+    """A re-plan sweeps what is left of the same floor with the candidate the plan chose: the
+    plan names it, and ``narrowed`` gives an auto of that one candidate, which plans the same."""
+    from covplan_plugins.decomposition.auto import Auto
+
+    plan = covplan.plan(_mission("auto"), registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert plan.chosen and note.startswith(f"decomposition auto chose {plan.chosen} (")
+    one = Auto().narrowed(plan.chosen)
+    assert one.params.candidates == [plan.chosen.split("=")[0]]
+    again = covplan.plan(dict(_mission("auto"), decomposition={"plugin": "auto", "candidates": one.params.candidates}),
+                         registry)
+    assert again.metrics["auto_candidates"] == 1.0
+    assert again.metrics["path_length_m"] == plan.metrics["path_length_m"]
+    assert Auto().narrowed("not_a_candidate").params.candidates == Auto().params.candidates
+    assert covplan.plan(_mission("bcd"), registry).chosen == ""  # no choice made
