@@ -107,6 +107,39 @@ def plan_area(
         cells = [c for c in cells if keep_cell(c)]
         if not cells:
             raise NothingToCover("no cell is left to cover")
+    patterns, kept, unswept = _cell_patterns(cells, pattern, spacing, width, area, clearance)
+    one_pass: list[str] = []
+    if patterns and area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
+        patterns = []  # narrower than a swath everywhere: no sweep keeps its swath inside; one pass
+    if not patterns:
+        patterns, kept, unswept, one_pass = _one_pass(area, cells, clearance, width)
+    space = _route_space(area, patterns, kept, clearance, width, start if start_fixed else None,
+                         one_line=bool(one_pass))
+    patterns, kept, free = space.patterns, space.kept, space.free
+    transit.prepare(free, seed)
+    pre, entry = _entry_hop(area, free, start, transit, seed, space.separate)
+    visits = stitcher.stitch(patterns, entry, transit)
+    _check_visits(visits, len(patterns))
+    segments = pre + _route_segments(patterns, visits, entry, transit)
+    # what the route is to cover: a re-plan's kept cells, else the area
+    region = area if keep_cell is None else shapely.union_all(cells)
+    segments = pattern.touch_up(segments, area, width, clearance, region)
+    lineless = [unswept_note(unswept, area)] if unswept and not one_pass else []
+    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
+                notes=one_pass + lineless + space.notes, unswept=unswept + space.beyond)
+    planned = time.perf_counter()
+    plan.metrics = plan_metrics(plan, spacing, width) if score else {}
+    if score:
+        plan.notes += coverage_check(plan, width, clearance, free if space.separate else None)
+    # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
+    plan.metrics["planning_time_s"] = planned - t0
+    plan.metrics["metrics_time_s"] = time.perf_counter() - planned
+    return plan
+
+
+def _cell_patterns(cells: list[Polygon], pattern, spacing: float, width: float, area: Polygon,
+                   clearance: float) -> tuple[list[CellPattern], list[Polygon], list[Polygon]]:
+    """Each cell's sweep pattern; cells the pattern finds no line in come back apart, unswept."""
     patterns: list[CellPattern] = []
     kept: list[Polygon] = []
     unswept: list[Polygon] = []
@@ -117,57 +150,81 @@ def plan_area(
             kept.append(c)
         else:
             unswept.append(c)
-    one_pass: list[str] = []
-    if patterns and area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
-        patterns = []  # narrower than a swath everywhere: no sweep keeps its swath inside; one pass
-    if not patterns:
-        # an area about the swath's size (or cells all too narrow): one pass where the robot fits
-        single = single_pass(area, clearance, width)
-        if single is None:
-            raise PlanningError(too_small(area, clearance))
-        patterns, kept = [single], [area]
-        length = float(np.hypot(*(single.lines[0][1] - single.lines[0][0])))
-        one_pass = [f"no cell holds a sweep line (the area is about the swath's size or narrower): one pass "
-                    f"{'of ' + format(length, '.2f') + ' m' if length > 0 else 'at one point'} through the "
-                    "middle of where the robot fits"]
-        unswept = [c for c in cells if not c.equals(area)]
-    # transits keep half a swath from walls where they can (their swath then stays inside the
-    # area), and at least the robot's clearance
+    return patterns, kept, unswept
+
+
+def _one_pass(area: Polygon, cells: list[Polygon], clearance: float,
+              width: float) -> tuple[list[CellPattern], list[Polygon], list[Polygon], list[str]]:
+    """An area about the swath's size (or cells all too narrow): one pass where the robot fits, and
+    the note saying so; raises PlanningError where the robot fits nowhere."""
+    single = single_pass(area, clearance, width)
+    if single is None:
+        raise PlanningError(too_small(area, clearance))
+    length = float(np.hypot(*(single.lines[0][1] - single.lines[0][0])))
+    note = (f"no cell holds a sweep line (the area is about the swath's size or narrower): one pass "
+            f"{'of ' + format(length, '.2f') + ' m' if length > 0 else 'at one point'} through the "
+            "middle of where the robot fits")
+    return [single], [area], [c for c in cells if not c.equals(area)], [note]
+
+
+@dataclasses.dataclass
+class _RouteSpace:
+    """Where transits run (``free``), the patterns and cells the route keeps, the cells left beyond
+    passages narrower than the robot, and the notes on clearance shortfalls."""
+
+    free: Polygon
+    notes: list[str]
+    patterns: list[CellPattern]
+    kept: list[Polygon]
+    beyond: list[Polygon] = dataclasses.field(default_factory=list)
+    separate: bool = False
+
+
+def _route_space(area: Polygon, patterns: list[CellPattern], kept: list[Polygon], clearance: float,
+                 width: float, start: np.ndarray | None, one_line: bool = False) -> _RouteSpace:
+    """The transit space: half a swath from walls where it can be (the transits' swath then stays
+    inside the area), and at least the robot's clearance. Where a passage narrower than the robot
+    splits its space, the route keeps the piece it can reach (from ``start`` if given) rather than
+    run every transit along the walls through passages it cannot pass. A ``one_line`` route has no
+    transit between patterns to keep a clearance on."""
     free, notes = transit_space(area, patterns, max(clearance, 0.49 * width))
     if notes and clearance > 0:
         free, notes = transit_space(area, patterns, clearance)
-    if one_pass:
-        notes = []  # one line: no transit between patterns to keep a clearance on
-    separate = False
-    beyond: list[Polygon] = []  # cells beyond passages narrower than the robot
+    if one_line:
+        notes = []
+    space = _RouteSpace(free, notes, patterns, kept)
     if notes and clearance > 0:
-        # a passage narrower than the robot splits its space: sweep the piece it can reach,
-        # rather than run every transit along the walls through passages it cannot pass
-        piece, reach, left_out = robot_space(area, patterns, clearance, start if start_fixed else None)
+        piece, reach, left_out = robot_space(area, patterns, clearance, start)
         if piece is not None:
-            free, notes, separate = piece, left_out, True
-            patterns = [dataclasses.replace(patterns[i], index=k) for k, i in enumerate(reach)]
-            beyond = [kept[i] for i in sorted(set(range(len(kept))) - set(reach))]
-            kept = [kept[i] for i in reach]
-    transit.prepare(free, seed)
-    entry = start
-    pre: list[Segment] = []
-    if not free.covers(Point(start)):
-        # a start outside the free space: straight to its nearest point, nudged inside (on a
-        # hole's side too: a start on an obstacle); from a start in the area beside the robot's
-        # piece (a pocket) through the area itself where the straight hop would leave it
-        inside = nearest_inside(free, start)
-        hop = np.array([start, inside], dtype=float)
-        if (separate and area.covers(Point(start))
-                and not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop))):
-            first = type(transit)(transit.params)
-            first.prepare(area, seed)
-            hop = first.link(hop[0], hop[1])
-        pre.append(Segment("transit", hop))
-        entry = inside
-    visits = stitcher.stitch(patterns, entry, transit)
-    _check_visits(visits, len(patterns))
-    segments = list(pre)
+            space.free, space.notes, space.separate = piece, left_out, True
+            space.patterns = [dataclasses.replace(patterns[i], index=k) for k, i in enumerate(reach)]
+            space.beyond = [kept[i] for i in sorted(set(range(len(kept))) - set(reach))]
+            space.kept = [kept[i] for i in reach]
+    return space
+
+
+def _entry_hop(area: Polygon, free: Polygon, start: np.ndarray, transit: TransitPlanner, seed: int,
+               separate: bool) -> tuple[list[Segment], np.ndarray]:
+    """The transit from a start outside the free space to where the route enters it (none from a
+    start inside): straight to its nearest point, nudged inside (on a hole's side too: a start on
+    an obstacle); from a start in the area beside the robot's piece (a pocket) through the area
+    itself where the straight hop would leave it."""
+    if free.covers(Point(start)):
+        return [], start
+    inside = nearest_inside(free, start)
+    hop = np.array([start, inside], dtype=float)
+    if (separate and area.covers(Point(start))
+            and not area.buffer(1e-9 * max(1.0, *map(abs, area.bounds))).covers(shapely.linestrings(hop))):
+        first = type(transit)(transit.params)
+        first.prepare(area, seed)
+        hop = first.link(hop[0], hop[1])
+    return [Segment("transit", hop)], inside
+
+
+def _route_segments(patterns: list[CellPattern], visits: list[Visit], entry: np.ndarray,
+                    transit: TransitPlanner) -> list[Segment]:
+    """The route from ``entry``: each visit's pattern in its variant, transits linking them."""
+    segments: list[Segment] = []
     current = entry
     for v in visits:
         pat = patterns[v.cell]
@@ -177,20 +234,7 @@ def plan_area(
         for kind, pts in pat.variant_segments(v.variant):
             segments.append(Segment(kind, pts, v.cell))
         current = pat.endpoints(v.variant)[1]
-    # what the route is to cover: a re-plan's kept cells, else the area
-    region = area if keep_cell is None else shapely.union_all(cells)
-    segments = pattern.touch_up(segments, area, width, clearance, region)
-    lineless = [unswept_note(unswept, area)] if unswept and not one_pass else []
-    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
-                notes=one_pass + lineless + notes, unswept=unswept + beyond)
-    planned = time.perf_counter()
-    plan.metrics = plan_metrics(plan, spacing, width) if score else {}
-    if score:
-        plan.notes += coverage_check(plan, width, clearance, free if separate else None)
-    # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
-    plan.metrics["planning_time_s"] = planned - t0
-    plan.metrics["metrics_time_s"] = time.perf_counter() - planned
-    return plan
+    return segments
 
 
 def unswept_note(cells: list[Polygon], area: Polygon) -> str:
