@@ -338,13 +338,14 @@ def greedy_merge(
     ``cells`` are CCW cycles of point ids; the result keeps the creation order (a merged cell takes
     the place of the earlier of its two parts).
     """
-    alive: dict[int, list[int]] = dict(enumerate(cells))
-    cst: dict[int, float] = {}
-    rank: dict[int, int] = {i: i for i in alive}
-    owner: dict[tuple[int, int], int] = {}
-    for i, c in alive.items():
-        for k in range(len(c)):
-            owner[(c[k], c[(k + 1) % len(c)])] = i
+    return _Merger(cells, cost, slack, _joiner(pts, max_concavity, accept)).run()
+
+
+def _joiner(pts: np.ndarray, max_concavity: float,
+            accept: Callable[[list[int], list[int], list[int]], bool] | None
+            ) -> Callable[[list[int], list[int], int, int], list[int] | None]:
+    """The merge test of :func:`greedy_merge`: the glued cycle of two cells sharing edge (u, v), or
+    None where they may not merge (``accept``, else convexity, else near-convexity)."""
 
     def joined(a: list[int], b: list[int], u: int, v: int) -> list[int] | None:
         if accept is not None:
@@ -358,55 +359,80 @@ def greedy_merge(
             return None
         return m
 
-    def l_of(i: int) -> float:
-        if i not in cst:
-            cst[i] = cost(alive[i])
-        return cst[i]
+    return joined
 
-    heap: list[tuple[float, int, int, int]] = []
-    seen: set[tuple[int, int]] = set()
 
-    def consider(i: int) -> None:
-        c = alive[i]
+class _Merger:
+    """The state of one greedy merge: live cells by id (a merge makes a new id), their costs, their
+    creation ranks, the owner of each directed edge and a heap of candidate merges, best first."""
+
+    def __init__(self, cells: list[list[int]], cost: Callable[[list[int]], float], slack: float,
+                 joined: Callable[[list[int], list[int], int, int], list[int] | None]) -> None:
+        self.cost, self.slack, self.joined = cost, slack, joined
+        self.alive: dict[int, list[int]] = dict(enumerate(cells))
+        self.cst: dict[int, float] = {}
+        self.rank: dict[int, int] = {i: i for i in self.alive}
+        self.owner: dict[tuple[int, int], int] = {}
+        for i, c in self.alive.items():
+            self._own(i, c)
+        self.heap: list[tuple[float, int, int, int]] = []
+        self.seen: set[tuple[int, int]] = set()
+        self.new = len(cells)
+
+    def _own(self, i: int, c: list[int]) -> None:
+        for k in range(len(c)):
+            self.owner[(c[k], c[(k + 1) % len(c)])] = i
+
+    def _cost_of(self, i: int) -> float:
+        if i not in self.cst:
+            self.cst[i] = self.cost(self.alive[i])
+        return self.cst[i]
+
+    def consider(self, i: int) -> None:
+        """Push every merge of cell ``i`` with a neighbour that does not lengthen the coverage."""
+        c = self.alive[i]
         for k in range(len(c)):
             u, v = c[k], c[(k + 1) % len(c)]
-            j = owner.get((v, u))
-            if j is None or j == i or (min(i, j), max(i, j)) in seen:
+            j = self.owner.get((v, u))
+            if j is None or j == i or (min(i, j), max(i, j)) in self.seen:
                 continue
-            seen.add((min(i, j), max(i, j)))
-            m = joined(c, alive[j], u, v)
+            self.seen.add((min(i, j), max(i, j)))
+            m = self.joined(c, self.alive[j], u, v)
             if m is None:
                 continue
-            li, lj = l_of(i), l_of(j)
-            saving = li + lj - cost(m)
-            if saving >= -(slack + 1e-9 * (li + lj) + 1e-12):
-                heapq.heappush(heap, (-saving, i, j, u))
+            li, lj = self._cost_of(i), self._cost_of(j)
+            saving = li + lj - self.cost(m)
+            if saving >= -(self.slack + 1e-9 * (li + lj) + 1e-12):
+                heapq.heappush(self.heap, (-saving, i, j, u))
 
-    for i in list(alive):
-        consider(i)
-    new = len(cells)
-    while heap:
-        _, i, j, u = heapq.heappop(heap)
-        if i not in alive or j not in alive:
-            continue
-        a, b = alive[i], alive[j]
+    def merge(self, i: int, j: int, u: int) -> None:
+        """Replace cells ``i`` and ``j`` (sharing the edge from ``u``) by their union, a new id."""
+        a, b = self.alive[i], self.alive[j]
         v = a[(a.index(u) + 1) % len(a)]
-        m = joined(a, b, u, v)
+        m = self.joined(a, b, u, v)
         if m is None:  # pragma: no cover - cells only change by merging, which makes new ids
-            continue
+            return
         for c in (a, b):
             for k in range(len(c)):
-                owner.pop((c[k], c[(k + 1) % len(c)]), None)
-        rank[new] = min(rank[i], rank[j])
+                self.owner.pop((c[k], c[(k + 1) % len(c)]), None)
+        new = self.new
+        self.rank[new] = min(self.rank[i], self.rank[j])
         for old in (i, j):
-            del alive[old]
-            cst.pop(old, None)
-        alive[new] = m
-        for k in range(len(m)):
-            owner[(m[k], m[(k + 1) % len(m)])] = new
-        consider(new)
-        new += 1
-    return [alive[i] for i in sorted(alive, key=lambda i: rank[i])]
+            del self.alive[old]
+            self.cst.pop(old, None)
+        self.alive[new] = m
+        self._own(new, m)
+        self.consider(new)
+        self.new += 1
+
+    def run(self) -> list[list[int]]:
+        for i in list(self.alive):
+            self.consider(i)
+        while self.heap:
+            _, i, j, u = heapq.heappop(self.heap)
+            if i in self.alive and j in self.alive:
+                self.merge(i, j, u)
+        return [self.alive[i] for i in sorted(self.alive, key=lambda i: self.rank[i])]
 
 
 def order_cells(cells: list[list[int]], pts: np.ndarray, start: np.ndarray) -> list[list[int]]:
