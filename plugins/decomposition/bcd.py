@@ -199,33 +199,53 @@ def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False,
     the left of every edge), slices vertical. Returns (points, cells as CCW cycles of point ids):
     the first n points are ``p``, the rest slice points. ``convex`` also slices at every reflex
     middle vertex, ``reflex_cut_deg`` > 0 at those where the boundary turns by more than that."""
-    cut_cos = math.cos(math.radians(reflex_cut_deg)) if reflex_cut_deg > 0 else math.inf
     n = len(p)
-    X = p[:, 0].tolist()
-    Y = p[:, 1].tolist()
-    order = np.lexsort((np.arange(n), p[:, 1], p[:, 0]))
-    rank = np.empty(n, dtype=np.int64)
-    rank[order] = np.arange(n)
-    rank_l = rank.tolist()
-    prv_l, nxt_l = prv.tolist(), nxt.tolist()
-    eps = 1e-12 * float(np.ptp(p[:, 0]) + np.ptp(p[:, 1]))  # slice points this close to an end are it
-    extra: list[tuple[float, float]] = []
-    active: list[_Open] = []
-    owner: dict[int, tuple[_Open, bool]] = {}  # edge id -> (cell, is floor)
-    closed: list[list[int]] = []
+    closed = _Sweep(p, prv, nxt, convex, reflex_cut_deg).run()
+    pts = np.vstack([p, np.asarray(closed.extra, dtype=float).reshape(-1, 2)])
+    scale = float(np.ptp(p[:, 0]) + np.ptp(p[:, 1])) ** 2 if n else 1.0
+    return pts, finish_cells(closed.cells, pts, 1e-15 * scale)
 
-    def ends(e: int) -> tuple[int, int]:
-        f = nxt_l[e]
-        return (e, f) if rank_l[e] < rank_l[f] else (f, e)
 
-    def side(e: int, v: int) -> float:
+class _Sweep:
+    """One left-to-right sweep of :func:`sweep`: the open cells bottom to top (``active``), the
+    cell and side owning each boundary edge, the slice points made so far and the closed cells.
+    Each vertex is an event: IN or split (both edges go right), OUT or merge (both go left), or a
+    middle vertex (one each way), which continues a floor or ceiling or, where reflex, slices."""
+
+    def __init__(self, p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool,
+                 reflex_cut_deg: float) -> None:
+        self.cut_cos = math.cos(math.radians(reflex_cut_deg)) if reflex_cut_deg > 0 else math.inf
+        self.convex = convex
+        self.n = n = len(p)
+        self.X = p[:, 0].tolist()
+        self.Y = p[:, 1].tolist()
+        self.order = np.lexsort((np.arange(n), p[:, 1], p[:, 0]))
+        rank = np.empty(n, dtype=np.int64)
+        rank[self.order] = np.arange(n)
+        self.rank = rank.tolist()
+        self.prv, self.nxt = prv.tolist(), nxt.tolist()
+        self.eps = 1e-12 * float(np.ptp(p[:, 0]) + np.ptp(p[:, 1]))  # slice points this close to an end are it
+        self.extra: list[tuple[float, float]] = []
+        self.active: list[_Open] = []
+        self.owner: dict[int, tuple[_Open, bool]] = {}  # edge id -> (cell, is floor)
+        self.cells: list[list[int]] = []
+
+    # ----- geometry of the edges ------------------------------------------------------------
+
+    def ends(self, e: int) -> tuple[int, int]:
+        f = self.nxt[e]
+        return (e, f) if self.rank[e] < self.rank[f] else (f, e)
+
+    def side(self, e: int, v: int) -> float:
         """> 0 when vertex v is above edge e (left to right)."""
-        a, b = ends(e)
+        X, Y = self.X, self.Y
+        a, b = self.ends(e)
         return (X[b] - X[a]) * (Y[v] - Y[a]) - (Y[b] - Y[a]) * (X[v] - X[a])
 
-    def slice_point(e: int, v: int) -> int:
+    def slice_point(self, e: int, v: int) -> int:
         """The point of edge e on the slice through vertex v (an end's id where they coincide)."""
-        a, b = ends(e)
+        X, Y, eps = self.X, self.Y, self.eps
+        a, b = self.ends(e)
         x = X[v]
         if abs(x - X[a]) <= eps and (X[a] != X[b] or Y[a] == Y[v]):
             return a
@@ -236,99 +256,120 @@ def sweep(p: np.ndarray, prv: np.ndarray, nxt: np.ndarray, convex: bool = False,
         else:
             t = (x - X[a]) / (X[b] - X[a])
             y = Y[a] + t * (Y[b] - Y[a])
-        extra.append((x, y))
-        return n + len(extra) - 1
+        self.extra.append((x, y))
+        return self.n + len(self.extra) - 1
 
-    def own(c: _Open) -> None:
-        owner[c.floor] = (c, True)
-        owner[c.ceil] = (c, False)
+    # ----- the open cells ---------------------------------------------------------------------
 
-    def count_below(v: int, strict: bool) -> int:
+    def own(self, c: _Open) -> None:
+        self.owner[c.floor] = (c, True)
+        self.owner[c.ceil] = (c, False)
+
+    def count_below(self, v: int, strict: bool) -> int:
+        active = self.active
         lo, hi = 0, len(active)
         while lo < hi:
             mid = (lo + hi) // 2
-            s = side(active[mid].ceil, v)
+            s = self.side(active[mid].ceil, v)
             if s > 0 or (not strict and s == 0):
                 lo = mid + 1
             else:
                 hi = mid
         return lo
 
-    def close(c: _Open, right: list[int]) -> None:
-        closed.append(c.fpts + right + c.cpts[::-1])
+    def close(self, c: _Open, right: list[int]) -> None:
+        self.cells.append(c.fpts + right + c.cpts[::-1])
 
-    for v in order.tolist():
-        a, b = prv_l[v], nxt_l[v]
-        a_left = rank_l[a] < rank_l[v]
-        b_left = rank_l[b] < rank_l[v]
-        turn = (X[b] - X[v]) * (Y[a] - Y[v]) - (Y[b] - Y[v]) * (X[a] - X[v])  # > 0: convex
-        if not a_left and not b_left:
-            if turn > 0:  # IN: floor = edge to next, ceiling = edge to previous
-                c = _Open(v, a, [v], [v])
-                active.insert(count_below(v, strict=False), c)
-                own(c)
-            else:  # split
-                k = count_below(v, strict=True)
-                if k >= len(active):
-                    raise SweepError(f"split vertex {v} lies in no open cell")
-                c = active[k]
-                f, t = slice_point(c.floor, v), slice_point(c.ceil, v)
-                close(c, [f, v, t])
-                lower = _Open(c.floor, a, [f], [v])
-                upper = _Open(v, c.ceil, [v], [t])
-                active[k : k + 1] = [lower, upper]
-                own(lower)
-                own(upper)
-        elif a_left and b_left:
-            ca, fa = owner.pop(a)
-            cb, fb = owner.pop(v)
-            if ca is cb:  # OUT
-                close(ca, [v])
-                active.remove(ca)
-            else:  # merge: the cell whose ceiling ends here is below
-                if fa == fb:
-                    raise SweepError(f"merge vertex {v} joins two floors or two ceilings")
-                lower, upper = (cb, ca) if fa else (ca, cb)
-                k = active.index(lower)
-                if k + 1 >= len(active) or active[k + 1] is not upper:
-                    raise SweepError(f"merge vertex {v} joins cells that are not neighbours")
-                f, t = slice_point(lower.floor, v), slice_point(upper.ceil, v)
-                close(lower, [f, v])
-                close(upper, [v, t])
-                owner.pop(lower.floor, None)
-                owner.pop(upper.ceil, None)
-                c = _Open(lower.floor, upper.ceil, [f], [v, t])
-                active[k : k + 2] = [c]
-                own(c)
-        else:  # middle
-            e_in, e_out = (a, v) if a_left else (v, a)
-            c, is_floor = owner.pop(e_in)
-            if turn < 0 and (convex or (cut_cos < math.inf and _turns_more(X, Y, a, v, b, cut_cos))):
-                # reflex middle vertex: slice here too
-                k = active.index(c)
-                if is_floor:
-                    t = slice_point(c.ceil, v)
-                    close(c, [v, t])
-                    new = _Open(e_out, c.ceil, [v], [t])
-                else:
-                    f = slice_point(c.floor, v)
-                    close(c, [f, v])
-                    new = _Open(c.floor, e_out, [f], [v])
-                active[k] = new
-                own(new)
-            elif is_floor:
-                c.floor = e_out
-                c.fpts.append(v)
-                owner[e_out] = (c, True)
+    # ----- events -------------------------------------------------------------------------------
+
+    def run(self) -> _Sweep:
+        X, Y = self.X, self.Y
+        for v in self.order.tolist():
+            a, b = self.prv[v], self.nxt[v]
+            a_left = self.rank[a] < self.rank[v]
+            b_left = self.rank[b] < self.rank[v]
+            turn = (X[b] - X[v]) * (Y[a] - Y[v]) - (Y[b] - Y[v]) * (X[a] - X[v])  # > 0: convex
+            if not a_left and not b_left:
+                self.opening(v, a, turn)
+            elif a_left and b_left:
+                self.closing(v, a)
             else:
-                c.ceil = e_out
-                c.cpts.append(v)
-                owner[e_out] = (c, False)
-    if active:
-        raise SweepError(f"{len(active)} cells still open after the last event")
-    pts = np.vstack([p, np.asarray(extra, dtype=float).reshape(-1, 2)])
-    scale = float(np.ptp(p[:, 0]) + np.ptp(p[:, 1])) ** 2 if n else 1.0
-    return pts, finish_cells(closed, pts, 1e-15 * scale)
+                self.middle(v, a, b, a_left, turn)
+        if self.active:
+            raise SweepError(f"{len(self.active)} cells still open after the last event")
+        return self
+
+    def opening(self, v: int, a: int, turn: float) -> None:
+        """Both edges go right: a new cell (IN), or a split of the cell the vertex lies in."""
+        active = self.active
+        if turn > 0:  # IN: floor = edge to next, ceiling = edge to previous
+            c = _Open(v, a, [v], [v])
+            active.insert(self.count_below(v, strict=False), c)
+            self.own(c)
+            return
+        k = self.count_below(v, strict=True)
+        if k >= len(active):
+            raise SweepError(f"split vertex {v} lies in no open cell")
+        c = active[k]
+        f, t = self.slice_point(c.floor, v), self.slice_point(c.ceil, v)
+        self.close(c, [f, v, t])
+        lower = _Open(c.floor, a, [f], [v])
+        upper = _Open(v, c.ceil, [v], [t])
+        active[k : k + 1] = [lower, upper]
+        self.own(lower)
+        self.own(upper)
+
+    def closing(self, v: int, a: int) -> None:
+        """Both edges go left: the end of a cell (OUT), or the merge of the two cells they bound."""
+        active, owner = self.active, self.owner
+        ca, fa = owner.pop(a)
+        cb, fb = owner.pop(v)
+        if ca is cb:  # OUT
+            self.close(ca, [v])
+            active.remove(ca)
+            return
+        # merge: the cell whose ceiling ends here is below
+        if fa == fb:
+            raise SweepError(f"merge vertex {v} joins two floors or two ceilings")
+        lower, upper = (cb, ca) if fa else (ca, cb)
+        k = active.index(lower)
+        if k + 1 >= len(active) or active[k + 1] is not upper:
+            raise SweepError(f"merge vertex {v} joins cells that are not neighbours")
+        f, t = self.slice_point(lower.floor, v), self.slice_point(upper.ceil, v)
+        self.close(lower, [f, v])
+        self.close(upper, [v, t])
+        owner.pop(lower.floor, None)
+        owner.pop(upper.ceil, None)
+        c = _Open(lower.floor, upper.ceil, [f], [v, t])
+        active[k : k + 2] = [c]
+        self.own(c)
+
+    def middle(self, v: int, a: int, b: int, a_left: bool, turn: float) -> None:
+        """One edge each way: the floor or ceiling goes on, or (a reflex vertex to cut at) a slice."""
+        e_in, e_out = (a, v) if a_left else (v, a)
+        c, is_floor = self.owner.pop(e_in)
+        cut_cos = self.cut_cos
+        if turn < 0 and (self.convex or (cut_cos < math.inf and _turns_more(self.X, self.Y, a, v, b, cut_cos))):
+            # reflex middle vertex: slice here too
+            k = self.active.index(c)
+            if is_floor:
+                t = self.slice_point(c.ceil, v)
+                self.close(c, [v, t])
+                new = _Open(e_out, c.ceil, [v], [t])
+            else:
+                f = self.slice_point(c.floor, v)
+                self.close(c, [f, v])
+                new = _Open(c.floor, e_out, [f], [v])
+            self.active[k] = new
+            self.own(new)
+        elif is_floor:
+            c.floor = e_out
+            c.fpts.append(v)
+            self.owner[e_out] = (c, True)
+        else:
+            c.ceil = e_out
+            c.cpts.append(v)
+            self.owner[e_out] = (c, False)
 
 
 def _turns_more(X: list[float], Y: list[float], a: int, v: int, b: int, cut_cos: float) -> bool:
