@@ -139,11 +139,7 @@ class Create2Robot(Robot):
             if self._fault is None:
                 with self._lock:
                     mode = self._mode()
-                got = "no sensor stream" if mode is None else f"it reports mode {oi.MODE_NAMES.get(mode, mode)}"
-                self._fault = (
-                    f"the Create 2 on {p.port} did not enter {p.mode.capitalize()} mode within "
-                    f"{p.connect_timeout:.1f} s ({got}); is it switched on and awake?"
-                )
+                self._fault = _no_mode_message(p, mode)
         if self._fault is not None:
             msg = self._fault
             self.close()
@@ -241,9 +237,7 @@ class Create2Robot(Robot):
         return m - 1 if self.params.mode_report_workaround else m
 
     def _on_frame(self, values: dict[int, int], now: float) -> None:
-        bits = values[7]
-        bump = (bool(bits & oi.BUMP_LEFT), bool(bits & oi.BUMP_RIGHT))
-        drop = bool(bits & (oi.WHEELDROP_LEFT | oi.WHEELDROP_RIGHT))
+        bump, drop = _bumps_and_drop(values[7])
         if (any(bump) and not any(self._bump)) or (drop and not self._wheel_drop):
             self._try_send(oi.cmd_drive_direct(0, 0))  # stop first, account after
             self.last_command = (0, 0)
@@ -345,18 +339,39 @@ class Create2Robot(Robot):
         with self._lock:
             v = dict(self._values)
             bump, drop = self._bump, self._wheel_drop
-        charge, cap = v.get(25), v.get(26)
-        ratio = (charge / cap) if charge is not None and cap else None
-        return Health(
-            battery_ratio=ratio,
-            voltage_v=v[22] * 1e-3 if 22 in v else None,
-            current_a=v[23] * 1e-3 if 23 in v else None,
-            bumper_left=bump[0],
-            bumper_right=bump[1],
-            wheel_drop=drop,
-            faults=(self._fault,) if self._fault else (),
-        )
+        return _health(v, bump, drop, self._fault)
 
     @property
     def corrupt_frames(self) -> int:
         return self.parser.corrupt
+
+
+def _no_mode_message(p: Create2Params, mode: int | None) -> str:
+    """The fault of a robot that did not report the requested mode within the connect timeout."""
+    got = "no sensor stream" if mode is None else f"it reports mode {oi.MODE_NAMES.get(mode, mode)}"
+    return (
+        f"the Create 2 on {p.port} did not enter {p.mode.capitalize()} mode within "
+        f"{p.connect_timeout:.1f} s ({got}); is it switched on and awake?"
+    )
+
+
+def _bumps_and_drop(bits: int) -> tuple[tuple[bool, bool], bool]:
+    """(left, right) bumper pressed and any wheel dropped, from the bumps-and-wheel-drops packet."""
+    bump = (bool(bits & oi.BUMP_LEFT), bool(bits & oi.BUMP_RIGHT))
+    drop = bool(bits & (oi.WHEELDROP_LEFT | oi.WHEELDROP_RIGHT))
+    return bump, drop
+
+
+def _health(v: dict[int, int], bump: tuple[bool, bool], drop: bool, fault: str | None) -> Health:
+    """Health from the last frame's packets (charge, capacity, voltage, current), bumpers and fault."""
+    charge, cap = v.get(25), v.get(26)
+    ratio = (charge / cap) if charge is not None and cap else None
+    return Health(
+        battery_ratio=ratio,
+        voltage_v=v[22] * 1e-3 if 22 in v else None,
+        current_a=v[23] * 1e-3 if 23 in v else None,
+        bumper_left=bump[0],
+        bumper_right=bump[1],
+        wheel_drop=drop,
+        faults=(fault,) if fault else (),
+    )
