@@ -135,41 +135,15 @@ def _plan_link(
 
     _silence(ou)
     ou.RNG.setSeed(seed)
-    x0, y0, x1, y1 = bounds
-    rb = ob.RealVectorBounds(2)
-    rb.setLow(0, x0)
-    rb.setLow(1, y0)
-    rb.setHigh(0, x1)
-    rb.setHigh(1, y1)
     car = params.turning_radius > 0
-    if car:
-        r = params.turning_radius
-        space = ob.DubinsStateSpace(r) if params.curve == "dubins" else ob.ReedsSheppStateSpace(r)
-        space.setBounds(rb)
-    else:
-        space = ob.RealVectorStateSpace(2)
-        space.setBounds(rb)
+    space = _state_space(ob, bounds, params)
     ss = og.SimpleSetup(space)
     if car:
         ss.setStateValidityChecker(lambda st: grid.valid(st.getX(), st.getY()))
     else:
         ss.setStateValidityChecker(lambda st: grid.valid(st[0], st[1]))
     si = ss.getSpaceInformation()
-    extent = max(space.getMaximumExtent(), 1e-9)
-    mv = None
-    if car:
-        si.setStateValidityCheckingResolution(min(0.5, params.motion_resolution / extent))
-        if params.curve == "dubins":
-            mv = ob.DubinsMotionValidator(si)
-        else:
-            mv = ob.ReedsSheppMotionValidator(si)
-    else:
-
-        class _Exact(ob.MotionValidator):
-            def checkMotion(self, s1, s2):  # noqa: N802 - OMPL's name
-                return bool(free.covers(LineString([(s1[0], s1[1]), (s2[0], s2[1])])))
-
-        mv = _Exact(si)
+    mv = _motion_validator(ob, si, space, params, free)
     si.setMotionValidator(mv)
     s, g = space.allocState(), space.allocState()
     if car:
@@ -182,6 +156,57 @@ def _plan_link(
         g[0], g[1] = float(b[0]), float(b[1])
     ss.setStartAndGoalStates(s, g)
     ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    status = _solve(ob, og, ss, si, params)
+    if status != ob.PlannerStatus.EXACT_SOLUTION:
+        return None
+    if params.simplify:
+        ss.simplifySolution()
+    path = ss.getSolutionPath()
+    xy = _path_points(path, params)
+    del path, ss, si, mv, s, g, space
+    if len(xy) < 2 or np.linalg.norm(xy[0] - a) > 1e-6 or np.linalg.norm(xy[-1] - b) > 1e-6:
+        return None
+    xy[0], xy[-1] = a, b
+    return xy
+
+
+def _state_space(ob, bounds: tuple, params: OmplParams):
+    """The planning space within ``bounds``: the plane, or Dubins / Reeds-Shepp poses for a
+    robot with a turning radius."""
+    x0, y0, x1, y1 = bounds
+    rb = ob.RealVectorBounds(2)
+    rb.setLow(0, x0)
+    rb.setLow(1, y0)
+    rb.setHigh(0, x1)
+    rb.setHigh(1, y1)
+    if params.turning_radius > 0:
+        r = params.turning_radius
+        space = ob.DubinsStateSpace(r) if params.curve == "dubins" else ob.ReedsSheppStateSpace(r)
+    else:
+        space = ob.RealVectorStateSpace(2)
+    space.setBounds(rb)
+    return space
+
+
+def _motion_validator(ob, si, space, params: OmplParams, free):
+    """Straight motions are checked exactly against ``free``; curves at their states, every
+    ``motion_resolution`` m (OMPL's own Dubins / Reeds-Shepp validators)."""
+    if params.turning_radius > 0:
+        extent = max(space.getMaximumExtent(), 1e-9)
+        si.setStateValidityCheckingResolution(min(0.5, params.motion_resolution / extent))
+        if params.curve == "dubins":
+            return ob.DubinsMotionValidator(si)
+        return ob.ReedsSheppMotionValidator(si)
+
+    class _Exact(ob.MotionValidator):
+        def checkMotion(self, s1, s2):  # noqa: N802 - OMPL's name
+            return bool(free.covers(LineString([(s1[0], s1[1]), (s2[0], s2[1])])))
+
+    return _Exact(si)
+
+
+def _solve(ob, og, ss, si, params: OmplParams):
+    """Run the chosen planner until the time limit (RRT*: also its iteration budget)."""
     deadline = time.perf_counter() + params.time_limit
     if params.planner == "rrtstar":
         ss.setPlanner(og.RRTstar(si))
@@ -191,26 +216,18 @@ def _plan_link(
             count[0] += 1
             return count[0] > params.iterations or time.perf_counter() > deadline
 
-        status = ss.solve(ob.PlannerTerminationCondition(stop))
-    else:
-        ss.setPlanner(og.RRTConnect(si))
-        status = ss.solve(ob.PlannerTerminationCondition(lambda: time.perf_counter() > deadline))
-    if status != ob.PlannerStatus.EXACT_SOLUTION:
-        return None
-    if params.simplify:
-        ss.simplifySolution()
-    path = ss.getSolutionPath()
-    if car:
+        return ss.solve(ob.PlannerTerminationCondition(stop))
+    ss.setPlanner(og.RRTConnect(si))
+    return ss.solve(ob.PlannerTerminationCondition(lambda: time.perf_counter() > deadline))
+
+
+def _path_points(path, params: OmplParams) -> np.ndarray:
+    """The solution's (n, 2) points; a curve interpolated every ``motion_resolution`` m."""
+    if params.turning_radius > 0:
         n = max(2, int(math.ceil(path.length() / params.motion_resolution)) + 1)
         path.interpolate(n)
-        xy = np.array([(st.getX(), st.getY()) for st in path.getStates()], dtype=float)
-    else:
-        xy = np.array([(st[0], st[1]) for st in path.getStates()], dtype=float)
-    del path, ss, si, mv, s, g, space
-    if len(xy) < 2 or np.linalg.norm(xy[0] - a) > 1e-6 or np.linalg.norm(xy[-1] - b) > 1e-6:
-        return None
-    xy[0], xy[-1] = a, b
-    return xy
+        return np.array([(st.getX(), st.getY()) for st in path.getStates()], dtype=float)
+    return np.array([(st[0], st[1]) for st in path.getStates()], dtype=float)
 
 
 class OmplTransit(TransitPlanner):
