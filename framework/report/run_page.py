@@ -274,69 +274,20 @@ def _ring_d(coords: list[list[float]]) -> str:
 def _plan_svg(run_dir: Path, route: dict[str, Any], cells: dict[str, Any] | None,
               traj: dict[str, list[float]] | None) -> str:
     """The interactive plan: cells, route by kind, start, trajectories, markers. y is flipped."""
-    xs, ys = list(route["x"]), list(route["y"])
-    polys = []
-    for f in (cells or {}).get("features", []):
-        g = f.get("geometry") or {}
-        rings = g.get("coordinates", []) if g.get("type") == "Polygon" else (
-            [r for poly in g.get("coordinates", []) for r in poly] if g.get("type") == "MultiPolygon" else [])
-        if rings:
-            polys.append((f.get("properties") or {}, rings))
-            for ring in rings:
-                xs.extend(c[0] for c in ring)
-                ys.extend(c[1] for c in ring)
-    if traj:
-        for kx, ky in (("xt", "yt"), ("xe", "ye")):
-            xs.extend(v for v in traj[kx] if v is not None)
-            ys.extend(v for v in traj[ky] if v is not None)
-    minx, maxx, miny, maxy = min(xs), max(xs), min(ys), max(ys)
-    ext = max(maxx - minx, maxy - miny, 1e-9)
-    pad = 0.04 * ext
-    vb = (minx - pad, -maxy - pad, maxx - minx + 2 * pad, maxy - miny + 2 * pad)
+    polys = _cell_rings(cells)
+    vb, ext = _view_box(route, polys, traj)
     parts = []
     m = _map_image(run_dir)
     if m:
         uri, (ox, oy, w, h) = m
         parts.append(f"<image id='slam-map' href='{uri}' x='{ox}' y='{-(oy + h)}' width='{w}' height='{h}' "
                      "preserveAspectRatio='none' opacity='0.55' style='image-rendering:pixelated'/>")
-    labels = []
-    for props, rings in polys:
-        order = props.get("cell")
-        color = CELL_COLORS[(order if isinstance(order, int) else 0) % len(CELL_COLORS)]
-        d = " ".join(_ring_d(r) for r in rings)
-        title = (f"cell {order}: sweep angle {format_value(props.get('sweep_angle_deg'))}°, "
-                 f"{props.get('n_lines', '?')} lines, {format_value(props.get('area_m2'))} m²")
-        parts.append(f"<path class='cell' d='{d}' fill='{color}'><title>{esc(title)}</title></path>")
-        try:
-            from shapely.geometry import Polygon
-
-            rp = Polygon(rings[0], rings[1:]).representative_point()
-            labels.append(f"<text class='cell-label' x='{rounded(rp.x, 4)}' y='{rounded(-rp.y, 4)}' "
-                          f"font-size='{rounded(0.035 * ext, 4)}'>{esc(order)}</text>")
-        except Exception:  # noqa: BLE001 - a label is optional
-            pass
-    # route polylines, one per run of equal kind
-    n = len(route["x"])
-    i = 0
-    while i < n - 1:
-        k = route["kind"][i]
-        j = i
-        while j < n - 1 and route["kind"][j] == k:
-            j += 1
-        pts = " ".join(f"{route['x'][q]},{-route['y'][q]}" for q in range(i, j + 1))
-        parts.append(f"<polyline class='route {esc(k)}' points='{pts}'/>")
-        i = j
+    cell_parts, labels = _cell_parts(polys, ext)
+    parts += cell_parts
+    parts += _route_parts(route)
     parts.append("<polyline id='route-done' class='done' points=''/>")
-    # a real robot has no ground truth: only the trajectories (and markers) with data are drawn
-    firsts: dict[str, tuple[float, float]] = {}
-    if traj:
-        for cls, kx, ky in (("traj-true", "xt", "yt"), ("traj-est", "xe", "ye")):
-            xy = [(x, y) for x, y in zip(traj[kx], traj[ky], strict=True) if x is not None and y is not None]
-            if not xy:
-                continue
-            firsts[kx] = xy[0]
-            pts = " ".join(f"{x},{-y}" for x, y in xy)
-            parts.append(f"<polyline id='{cls}' class='traj {cls}' points='{pts}'/>")
+    traj_parts, firsts = _trajectory_parts(traj)
+    parts += traj_parts
     sx, sy = route["start"]
     r = rounded(0.012 * ext, 5)
     parts.append(f"<rect id='start' class='start' x='{rounded(sx - r, 5)}' y='{rounded(-sy - r, 5)}' width='{2 * r}' height='{2 * r}'>"
@@ -353,6 +304,90 @@ def _plan_svg(run_dir: Path, route: dict[str, Any], cells: dict[str, Any] | None
         f"data-marker-x='{route['x'][0]}' data-marker-y='{route['y'][0]}' data-route-s='0' role='img'>"
         + "".join(parts) + "</svg>"
     )
+
+
+def _cell_rings(cells: dict[str, Any] | None) -> list[tuple[dict[str, Any], list]]:
+    """(properties, rings) of each polygon or multipolygon feature of ``cells`` (GeoJSON)."""
+    polys = []
+    for f in (cells or {}).get("features", []):
+        g = f.get("geometry") or {}
+        rings = g.get("coordinates", []) if g.get("type") == "Polygon" else (
+            [r for poly in g.get("coordinates", []) for r in poly] if g.get("type") == "MultiPolygon" else [])
+        if rings:
+            polys.append((f.get("properties") or {}, rings))
+    return polys
+
+
+def _view_box(route: dict[str, Any], polys: list[tuple[dict[str, Any], list]],
+              traj: dict[str, list[float]] | None) -> tuple[tuple[float, float, float, float], float]:
+    """The SVG view box (y flipped) around the route, the cells and the trajectories, padded,
+    and the drawing's extent (its larger side) that sizes labels and markers."""
+    xs, ys = list(route["x"]), list(route["y"])
+    for _, rings in polys:
+        for ring in rings:
+            xs.extend(c[0] for c in ring)
+            ys.extend(c[1] for c in ring)
+    if traj:
+        for kx, ky in (("xt", "yt"), ("xe", "ye")):
+            xs.extend(v for v in traj[kx] if v is not None)
+            ys.extend(v for v in traj[ky] if v is not None)
+    minx, maxx, miny, maxy = min(xs), max(xs), min(ys), max(ys)
+    ext = max(maxx - minx, maxy - miny, 1e-9)
+    pad = 0.04 * ext
+    return (minx - pad, -maxy - pad, maxx - minx + 2 * pad, maxy - miny + 2 * pad), ext
+
+
+def _cell_parts(polys: list[tuple[dict[str, Any], list]], ext: float) -> tuple[list[str], list[str]]:
+    """The cells as coloured paths with a tooltip, and their order labels (drawn last)."""
+    parts, labels = [], []
+    for props, rings in polys:
+        order = props.get("cell")
+        color = CELL_COLORS[(order if isinstance(order, int) else 0) % len(CELL_COLORS)]
+        d = " ".join(_ring_d(r) for r in rings)
+        title = (f"cell {order}: sweep angle {format_value(props.get('sweep_angle_deg'))}°, "
+                 f"{props.get('n_lines', '?')} lines, {format_value(props.get('area_m2'))} m²")
+        parts.append(f"<path class='cell' d='{d}' fill='{color}'><title>{esc(title)}</title></path>")
+        try:
+            from shapely.geometry import Polygon
+
+            rp = Polygon(rings[0], rings[1:]).representative_point()
+            labels.append(f"<text class='cell-label' x='{rounded(rp.x, 4)}' y='{rounded(-rp.y, 4)}' "
+                          f"font-size='{rounded(0.035 * ext, 4)}'>{esc(order)}</text>")
+        except Exception:  # noqa: BLE001 - a label is optional
+            pass
+    return parts, labels
+
+
+def _route_parts(route: dict[str, Any]) -> list[str]:
+    """The route as polylines, one per run of equal kind (sweep, turn, transit)."""
+    parts = []
+    n = len(route["x"])
+    i = 0
+    while i < n - 1:
+        k = route["kind"][i]
+        j = i
+        while j < n - 1 and route["kind"][j] == k:
+            j += 1
+        pts = " ".join(f"{route['x'][q]},{-route['y'][q]}" for q in range(i, j + 1))
+        parts.append(f"<polyline class='route {esc(k)}' points='{pts}'/>")
+        i = j
+    return parts
+
+
+def _trajectory_parts(traj: dict[str, list[float]] | None) -> tuple[list[str], dict[str, tuple[float, float]]]:
+    """The true and estimated trajectories as polylines, and each one's first point. A real robot
+    has no ground truth: only the trajectories with data are drawn."""
+    parts: list[str] = []
+    firsts: dict[str, tuple[float, float]] = {}
+    if traj:
+        for cls, kx, ky in (("traj-true", "xt", "yt"), ("traj-est", "xe", "ye")):
+            xy = [(x, y) for x, y in zip(traj[kx], traj[ky], strict=True) if x is not None and y is not None]
+            if not xy:
+                continue
+            firsts[kx] = xy[0]
+            pts = " ".join(f"{x},{-y}" for x, y in xy)
+            parts.append(f"<polyline id='{cls}' class='traj {cls}' points='{pts}'/>")
+    return parts, firsts
 
 
 def _viewer_section(run_dir: Path, route: dict[str, Any], cells: dict[str, Any] | None,
