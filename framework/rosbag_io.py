@@ -281,73 +281,111 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
     Scans before the first or after the last odometry sample are left out (``params`` says how
     many). Raises :class:`MissionError` naming the topics found where the choice is unclear.
     """
-    from covplan.slam_eval import CarmenLog, LaserRecord, OdomRecord
+    from covplan.slam_eval import CarmenLog, OdomRecord
 
     path = Path(path)
     topics = topics or BagTopics()
     contents = bag_topics(path)
     scan_topic = _choose_scan_topic(contents, topics)
     odom_topic, mode = _choose_odometry(contents, topics)
-    base, odom_frame = _frame(topics.base_frame), _frame(topics.odom_frame)
-    scans: list[tuple[float, str, np.ndarray, np.ndarray, float]] = []
-    odom: list[tuple[float, float, float, float]] = []
-    static: dict[tuple[str, str], Pose2D] = {}
-    angle_cache: dict[tuple, np.ndarray] = {}
     if topics.truth_topic is not None and topics.truth_topic == odom_topic:
         raise MissionError(f"{odom_topic} cannot be both the odometry and the ground truth", file=path)
-    wanted = {scan_topic, odom_topic, "/tf_static", "/tf"}
-    try:
-        with _reader(path) as reader:
-            conns = [c for c in reader.connections if c.topic in wanted]
-            for conn, _, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == scan_topic:
-                    ranges = decimal_from_float32(np.asarray(msg.ranges, dtype=np.float32))
-                    n = len(ranges)
-                    key = (n, float(msg.angle_min), float(msg.angle_max), float(msg.angle_increment))
-                    if key not in angle_cache:
-                        angle_cache[key] = _beam_angles(n, *key[1:])
-                    rmin = float(decimal_from_float32(np.array([msg.range_min]))[0])
-                    rmax = float(decimal_from_float32(np.array([msg.range_max]))[0])
-                    with np.errstate(invalid="ignore"):
-                        bad = ~np.isfinite(ranges) | (ranges < rmin) | (ranges <= 0.0) | (ranges >= rmax)
-                    ranges[bad] = np.nan
-                    scans.append((_stamp(msg.header), _frame(msg.header.frame_id), angle_cache[key],
-                                  ranges, rmax))
-                elif conn.msgtype == TF_MESSAGE:
-                    for parent, child, t, x, y, yaw in _tf_edges(msg):
-                        if mode == "tf" and conn.topic == odom_topic and (parent, child) == (odom_frame, base):
-                            odom.append((t, x, y, yaw))
-                        elif conn.topic == "/tf_static":
-                            static[(parent, child)] = Pose2D(x, y, yaw)
-                        elif (parent, child) != (odom_frame, base):  # a mounting sent on /tf
-                            static.setdefault((parent, child), Pose2D(x, y, yaw))
-                elif mode == "odometry" and conn.topic == odom_topic:
-                    p = msg.pose.pose
-                    odom.append((_stamp(msg.header), float(p.position.x), float(p.position.y),
-                                 _yaw(p.orientation)))
-    except MissionError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds; all mean "not readable"
-        raise MissionError(f"cannot read the bag: {exc}", file=path) from None
-    if not scans:
-        raise MissionError(f"no messages on {scan_topic}; {contents.describe()}", file=path)
-    if not odom:
-        if mode == "tf":
-            found = ", ".join(f"{a} -> {b}" for a, b in sorted(static)) or "none"
-            raise MissionError(
-                f"no {odom_frame} -> {base} transform on {odom_topic}; frame pairs found: {found} "
-                "(set odom_frame / base_frame: --odom-frame, --base-frame)", file=path)
-        raise MissionError(f"no messages on {odom_topic}; {contents.describe()}", file=path)
-    scans.sort(key=lambda s: s[0])
-    odom.sort(key=lambda o: o[0])
-    ot = np.array([o[0] for o in odom])
-    op = np.array([o[1:] for o in odom])
-    keep = [s for s in scans if ot[0] <= s[0] <= ot[-1]]
+    got = _BagRecords(scan_topic, odom_topic, mode, _frame(topics.base_frame), _frame(topics.odom_frame))
+    got.read(path)
+    got.check(path, contents)
+    got.scans.sort(key=lambda s: s[0])
+    got.odom.sort(key=lambda o: o[0])
+    ot = np.array([o[0] for o in got.odom])
+    op = np.array([o[1:] for o in got.odom])
+    keep = [s for s in got.scans if ot[0] <= s[0] <= ot[-1]]
     if not keep:
         raise MissionError(f"no scan on {scan_topic} lies within the odometry's time span "
                            f"({ot[0]:.3f}-{ot[-1]:.3f} s)", file=path)
     poses = interpolate_poses(ot, op, np.array([s[0] for s in keep]))
+    records = _laser_records(keep, poses, got.static, got.base, path)
+    params = {"source": "rosbag", "scan_topic": scan_topic, "odometry": odom_topic,
+              "odometry_kind": mode, "scans_outside_odometry": str(len(got.scans) - len(keep))}
+    truth = read_bag_trajectory(path, topics.truth_topic) if topics.truth_topic else None
+    if truth is not None:
+        params["truth_topic"] = topics.truth_topic
+    return CarmenLog(records, [OdomRecord(o[0], Pose2D(*o[1:]), 0.0, 0.0) for o in got.odom], params, truth)
+
+
+class _BagRecords:
+    """What :func:`read_bag` collects from a bag's messages: the scans (stamp, frame, beam angles,
+    ranges with no-returns as NaN, max range), the odometry (stamp, x, y, yaw) from Odometry
+    messages or ``odom -> base`` transforms, and the static transforms (the mountings)."""
+
+    def __init__(self, scan_topic: str, odom_topic: str, mode: str, base: str, odom_frame: str) -> None:
+        self.scan_topic, self.odom_topic, self.mode = scan_topic, odom_topic, mode
+        self.base, self.odom_frame = base, odom_frame
+        self.scans: list[tuple[float, str, np.ndarray, np.ndarray, float]] = []
+        self.odom: list[tuple[float, float, float, float]] = []
+        self.static: dict[tuple[str, str], Pose2D] = {}
+        self._angles: dict[tuple, np.ndarray] = {}
+
+    def read(self, path: Path) -> None:
+        wanted = {self.scan_topic, self.odom_topic, "/tf_static", "/tf"}
+        try:
+            with _reader(path) as reader:
+                conns = [c for c in reader.connections if c.topic in wanted]
+                for conn, _, raw in reader.messages(connections=conns):
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    if conn.topic == self.scan_topic:
+                        self.scans.append(self._scan(msg))
+                    elif conn.msgtype == TF_MESSAGE:
+                        self._transforms(conn.topic, msg)
+                    elif self.mode == "odometry" and conn.topic == self.odom_topic:
+                        p = msg.pose.pose
+                        self.odom.append((_stamp(msg.header), float(p.position.x), float(p.position.y),
+                                          _yaw(p.orientation)))
+        except MissionError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds; all mean "not readable"
+            raise MissionError(f"cannot read the bag: {exc}", file=path) from None
+
+    def _scan(self, msg: Any) -> tuple[float, str, np.ndarray, np.ndarray, float]:
+        ranges = decimal_from_float32(np.asarray(msg.ranges, dtype=np.float32))
+        n = len(ranges)
+        key = (n, float(msg.angle_min), float(msg.angle_max), float(msg.angle_increment))
+        if key not in self._angles:
+            self._angles[key] = _beam_angles(n, *key[1:])
+        rmin = float(decimal_from_float32(np.array([msg.range_min]))[0])
+        rmax = float(decimal_from_float32(np.array([msg.range_max]))[0])
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(ranges) | (ranges < rmin) | (ranges <= 0.0) | (ranges >= rmax)
+        ranges[bad] = np.nan
+        return _stamp(msg.header), _frame(msg.header.frame_id), self._angles[key], ranges, rmax
+
+    def _transforms(self, topic: str, msg: Any) -> None:
+        odom_edge = (self.odom_frame, self.base)
+        for parent, child, t, x, y, yaw in _tf_edges(msg):
+            if self.mode == "tf" and topic == self.odom_topic and (parent, child) == odom_edge:
+                self.odom.append((t, x, y, yaw))
+            elif topic == "/tf_static":
+                self.static[(parent, child)] = Pose2D(x, y, yaw)
+            elif (parent, child) != odom_edge:  # a mounting sent on /tf
+                self.static.setdefault((parent, child), Pose2D(x, y, yaw))
+
+    def check(self, path: Path, contents: BagContents) -> None:
+        """A MissionError where the bag held no scans or no odometry, naming what it holds."""
+        if not self.scans:
+            raise MissionError(f"no messages on {self.scan_topic}; {contents.describe()}", file=path)
+        if not self.odom:
+            if self.mode == "tf":
+                found = ", ".join(f"{a} -> {b}" for a, b in sorted(self.static)) or "none"
+                raise MissionError(
+                    f"no {self.odom_frame} -> {self.base} transform on {self.odom_topic}; frame pairs found: "
+                    f"{found} (set odom_frame / base_frame: --odom-frame, --base-frame)", file=path)
+            raise MissionError(f"no messages on {self.odom_topic}; {contents.describe()}", file=path)
+
+
+def _laser_records(keep: list[tuple[float, str, np.ndarray, np.ndarray, float]], poses: np.ndarray,
+                   static: dict[tuple[str, str], Pose2D], base: str, path: Path) -> list:
+    """One LaserRecord per kept scan: the odometry pose at its stamp and the laser's pose, the
+    odometry composed with the mounting of the scan's frame (a MissionError where none is known)."""
+    from covplan.slam_eval import LaserRecord
+
     offsets: dict[str, Pose2D] = {}
     records = []
     for (t, frame, angles, ranges, rmax), pose in zip(keep, poses, strict=True):
@@ -363,12 +401,7 @@ def read_bag(path: str | Path, topics: BagTopics | None = None) -> CarmenLog:
         odom_pose = Pose2D(float(pose[0]), float(pose[1]), float(pose[2]))
         laser_pose = odom_pose if off == Pose2D(0.0, 0.0, 0.0) else odom_pose.compose(off)
         records.append(LaserRecord(t, angles, ranges, rmax, laser_pose, odom_pose, t))
-    params = {"source": "rosbag", "scan_topic": scan_topic, "odometry": odom_topic,
-              "odometry_kind": mode, "scans_outside_odometry": str(len(scans) - len(keep))}
-    truth = read_bag_trajectory(path, topics.truth_topic) if topics.truth_topic else None
-    if truth is not None:
-        params["truth_topic"] = topics.truth_topic
-    return CarmenLog(records, [OdomRecord(o[0], Pose2D(*o[1:]), 0.0, 0.0) for o in odom], params, truth)
+    return records
 
 
 POSE_TYPES = (ODOMETRY, "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped")
@@ -455,93 +488,119 @@ def write_bag(
     as ``nav_msgs/Odometry`` in ``truth_frame``.
     """
     _require_rosbags()
-    from rosbags.rosbag2 import StoragePlugin
-
     path = Path(path)
     if path.exists():
         raise MissionError("the bag exists already; not overwriting it", file=path)
     store = _typestore(ros)
-    T = store.types
-    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    first = log.scans[0]
+    mount = _fixed_mounting(log)
+    msgs = _Messages(store, ros, base_frame)
+    with _open_writer(path, ros, storage) as writer:
+        c_scan = writer.add_connection(scan_topic, LASER_SCAN, typestore=store)
+        c_odom = writer.add_connection(odom_topic, ODOMETRY, typestore=store)
+        c_tf = writer.add_connection("/tf", TF_MESSAGE, typestore=store) if tf else None
+        c_static = writer.add_connection("/tf_static", TF_MESSAGE, typestore=store)
+        static = msgs.tf([msgs.transform(first.t, base_frame, laser_frame, mount)])
+        _, ns0 = msgs.header(first.t, base_frame)
+        writer.write(c_static, ns0, static)
+        if truth is not None:
+            c_truth = writer.add_connection(truth_topic, ODOMETRY, typestore=store)
+            for t, x, y, th in np.asarray(truth, dtype=float).reshape(-1, 4):
+                writer.write(c_truth, *msgs.odometry(float(t), truth_frame, Pose2D(float(x), float(y), float(th))))
+        for rec in log.scans:
+            p = rec.odom_pose
+            ns, data = msgs.odometry(rec.t, odom_frame, p)
+            writer.write(c_odom, ns, data)
+            if c_tf is not None:
+                writer.write(c_tf, ns, msgs.tf([msgs.transform(rec.t, odom_frame, base_frame, p)]))
+            writer.write(c_scan, *msgs.scan(rec, laser_frame))
+    return path
+
+
+def _fixed_mounting(log: CarmenLog) -> Pose2D:
+    """The laser's mounting (its pose in the odometry's frame), the same in every record; a
+    MissionError where it changes (one static transform cannot hold it)."""
     first = log.scans[0]
     mount = first.odom_pose.between(first.laser_pose)
     for rec in log.scans:
         d = rec.odom_pose.between(rec.laser_pose)
         if max(abs(d.x - mount.x), abs(d.y - mount.y), abs(float(wrap_angle(d.theta - mount.theta)))) > 1e-6:
             raise MissionError("the laser's mounting changes along the log; it cannot be one static transform")
+    return mount
 
-    seq = [0]
 
-    def header(t: float, frame: str):
+def _open_writer(path: Path, ros: int, storage: str) -> Any:
+    """A rosbags writer: a ROS 1 ``.bag`` file, or a ROS 2 bag folder with ``storage``."""
+    if ros == 1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        return Writer1(path)
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    return Writer2(path, version=9, storage_plugin=plugin)
+
+
+class _Messages:
+    """Serialised messages for one bag. Every header takes the next sequence number (ROS 1 keeps
+    it), so messages must be made in the order they are written."""
+
+    def __init__(self, store: Any, ros: int, base_frame: str) -> None:
+        self.T, self.ros, self.base_frame, self.seq = store.types, ros, base_frame, 0
+        self.ser = store.serialize_ros1 if ros == 1 else store.serialize_cdr
+        self.cov = np.zeros(36, dtype=np.float64)
+        self.zero_twist = self.T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=self.T["geometry_msgs/msg/Twist"](linear=self.vec(0, 0), angular=self.vec(0, 0)),
+            covariance=self.cov)
+
+    def header(self, t: float, frame: str) -> tuple[Any, int]:
+        """A header stamped ``t`` in ``frame``, and the stamp in nanoseconds."""
+        T = self.T
         sec = math.floor(t)
         nsec = round((t - sec) * 1e9)
         if nsec >= 1_000_000_000:
             sec, nsec = sec + 1, nsec - 1_000_000_000
-        stamp = Time(sec=int(sec), nanosec=int(nsec))
-        seq[0] += 1
-        if ros == 1:
-            return Header(seq=seq[0], stamp=stamp, frame_id=frame), sec * 1_000_000_000 + nsec
-        return Header(stamp=stamp, frame_id=frame), sec * 1_000_000_000 + nsec
+        stamp = T["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(nsec))
+        self.seq += 1
+        if self.ros == 1:
+            return T["std_msgs/msg/Header"](seq=self.seq, stamp=stamp, frame_id=frame), sec * 1_000_000_000 + nsec
+        return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame), sec * 1_000_000_000 + nsec
 
-    def quat(yaw: float):
-        return T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+    def quat(self, yaw: float) -> Any:
+        return self.T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
 
-    def vec(x: float, y: float):
-        return T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0)
+    def vec(self, x: float, y: float) -> Any:
+        return self.T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0)
 
-    def transform(t: float, parent: str, child: str, p: Pose2D):
-        h, _ = header(t, parent)
+    def transform(self, t: float, parent: str, child: str, p: Pose2D) -> Any:
+        T = self.T
+        h, _ = self.header(t, parent)
         return T["geometry_msgs/msg/TransformStamped"](
             header=h, child_frame_id=child,
-            transform=T["geometry_msgs/msg/Transform"](translation=vec(p.x, p.y), rotation=quat(p.theta)))
+            transform=T["geometry_msgs/msg/Transform"](translation=self.vec(p.x, p.y), rotation=self.quat(p.theta)))
 
-    ser = store.serialize_ros1 if ros == 1 else store.serialize_cdr
-    if ros == 1:
-        from rosbags.rosbag1 import Writer as Writer1
+    def tf(self, transforms: list[Any]) -> bytes:
+        return self.ser(self.T[TF_MESSAGE](transforms=transforms), TF_MESSAGE)
 
-        writer: Any = Writer1(path)
-    else:
-        from rosbags.rosbag2 import Writer as Writer2
+    def odometry(self, t: float, frame: str, p: Pose2D) -> tuple[int, bytes]:
+        """An Odometry message of the base at ``p`` in ``frame`` (no twist), with its stamp."""
+        T = self.T
+        h, ns = self.header(t, frame)
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0), orientation=self.quat(p.theta))
+        om = T[ODOMETRY](header=h, child_frame_id=self.base_frame, twist=self.zero_twist,
+                         pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=self.cov))
+        return ns, self.ser(om, ODOMETRY)
 
-        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        writer = Writer2(path, version=9, storage_plugin=plugin)
-    with writer:
-        c_scan = writer.add_connection(scan_topic, LASER_SCAN, typestore=store)
-        c_odom = writer.add_connection(odom_topic, ODOMETRY, typestore=store)
-        c_tf = writer.add_connection("/tf", TF_MESSAGE, typestore=store) if tf else None
-        c_static = writer.add_connection("/tf_static", TF_MESSAGE, typestore=store)
-        msg = T[TF_MESSAGE](transforms=[transform(first.t, base_frame, laser_frame, mount)])
-        _, ns0 = header(first.t, base_frame)
-        writer.write(c_static, ns0, ser(msg, TF_MESSAGE))
-        cov = np.zeros(36, dtype=np.float64)
-        zero_twist = T["geometry_msgs/msg/TwistWithCovariance"](
-            twist=T["geometry_msgs/msg/Twist"](linear=vec(0, 0), angular=vec(0, 0)), covariance=cov)
-        def odometry_msg(t: float, frame: str, p: Pose2D):
-            h, ns = header(t, frame)
-            pose = T["geometry_msgs/msg/Pose"](
-                position=T["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0), orientation=quat(p.theta))
-            om = T[ODOMETRY](header=h, child_frame_id=base_frame, twist=zero_twist,
-                             pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov))
-            return ns, ser(om, ODOMETRY)
-
-        if truth is not None:
-            c_truth = writer.add_connection(truth_topic, ODOMETRY, typestore=store)
-            for t, x, y, th in np.asarray(truth, dtype=float).reshape(-1, 4):
-                writer.write(c_truth, *odometry_msg(float(t), truth_frame, Pose2D(float(x), float(y), float(th))))
-        for rec in log.scans:
-            p = rec.odom_pose
-            ns, data = odometry_msg(rec.t, odom_frame, p)
-            writer.write(c_odom, ns, data)
-            if c_tf is not None:
-                writer.write(c_tf, ns, ser(T[TF_MESSAGE](transforms=[transform(rec.t, odom_frame, base_frame, p)]),
-                                           TF_MESSAGE))
-            n = len(rec.ranges)
-            a0, a1 = float(rec.angles[0]), float(rec.angles[-1])
-            ranges = np.where(np.isfinite(rec.ranges), rec.ranges, np.inf).astype(np.float32)
-            h, ns = header(rec.t, laser_frame)
-            scan = T[LASER_SCAN](
-                header=h, angle_min=a0, angle_max=a1, angle_increment=(a1 - a0) / (n - 1) if n > 1 else 0.0,
-                time_increment=0.0, scan_time=0.0, range_min=0.0, range_max=float(rec.max_range),
-                ranges=ranges, intensities=np.zeros(0, dtype=np.float32))
-            writer.write(c_scan, ns, ser(scan, LASER_SCAN))
-    return path
+    def scan(self, rec: Any, frame: str) -> tuple[int, bytes]:
+        """A LaserScan of a log record: no-return beams ``+inf``, ``range_max`` the log's range."""
+        n = len(rec.ranges)
+        a0, a1 = float(rec.angles[0]), float(rec.angles[-1])
+        ranges = np.where(np.isfinite(rec.ranges), rec.ranges, np.inf).astype(np.float32)
+        h, ns = self.header(rec.t, frame)
+        scan = self.T[LASER_SCAN](
+            header=h, angle_min=a0, angle_max=a1, angle_increment=(a1 - a0) / (n - 1) if n > 1 else 0.0,
+            time_increment=0.0, scan_time=0.0, range_min=0.0, range_max=float(rec.max_range),
+            ranges=ranges, intensities=np.zeros(0, dtype=np.float32))
+        return ns, self.ser(scan, LASER_SCAN)
