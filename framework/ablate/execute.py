@@ -237,15 +237,7 @@ def run_study(
     resume = resume or retry_failed
     db_path = out / RESULTS_DB
     with ResultsDB(db_path) as db:
-        done = db.statuses()
-        if done and not resume:
-            if not overwrite:
-                raise CovplanError(
-                    f"{db_path} already holds {len(done)} result(s); use --resume to continue the study "
-                    "(--retry-failed to re-run failed runs too) or --overwrite to start over"
-                )
-            db.clear()
-            done = {}
+        done = _previous_results(db, db_path, resume, overwrite)
         db.set_meta(study=loaded.study.name, study_file=str(loaded.path), base=str(loaded.base_path),
                     axes=loaded.axis_names, mode=loaded.study.mode, points=len(points))
         todo = [
@@ -253,41 +245,14 @@ def run_study(
             if p.config_hash not in done or (retry_failed and done[p.config_hash] == "failed")
         ]
         prog = _Progress(len(todo), loaded.study.name, progress, stream)
-        prog.log(
-            f"ablate: {loaded.study.name}: {plural(len(points), 'grid point')} "
-            f"({plural(max(1, len(points) // max(1, len(loaded.areas) * len(loaded.seeds))), 'combination')} x "
-            f"{plural(len(loaded.areas), 'area')} x {plural(len(loaded.seeds), 'seed')}), "
-            f"{len(points) - len(todo)} already done, "
-            f"{len(todo)} to run on {executor}"
-        )
+        prog.log(_plan_line(loaded, len(points), len(todo), executor))
         mode = loaded.study.mode
         tasks = [_task(p, mode, out) for p in todo]
-        by_hash = {p.config_hash: p for p in todo}
-        warned = False
-
-        def on_result(result: dict[str, Any], elapsed: float | None) -> None:
-            nonlocal warned
-            p = by_hash[result["config_hash"]]
-            db.record(p, mode, result, elapsed)
-            prog.update(p, result)
-            if not warned and result["status"] == "ok":
-                warned = True
-                missing = [m for m in loaded.study.metrics if m not in result["metrics"]]
-                if missing:
-                    prog.log(
-                        f"ablate: warning: metric(s) {', '.join(missing)} not produced by the runs "
-                        f"(they have: {', '.join(sorted(result['metrics']))})"
-                    )
-
+        recorder = _Recorder(db, prog, mode, loaded.study.metrics, todo)
         t_exec = time.perf_counter()
         try:
             if tasks:
-                if executor == "local":
-                    _execute_local(tasks, workers or default_workers(), registry_factory, on_result)
-                elif executor == "ray":
-                    _execute_ray(tasks, workers, ray_address, registry_factory, on_result)
-                else:
-                    raise CovplanError(f"unknown executor '{executor}' (use local or ray)")
+                _execute(tasks, executor, workers, ray_address, registry_factory, recorder.on_result)
         finally:
             prog.close()
         exec_s = time.perf_counter() - t_exec
@@ -309,6 +274,69 @@ def run_study(
         exec_s=exec_s,
         run_s=sum(rows[t["config_hash"]]["run_s"] or 0.0 for t in tasks if t["config_hash"] in rows),
     )
+
+
+def _previous_results(db: ResultsDB, db_path: Path, resume: bool, overwrite: bool) -> dict[str, str]:
+    """The status of each run already in ``db`` to keep: all of them on ``resume``, none (the
+    database cleared) on ``overwrite``; a CovplanError where the database holds runs and neither
+    is given."""
+    done = db.statuses()
+    if done and not resume:
+        if not overwrite:
+            raise CovplanError(
+                f"{db_path} already holds {len(done)} result(s); use --resume to continue the study "
+                "(--retry-failed to re-run failed runs too) or --overwrite to start over"
+            )
+        db.clear()
+        done = {}
+    return done
+
+
+def _plan_line(loaded: LoadedStudy, n_points: int, n_todo: int, executor: str) -> str:
+    """The study's size and what is left to run, as the first log line."""
+    combos = max(1, n_points // max(1, len(loaded.areas) * len(loaded.seeds)))
+    return (
+        f"ablate: {loaded.study.name}: {plural(n_points, 'grid point')} "
+        f"({plural(combos, 'combination')} x "
+        f"{plural(len(loaded.areas), 'area')} x {plural(len(loaded.seeds), 'seed')}), "
+        f"{n_points - n_todo} already done, "
+        f"{n_todo} to run on {executor}"
+    )
+
+
+class _Recorder:
+    """Records each finished run in the database and the progress display; warns once, at the
+    first successful run, of study metrics the runs do not produce."""
+
+    def __init__(self, db: ResultsDB, prog: _Progress, mode: str, metrics: list[str],
+                 todo: list[GridPoint]) -> None:
+        self.db, self.prog, self.mode, self.metrics = db, prog, mode, metrics
+        self.by_hash = {p.config_hash: p for p in todo}
+        self.warned = False
+
+    def on_result(self, result: dict[str, Any], elapsed: float | None) -> None:
+        p = self.by_hash[result["config_hash"]]
+        self.db.record(p, self.mode, result, elapsed)
+        self.prog.update(p, result)
+        if not self.warned and result["status"] == "ok":
+            self.warned = True
+            missing = [m for m in self.metrics if m not in result["metrics"]]
+            if missing:
+                self.prog.log(
+                    f"ablate: warning: metric(s) {', '.join(missing)} not produced by the runs "
+                    f"(they have: {', '.join(sorted(result['metrics']))})"
+                )
+
+
+def _execute(tasks: list[dict[str, Any]], executor: str, workers: int | None, ray_address: str | None,
+             registry_factory: RegistryFactory | None, on_result) -> None:
+    """Run ``tasks`` on the named executor, reporting each result to ``on_result`` as it ends."""
+    if executor == "local":
+        _execute_local(tasks, workers or default_workers(), registry_factory, on_result)
+    elif executor == "ray":
+        _execute_ray(tasks, workers, ray_address, registry_factory, on_result)
+    else:
+        raise CovplanError(f"unknown executor '{executor}' (use local or ray)")
 
 
 def _task(p: GridPoint, mode: str, out: Path) -> dict[str, Any]:
