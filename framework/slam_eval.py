@@ -308,18 +308,7 @@ def run_slam_eval(
     alignment (evo ``ape -a``: the truth's frame is not the odometry's), ``ate_unaligned_rmse_m``
     (evo ``ape``), ``rpe_trans_rmse_m`` / ``rpe_rot_rmse_deg`` (evo ``rpe``, delta 1 frame).
     """
-    from pydantic import ValidationError
-
-    from covplan.errors import PluginError
-    from covplan.plugins import default_registry
-
-    entry = default_registry().get("slam", slam_name)
-    try:
-        params = entry.cls.Params(**(options or {}))
-    except ValidationError as exc:
-        msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
-        raise PluginError(f"invalid options for slam plugin '{slam_name}': {msgs}") from None
-    slam = entry.cls(params)
+    params, slam = _slam_plugin(slam_name, options)
     data = portion(read_log(log, topics), max_scans)
     t0 = time.perf_counter()
     traj = run_slam(data, slam, seed=seed, progress=progress)
@@ -330,21 +319,7 @@ def run_slam_eval(
         if max_scans is not None:
             rel = relations_within(rel, data.times)
         metrics.update(relation_metrics(traj, rel))
-    metrics.update(
-        {
-            "slam": slam_name,
-            "log": str(log),
-            "log_format": "rosbag" if data.params.get("source") == "rosbag" else "carmen",
-            "n_scans": len(data.scans),
-            "wall_time_s": wall,
-            "log_duration_s": data.duration,
-            "realtime_factor": data.duration / wall if wall > 0 else math.inf,
-            "options": params.model_dump(),
-        }
-    )
-    for key in ("particles", "delta"):
-        if hasattr(params, key):
-            metrics[key] = getattr(params, key)
+    metrics.update(_run_facts(slam_name, log, data, wall, params))
     reference = data.truth
     if truth is not None:
         from covplan.tum import read_tum, tum_to_planar
@@ -366,6 +341,40 @@ def run_slam_eval(
 
             write_tum(Path(out_dir) / "truth.tum", reference)
     return metrics
+
+
+def _slam_plugin(slam_name: str, options: dict[str, Any] | None) -> tuple[Any, Any]:
+    """(params, plugin) of the installed SLAM plugin ``slam_name``; PluginError on invalid options."""
+    from pydantic import ValidationError
+
+    from covplan.errors import PluginError
+    from covplan.plugins import default_registry
+
+    entry = default_registry().get("slam", slam_name)
+    try:
+        params = entry.cls.Params(**(options or {}))
+    except ValidationError as exc:
+        msgs = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise PluginError(f"invalid options for slam plugin '{slam_name}': {msgs}") from None
+    return params, entry.cls(params)
+
+
+def _run_facts(slam_name: str, log: str | Path, data: CarmenLog, wall: float, params: Any) -> dict[str, Any]:
+    """What was run on what, and how fast: the plugin, its options, the log, the wall time."""
+    facts: dict[str, Any] = {
+        "slam": slam_name,
+        "log": str(log),
+        "log_format": "rosbag" if data.params.get("source") == "rosbag" else "carmen",
+        "n_scans": len(data.scans),
+        "wall_time_s": wall,
+        "log_duration_s": data.duration,
+        "realtime_factor": data.duration / wall if wall > 0 else math.inf,
+        "options": params.model_dump(),
+    }
+    for key in ("particles", "delta"):
+        if hasattr(params, key):
+            facts[key] = getattr(params, key)
+    return facts
 
 
 def truth_metrics(reference: np.ndarray, traj: np.ndarray, max_diff: float = 0.01) -> dict[str, Any]:
