@@ -275,20 +275,8 @@ class CorrelativeMatcher:
         m = len(points)
         if m == 0:
             return SearchResult(x0.copy(), 0.0, 0.0, 0)
-        # cell of every rotated point with the robot at x0's cell corner
-        base = np.floor((x0[:2] - self.origin) / res).astype(int)
-        frac = (x0[:2] - self.origin) / res - base
+        cx, cy = _rotated_cells(points, x0, thetas, self.origin, res)  # (A, m)
         offs_coarse = np.arange(-n_lin, n_lin, b)
-        cx = []
-        cy = []
-        for th in thetas:  # one per heading
-            c, s = math.cos(th), math.sin(th)
-            px = (c * points[:, 0] - s * points[:, 1]) / res + frac[0]
-            py = (s * points[:, 0] + c * points[:, 1]) / res + frac[1]
-            cx.append(np.floor(px).astype(np.int64) + base[0])
-            cy.append(np.floor(py).astype(np.int64) + base[1])
-        cx = np.array(cx)  # (A, m)
-        cy = np.array(cy)
         # pad both grids by 2P zero cells (P beyond the window) and clip the points' cells to P
         # cells outside the grid: a clipped point stays in the zeros at any offset, so a lookup
         # needs no bounds test, one flat gather per pose
@@ -305,12 +293,7 @@ class CorrelativeMatcher:
             """Mean over points of ``grid`` at the cells of headings ``a`` shifted by (ox, oy)."""
             return grid[flat_pts[a] + (oy * wp + ox)[:, None]].sum(1) / m
 
-        A = len(thetas)
-        gx, gy = np.meshgrid(offs_coarse, offs_coarse)
-        gx, gy = gx.reshape(-1), gy.reshape(-1)
-        ca = np.repeat(np.arange(A), len(gx))
-        cox = np.tile(gx, A)
-        coy = np.tile(gy, A)
+        ca, cox, coy = _coarse_poses(len(thetas), offs_coarse)
         ub = np.empty(len(ca))
         chunk = 4096
         for k in range(0, len(ca), chunk):  # bounded memory
@@ -337,13 +320,45 @@ class CorrelativeMatcher:
             if sc[k] > best:
                 best = float(sc[k])
                 best_pose = (int(ca[o]), int(ox[k]), int(oy[k]))
-        runner = 0.0
-        ba, bx, by = best_pose
-        for s_, a_, x_, y_ in found:  # the expanded poses only
-            far = math.hypot((x_ - bx) * res, (y_ - by) * res) > ambiguity_distance
-            far = far or abs(thetas[a_] - thetas[ba]) > ambiguity_angle
-            if far and s_ > runner:
-                runner = s_
+        runner = _runner_up(found, best_pose, thetas, res, ambiguity_distance, ambiguity_angle)
         a, ox, oy = best_pose
         pose = np.array([x0[0] + ox * res, x0[1] + oy * res, thetas[a]])
         return SearchResult(pose, max(best, 0.0), runner, evaluated)
+
+
+def _rotated_cells(points: np.ndarray, x0: np.ndarray, thetas: np.ndarray, origin: np.ndarray,
+                   res: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, m) grid cells (x, y) of robot-frame ``points`` rotated by each heading of ``thetas``,
+    with the robot at ``x0``'s cell corner (the sub-cell remainder kept in the points)."""
+    base = np.floor((x0[:2] - origin) / res).astype(int)
+    frac = (x0[:2] - origin) / res - base
+    cx = []
+    cy = []
+    for th in thetas:  # one per heading
+        c, s = math.cos(th), math.sin(th)
+        px = (c * points[:, 0] - s * points[:, 1]) / res + frac[0]
+        py = (s * points[:, 0] + c * points[:, 1]) / res + frac[1]
+        cx.append(np.floor(px).astype(np.int64) + base[0])
+        cy.append(np.floor(py).astype(np.int64) + base[1])
+    return np.array(cx), np.array(cy)
+
+
+def _coarse_poses(n_headings: int, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(heading index, x offset, y offset) of every coarse pose: each heading x each offset pair."""
+    gx, gy = np.meshgrid(offsets, offsets)
+    gx, gy = gx.reshape(-1), gy.reshape(-1)
+    return np.repeat(np.arange(n_headings), len(gx)), np.tile(gx, n_headings), np.tile(gy, n_headings)
+
+
+def _runner_up(found: list[tuple[float, int, int, int]], best: tuple[int, int, int], thetas: np.ndarray,
+               res: float, distance: float, angle: float) -> float:
+    """The best score of the expanded poses ``found`` farther than ``distance`` (m) or ``angle``
+    (rad) from the ``best`` pose (heading index, x and y offsets in cells); 0 where none is."""
+    runner = 0.0
+    ba, bx, by = best
+    for s_, a_, x_, y_ in found:
+        far = math.hypot((x_ - bx) * res, (y_ - by) * res) > distance
+        far = far or abs(thetas[a_] - thetas[ba]) > angle
+        if far and s_ > runner:
+            runner = s_
+    return runner
