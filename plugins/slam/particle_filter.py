@@ -192,11 +192,7 @@ class ParticleFilterSlam(Slam):
         n = len(self.poses)
         trans = math.hypot(d[0], d[1])
         rot = abs(d[2])
-        # GMapping's sampling model: std proportional to the motion in each component
-        sx = p.srr * abs(d[0]) + p.str_ * rot + 0.3 * p.srr * abs(d[1])
-        sy = p.srr * abs(d[1]) + p.str_ * rot + 0.3 * p.srr * abs(d[0])
-        st = p.stt * rot + p.srt * trans
-        noise = self.rng.standard_normal((n, 3)) * np.array([sx, sy, st])
+        noise = self.rng.standard_normal((n, 3)) * motion_std(d, p)
         if self.first:  # no map yet: every particle dead-reckons from the given start pose, so
             noise[:] = 0.0  # the first scan is mapped at one pose (not a random heading per particle)
         self.poses = compose_poses(self.poses, d + noise)
@@ -209,16 +205,7 @@ class ParticleFilterSlam(Slam):
         bracket it (clamped to the short history kept)."""
         if not self.odo_hist:
             return self.odo.copy()
-        ts = np.array([h[0] for h in self.odo_hist])
-        k = int(np.searchsorted(ts, t))
-        if k <= 0:
-            return self.odo_hist[0][1].copy()
-        if k >= len(ts):
-            return self.odo_hist[-1][1].copy()
-        (ta, a), (tb, b) = self.odo_hist[k - 1], self.odo_hist[k]
-        f = (t - ta) / (tb - ta) if tb > ta else 1.0
-        rel = between_poses(a, b)
-        return compose_poses(a, rel * f)
+        return odometry_in(self.odo_hist, t)
 
     # ----- measurement ------------------------------------------------------------
 
@@ -270,20 +257,7 @@ class ParticleFilterSlam(Slam):
     def _window(self, rays: np.ndarray, margin: float) -> tuple[int, int, int, int]:
         """Global tile range covering every particle's rays (plus the particles' spread and
         ``margin`` m)."""
-        res = self.params.delta  # type: ignore[attr-defined]
-        ends = rays[:, :2] * rays[:, 2:3]
-        c, s = math.cos(self.poses[0, 2]), math.sin(self.poses[0, 2])
-        wx = self.poses[0, 0] + c * ends[:, 0] - s * ends[:, 1]
-        wy = self.poses[0, 1] + s * ends[:, 0] + c * ends[:, 1]
-        spread = np.abs(self.poses[:, :2] - self.poses[0, :2]).max(axis=0)
-        arm = float(np.hypot(ends[:, 0], ends[:, 1]).max())
-        ang = float(np.abs(wrap_angle(self.poses[:, 2] - self.poses[0, 2])).max())
-        pad = spread + margin + arm * ang
-        lo = np.array([min(wx.min(), self.poses[0, 0]), min(wy.min(), self.poses[0, 1])]) - pad
-        hi = np.array([max(wx.max(), self.poses[0, 0]), max(wy.max(), self.poses[0, 1])]) + pad
-        tlo = np.floor(lo / (res * TILE)).astype(int)
-        thi = np.floor(hi / (res * TILE)).astype(int) + 1
-        return int(tlo[0]), int(tlo[1]), int(thi[0]), int(thi[1])
+        return tile_window(self.poses, rays, margin, self.params.delta)  # type: ignore[attr-defined]
 
     def _process(self, hits: np.ndarray, rays: np.ndarray) -> None:
         p: ParticleFilterParams = self.params  # type: ignore[assignment]
@@ -305,48 +279,23 @@ class ParticleFilterSlam(Slam):
             # penalty, and particles would be resampled several times as often
             return field.lookup(xx, np.broadcast_to(pts, (n, *pts.shape[1:])), fidx, sided=False)
 
-        # ----- proposal: Gaussian from K poses around the match (likelihood x motion prior) -----
-        gx = np.arange(-p.llsamplerange, p.llsamplerange + 1e-12, p.llsamplestep)
-        ga = np.arange(-p.lasamplerange, p.lasamplerange + 1e-12, p.lasamplestep)
-        off = np.stack(np.meshgrid(gx, gx, ga, indexing="ij"), -1).reshape(-1, 3)
         centre = np.where(matched[:, None], x, self.poses)
-        samples = centre[:, None, :] + off[None]
-        d = np.minimum(lookup(samples), 3 * p.lsigma)
-        loglik = -(d**2).sum(-1) / (2 * p.lsigma**2) / p.ogain
-        # motion prior around the odometry guess from the last processed pose
         u = between_poses(self.odo_last, self.odo)
         guess = compose_poses(self.last, np.broadcast_to(u, self.last.shape))
-        trans, rot = math.hypot(u[0], u[1]), abs(u[2])
-        sxy = max(p.srr * trans + p.str_ * rot, 0.02)
-        sth = max(p.stt * rot + p.srt * trans, 0.02)
-        e = samples - guess[:, None, :]
-        e[..., 2] = wrap_angle(e[..., 2])
-        logprior = -0.5 * ((e[..., 0] ** 2 + e[..., 1] ** 2) / sxy**2 + e[..., 2] ** 2 / sth**2)
-        lt = loglik + logprior
-        m = lt.max(axis=1, keepdims=True)
-        tau = np.exp(lt - m)
-        eta = tau.sum(axis=1)
-        wts = tau / eta[:, None]
-        mu = (wts[..., None] * samples).sum(1)
-        dev = samples - mu[:, None, :]
-        cov = np.einsum("pk,pki,pkj->pij", wts, dev, dev) + np.diag(
-            [(0.25 * p.llsamplestep) ** 2] * 2 + [(0.25 * p.lasamplestep) ** 2]
-        )
-        chol = np.linalg.cholesky(cov)
-        draw = mu + np.einsum("pij,pj->pi", chol, self.rng.standard_normal((n, 3)))
-        draw[:, 2] = wrap_angle(draw[:, 2])
-        self.poses = draw
-        self.logw += m[:, 0] + np.log(eta)
+        self.poses, gain = improved_proposal(lookup, centre, guess, u, p, self.rng)
+        self.logw += gain
         self.logw -= self.logw.max()
         self.last_score = score
+        self._resample(p, n)
 
-        # ----- selective resampling -----
+    def _resample(self, p: ParticleFilterParams, n: int) -> None:
+        """Selective resampling: systematic, only where the effective sample size is low."""
         w = np.exp(self.logw)
         w /= w.sum()
         neff = 1.0 / float((w**2).sum())
         self.neff = neff
         if neff < p.resampleThreshold * n:
-            idx = self._systematic(w)
+            idx = systematic(w, self.rng)
             self.poses = self.poses[idx]
             self.node = self.node[idx]
             self.maps.resample(idx)
@@ -390,11 +339,6 @@ class ParticleFilterSlam(Slam):
         stages = [(p.coarseSigma, 2 * p.lstep, 2 * p.astep, 2)] if p.coarseSigma > 0 else []
         return stages + [(p.sigma, p.lstep, p.astep, p.iterations)]
 
-    def _systematic(self, w: np.ndarray) -> np.ndarray:
-        n = len(w)
-        u = (self.rng.random() + np.arange(n)) / n
-        return np.minimum(np.searchsorted(np.cumsum(w), u), n - 1)
-
     def _update_maps(self, hits: np.ndarray, rays: np.ndarray, row: int) -> None:
         """Integrate the scan into every particle's map at its pose; extend the trajectories.
 
@@ -404,72 +348,12 @@ class ParticleFilterSlam(Slam):
         res = p.delta
         n = len(self.poses)
         tx0, ty0, tx1, ty1 = self._window(rays, 0.3)
-        bounds = getattr(self, "_win_bounds", None)
+        bounds = self._win_bounds
         if bounds is not None and bounds[0] <= tx0 and bounds[1] <= ty0 and bounds[2] >= tx1 and bounds[3] >= ty1:
             tx0, ty0, tx1, ty1 = bounds  # the matcher's window: cells are measured from its corner
         self._win_bounds = None
         self.maps.ensure(tx0, ty0, tx1, ty1)
-        org = org_of(tx0, ty0, res)
-        hh, ww = (ty1 - ty0) * TILE, (tx1 - tx0) * TILE
-        free = ray_samples(rays, res)
-        nty, ntx = hh // TILE, ww // TILE
-        shift = TILE.bit_length() - 1  # TILE is a power of two: cell // TILE, cell % TILE as bit ops
-        row0 = (np.arange(n) * nty)[:, None]
-        c, s = np.cos(self.poses[:, 2])[:, None], np.sin(self.poses[:, 2])[:, None]
-
-        def axis(base: np.ndarray, a: np.ndarray, u: np.ndarray, b: np.ndarray, v: np.ndarray, o: float,
-                 size: int) -> tuple[np.ndarray, np.ndarray]:
-            """(P, k) window cell index along one axis, ``floor((base + a u - b v - o) / res)``
-            clipped to [0, size), and that coordinate in cell units (in place, one buffer)."""
-            f = a * u
-            f += base
-            f -= b * v
-            f -= o
-            f /= res
-            # truncation is floor for f >= 0, and a negative f clips to 0 either way; int32 halves
-            # the memory the index arithmetic streams through (windows are far below 2^31 cells)
-            i = f.astype(np.int32)
-            np.clip(i, 0, size - 1, out=i)
-            return i, f
-
-        def cells(local: np.ndarray, frac: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-            """Window tile (P*nty*ntx flat) and cell within it (TILE*TILE flat) of robot-frame points
-            ``local`` at every particle's pose; with ``frac``, the x, y within the cell (cell units)."""
-            ix, fx = axis(self.poses[:, 0, None], c, local[:, 0], s, local[:, 1], org[0], ww)
-            iy, fy = axis(self.poses[:, 1, None], s, local[:, 0], -c, local[:, 1], org[1], hh)
-            key = ((row0 + (iy >> shift)) * ntx + (ix >> shift)).reshape(-1)
-            inner = (((iy & (TILE - 1)) << shift) | (ix & (TILE - 1))).reshape(-1)
-            if not frac:
-                return key, inner, None, None
-            fx -= ix
-            fy -= iy
-            return key, inner, np.clip(fx, 0.0, 1.0, out=fx).reshape(-1), np.clip(fy, 0.0, 1.0, out=fy).reshape(-1)
-
-        fkey, finner, _, _ = cells(free, False)
-        okey, oinner, ox, oy = cells(hits, True)
-        # the tiles written (free and return cells), made private to their particle
-        touched = np.zeros(n * nty * ntx, dtype=bool)
-        touched[fkey] = True
-        touched[okey] = True
-        tp, tty, ttx = np.unravel_index(np.flatnonzero(touched), (n, nty, ntx))
-        self.maps.own(tp, tty + (ty0 - self.maps.ty0), ttx + (tx0 - self.maps.tx0))
-        pool = self.maps.pool
-        wslot = self.maps._sub(tx0, ty0, tx1, ty1).reshape(-1) * (pool.shape[1] * TILE * TILE)
-        fi, oi = wslot[fkey] + finner, wslot[okey] + oinner  # flat pool index of channel 0
-        flat = pool.reshape(-1)
-        plane = TILE * TILE
-        for ch, miss in ((LO, p.free_logodds), (MLO, p.match_free_logodds)):
-            f, o = fi + ch * plane, oi + ch * plane
-            before = flat[o]
-            flat[f] = np.clip(flat[f] + miss, LO_MIN, LO_MAX)  # duplicates count once
-            flat[o] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)  # a return beats a miss
-        np.add.at(flat, oi + NHIT * plane, 1.0)
-        np.add.at(flat, oi + SX * plane, ox)
-        np.add.at(flat, oi + SY * plane, oy)
-        if p.sameSide:
-            ang = np.arctan2(hits[:, 1], hits[:, 0])[None, :] + self.poses[:, 2:3]  # world beam directions
-            np.add.at(flat, oi + SVX * plane, np.cos(ang).reshape(-1))
-            np.add.at(flat, oi + SVY * plane, np.sin(ang).reshape(-1))
+        write_scan(self.maps, self.poses, hits, ray_samples(rays, res), (tx0, ty0, tx1, ty1), p)
         # trajectory nodes
         self.node_pose.append(self.poses.copy())
         self.node_parent.append(self.node.copy())
@@ -533,21 +417,7 @@ class ParticleFilterSlam(Slam):
         res = p.delta
         arr, (cx, cy) = self.maps.dense(self.best())
         field = self._field(arr[None], np.array([cx * res, cy * res]), 1)
-        m = max((len(h) for h in self.rows_hits), default=0)
-        out = poses.copy()
-        stages = [(p.sigma, p.lstep, p.astep, p.iterations)]
-        for a in range(0, len(poses), chunk):
-            hs = self.rows_hits[a : a + chunk]
-            k = len(hs)
-            pts = np.zeros((k, m, 2))
-            valid = np.zeros((k, m))
-            for i, h in enumerate(hs):  # per scan, not per beam
-                pts[i, : len(h)] = h
-                valid[i, : len(h)] = 1.0
-            x, score = match_scans(field, poses[a : a + k], pts, valid, np.zeros(k, dtype=np.int64), stages)
-            ok = score > np.maximum(p.minimumScore, 0.2 * valid.sum(1))
-            out[a : a + k][ok] = x[ok]
-        return out
+        return rematch(field, poses, self.rows_hits, p, chunk)
 
     def interpolated_trajectory(self) -> np.ndarray:
         """One row per scan: the best particle's poses at processed scans; in between, odometry
@@ -561,30 +431,226 @@ class ParticleFilterSlam(Slam):
         if not len(rows):
             out[:] = compose_poses(self.initial_pose.as_array(), between_poses(odo[0], odo))
             return np.column_stack((t, out))
-        # before the first processed scan: dead reckoning backwards from it
-        k = np.arange(len(t))
-        seg = np.clip(np.searchsorted(rows, k, side="right") - 1, 0, len(rows) - 1)
-        a = rows[seg]
-        pa = poses[seg]
-        rel = between_poses(odo[a], odo)
-        est = compose_poses(pa, rel)
-        has_next = seg + 1 < len(rows)
-        nb = np.minimum(seg + 1, len(rows) - 1)
-        b = rows[nb]
-        pred_b = compose_poses(pa, between_poses(odo[a], odo[b]))
-        corr = between_poses(pred_b, poses[nb])  # drift over the segment, in pred_b's frame
-        frac = np.where(has_next & (b > a), (k - a) / np.maximum(b - a, 1), 0.0)
-        frac = np.clip(frac, 0.0, 1.0)
-        # apply a fraction of the correction as a world-frame offset at the end point
-        c, s = np.cos(pred_b[:, 2]), np.sin(pred_b[:, 2])
-        dxw = c * corr[:, 0] - s * corr[:, 1]
-        dyw = s * corr[:, 0] + c * corr[:, 1]
-        out[:, 0] = est[:, 0] + frac * dxw
-        out[:, 1] = est[:, 1] + frac * dyw
-        out[:, 2] = wrap_angle(est[:, 2] + frac * corr[:, 2])
-        return np.column_stack((t, out))
+        return np.column_stack((t, spread_drift(odo, rows, poses, out)))
 
     def occupancy_grid(self) -> OccupancyGrid:
         res = self.params.delta  # type: ignore[attr-defined]
         arr, (cx, cy) = self.maps.dense(self.best(), slice(LO, LO + 1))
         return OccupancyGrid(arr[0].astype(float), res, (cx * res, cy * res))
+
+
+# ----- the filter's steps, as functions of their inputs ------------------------------------------
+
+
+def motion_std(d: np.ndarray, p: ParticleFilterParams) -> np.ndarray:
+    """GMapping's sampling model: the std of each component of an odometry step ``d``,
+    proportional to the motion in each component."""
+    trans = math.hypot(d[0], d[1])
+    rot = abs(d[2])
+    sx = p.srr * abs(d[0]) + p.str_ * rot + 0.3 * p.srr * abs(d[1])
+    sy = p.srr * abs(d[1]) + p.str_ * rot + 0.3 * p.srr * abs(d[0])
+    st = p.stt * rot + p.srt * trans
+    return np.array([sx, sy, st])
+
+
+def systematic(w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Systematic resampling of normalised weights ``w``: one uniform offset, n evenly spaced picks."""
+    n = len(w)
+    u = (rng.random() + np.arange(n)) / n
+    return np.minimum(np.searchsorted(np.cumsum(w), u), n - 1)
+
+
+def odometry_in(hist: deque[tuple[float, np.ndarray]], t: float) -> np.ndarray:
+    """The odometry pose at ``t`` from a non-empty history of (t, pose) readings: interpolated
+    between the readings that bracket it, clamped to the first and last."""
+    ts = np.array([h[0] for h in hist])
+    k = int(np.searchsorted(ts, t))
+    if k <= 0:
+        return hist[0][1].copy()
+    if k >= len(ts):
+        return hist[-1][1].copy()
+    (ta, a), (tb, b) = hist[k - 1], hist[k]
+    f = (t - ta) / (tb - ta) if tb > ta else 1.0
+    rel = between_poses(a, b)
+    return compose_poses(a, rel * f)
+
+
+def tile_window(poses: np.ndarray, rays: np.ndarray, margin: float, res: float) -> tuple[int, int, int, int]:
+    """Global tile range [tx0, tx1) x [ty0, ty1) covering every particle's rays: the first
+    particle's, padded by the particles' spread (in position, and in heading times the longest
+    ray) and ``margin`` m."""
+    ends = rays[:, :2] * rays[:, 2:3]
+    c, s = math.cos(poses[0, 2]), math.sin(poses[0, 2])
+    wx = poses[0, 0] + c * ends[:, 0] - s * ends[:, 1]
+    wy = poses[0, 1] + s * ends[:, 0] + c * ends[:, 1]
+    spread = np.abs(poses[:, :2] - poses[0, :2]).max(axis=0)
+    arm = float(np.hypot(ends[:, 0], ends[:, 1]).max())
+    ang = float(np.abs(wrap_angle(poses[:, 2] - poses[0, 2])).max())
+    pad = spread + margin + arm * ang
+    lo = np.array([min(wx.min(), poses[0, 0]), min(wy.min(), poses[0, 1])]) - pad
+    hi = np.array([max(wx.max(), poses[0, 0]), max(wy.max(), poses[0, 1])]) + pad
+    tlo = np.floor(lo / (res * TILE)).astype(int)
+    thi = np.floor(hi / (res * TILE)).astype(int) + 1
+    return int(tlo[0]), int(tlo[1]), int(thi[0]), int(thi[1])
+
+
+def improved_proposal(lookup, centre: np.ndarray, guess: np.ndarray, u: np.ndarray, p: ParticleFilterParams,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """GMapping's improved proposal: per particle, a Gaussian fitted to K poses around its match
+    ``centre`` weighted by the scan's likelihood (``lookup``: beam distances to the map) times the
+    motion prior around the odometry ``guess`` (step ``u`` since the last processed scan). Returns
+    the poses drawn from it and each particle's log-weight gain (the log of its normaliser)."""
+    n = len(centre)
+    gx = np.arange(-p.llsamplerange, p.llsamplerange + 1e-12, p.llsamplestep)
+    ga = np.arange(-p.lasamplerange, p.lasamplerange + 1e-12, p.lasamplestep)
+    off = np.stack(np.meshgrid(gx, gx, ga, indexing="ij"), -1).reshape(-1, 3)
+    samples = centre[:, None, :] + off[None]
+    d = np.minimum(lookup(samples), 3 * p.lsigma)
+    loglik = -(d**2).sum(-1) / (2 * p.lsigma**2) / p.ogain
+    trans, rot = math.hypot(u[0], u[1]), abs(u[2])
+    sxy = max(p.srr * trans + p.str_ * rot, 0.02)
+    sth = max(p.stt * rot + p.srt * trans, 0.02)
+    e = samples - guess[:, None, :]
+    e[..., 2] = wrap_angle(e[..., 2])
+    logprior = -0.5 * ((e[..., 0] ** 2 + e[..., 1] ** 2) / sxy**2 + e[..., 2] ** 2 / sth**2)
+    lt = loglik + logprior
+    m = lt.max(axis=1, keepdims=True)
+    tau = np.exp(lt - m)
+    eta = tau.sum(axis=1)
+    wts = tau / eta[:, None]
+    mu = (wts[..., None] * samples).sum(1)
+    dev = samples - mu[:, None, :]
+    cov = np.einsum("pk,pki,pkj->pij", wts, dev, dev) + np.diag(
+        [(0.25 * p.llsamplestep) ** 2] * 2 + [(0.25 * p.lasamplestep) ** 2]
+    )
+    chol = np.linalg.cholesky(cov)
+    draw = mu + np.einsum("pij,pj->pi", chol, rng.standard_normal((n, 3)))
+    draw[:, 2] = wrap_angle(draw[:, 2])
+    return draw, m[:, 0] + np.log(eta)
+
+
+class _WindowCells:
+    """Cells of a window of global tiles [tx0, tx1) x [ty0, ty1) for robot-frame points at every
+    particle's pose: the window tile (flat over particles) and the cell within it."""
+
+    def __init__(self, poses: np.ndarray, bounds: tuple[int, int, int, int], res: float) -> None:
+        tx0, ty0, tx1, ty1 = bounds
+        self.poses, self.res = poses, res
+        self.org = org_of(tx0, ty0, res)
+        self.hh, self.ww = (ty1 - ty0) * TILE, (tx1 - tx0) * TILE
+        self.nty, self.ntx = self.hh // TILE, self.ww // TILE
+        self.shift = TILE.bit_length() - 1  # TILE is a power of two: cell // TILE, cell % TILE as bit ops
+        self.row0 = (np.arange(len(poses)) * self.nty)[:, None]
+        self.c, self.s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+
+    def axis(self, base: np.ndarray, a: np.ndarray, u: np.ndarray, b: np.ndarray, v: np.ndarray, o: float,
+             size: int) -> tuple[np.ndarray, np.ndarray]:
+        """(P, k) window cell index along one axis, ``floor((base + a u - b v - o) / res)``
+        clipped to [0, size), and that coordinate in cell units (in place, one buffer)."""
+        f = a * u
+        f += base
+        f -= b * v
+        f -= o
+        f /= self.res
+        # truncation is floor for f >= 0, and a negative f clips to 0 either way; int32 halves
+        # the memory the index arithmetic streams through (windows are far below 2^31 cells)
+        i = f.astype(np.int32)
+        np.clip(i, 0, size - 1, out=i)
+        return i, f
+
+    def cells(self, local: np.ndarray, frac: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Window tile (P*nty*ntx flat) and cell within it (TILE*TILE flat) of robot-frame points
+        ``local`` at every particle's pose; with ``frac``, the x, y within the cell (cell units)."""
+        c, s, shift, poses = self.c, self.s, self.shift, self.poses
+        ix, fx = self.axis(poses[:, 0, None], c, local[:, 0], s, local[:, 1], self.org[0], self.ww)
+        iy, fy = self.axis(poses[:, 1, None], s, local[:, 0], -c, local[:, 1], self.org[1], self.hh)
+        key = ((self.row0 + (iy >> shift)) * self.ntx + (ix >> shift)).reshape(-1)
+        inner = (((iy & (TILE - 1)) << shift) | (ix & (TILE - 1))).reshape(-1)
+        if not frac:
+            return key, inner, None, None
+        fx -= ix
+        fy -= iy
+        return key, inner, np.clip(fx, 0.0, 1.0, out=fx).reshape(-1), np.clip(fy, 0.0, 1.0, out=fy).reshape(-1)
+
+
+def write_scan(maps: TilePool, poses: np.ndarray, hits: np.ndarray, free: np.ndarray,
+               bounds: tuple[int, int, int, int], p: ParticleFilterParams) -> None:
+    """Integrate a scan (returns ``hits``, free-space samples ``free``, robot frame) into every
+    particle's map at its pose, inside the window ``bounds`` (already allocated). Writes go straight
+    to the particles' tiles (each written tile made private first), not through a dense copy."""
+    tx0, ty0, tx1, ty1 = bounds
+    n = len(poses)
+    win = _WindowCells(poses, bounds, p.delta)
+    fkey, finner, _, _ = win.cells(free, False)
+    okey, oinner, ox, oy = win.cells(hits, True)
+    # the tiles written (free and return cells), made private to their particle
+    touched = np.zeros(n * win.nty * win.ntx, dtype=bool)
+    touched[fkey] = True
+    touched[okey] = True
+    tp, tty, ttx = np.unravel_index(np.flatnonzero(touched), (n, win.nty, win.ntx))
+    maps.own(tp, tty + (ty0 - maps.ty0), ttx + (tx0 - maps.tx0))
+    pool = maps.pool
+    wslot = maps._sub(tx0, ty0, tx1, ty1).reshape(-1) * (pool.shape[1] * TILE * TILE)
+    fi, oi = wslot[fkey] + finner, wslot[okey] + oinner  # flat pool index of channel 0
+    flat = pool.reshape(-1)
+    plane = TILE * TILE
+    for ch, miss in ((LO, p.free_logodds), (MLO, p.match_free_logodds)):
+        f, o = fi + ch * plane, oi + ch * plane
+        before = flat[o]
+        flat[f] = np.clip(flat[f] + miss, LO_MIN, LO_MAX)  # duplicates count once
+        flat[o] = np.clip(before + p.occ_logodds, LO_MIN, LO_MAX)  # a return beats a miss
+    np.add.at(flat, oi + NHIT * plane, 1.0)
+    np.add.at(flat, oi + SX * plane, ox)
+    np.add.at(flat, oi + SY * plane, oy)
+    if p.sameSide:
+        ang = np.arctan2(hits[:, 1], hits[:, 0])[None, :] + poses[:, 2:3]  # world beam directions
+        np.add.at(flat, oi + SVX * plane, np.cos(ang).reshape(-1))
+        np.add.at(flat, oi + SVY * plane, np.sin(ang).reshape(-1))
+
+
+def rematch(field: NearestPointField, poses: np.ndarray, rows_hits: list[np.ndarray], p: ParticleFilterParams,
+            chunk: int = 128) -> np.ndarray:
+    """Every scan's returns (``rows_hits``) re-matched against one map's ``field`` from ``poses``,
+    ``chunk`` scans at a time; a pose whose match scores too low is kept."""
+    m = max((len(h) for h in rows_hits), default=0)
+    out = poses.copy()
+    stages = [(p.sigma, p.lstep, p.astep, p.iterations)]
+    for a in range(0, len(poses), chunk):
+        hs = rows_hits[a : a + chunk]
+        k = len(hs)
+        pts = np.zeros((k, m, 2))
+        valid = np.zeros((k, m))
+        for i, h in enumerate(hs):  # per scan, not per beam
+            pts[i, : len(h)] = h
+            valid[i, : len(h)] = 1.0
+        x, score = match_scans(field, poses[a : a + k], pts, valid, np.zeros(k, dtype=np.int64), stages)
+        ok = score > np.maximum(p.minimumScore, 0.2 * valid.sum(1))
+        out[a : a + k][ok] = x[ok]
+    return out
+
+
+def spread_drift(odo: np.ndarray, rows: np.ndarray, poses: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Poses at every scan (``out``, filled) from the raw odometry ``odo`` per scan and the filter's
+    ``poses`` at the processed scans ``rows``: odometry from the previous processed pose, with the
+    drift to the next one spread linearly; before the first, dead reckoning backwards from it."""
+    k = np.arange(len(odo))
+    seg = np.clip(np.searchsorted(rows, k, side="right") - 1, 0, len(rows) - 1)
+    a = rows[seg]
+    pa = poses[seg]
+    rel = between_poses(odo[a], odo)
+    est = compose_poses(pa, rel)
+    has_next = seg + 1 < len(rows)
+    nb = np.minimum(seg + 1, len(rows) - 1)
+    b = rows[nb]
+    pred_b = compose_poses(pa, between_poses(odo[a], odo[b]))
+    corr = between_poses(pred_b, poses[nb])  # drift over the segment, in pred_b's frame
+    frac = np.where(has_next & (b > a), (k - a) / np.maximum(b - a, 1), 0.0)
+    frac = np.clip(frac, 0.0, 1.0)
+    # apply a fraction of the correction as a world-frame offset at the end point
+    c, s = np.cos(pred_b[:, 2]), np.sin(pred_b[:, 2])
+    dxw = c * corr[:, 0] - s * corr[:, 1]
+    dyw = s * corr[:, 0] + c * corr[:, 1]
+    out[:, 0] = est[:, 0] + frac * dxw
+    out[:, 1] = est[:, 1] + frac * dyw
+    out[:, 2] = wrap_angle(est[:, 2] + frac * corr[:, 2])
+    return out
