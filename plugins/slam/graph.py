@@ -168,6 +168,8 @@ class GraphSlam(Slam):
         self._grid: GrowingGrid | None = None
         self._grid_nodes = 0
         self._grid_revision = -1
+        self._buffer = _ScanMap()  # the front end's target: the last scans near the robot
+        self._chain = _ScanMap()  # the loop search's target: a chain of old scans
         use_gtsam = p.solver == "gtsam" or (p.solver == "auto" and gtsam_available())
         if p.solver == "gtsam" and not gtsam_available():
             raise ImportError("slam 'graph' with solver: gtsam needs gtsam: pip install 'covplan[graph]'")
@@ -205,18 +207,8 @@ class GraphSlam(Slam):
             return
         prev = len(self.nodes) - 1
         k = self._add_node(scan, pts, nrm, matched if res else guess)
-        odo_info = self._odometry_info(self._odo_since_node)
-        if res:
-            info = rotation_info(res.hessian, float(matched[2])) / (p.match_sigma**2 * p.match_points_correlation)
-            z = between(self.graph.poses[prev], matched)
-            self._add_edge(Edge(prev, k, z, info, "scan"))
-            # odometry only where the scan is weak (a corridor's axis): elsewhere its bias, small per
-            # step but the same every step, would bend a loop's correction
-            weak = np.linalg.eigvalsh(info[:2, :2])[0] < p.odometry_weight_ratio * odo_info[0, 0]
-            if weak:
-                self._add_edge(Edge(prev, k, self._odo_since_node.copy(), odo_info, "odometry"))
-        else:
-            self._add_edge(Edge(prev, k, self._odo_since_node.copy(), odo_info, "odometry"))
+        for e in link_edges(prev, k, self.graph.poses[prev], matched, res, self._odo_since_node, p):
+            self._add_edge(e)
         self._rows.append((scan.t, k, np.zeros(3)))
         self._rel = np.zeros(3)
         self._odo_since_node = np.zeros(3)
@@ -303,11 +295,7 @@ class GraphSlam(Slam):
         ks = [k for k in range(max(0, last - p.scan_buffer_size + 1), last + 1)
               if math.hypot(*(self.graph.poses[k, :2] - x_last[:2])) <= p.scan_buffer_maximum_scan_distance]
         key = (self.revision, tuple(ks), self.graph.poses[last].tobytes())
-        if getattr(self, "_buffer_key", None) != key:
-            self._buffer = PointMap.from_scans([(self.nodes[k].points, self.nodes[k].normals) for k in ks],
-                                               self.graph.poses[ks])
-            self._buffer_key = key
-        return self._buffer
+        return self._buffer.of(key, self.nodes, self.graph.poses, ks)
 
     def _front_end(self, pts: np.ndarray, nrm: np.ndarray, guess: np.ndarray):
         p: GraphParams = self.params  # type: ignore[assignment]
@@ -318,14 +306,7 @@ class GraphSlam(Slam):
         if res.inliers < p.link_match_minimum_response_fine:
             self.counts["front_end_recoveries"] += 1
             self.events.append((self._t, f"front_end_recovery {res.inliers:.2f}"))
-            m = CorrelativeMatcher(target.points, p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
-            # a window as wide as the odometry's own step: a log whose odometry stalls and then
-            # jumps (dropped messages) may be off by all of it
-            o = self._odo_since_node
-            lin = 0.5 + math.hypot(o[0], o[1])
-            ang = min(math.pi, 0.25 + abs(o[2]))
-            sr = m.search(pts, guess, lin, ang, p.loop_search_angle_step, ambiguity_ratio=1.0)
-            res2 = icp(pts, nrm, target, sr.pose)
+            res2 = recovery_match(pts, nrm, target, guess, self._odo_since_node, p)
             if res2.inliers > res.inliers:
                 res = res2
         if res.inliers < 0.5 * p.link_match_minimum_response_fine:
@@ -333,13 +314,6 @@ class GraphSlam(Slam):
             self.events.append((self._t, f"front_end_failure {res.inliers:.2f}"))
             return guess, None
         return res.pose, res
-
-    def _odometry_info(self, d: np.ndarray) -> np.ndarray:
-        p: GraphParams = self.params  # type: ignore[assignment]
-        trans = math.hypot(d[0], d[1])
-        st = p.odometry_sigma_translation * trans + 0.01
-        sr = p.odometry_sigma_rotation * abs(d[2]) + p.odometry_sigma_rotation_per_m * trans + 0.002
-        return np.diag([1 / st**2, 1 / st**2, 1 / sr**2])
 
     def _add_edge(self, e: Edge) -> int:
         k = self.graph.add_edge(e)
@@ -370,30 +344,17 @@ class GraphSlam(Slam):
         locked = self._lock is not None and k - self._lock[0] <= 3 and abs(c - self._lock[1]) <= 3 * p.loop_match_minimum_chain_size
         if not locked and k - self._last_full < p.loop_search_interval:
             return
-        h = p.loop_match_minimum_chain_size
-        limit = int(old[-1])
-        step = max(1, h // 2)
-        c0 = int(round(c / step)) * step  # chains on a stride, so neighbouring nodes share one
-        chain = list(range(max(0, c0 - h), min(limit, c0 + h) + 1))
+        chain = loop_chain(c, p.loop_match_minimum_chain_size, int(old[-1]))
         self.counts["loop_searches"] += 1
         if not locked:
             self._last_full = k
-        key = (tuple(chain), self.revision)
-        if getattr(self, "_chain_key", None) != key:
-            self._chain_map = PointMap.from_scans([(self.nodes[j].points, self.nodes[j].normals) for j in chain],
-                                                  self.graph.poses[chain])
-            self._chain_matcher = None
-            self._chain_key = key
-        sub = self._chain_map
+        sub = self._chain.of((tuple(chain), self.revision), self.nodes, self.graph.poses, chain)
         if len(sub.points) < 20:
             return
         if locked:  # following a chain already matched: ICP from the corrected estimate
             start = x
         else:
-            if self._chain_matcher is None:
-                self._chain_matcher = CorrelativeMatcher(sub.points, p.loop_search_space_resolution,
-                                                         p.loop_search_space_smear_deviation)
-            m = self._chain_matcher
+            m = self._chain.matcher(p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
             sr = m.search(node.points, x, p.loop_search_space_dimension / 2, p.loop_search_maximum_angle,
                           p.loop_search_angle_step, ambiguity_ratio=p.loop_match_maximum_ambiguity,
                           min_score=0.5 * p.loop_match_minimum_response_coarse)
@@ -453,15 +414,9 @@ class GraphSlam(Slam):
             loops = [i for i, e in enumerate(self.graph.edges) if e.kind == "loop" and e.active]
             if not loops:
                 break
-            idx, err = self.graph.errors(which=loops)
-            bad = (np.hypot(err[:, 0], err[:, 1]) > p.loop_max_residual_translation) | (
-                np.abs(err[:, 2]) > p.loop_max_residual_rotation)
-            if not bad.any():
+            worst = worst_closure(*self.graph.errors(which=loops), p)
+            if worst is None:
                 break
-            # the worst first: one wrong closure also strains the right ones near it
-            score = np.maximum(np.hypot(err[:, 0], err[:, 1]) / p.loop_max_residual_translation,
-                               np.abs(err[:, 2]) / p.loop_max_residual_rotation)
-            worst = idx[int(np.argmax(score))]
             self.graph.edges[worst].active = False
             e = self.graph.edges[worst]
             self.events.append((self._t, f"closure_removed {self.nodes[e.i].t:.2f}->{self.nodes[e.j].t:.2f}"))
@@ -474,3 +429,88 @@ class GraphSlam(Slam):
         change = float(np.hypot(*(self.graph.poses[:, :2] - before[:, :2]).T).max()) if len(before) else 0.0
         if change > 0.01:
             self.revision += 1
+
+
+# ----- steps as functions of their inputs --------------------------------------------------
+
+
+class _ScanMap:
+    """A :class:`PointMap` of some nodes' scans at their poses, rebuilt when its key changes, and
+    a correlative matcher over it made on first use."""
+
+    def __init__(self) -> None:
+        self.key: object = None
+        self.map: PointMap | None = None
+        self._matcher: CorrelativeMatcher | None = None
+
+    def of(self, key: object, nodes: list[_Node], poses: np.ndarray, ks: list[int]) -> PointMap:
+        if self.key != key:
+            self.map = PointMap.from_scans([(nodes[k].points, nodes[k].normals) for k in ks], poses[ks])
+            self._matcher = None
+            self.key = key
+        assert self.map is not None
+        return self.map
+
+    def matcher(self, resolution: float, smear: float) -> CorrelativeMatcher:
+        if self._matcher is None:
+            assert self.map is not None
+            self._matcher = CorrelativeMatcher(self.map.points, resolution, smear)
+        return self._matcher
+
+
+def odometry_info(d: np.ndarray, p: GraphParams) -> np.ndarray:
+    """The information matrix of an odometry step ``d``: its std grows with the step's length
+    and turn, from a floor."""
+    trans = math.hypot(d[0], d[1])
+    st = p.odometry_sigma_translation * trans + 0.01
+    sr = p.odometry_sigma_rotation * abs(d[2]) + p.odometry_sigma_rotation_per_m * trans + 0.002
+    return np.diag([1 / st**2, 1 / st**2, 1 / sr**2])
+
+
+def link_edges(prev: int, k: int, x_prev: np.ndarray, matched: np.ndarray, res, odo: np.ndarray,
+               p: GraphParams) -> list[Edge]:
+    """The edges from node ``prev`` (at ``x_prev``) to the new node ``k``: the scan match where
+    there is one (``res``), the odometry step ``odo`` where there is none or the scan is weak (a
+    corridor's axis): elsewhere odometry's bias, small per step but the same every step, would bend
+    a loop's correction."""
+    odo_info = odometry_info(odo, p)
+    if not res:
+        return [Edge(prev, k, odo.copy(), odo_info, "odometry")]
+    info = rotation_info(res.hessian, float(matched[2])) / (p.match_sigma**2 * p.match_points_correlation)
+    edges = [Edge(prev, k, between(x_prev, matched), info, "scan")]
+    weak = np.linalg.eigvalsh(info[:2, :2])[0] < p.odometry_weight_ratio * odo_info[0, 0]
+    if weak:
+        edges.append(Edge(prev, k, odo.copy(), odo_info, "odometry"))
+    return edges
+
+
+def recovery_match(pts: np.ndarray, nrm: np.ndarray, target: PointMap, guess: np.ndarray, o: np.ndarray,
+                   p: GraphParams):
+    """ICP from a correlative search around ``guess``, for a front end whose ICP failed: in a
+    window as wide as the odometry's own step ``o`` (a log whose odometry stalls and then jumps,
+    dropped messages, may be off by all of it)."""
+    m = CorrelativeMatcher(target.points, p.loop_search_space_resolution, p.loop_search_space_smear_deviation)
+    lin = 0.5 + math.hypot(o[0], o[1])
+    ang = min(math.pi, 0.25 + abs(o[2]))
+    sr = m.search(pts, guess, lin, ang, p.loop_search_angle_step, ambiguity_ratio=1.0)
+    return icp(pts, nrm, target, sr.pose)
+
+
+def loop_chain(c: int, h: int, limit: int) -> list[int]:
+    """The chain of old nodes around candidate ``c`` (``h`` each side, none past ``limit``), on a
+    stride of ``h // 2`` so that neighbouring candidates share one chain."""
+    step = max(1, h // 2)
+    c0 = int(round(c / step)) * step
+    return list(range(max(0, c0 - h), min(limit, c0 + h) + 1))
+
+
+def worst_closure(idx: np.ndarray, err: np.ndarray, p: GraphParams) -> int | None:
+    """The loop edge (of ``idx``, residuals ``err``) to drop first, or None where every residual is
+    within bounds. The worst first: one wrong closure also strains the right ones near it."""
+    bad = (np.hypot(err[:, 0], err[:, 1]) > p.loop_max_residual_translation) | (
+        np.abs(err[:, 2]) > p.loop_max_residual_rotation)
+    if not bad.any():
+        return None
+    score = np.maximum(np.hypot(err[:, 0], err[:, 1]) / p.loop_max_residual_translation,
+                       np.abs(err[:, 2]) / p.loop_max_residual_rotation)
+    return idx[int(np.argmax(score))]
