@@ -113,6 +113,121 @@ def tangent_pairs(v: np.ndarray, prv: np.ndarray, nxt: np.ndarray, eps: float) -
     return np.concatenate(out_i), np.concatenate(out_j)
 
 
+class ReflexGraph:
+    """The visibility graph of an area's reflex vertices, and the visibility tests of points
+    against them: segments inside the (slightly buffered) area, tangent at their vertex ends. A
+    point's visible vertices are cached, as stitching asks about the same cell corners again."""
+
+    def __init__(self, area: Polygon, tolerance: float, raster: bool) -> None:
+        self.area, self.use_raster = area, raster
+        scale = max(1.0, max(abs(c) for c in area.bounds))
+        self.free = area.buffer(tolerance * scale, join_style="mitre")
+        shapely.prepare(self.free)
+        self.raster: OutsideRaster | None = None
+        self.v, self.prv, self.nxt = reflex_vertices(area)
+        m = len(self.v)
+        x0, y0, x1, y1 = area.bounds
+        self.eps = 1e-12 * (abs(x1 - x0) + abs(y1 - y0) + 1.0) ** 2  # cross-product slack of the tangent tests
+        self.u = np.hstack([self.prv - self.v, self.nxt - self.v])
+        rows, cols, w = np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        if m > 1:
+            i, j = tangent_pairs(self.v, self.prv, self.nxt, self.eps)
+            vis = self.segments_free(self.v[i], self.v[j])
+            i, j = i[vis], j[vis]
+            d = np.linalg.norm(self.v[i] - self.v[j], axis=1)
+            rows, cols, w = np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([d, d])
+        self.graph = (rows, cols, w)
+        self.pv_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Vectorised: does each segment a[i]-b[i] lie in the (buffered) area? Segments through a
+        pixel wholly outside it (:class:`OutsideRaster`, on large areas) are not; the rest get
+        the exact test."""
+        out = np.zeros(len(a), dtype=bool)
+        todo = np.arange(len(a))
+        if self.raster is None and self.use_raster and len(a) >= _RASTER_MIN_SEGMENTS:
+            self.raster = OutsideRaster(self.area)  # built once a batch is worth it (~25 ms)
+        if self.raster is not None and len(a) >= _RASTER_USE_SEGMENTS:
+            todo = todo[~self.raster.blocked(a, b)]
+        for s in range(0, len(todo), _CHUNK):
+            k = todo[s : s + _CHUNK]
+            out[k] = shapely.covers(self.free, shapely.linestrings(np.stack([a[k], b[k]], axis=1)))
+        return out
+
+    def points_to_vertices(
+        self, pts: np.ndarray, restrict: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point index, vertex index, length) of every free, tangent point-vertex segment.
+
+        Per point the answer is cached (stitching asks about the same cell corners again and
+        again); the uncached points are tested together, in blocks, vectorised."""
+        m = len(self.v)
+        if m == 0 or len(pts) == 0:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
+        todo = [k for k, key in enumerate(keys) if key not in self.pv_cache]
+        if todo:
+            new = pts[todo]
+            block = max(1, _BLOCK // m)
+            pp, vv = [], []
+            for r0 in range(0, len(new), block):
+                q = new[r0 : r0 + block]
+                dx = q[:, 0][:, None] - self.v[None, :, 0]  # vertex -> point, per vertex column
+                dy = q[:, 1][:, None] - self.v[None, :, 1]
+                bad = _separates(dx.T, dy.T, self.u, self.eps).T
+                a, b = np.nonzero(~bad)
+                pp.append(a + r0)
+                vv.append(b)
+            p, v = np.concatenate(pp), np.concatenate(vv)
+            d = np.linalg.norm(new[p] - self.v[v], axis=1)
+            same = d <= 1e-12
+            free = np.ones(len(p), dtype=bool)
+            free[~same] = self.segments_free(new[p[~same]], self.v[v[~same]])
+            p, v, d = p[free], v[free], d[free]
+            lo = np.searchsorted(p, np.arange(len(new)))
+            hi = np.searchsorted(p, np.arange(len(new)), side="right")
+            for k, a, b in zip(todo, lo, hi, strict=True):
+                self.pv_cache[keys[k]] = (v[a:b], d[a:b])
+        if len(self.pv_cache) > 200_000:  # bound memory on very long sessions
+            self.pv_cache.clear()
+            return self.points_to_vertices(pts)
+        got = [self.pv_cache[key] for key in keys]
+        if restrict is not None:
+            allowed = np.zeros(m, dtype=bool)
+            allowed[restrict] = True
+            got = [(gv[allowed[gv]], gd[allowed[gv]]) for gv, gd in got]
+        counts = np.array([len(g[0]) for g in got], dtype=int)
+        p = np.repeat(np.arange(len(pts)), counts)
+        v = np.concatenate([g[0] for g in got]) if got else np.zeros(0, int)
+        d = np.concatenate([g[1] for g in got]) if got else np.zeros(0)
+        return p, v.astype(int, copy=False), d
+
+    def check_points(self, pts: np.ndarray) -> None:
+        inside = shapely.covers(self.free, shapely.points(pts))
+        if not inside.all():
+            q = pts[np.argmin(inside)]
+            raise PlanningError(
+                f"transit point ({q[0]:.3f}, {q[1]:.3f}) is outside the area; links must start and end inside it"
+            )
+
+    def visible(self, pts: np.ndarray, sub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(point index, vertex index, length) of free, tangent segments from each point to the
+        vertices ``sub``: from the cache where the point is in it, else tested now (not cached)."""
+        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
+        if all(k in self.pv_cache for k in keys):
+            return self.points_to_vertices(pts, restrict=sub)
+        p, v = np.nonzero(np.ones((len(pts), len(sub)), dtype=bool))
+        v = sub[v]
+        dx, dy = pts[p, 0] - self.v[v, 0], pts[p, 1] - self.v[v, 1]
+        ok = ~_separates(dx[:, None], dy[:, None], self.u[v], self.eps)[:, 0]
+        p, v = p[ok], v[ok]
+        d = np.linalg.norm(pts[p] - self.v[v], axis=1)
+        same = d <= 1e-12
+        free = np.ones(len(p), dtype=bool)
+        free[~same] = self.segments_free(pts[p[~same]], self.v[v[~same]])
+        return p[free], v[free], d[free]
+
+
 class Visibility(TransitPlanner):
     """Shortest collision-free polyline for a point robot (exact), via a reflex-vertex
     visibility graph built once per area and multi-source Dijkstra per query batch."""
@@ -125,105 +240,16 @@ class Visibility(TransitPlanner):
 
     def prepare(self, area: Polygon, seed: int) -> None:
         super().prepare(area, seed)
-        scale = max(1.0, max(abs(c) for c in area.bounds))
-        tol = self.params.tolerance * scale
-        self._free = area.buffer(tol, join_style="mitre")
-        shapely.prepare(self._free)
-        self._raster: OutsideRaster | None = None
-        self._v, self._prv, self._nxt = reflex_vertices(area)
-        m = len(self._v)
-        x0, y0, x1, y1 = area.bounds
-        self._eps = 1e-12 * (abs(x1 - x0) + abs(y1 - y0) + 1.0) ** 2  # cross-product slack of the tangent tests
-        self._u = np.hstack([self._prv - self._v, self._nxt - self._v])
-        rows, cols, w = np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        if m > 1:
-            i, j = tangent_pairs(self._v, self._prv, self._nxt, self._eps)
-            vis = self._segments_free(self._v[i], self._v[j])
-            i, j = i[vis], j[vis]
-            d = np.linalg.norm(self._v[i] - self._v[j], axis=1)
-            rows, cols, w = np.concatenate([i, j]), np.concatenate([j, i]), np.concatenate([d, d])
-        self._graph = (rows, cols, w)
+        self.reflex = ReflexGraph(area, self.params.tolerance, self.params.raster)
         self._cache: dict[bytes, np.ndarray] = {}
-        self._pv_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def n_graph_vertices(self) -> int:
-        return len(self._v)
+        return len(self.reflex.v)
 
     @property
     def n_graph_edges(self) -> int:
-        return len(self._graph[0]) // 2
-
-    def _segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Vectorised: does each segment a[i]-b[i] lie in the (buffered) area? Segments through a
-        pixel wholly outside it (:class:`OutsideRaster`, on large areas) are not; the rest get
-        the exact test."""
-        out = np.zeros(len(a), dtype=bool)
-        todo = np.arange(len(a))
-        if self._raster is None and self.params.raster and len(a) >= _RASTER_MIN_SEGMENTS:
-            self._raster = OutsideRaster(self.area)  # built once a batch is worth it (~25 ms)
-        if self._raster is not None and len(a) >= _RASTER_USE_SEGMENTS:
-            todo = todo[~self._raster.blocked(a, b)]
-        for s in range(0, len(todo), _CHUNK):
-            k = todo[s : s + _CHUNK]
-            out[k] = shapely.covers(self._free, shapely.linestrings(np.stack([a[k], b[k]], axis=1)))
-        return out
-
-    def _points_to_vertices(
-        self, pts: np.ndarray, restrict: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(point index, vertex index, length) of every free, tangent point-vertex segment.
-
-        Per point the answer is cached (stitching asks about the same cell corners again and
-        again); the uncached points are tested together, in blocks, vectorised."""
-        m = len(self._v)
-        if m == 0 or len(pts) == 0:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
-        todo = [k for k, key in enumerate(keys) if key not in self._pv_cache]
-        if todo:
-            new = pts[todo]
-            block = max(1, _BLOCK // m)
-            pp, vv = [], []
-            for r0 in range(0, len(new), block):
-                q = new[r0 : r0 + block]
-                dx = q[:, 0][:, None] - self._v[None, :, 0]  # vertex -> point, per vertex column
-                dy = q[:, 1][:, None] - self._v[None, :, 1]
-                bad = _separates(dx.T, dy.T, self._u, self._eps).T
-                a, b = np.nonzero(~bad)
-                pp.append(a + r0)
-                vv.append(b)
-            p, v = np.concatenate(pp), np.concatenate(vv)
-            d = np.linalg.norm(new[p] - self._v[v], axis=1)
-            same = d <= 1e-12
-            free = np.ones(len(p), dtype=bool)
-            free[~same] = self._segments_free(new[p[~same]], self._v[v[~same]])
-            p, v, d = p[free], v[free], d[free]
-            lo = np.searchsorted(p, np.arange(len(new)))
-            hi = np.searchsorted(p, np.arange(len(new)), side="right")
-            for k, a, b in zip(todo, lo, hi, strict=True):
-                self._pv_cache[keys[k]] = (v[a:b], d[a:b])
-        if len(self._pv_cache) > 200_000:  # bound memory on very long sessions
-            self._pv_cache.clear()
-            return self._points_to_vertices(pts)
-        got = [self._pv_cache[key] for key in keys]
-        if restrict is not None:
-            allowed = np.zeros(m, dtype=bool)
-            allowed[restrict] = True
-            got = [(gv[allowed[gv]], gd[allowed[gv]]) for gv, gd in got]
-        counts = np.array([len(g[0]) for g in got], dtype=int)
-        p = np.repeat(np.arange(len(pts)), counts)
-        v = np.concatenate([g[0] for g in got]) if got else np.zeros(0, int)
-        d = np.concatenate([g[1] for g in got]) if got else np.zeros(0)
-        return p, v.astype(int, copy=False), d
-
-    def _check_points(self, pts: np.ndarray) -> None:
-        inside = shapely.covers(self._free, shapely.points(pts))
-        if not inside.all():
-            q = pts[np.argmin(inside)]
-            raise PlanningError(
-                f"transit point ({q[0]:.3f}, {q[1]:.3f}) is outside the area; links must start and end inside it"
-            )
+        return len(self.reflex.graph[0]) // 2
 
     # ----- queries ------------------------------------------------------------------------
 
@@ -236,14 +262,14 @@ class Visibility(TransitPlanner):
         """
         sources = np.asarray(sources, dtype=float).reshape(-1, 2)
         targets = np.asarray(targets, dtype=float).reshape(-1, 2)
-        self._check_points(np.vstack([sources, targets]))
-        m, ns, nt = len(self._v), len(sources), len(targets)
+        self.reflex.check_points(np.vstack([sources, targets]))
+        m, ns, nt = len(self.reflex.v), len(sources), len(targets)
         pts, inv = np.unique(np.vstack([sources, targets]), axis=0, return_inverse=True)
         inv = inv.ravel()
         s_u, t_u = inv[:ns], inv[ns:]
         nu = len(pts)
-        r0, c0, w0 = self._graph
-        pp, pv, pd = self._points_to_vertices(pts)
+        r0, c0, w0 = self.reflex.graph
+        pp, pv, pd = self.reflex.points_to_vertices(pts)
         # point -> vertex edges of each source / target node, through its union index
         order = np.argsort(pp, kind="stable")
         pp, pv, pd = pp[order], pv[order], pd[order]
@@ -263,7 +289,7 @@ class Visibility(TransitPlanner):
         need[np.minimum.outer(s_u, t_u), np.maximum.outer(s_u, t_u)] = True
         i, j = np.nonzero(np.triu(need, 1))
         vis = np.eye(nu, dtype=bool)
-        free = self._segments_free(pts[i], pts[j])
+        free = self.reflex.segments_free(pts[i], pts[j])
         vis[i[free], j[free]] = True
         vis[j[free], i[free]] = True
         si, ti = np.nonzero(vis[np.ix_(s_u, t_u)])
@@ -296,7 +322,7 @@ class Visibility(TransitPlanner):
         b = np.asarray(b, dtype=float).reshape(-1, 2)
         out = np.all(a == b, axis=1)
         if (~out).any():
-            out[~out] = self._segments_free(a[~out], b[~out])
+            out[~out] = self.reflex.segments_free(a[~out], b[~out])
         return out
 
     def pair_costs(self, a: np.ndarray, b: np.ndarray, bound: np.ndarray | float | None = None) -> np.ndarray:
@@ -317,7 +343,7 @@ class Visibility(TransitPlanner):
         out = np.linalg.norm(a - b, axis=1)
         if not len(a):
             return out
-        self._check_points(np.vstack([a, b]))
+        self.reflex.check_points(np.vstack([a, b]))
         free = self.segments_free(a, b)
         blocked = np.flatnonzero(~free)
         if not len(blocked):
@@ -339,15 +365,15 @@ class Visibility(TransitPlanner):
         us, s_of = np.unique(a[blocked], axis=0, return_inverse=True)
         ut, t_of = np.unique(b[blocked], axis=0, return_inverse=True)
         s_of, t_of = s_of.ravel(), t_of.ravel()
-        m, ns = len(self._v), len(us)
-        r0, c0, w0 = self._graph
-        sp, sv, sd = self._points_to_vertices(us)
+        m, ns = len(self.reflex.v), len(us)
+        r0, c0, w0 = self.reflex.graph
+        sp, sv, sd = self.reflex.points_to_vertices(us)
         g = coo_matrix(
             (np.maximum(np.concatenate([w0, sd]), 1e-300), (np.concatenate([r0, m + sp]), np.concatenate([c0, sv]))),
             shape=(m + ns, m + ns),
         ).tocsr()
         dist = dijkstra(g, directed=True, indices=m + np.arange(ns))[:, :m]  # (ns, m)
-        tp, tv, td = self._points_to_vertices(ut)
+        tp, tv, td = self.reflex.points_to_vertices(ut)
         # per blocked pair: every visible vertex of its target
         order = np.argsort(tp, kind="stable")
         tp, tv, td = tp[order], tv[order], td[order]
@@ -368,21 +394,21 @@ class Visibility(TransitPlanner):
         """Costs of blocked pairs, exact where below ``lim``, else inf; per distinct source, over
         the reflex vertices inside the pairs' ellipses only (uncached visibility tests)."""
         out = np.full(len(a), np.inf)
-        m = len(self._v)
+        m = len(self.reflex.v)
         if m == 0:
             return out
-        r0, c0, w0 = self._graph
+        r0, c0, w0 = self.reflex.graph
         us, s_of = np.unique(a, axis=0, return_inverse=True)
         for si in range(len(us)):
             rows = np.flatnonzero(s_of.ravel() == si)
             s, t, u = us[si], b[rows], lim[rows] * (1 + 1e-12) + 1e-12
-            ds = np.hypot(self._v[:, 0] - s[0], self._v[:, 1] - s[1])
-            dt = np.hypot(self._v[None, :, 0] - t[:, 0:1], self._v[None, :, 1] - t[:, 1:2])  # (k, m)
+            ds = np.hypot(self.reflex.v[:, 0] - s[0], self.reflex.v[:, 1] - s[1])
+            dt = np.hypot(self.reflex.v[None, :, 0] - t[:, 0:1], self.reflex.v[None, :, 1] - t[:, 1:2])  # (k, m)
             inside = (ds[None, :] + dt) < u[:, None]
             sub = np.flatnonzero(inside.any(axis=0))
             if not len(sub):
                 continue
-            sp, sv, sd = self._visible(s[None, :], sub)
+            sp, sv, sd = self.reflex.visible(s[None, :], sub)
             if not len(sv):
                 continue
             keep = np.zeros(m, dtype=bool)
@@ -392,29 +418,12 @@ class Visibility(TransitPlanner):
                             (np.concatenate([r0[e], np.full(len(sv), m)]), np.concatenate([c0[e], sv]))),
                            shape=(m + 1, m + 1)).tocsr()
             dist = dijkstra(g, directed=True, indices=m, limit=float(u.max()))[:m]
-            tp, tv, td = self._visible(t, sub)
+            tp, tv, td = self.reflex.visible(t, sub)
             best = np.full(len(rows), np.inf)
             np.minimum.at(best, tp, dist[tv] + td)
             best[best >= u] = np.inf
             out[rows] = best
         return out
-
-    def _visible(self, pts: np.ndarray, sub: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(point index, vertex index, length) of free, tangent segments from each point to the
-        vertices ``sub``: from the cache where the point is in it, else tested now (not cached)."""
-        keys = [q.tobytes() for q in np.ascontiguousarray(pts, dtype=float)]
-        if all(k in self._pv_cache for k in keys):
-            return self._points_to_vertices(pts, restrict=sub)
-        p, v = np.nonzero(np.ones((len(pts), len(sub)), dtype=bool))
-        v = sub[v]
-        dx, dy = pts[p, 0] - self._v[v, 0], pts[p, 1] - self._v[v, 1]
-        ok = ~_separates(dx[:, None], dy[:, None], self._u[v], self._eps)[:, 0]
-        p, v = p[ok], v[ok]
-        d = np.linalg.norm(pts[p] - self._v[v], axis=1)
-        same = d <= 1e-12
-        free = np.ones(len(p), dtype=bool)
-        free[~same] = self._segments_free(pts[p[~same]], self._v[v[~same]])
-        return p[free], v[free], d[free]
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> float:
         return float(self.cost_matrix(np.asarray(a).reshape(1, 2), np.asarray(b).reshape(1, 2))[0, 0])
@@ -426,8 +435,8 @@ class Visibility(TransitPlanner):
         if key in self._cache:
             return self._cache[key].copy()
         seg = np.array([a, b])
-        if np.allclose(a, b, atol=1e-12) or self._segments_free(a.reshape(1, 2), b.reshape(1, 2))[0]:
-            self._check_points(seg)
+        if np.allclose(a, b, atol=1e-12) or self.reflex.segments_free(a.reshape(1, 2), b.reshape(1, 2))[0]:
+            self.reflex.check_points(seg)
             return seg
         (dist, pred), m, _ = self._solve(a.reshape(1, 2), b.reshape(1, 2), predecessors=True)
         goal = m + 1
@@ -439,7 +448,7 @@ class Visibility(TransitPlanner):
         while chain[-1] != m:
             chain.append(int(pred[0, chain[-1]]))
         nodes = chain[::-1]
-        pts = [a] + [self._v[k] for k in nodes[1:-1]] + [b]
+        pts = [a] + [self.reflex.v[k] for k in nodes[1:-1]] + [b]
         path = np.asarray(pts, dtype=float)
         self._cache[key] = path
         return path.copy()

@@ -90,8 +90,8 @@ def test_the_graph_and_links_are_those_of_the_exact_test(name, area, monkeypatch
     fast, exact = Visibility(), Visibility(VisibilityParams(raster=False))
     fast.prepare(area, 0)
     exact.prepare(area, 0)
-    assert fast._raster is not None and exact._raster is None
-    for x, y in zip(fast._graph, exact._graph, strict=True):
+    assert fast.reflex.raster is not None and exact.reflex.raster is None
+    for x, y in zip(fast.reflex.graph, exact.reflex.graph, strict=True):
         np.testing.assert_array_equal(x, y)
     rng = np.random.default_rng(7)
     x0, y0, x1, y1 = area.bounds

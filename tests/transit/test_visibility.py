@@ -183,9 +183,9 @@ def test_graph_matches_the_all_pairs_tangent_filter():
 
         ok = _plain_tangent(v, prv, nxt, i, j) & _plain_tangent(v, prv, nxt, j, i)
         i, j = i[ok], j[ok]
-        inside = shapely.covers(t._free, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
+        inside = shapely.covers(t.reflex.free, shapely.linestrings(np.stack([v[i], v[j]], axis=1)))
         want = {(int(a), int(b)) for a, b in zip(i[inside], j[inside], strict=True)}
-        rows, cols, _ = t._graph
+        rows, cols, _ = t.reflex.graph
         got = {(int(a), int(b)) for a, b in zip(rows, cols, strict=True) if a < b}
         assert got == want
 
