@@ -15,8 +15,8 @@
 
 The filter is driven by the *laser* pose of each ``FLASER`` record (``x y theta``): odometry
 increments are taken between consecutive laser poses, so the estimated trajectory is the laser's,
-which is what the relations refer to. (In ``mit-csail.clf`` the laser pose equals the odometry
-pose.)
+which is what the relations refer to. (Where the laser sits at the robot's centre, the laser pose
+equals the odometry pose.)
 """
 
 from __future__ import annotations

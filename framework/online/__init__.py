@@ -1,4 +1,4 @@
-"""The online drive loop (``covplan run``): robot + SLAM + path follower in closed loop.
+"""The online planner (``covplan run``): robot + SLAM + path follower in closed loop, one part per module.
 
 :class:`CoverageLoop` (:mod:`covplan.online.loop`) runs the control periods and owns the parts,
 one module each: :mod:`~covplan.online.wall_reference`, :mod:`~covplan.online.guard` (the motion

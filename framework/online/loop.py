@@ -1,4 +1,4 @@
-"""The online drive loop (``covplan run``): robot + SLAM + path follower in closed loop.
+"""The closed loop itself: each control period commands, drives, senses and covers, until a stop reason.
 
 Every control period (``online.dt``): the controller turns the SLAM pose into (v, omega), the
 robot drives for ``dt``, its odometry goes to ``slam.predict`` and, at most every
