@@ -158,14 +158,14 @@ def _straight_inside(a: np.ndarray, b: np.ndarray, space) -> bool:
 class SpaceLinker:
     """Links inside the footprint space of ``free`` with a transit planner, prepared once per
     clearance (then reused for every gap): the widest clearance that links first, from
-    ``radius + margin`` down to ``radius + 0.01``. An end outside that space (the robot standing
+    ``radius + margin`` down to ``radius + least``. An end outside that space (the robot standing
     nearer a wall than the clearance) joins it by a straight stub to its nearest point when that
     is shorter than the clearance."""
 
     def __init__(self, make_transit: Callable[[], object], free, radius: float, margin: float,
-                 seed: int = 0) -> None:
+                 seed: int = 0, least: float = 0.01) -> None:
         self.make_transit, self.free, self.radius, self.seed = make_transit, free, radius, seed
-        self.clearances = tuple(dict.fromkeys((radius + margin, radius + margin / 2, radius + 0.01)))
+        self.clearances = tuple(dict.fromkeys((radius + margin, radius + max(margin / 2, least), radius + least)))
         self._prepared: dict[tuple[float, int], object | None] = {}
         self._pieces: dict[float, list[Polygon]] = {}
 

@@ -61,7 +61,8 @@ class Parts:
         known = KnownMap(mission, plan, start)
         drive_space = footprint_space(known.free, radius + s.route.drive_clearance, near=np.array([start.x, start.y]))
         drive_linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
-                                   s.route.safety_margin, mission.seed)
+                                   s.route.safety_margin, mission.seed,
+                                   least=s.route.drive_clearance)
         wall = WallReference(known.walls, s.wall, enabled=online.wall_reference, alignment=s.alignment)
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)

@@ -140,7 +140,8 @@ class Replanner:
 
     def link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
         """A transit link from ``a`` to ``b`` in ``free`` (see :func:`~covplan.online.route.transit_link`)."""
-        return transit_link(self.mission, self.registry(), a, b, free, self.settings.safety_margin)
+        return transit_link(self.mission, self.registry(), a, b, free, self.settings.safety_margin,
+                            self.settings.drive_clearance)
 
     def detour(self, k: int) -> bool:
         """Re-link transit ``k`` from the robot to its end around what the SLAM map shows."""

@@ -20,11 +20,11 @@ from covplan.types import Segment
 
 
 def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndarray, free,
-                 safety_margin: float) -> np.ndarray | None:
+                 safety_margin: float, least_margin: float = 0.01) -> np.ndarray | None:
     """A link from ``a`` to ``b`` in ``free`` with the mission's transit plugin, or None.
 
-    The link runs in ``free`` shrunk by the robot radius plus ``safety_margin`` (less margin
-    if that space falls apart); an end outside that space (a sweep end half a swath from a
+    The link runs in ``free`` shrunk by the robot radius plus ``safety_margin`` (less margin,
+    down to ``least_margin``, if that space falls apart); an end outside that space (a sweep end half a swath from a
     wall) joins it by a short straight stub to its nearest point. Linking in ``free`` itself
     would let the route graze hole corners with the robot's centre.
     """
@@ -36,7 +36,8 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
         transit = instantiate(mission, "transit", registry)
     except CovplanError:
         return None
-    for clearance in (radius + safety_margin, radius + safety_margin / 2, radius + 0.01):
+    for clearance in dict.fromkeys((radius + safety_margin, radius + max(safety_margin / 2, least_margin),
+                                    radius + least_margin)):
         space, notes = transit_space(free, [], clearance)
         if notes or not isinstance(space, Polygon) or space.is_empty:
             continue

@@ -77,14 +77,16 @@ class AlignmentSettings(_Settings):
 class RouteSettings(_Settings):
     """The route keeps ``follow_margin`` beyond the robot radius from the mapped walls (points
     nearer are moved off by at most ``follow_shift``); links and re-plans keep ``safety_margin``
-    beyond the radius from obstacles. The route is cut where its centre would come nearer than
-    the radius plus ``drive_clearance`` to the exact map's walls, and the gaps linked around (see
-    :mod:`covplan.drivable`)."""
+    beyond the radius from obstacles where they can, and never less than ``drive_clearance``.
+    The route is cut where its centre would come nearer than the radius plus ``drive_clearance``
+    to the exact map's walls, and the gaps linked around (see :mod:`covplan.drivable`). The
+    guard refuses steps within the radius of a scan point: a passage with less clearance than
+    the range noise and the pose error together wedges the robot between refusals."""
 
     follow_margin: float = Field(0.03, ge=0)
     follow_shift: float = Field(0.1, ge=0)
     safety_margin: float = Field(0.1, ge=0)
-    drive_clearance: float = Field(0.02, ge=0)
+    drive_clearance: float = Field(0.05, ge=0)
 
 
 class ReplanSettings(_Settings):
