@@ -462,7 +462,7 @@ def path_cost(order: list[int], d: np.ndarray) -> float:
     return float(sum(d[a, b] for a, b in itertools.pairwise(order)))
 
 
-def _improve(order: list[int], d: np.ndarray, budget: float = 5.0) -> list[int]:
+def _improve(order: list[int], d: np.ndarray, budget: float = 120.0) -> list[int]:
     """2-opt (reversals) and Or-opt (moves of 1-3 consecutive nodes, either way round) on an open
     path with a fixed first node, best move per position, until no move helps (at most 20 rounds,
     so that the result does not depend on the machine's speed; ``budget`` seconds only guard);

@@ -94,7 +94,7 @@ def order_variants(patterns: Sequence[CellPattern], start: np.ndarray, transit: 
 
 
 def local_reorder(patterns: Sequence[CellPattern], start: np.ndarray, window: int = 6,
-                  passes: int = 5, budget: float = 5.0) -> list[int]:
+                  passes: int = 5, budget: float = 120.0) -> list[int]:
     """The given order improved by moving single cells at most ``window`` places (within a room's
     run of cells, as a room-wise decomposition emits them), each move judged by the route's
     length over the best variants with straight hops (forward and backward dynamic programmes:
@@ -193,7 +193,7 @@ def _through(seg: list[int], prev: int | None, f_prev: np.ndarray | None, nxt: i
 
 def window_improve(patterns: Sequence[CellPattern], start: np.ndarray, transit: TransitPlanner,
                    order: list[int], hops: dict, window: int = 7, passes: int = 2,
-                   budget: float = 10.0) -> list[int]:
+                   budget: float = 240.0) -> list[int]:
     """``order`` improved window by window: the ``window`` consecutive cells of each window are
     re-ordered, with their variants, by exact Held-Karp between the fixed route before and after
     them (on straight hops, which never exceed the transits), and a new order is kept where the
