@@ -149,6 +149,15 @@ def test_unmapped_obstacle_is_a_counted_collision(reg, tmp_path):
     assert res.metrics["driven_length_m"] > 2.0  # it got past the box after the bump
 
 
+def _with_robot(reg: Registry, robot_cls) -> Registry:
+    """A copy of ``reg`` with one more robot plugin."""
+    r2 = Registry()
+    for e in reg.entries():
+        r2.add(e.kind, e.cls)
+    r2.add("robot", robot_cls)
+    return r2
+
+
 def test_robot_fault_stops_keeps_the_record_and_reraises(reg, tmp_path):
     from covplan_plugins.robots.simulated import SimulatedRobot
 
@@ -165,10 +174,7 @@ def test_robot_fault_stops_keeps_the_record_and_reraises(reg, tmp_path):
             Failing.stops += 1
             super().stop()
 
-    r2 = Registry()
-    for e in reg.entries():
-        r2.add(e.kind, e.cls)
-    r2.add("robot", Failing)
+    r2 = _with_robot(reg, Failing)
     m = mission(r2)
     m.robot.plugin = "failing"
     with pytest.raises(RobotFault, match="no sensor stream"):
@@ -192,10 +198,7 @@ def test_a_robot_that_does_not_connect_raises_its_fault_and_says_so(reg, tmp_pat
         def connect(self):
             raise RobotFault("cannot open the port")
 
-    r2 = Registry()
-    for e in reg.entries():
-        r2.add(e.kind, e.cls)
-    r2.add("robot", Unplugged)
+    r2 = _with_robot(reg, Unplugged)
     m = mission(r2)
     m.robot.plugin = "unplugged"
     p = plan_mission(m, r2)
@@ -217,10 +220,7 @@ def test_no_ground_truth_leaves_true_columns_empty(reg, tmp_path):
         def true_pose(self):
             return None
 
-    r2 = Registry()
-    for e in reg.entries():
-        r2.add(e.kind, e.cls)
-    r2.add("robot", Blind)
+    r2 = _with_robot(reg, Blind)
     m = mission(r2)
     m.robot.plugin = "blind"
     m.online.max_duration = 2.0
