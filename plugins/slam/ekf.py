@@ -240,6 +240,7 @@ class EkfSlam(Slam):
         self.mapper = PoseMapper(p.delta, p.mapUrange, p.linearUpdate, p.angularUpdate)
         self.R1 = np.diag([p.sigma_range**2, p.sigma_bearing**2])
         self.n_updates = 0
+        self.n_pruned = 0  # landmarks dropped as unconfirmed
 
     def predict(self, odometry: Odometry) -> None:
         p: EkfParams = self.params  # type: ignore[assignment]
@@ -440,7 +441,7 @@ class EkfSlam(Slam):
         self.ekf.x, self.ekf.P = x.copy(), P.copy()
         self.seen, self.born = self.seen[keep_lm], self.born[keep_lm]
         self.n_lm = int(keep_lm.sum())
-        self.n_pruned = getattr(self, "n_pruned", 0) + int(drop.sum())
+        self.n_pruned += int(drop.sum())
 
     @property
     def pose(self) -> Pose2D:
