@@ -155,6 +155,12 @@ def _straight_inside(a: np.ndarray, b: np.ndarray, space) -> bool:
     return bool(space.covers(shapely.linestrings([a, b])))
 
 
+def clearance_ladder(radius: float, margin: float, least: float) -> tuple[float, ...]:
+    """The clearances a link is tried at, widest first: ``radius + margin``, half that margin
+    (not below ``least``), then ``radius + least``; each once."""
+    return tuple(dict.fromkeys((radius + margin, radius + max(margin / 2, least), radius + least)))
+
+
 class SpaceLinker:
     """Links inside the footprint space of ``free`` with a transit planner, prepared once per
     clearance (then reused for every gap): the widest clearance that links first, from
@@ -165,7 +171,7 @@ class SpaceLinker:
     def __init__(self, make_transit: Callable[[], object], free, radius: float, margin: float,
                  seed: int = 0, least: float = 0.01) -> None:
         self.make_transit, self.free, self.radius, self.seed = make_transit, free, radius, seed
-        self.clearances = tuple(dict.fromkeys((radius + margin, radius + max(margin / 2, least), radius + least)))
+        self.clearances = clearance_ladder(radius, margin, least)
         self._prepared: dict[tuple[float, int], object | None] = {}
         self._pieces: dict[float, list[Polygon]] = {}
 

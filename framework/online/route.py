@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from shapely.geometry import Polygon
 
+from covplan.drivable import clearance_ladder
 from covplan.errors import CovplanError
 from covplan.geometry import dedupe, nearest_inside
 from covplan.interfaces import Controller, Robot
@@ -36,8 +37,7 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
         transit = instantiate(mission, "transit", registry)
     except CovplanError:
         return None
-    for clearance in dict.fromkeys((radius + safety_margin, radius + max(safety_margin / 2, least_margin),
-                                    radius + least_margin)):
+    for clearance in clearance_ladder(radius, safety_margin, least_margin):
         space, notes = transit_space(free, [], clearance)
         if notes or not isinstance(space, Polygon) or space.is_empty:
             continue
