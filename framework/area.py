@@ -11,11 +11,13 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import shapely
 import shapely.affinity
 from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
+from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.validation import explain_validity, make_valid
 
@@ -46,6 +48,12 @@ class PreparedArea:
     source: str = "inline"
     frame: PlanningFrame = IDENTITY
     start: np.ndarray | None = None
+    #: a map's obstacles too small to make cells (``min_hole_area``), in the planning frame: the
+    #: route keeps clear of them (``specks: avoid``); empty for other areas
+    specks: BaseGeometry = field(default_factory=Polygon)
+    #: the area as given, in the planning frame: before its simplification (a map's free cells
+    #: exactly, specks as holes)
+    raw_local: Polygon = field(default_factory=Polygon)
 
 
 @dataclass
@@ -59,6 +67,13 @@ class LoadedArea:
     native: Polygon | None = None
     yaw: float = 0.0
     pivot: tuple[float, float] = (0.0, 0.0)
+    #: a map's obstacles under ``min_hole_area`` that the polygon leaves out (noise cells, a table
+    #: leg), and its free cells exactly (specks as holes), in the polygon's coordinates
+    #: (``native``: in the map's own axes)
+    specks: BaseGeometry | None = None
+    exact: Polygon | None = None
+    native_specks: BaseGeometry | None = None
+    native_exact: Polygon | None = None
 
 
 def load_area(spec, base_dir: Path, start: tuple[float, float] | None = None) -> LoadedArea:
@@ -109,16 +124,19 @@ def _map_area(path: Path, spec, start: tuple[float, float] | None, crs: str | No
 
     meta = read_map_yaml(path)
     if not meta.yaw:
-        return LoadedArea(polygon_from_map(path, spec, start, meta), f"map:{path}", crs)
+        free = map_free_space(path, spec, start, meta)
+        return LoadedArea(free.polygon, f"map:{path}", crs, specks=free.specks, exact=free.exact)
     pivot = np.asarray(meta.origin)
     native_start = None
     if start is not None:
         c, s = math.cos(meta.yaw), math.sin(meta.yaw)
         d = np.asarray(start, dtype=float) - pivot
         native_start = (float(c * d[0] + s * d[1] + pivot[0]), float(-s * d[0] + c * d[1] + pivot[1]))
-    native = polygon_from_map(path, spec, native_start, meta)
-    world = shapely.affinity.rotate(native, meta.yaw, origin=tuple(pivot), use_radians=True)
-    return LoadedArea(world, f"map:{path}", crs, native, meta.yaw, meta.origin)
+    free = map_free_space(path, spec, native_start, meta)
+    world, world_specks, world_exact = (shapely.affinity.rotate(g, meta.yaw, origin=tuple(pivot), use_radians=True)
+                                        for g in free)
+    return LoadedArea(world, f"map:{path}", crs, free.polygon, meta.yaw, meta.origin, world_specks, world_exact,
+                      free.specks, free.exact)
 
 
 def geojson_crs(doc: dict, text: str, path: Path | None = None) -> str | None:
@@ -349,6 +367,75 @@ def simplify(poly: Polygon, tolerance: float) -> Polygon:
     return normalise(out)
 
 
+#: how far (a share of the tolerance) a dropped vertex may lie inside its chord in
+#: :func:`simplify_inside`: a pixel map's staircase wall then needs a chord per few steps, not one
+#: per inner corner, and the chord adds at most this depth, which the plan's clearance takes up
+INSIDE_SHARE = 0.2
+
+
+def simplify_inside(poly: Polygon, tolerance: float) -> Polygon:
+    """One-sided Douglas-Peucker: each ring keeps a subsequence of its vertices such that every
+    vertex it drops lies within ``tolerance`` outside the chord that replaces it and none inside.
+    The chords then cut off only bulges into the walls, never a dent: the simplified area lies
+    within ``poly``, so a route kept off its walls is kept off the real ones (plain Douglas-Peucker
+    cuts across dents as often, and adds area there). A ring whose simplification would cross
+    another is cut by it; what could still stick out is cut off by an intersection with ``poly``."""
+    if tolerance <= 0:
+        return normalise(shapely.simplify(poly, 0.0))
+    poly = normalise(poly)
+    scale = max(1.0, *map(abs, poly.bounds))
+    rings = [_inside_ring(np.asarray(r.coords)[:-1], tolerance, INSIDE_SHARE * tolerance + 1e-9 * scale)
+             for r in (poly.exterior, *poly.interiors)]
+    out = Polygon(rings[0], rings[1:])
+    if not out.is_valid:  # rings that now cross or touch keep their own vertices
+        raw_rings = [np.asarray(r.coords)[:-1] for r in (poly.exterior, *poly.interiors)]
+        lines = [shapely.LinearRing(r) for r in rings]
+        tree = shapely.STRtree(lines)
+        a, b = tree.query(lines, predicate="intersects")
+        for k in np.unique(np.concatenate([a[a != b], b[a != b]])):
+            rings[int(k)] = raw_rings[int(k)]
+        out = Polygon(rings[0], rings[1:])
+    if not out.is_valid:
+        out = Polygon(rings[0]).difference(shapely.union_all([Polygon(r) for r in rings[1:]]))
+        out = _largest(make_valid(out)) if not isinstance(out, Polygon) or not out.is_valid else out
+    return normalise(out) if isinstance(out, Polygon) and not out.is_empty else normalise(poly)
+
+
+def _inside_ring(a: np.ndarray, tolerance: float, eps: float) -> np.ndarray:
+    """The vertices of the ring ``a`` (open, the area on its left) that one-sided Douglas-Peucker
+    keeps: from the first vertex and the one farthest from it, each chord split at the vertex
+    that most violates it (inside it by more than ``eps``, else outside by more than ``tolerance``)."""
+    n = len(a)
+    if n <= 3:
+        return a
+    far = int(np.argmax(np.hypot(*(a - a[0]).T)))
+    closed = np.vstack([a, a[:1]])
+    keep = np.zeros(n + 1, dtype=bool)
+    keep[[0, far, n]] = True
+    stack = [(0, far), (far, n)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        d = closed[j] - closed[i]
+        length = float(np.hypot(*d))
+        mid = closed[i + 1:j]
+        if length <= eps:
+            side = np.hypot(*(mid - closed[i]).T)  # a closed loop: split at its farthest point
+            bad = side > tolerance
+        else:
+            side = (d[0] * (mid[:, 1] - closed[i, 1]) - d[1] * (mid[:, 0] - closed[i, 0])) / length
+            bad = (side > eps) | (-side > tolerance)
+        if not bad.any():
+            continue
+        worst = np.where(side > eps, side / tolerance + 1e6, np.abs(side) / tolerance) if length > eps else side
+        k = i + 1 + int(np.argmax(np.where(bad, worst, -np.inf)))
+        keep[k] = True
+        stack += [(i, k), (k, j)]
+    out = a[keep[:n]]
+    return out if len(out) >= 3 else a  # a sliver of a ring: as it is
+
+
 def simplified_excess_depth(raw: Polygon, simplified: Polygon) -> float:
     """How far the simplification reaches outside ``raw`` into a wall: the depth (from the
     simplified boundary) of the deepest sliver a chord bridging a dent added. A path kept more
@@ -408,9 +495,16 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
     raw, source = loaded.polygon, loaded.source
     frame = _planning_frame(loaded, frame)
     poly = frame.geometry_to_local(raw) if not frame.is_identity else raw
+    specks = loaded.specks if loaded.specks is not None else Polygon()
+    exact = loaded.exact
+    if not frame.is_identity:
+        specks, exact = (None if g is None else frame.geometry_to_local(g) for g in (specks, exact))
     if loaded.native is not None and (frame.yaw, frame.pivot) == (loaded.yaw, loaded.pivot):
         # the map's own axes: its walls stay on the pixel grid (no rotation there and back)
-        poly = PlanningFrame(frame.origin, frame.unit).geometry_to_local(loaded.native)
+        axes = PlanningFrame(frame.origin, frame.unit)
+        poly = axes.geometry_to_local(loaded.native)
+        specks, exact = (None if g is None else axes.geometry_to_local(g)
+                         for g in (loaded.native_specks, loaded.native_exact))
     local_start = None if start is None else frame.to_local(np.asarray(start, dtype=float))[0]
     notes: list[str] = []
     if spec.repair and (not poly.is_valid or poly.area <= 0):
@@ -421,7 +515,9 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
         validate_polygon(poly)
     poly = normalise(poly)
     n_before = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
-    poly = simplify(poly, spec.simplify_tolerance)
+    unsimplified = poly
+    simplifier = simplify_inside if spec.simplify == "inside" else simplify
+    poly = simplifier(poly, spec.simplify_tolerance)
     n_after = len(poly.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in poly.interiors)
     if n_after != n_before:
         notes.append(f"Douglas-Peucker ({spec.simplify_tolerance} m): {n_before} -> {n_after} vertices")
@@ -431,7 +527,8 @@ def prepare_area(spec, base_dir: Path, start: tuple[float, float] | None = None,
         _check_start(poly, local_start, start, frame)
     elif spec.polygon is not None and frame.crs is None:
         notes.extend(_degrees_hint(raw))
-    return PreparedArea(poly, raw, notes, source, frame, local_start)
+    return PreparedArea(poly, raw, notes, source, frame, local_start, specks if specks is not None else Polygon(),
+                        exact if exact is not None else unsimplified)
 
 
 def _planning_frame(loaded: LoadedArea, frame: PlanningFrame | None) -> PlanningFrame:
@@ -478,15 +575,32 @@ def _degrees_hint(poly: Polygon) -> list[str]:
 def polygon_from_map(path: Path, spec, start: tuple[float, float] | None, meta=None) -> Polygon:
     """The free space of a map_server map that is connected to ``start``, as a polygon with holes,
     in the map's own axes (its origin's yaw not applied; ``start`` in them too).
+    See :func:`map_free_space`, which also gives the specks this polygon leaves out."""
+    return map_free_space(path, spec, start, meta).polygon
+
+
+class MapFreeSpace(NamedTuple):
+    """A map's free space as :func:`map_free_space` reads it."""
+
+    polygon: Polygon  #: traced, small obstacles filled: the area to plan over
+    specks: BaseGeometry  #: the obstacles under ``min_hole_area`` it fills, as exact cells
+    exact: Polygon  #: the same free cells exactly (cell edges), the specks as holes
+
+
+def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=None) -> MapFreeSpace:
+    """The free space of a map_server map connected to ``start``, in the map's own axes (its
+    origin's yaw not applied; ``start`` in them too).
 
     Steps: free mask (unknown as obstacle unless told otherwise) -> morphological opening by
     ``clean_radius`` -> the 8-connected component holding the start (the largest one when the
-    start is not on free space) -> its contours (OpenCV, boundary and holes) -> holes smaller
-    than ``min_hole_area`` dropped -> optional erosion.
+    start is not on free space) -> its contours (OpenCV, boundary and holes), holes smaller
+    than ``min_hole_area`` filled (they come back apart as the specks: obstacles that make no
+    cell but that a route must not run through) -> optional erosion (of the specks: growth).
     """
     import cv2
     from scipy import ndimage
 
+    from covplan.area_update import cell_runs_polygon
     from covplan.grid import FREE, UNKNOWN, load_map, mask_to_polygons, read_map_yaml
 
     grid = load_map(meta if meta is not None else read_map_yaml(path))
@@ -509,18 +623,25 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None, meta=N
         if 0 <= iy < labels.shape[0] and 0 <= ix < labels.shape[1] and labels[iy, ix] > 0:
             chosen = int(labels[iy, ix])
     comp = (labels == chosen).astype(np.uint8)
+    exact = cell_runs_polygon(comp.astype(bool), grid.origin, res)
     # fill holes smaller than min_hole_area before tracing (cheaper than dropping rings later)
     holes_lab, nh = ndimage.label(1 - comp)
+    specks: BaseGeometry = Polygon()
     if nh:
         hsizes = np.bincount(holes_lab.ravel()) * res * res
         border = np.unique(np.concatenate([holes_lab[0], holes_lab[-1], holes_lab[:, 0], holes_lab[:, -1]]))
         small = hsizes < spec.min_hole_area
         small[border] = False
         small[0] = False
-        comp[small[holes_lab]] = 1
+        filled = small[holes_lab]
+        comp[filled] = 1
+        if filled.any():
+            specks = cell_runs_polygon(filled, grid.origin, res)
     geom = mask_to_polygons(comp, grid.origin, res)
     if spec.erode > 0:
         geom = geom.buffer(-spec.erode)
+        exact = exact.buffer(-spec.erode, join_style="mitre")
+        specks = specks.buffer(spec.erode, join_style="mitre")
     polys = [g for g in getattr(geom, "geoms", [geom]) if isinstance(g, Polygon) and g.area > 0]
     polys = [p for p in polys if p.area >= spec.min_component_area] or polys
     if not polys:
@@ -533,7 +654,8 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None, meta=N
                 break
     if not poly.is_valid:
         poly = _largest(make_valid(poly))
-    return poly
+    exact = _largest(exact.intersection(poly.buffer(res, join_style="mitre")))
+    return MapFreeSpace(poly, specks.intersection(poly) if not specks.is_empty else specks, exact)
 
 
 def to_geojson_geometry(poly: Polygon) -> dict:

@@ -136,16 +136,18 @@ def drivable_route(segments: list[Segment], space, link: Linker, origin: np.ndar
         if len(runs) == 1 and cut <= 1e-6:
             runs = [pts]  # wholly inside: the segment as it is
         for r in runs:
-            if last is not None and not np.allclose(last, r[0], atol=1e-6) and not _straight_inside(
-                    last, r[0], space):
-                bridge = link(last, r[0])
-                if bridge is None or len(bridge) < 2:
-                    bridge = np.array([last, r[0]])
-                    result.unlinked += 1
+            if last is not None and not np.allclose(last, r[0], atol=1e-6):
+                if _straight_inside(last, r[0], space):
+                    r = np.vstack([last, r])  # a straight gap: the stretch starts where the last ended
                 else:
-                    result.links += 1
-                    result.link_m += polyline_length(bridge)
-                out.append(Segment("transit", np.asarray(bridge, float), seg.cell))
+                    bridge = link(last, r[0])
+                    if bridge is None or len(bridge) < 2:
+                        bridge = np.array([last, r[0]])
+                        result.unlinked += 1
+                    else:
+                        result.links += 1
+                        result.link_m += polyline_length(bridge)
+                    out.append(Segment("transit", np.asarray(bridge, float), seg.cell))
             out.append(Segment(seg.kind, r, seg.cell))
             last = r[-1]
     return result

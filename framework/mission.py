@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -46,9 +46,20 @@ class AreaSpec(_Strict):
     )
     repair: bool = Field(False, description="repair an invalid polygon (shapely make_valid) and report what changed")
     simplify_tolerance: float = Field(0.10, ge=0, description="Douglas-Peucker tolerance, metres")
+    simplify: Literal["douglas_peucker", "inside"] = Field(
+        "douglas_peucker", description="'douglas_peucker': chords may cut across a wall's dents as often as "
+        "off its bulges; 'inside': one-sided, the simplified area keeps within the given one (a fifth of the "
+        "tolerance aside), at the cost of more vertices and cells on jagged walls. Either way the route "
+        "keeps the robot's footprint inside the area as given")
     # occupancy-grid maps
     unknown_as_obstacle: bool = Field(True, description="treat unknown map cells as obstacles")
-    min_hole_area: float = Field(0.02, ge=0, description="drop obstacles smaller than this (m^2): noise specks")
+    min_hole_area: float = Field(
+        0.02, ge=0, description="obstacles smaller than this (m^2) make no cells of their own: noise specks, "
+        "table legs (see 'specks')")
+    specks: Literal["avoid", "ignore"] = Field(
+        "avoid", description="the obstacles under min_hole_area: 'avoid' keeps the sweeps and transits clear "
+        "of them (a real robot would hit them), 'ignore' sweeps over them as if free (map noise; a shorter "
+        "route that the online guard may then have to cut)")
     min_component_area: float = Field(1.0, ge=0, description="drop free specks smaller than this (m^2)")
     clean_radius: float = Field(0.1, ge=0, description="morphological opening of free space, metres")
     erode: float = Field(0.0, ge=0, description="shrink the free space by this much (e.g. robot radius)")
@@ -94,6 +105,10 @@ class RobotSpec(StageSpec):
     coverage_width: float = Field(0.5, gt=0, description="swath width, metres")
     sweep_spacing: float | None = Field(None, gt=0, description="distance between sweeps; default coverage_width")
     radius: float = Field(0.17, ge=0, description="footprint radius, metres (Create 2: 0.17)")
+    margin: float = Field(
+        0.05, ge=0, description="kept beyond the radius from walls and obstacles by turns, transits and the "
+        "route as driven (metres): the pose and following error of a real robot. More closes passages "
+        "sooner; less lets the guard stop the robot in them")
     world: AreaSpec | None = Field(None, description="the true world for simulators; default the area")
 
     @property

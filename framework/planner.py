@@ -77,6 +77,8 @@ def plan_area(
     keep_cell=None,
     score: bool = True,
     start_fixed: bool = True,
+    given: Polygon | None = None,
+    keep: float | None = None,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
@@ -88,6 +90,9 @@ def plan_area(
     than the robot (``clearance``) splits the space it can drive in, the plan sweeps the piece
     the start is in (``start_fixed``: the mission or the robot's pose chose it), else the piece
     holding the most to sweep (a default start, the area's first vertex), and leaves the rest out.
+    ``given`` (the area as given, unsimplified, with the obstacles too small to make cells) is
+    where the route finally keeps ``keep`` (default ``clearance``) from the walls
+    (:func:`fit_to_free_space`).
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -96,7 +101,8 @@ def plan_area(
     if callable(alternatives):
         # a decomposer offering candidates (``auto``): plan each, keep the best
         kwargs = dict(stitcher=stitcher, transit=transit, spacing=spacing, width=width, seed=seed,
-                      clearance=clearance, check=check, keep_cell=keep_cell, start_fixed=start_fixed)
+                      clearance=clearance, check=check, keep_cell=keep_cell, start_fixed=start_fixed,
+                      given=given, keep=keep)
         return best_of(alternatives(area, context), area, start, pattern, t0,
                        getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
                        **kwargs)
@@ -124,9 +130,13 @@ def plan_area(
     # what the route is to cover: a re-plan's kept cells, else the area
     region = area if keep_cell is None else shapely.union_all(cells)
     segments = pattern.touch_up(segments, area, width, clearance, region)
+    fit_notes: list[str] = []
+    if given is not None:
+        segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
+                                                lambda: type(transit)(transit.params), seed)
     lineless = [unswept_note(unswept, area)] if unswept and not one_pass else []
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
-                notes=one_pass + lineless + space.notes, unswept=unswept + space.beyond)
+                notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
     if score:
@@ -135,6 +145,72 @@ def plan_area(
     plan.metrics["planning_time_s"] = planned - t0
     plan.metrics["metrics_time_s"] = time.perf_counter() - planned
     return plan
+
+
+#: links round what the route came too near to try this much more clearance first: a follower
+#: cuts the inside of a bend that hugs an obstacle's corner
+LINK_SLACK = 0.05
+
+
+def given_free_space(prepared: PreparedArea, avoid_specks: bool = True) -> Polygon | None:
+    """The area as given, in the planning frame: unsimplified, less a map's specks (``avoid_specks``);
+    None where it is not a valid polygon."""
+    raw = prepared.raw_local
+    if raw.is_empty or not raw.is_valid:
+        return None
+    if avoid_specks or prepared.specks.is_empty:
+        return without(raw, prepared.specks)
+    merged = raw.union(prepared.specks)  # the specks swept over as if free
+    return merged if isinstance(merged, Polygon) else raw
+
+
+def fit_to_free_space(segments: list[Segment], start: np.ndarray, given: Polygon, keep: float, make_transit,
+                      seed: int) -> tuple[list[Segment], list[str]]:
+    """The route kept ``keep`` (the robot's radius and margin) from the walls of ``given`` (the
+    area as given: unsimplified, with the obstacles too small to make cells), and a note on what
+    that took: the stretches nearer are cut and the gaps linked round inside it
+    (:func:`covplan.drivable.drivable_route`). The cells and sweeps come from the simplified
+    outline, whose chords can cut a wall's dent or pass a table leg: this is where the route
+    meets the real walls."""
+    from covplan.drivable import SpaceLinker, drivable_route, footprint_space
+
+    pts = [sg.points for sg in segments if len(sg.points)]
+    if not pts:
+        return segments, []
+    path = np.vstack(pts)
+    # a millimetre's tolerance: a line the pattern put exactly at the clearance off a straight
+    # wall lies on the space's edge, where rounding would cut it
+    space = footprint_space(given, keep - min(1e-3, 0.01 * keep), near=np.asarray(start, float))
+    if space.is_empty or len(path) < 2 or space.covers(shapely.linestrings(path)):
+        return segments, []
+    linker = SpaceLinker(make_transit, given, keep, LINK_SLACK, seed, least=0.0)
+    head: list[Segment] = []
+    if segments[0].kind == "transit" and not space.covers(Point(segments[0].points[0])):
+        head, segments = segments[:1], segments[1:]  # the way in from a start by a wall: as it is
+    fitted = drivable_route(segments, space, linker, origin=head[0].points[-1] if head else np.asarray(start, float))
+    fitted.segments[:0] = head
+    if not fitted.total_cut_m and not fitted.unlinked:
+        return head + segments, []
+    if fitted.total_cut_m < 0.005 and not fitted.unlinked:
+        return fitted.segments, []  # a graze: not worth a note
+    cut = ", ".join(f"{k} {v:.1f} m" for k, v in sorted(fitted.cut_m.items()))
+    note = (f"the route keeps {keep:g} m from the walls and obstacles as given (unsimplified): "
+            f"{fitted.total_cut_m:.1f} m of it came nearer ({cut}) and was cut, {fitted.links} gap(s) "
+            f"linked round ({fitted.link_m:.1f} m)"
+            + (f", {fitted.unlinked} joined straight (no way round)" if fitted.unlinked else ""))
+    return fitted.segments, [note]
+
+
+def without(area: Polygon, obstacles) -> Polygon:
+    """``area`` less ``obstacles`` (None or empty: ``area`` itself), its largest polygon where an
+    obstacle on a narrow neck would split it."""
+    if obstacles is None or obstacles.is_empty:
+        return area
+    out = area.difference(obstacles)
+    if isinstance(out, Polygon):
+        return out
+    parts = [g for g in shapely.get_parts(out) if isinstance(g, Polygon)]
+    return max(parts, key=lambda g: g.area) if parts else area
 
 
 def _cell_patterns(cells: list[Polygon], pattern, spacing: float, width: float, area: Polygon,
@@ -404,7 +480,7 @@ def robot_space(area: Polygon, patterns: list[CellPattern], clearance: float, st
         return None, [], []
     n_out = len(patterns) - len(best_reach)
     lost = sum(p.cell.area for p in patterns) - best_area
-    note = (f"the robot's space (the area shrunk by its radius, {clearance:g} m) falls apart at passages "
+    note = (f"the robot's space (the area shrunk by its clearance, {clearance:g} m) falls apart at passages "
             f"narrower than the robot: {n_out} cell(s) beyond them ({lost:.3g} m2, "
             f"{100 * lost / area.area:.2g} % of the area) are left out, transits keep the clearance")
     return best, best_reach, [note]
@@ -449,9 +525,12 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
     prepared = prepare(mission)
     area = prepared.polygon
     # Douglas-Peucker's chords across a wall's dents add slivers outside the area given: a path
-    # kept deeper than them from the simplified walls stays inside the given area
-    depth = simplified_excess_depth(prepared.raw, area) if prepared.raw.is_valid else 0.0
-    clearance = max(mission.robot.radius, 1.05 * depth + 1e-9 * max(1.0, *map(abs, area.bounds)) if depth else 0.0)
+    # kept deeper than them from the simplified walls stays inside it (and fit_to_free_space
+    # below keeps the robot's footprint inside it)
+    as_given = given_free_space(prepared, avoid_specks=False)  # the specks filled, as the area has them
+    depth = simplified_excess_depth(as_given, area) if as_given is not None else 0.0
+    clearance = max(mission.robot.radius + mission.robot.margin,
+                    1.05 * depth + 1e-9 * max(1.0, *map(abs, area.bounds)) if depth else 0.0)
     plan = plan_area(
         area,
         prepared.start if prepared.start is not None else start_point(mission, area),
@@ -464,6 +543,8 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         seed=mission.seed,
         clearance=clearance,
         start_fixed=mission.start is not None,
+        given=given_free_space(prepared, mission.area.specks == "avoid"),
+        keep=mission.robot.radius + mission.robot.margin,
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]
     plan.notes = prepared.notes + plan.notes

@@ -52,6 +52,9 @@ class RunEnd:
         if self.recovery.stuck:
             return self.short(f"stuck ({self.recovery.bumps_here} bumps without progress)", "blocked")
         if self.guard.stuck:
+            if self.replanner.escape(self.guard.wedge_point(), self.guard.settings):
+                self.guard.escaped()
+                return None
             return self.short(f"stuck ({self.guard.stops_at_spot} guard stops at one spot)", "blocked")
         return None
 

@@ -59,10 +59,10 @@ class Parts:
         sweeps = [float(np.linalg.norm(ln[1] - ln[0])) for p in plan.patterns for ln in p.lines]
         epsilon = online.epsilon_th or default_epsilon(sweeps, width)
         known = KnownMap(mission, plan, start)
-        drive_space = footprint_space(known.free, radius + s.route.drive_clearance, near=np.array([start.x, start.y]))
+        drive_space = footprint_space(known.free, radius + mission.robot.margin, near=np.array([start.x, start.y]))
         drive_linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
                                    s.route.safety_margin, mission.seed,
-                                   least=s.route.drive_clearance)
+                                   least=mission.robot.margin)
         wall = WallReference(known.walls, s.wall, enabled=online.wall_reference, alignment=s.alignment)
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)
@@ -77,7 +77,7 @@ class Parts:
         recovery = BumpRecovery(s.recovery, controller=controller, robot=robot, clock=clock, poses=poses,
                                 route=route, notes=notes)
         corrector = SweepCorrector(online, s.correction, plan=plan, radius=radius, clock=clock, poses=poses,
-                                   route=route, coverage=coverage)
+                                   route=route, coverage=coverage, slam_map=slam_map)
         area_watch = AreaWatch(online, plan=plan, radius=radius, epsilon=epsilon, controller=controller,
                                clock=clock, poses=poses, slam_map=slam_map, route=route, replanner=rp, start=start,
                                wall=wall)

@@ -28,7 +28,7 @@ from covplan.interfaces import Controller
 from covplan.mission import Mission, OnlineSpec
 from covplan.online.context import Clock, Poses
 from covplan.online.route import Route, transit_link
-from covplan.online.settings import CorrectionSettings, ReplanSettings, RouteSettings
+from covplan.online.settings import CorrectionSettings, GuardSettings, ReplanSettings, RouteSettings
 from covplan.online.slam_map import SlamMap
 from covplan.online.wall_reference import WallReference
 from covplan.online.world import KnownMap, shapely_line, union_reach
@@ -96,6 +96,9 @@ class Replanner:
         #: (key of the SLAM map's unexplained occupied cells, the reachable space computed for them)
         self._reach_cache: tuple[tuple, Polygon] | None = None
         self.reach_reused = 0  # reach() answered from that cache
+        #: obstacles the robot was wedged against (discs round their nearest scan point): kept out
+        #: of the free space as the map's specks are
+        self.keep_out: list[Polygon] = []
 
     def reach(self, grid, here: np.ndarray):
         """The free space the robot can reach from ``here`` as the SLAM map ``grid`` shows it
@@ -110,8 +113,11 @@ class Replanner:
             return hit[1]  # the same unexplained obstacles, the robot in the same piece
         args = (grid, self.settings.safety_margin, here, self.mission.robot.radius)
         area = self.known.planning_area
+        specks = self.known.specks
+        if self.keep_out:
+            specks = shapely.union_all([specks, *self.keep_out])
         try:
-            out = union_reach(area, *args, mapped=self.known.free, specks=self.known.specks)
+            out = union_reach(area, *args, mapped=self.known.free, specks=specks)
             if key is not None and isinstance(out, Polygon):
                 self._reach_cache = (key, out)
             return out
@@ -136,12 +142,27 @@ class Replanner:
 
         occ = np.asarray(um[1], bool)
         digest = hashlib.blake2b(np.packbits(occ).tobytes(), digest_size=16).digest()
-        return (tuple(np.asarray(grid.origin, float).ravel()), float(grid.resolution), occ.shape, digest)
+        return (tuple(np.asarray(grid.origin, float).ravel()), float(grid.resolution), occ.shape, digest,
+                len(self.keep_out))
+
+    def escape(self, wedge: np.ndarray | None, guard: GuardSettings) -> bool:
+        """The robot is wedged against ``wedge`` (the guard's :meth:`~covplan.online.guard.Guard.
+        wedge_point`): keep a disc of ``guard.keep_out`` round it out of the free space and re-plan
+        from here, at most ``guard.escapes`` times a run. True where that gave a new route."""
+        from shapely.geometry import Point
+
+        if wedge is None or len(self.keep_out) >= guard.escapes:
+            return False
+        self.keep_out.append(Point(float(wedge[0]), float(wedge[1])).buffer(max(guard.keep_out, 1e-3), quad_segs=4))
+        self.notes.append(f"t={self.clock.elapsed():.1f} s: wedged against ({wedge[0]:.2f}, {wedge[1]:.2f}): "
+                          "kept out of the free space, re-planned round it")
+        self.replan(f"wedged against an obstacle at ({wedge[0]:.2f}, {wedge[1]:.2f})", force=True)
+        return self.last_outcome == "planned"
 
     def link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
         """A transit link from ``a`` to ``b`` in ``free`` (see :func:`~covplan.online.route.transit_link`)."""
         return transit_link(self.mission, self.registry(), a, b, free, self.settings.safety_margin,
-                            self.settings.drive_clearance)
+                            self.mission.robot.margin)
 
     def detour(self, k: int) -> bool:
         """Re-link transit ``k`` from the robot to its end around what the SLAM map shows."""
@@ -249,7 +270,8 @@ class Replanner:
                 stitcher=instantiate(self.mission, "stitching", reg),
                 transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
                 spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
-                clearance=self.mission.robot.radius, check=False, keep_cell=worth_sweeping,
+                clearance=self.mission.robot.radius + self.mission.robot.margin, check=False,
+                keep_cell=worth_sweeping,
             )
             link = self.link(here, sub.path[0], reach)
             if link is None:
@@ -405,10 +427,24 @@ class SweepCorrector:
     looked at in :attr:`records`."""
 
     def __init__(self, online: OnlineSpec, settings: CorrectionSettings, *, plan: Plan, radius: float,
-                 clock: Clock, poses: Poses, route: Route, coverage: CoverageGrid) -> None:
+                 clock: Clock, poses: Poses, route: Route, coverage: CoverageGrid,
+                 slam_map: SlamMap | None = None) -> None:
         self.online, self.settings, self.plan, self.radius = online, settings, plan, radius
         self.clock, self.poses, self.route, self.coverage = clock, poses, route, coverage
+        self.slam_map = slam_map
         self.records: list[dict[str, Any]] = []
+
+    def blocked(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """A shifted sweep from ``a`` to ``b`` would come nearer than the radius and the clearance
+        to the mission map's walls (:attr:`free`) or to an obstacle the SLAM map shows that the
+        mission map does not (the path check would then re-plan it away at once)."""
+        if not self.free.covers(shapely_line(a, b)):
+            return True
+        if self.slam_map is None:
+            return False
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) / 0.05)) + 1)
+        d = self.slam_map.clearance(a + (b - a) * np.linspace(0.0, 1.0, n)[:, None])
+        return d is not None and bool((d < self.radius + self.settings.clearance).any())
 
     def maybe_correct(self) -> None:
         """Entering a sweep, shift it sideways if that covers more."""
@@ -423,14 +459,13 @@ class SweepCorrector:
         if seg.kind != "sweep" or len(seg.points) != 2:
             return
         p, q = seg.points
-        free = self.free
         offsets = np.asarray(self.online.correction_offsets, dtype=float)
         following = next((sg for sg in route.segments[k + 1:] if sg.kind == "sweep" and len(sg.points) == 2
                           and sg.cell == seg.cell), None)
         then = (following.points[0], following.points[1]) if following is not None else None
         base_gain = self.coverage.gain(p, q) if then is None else self.coverage.gain_with(p, q, then)
         off, gain = self.coverage.best_offset(
-            p, q, offsets, blocked=lambda a, b: not free.covers(shapely_line(a, b)), then=then
+            p, q, offsets, blocked=self.blocked, then=then
         )
         t = self.clock.elapsed()
         record = {"t": t, "segment": k, "offset_m": off, "gain_m2": gain, "gain_unshifted_m2": base_gain}

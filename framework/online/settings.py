@@ -36,7 +36,10 @@ class GuardSettings(_Settings):
     brings ``scan_approach`` m nearer, and within the radius, stops it too (range noise moves all
     points alike, not the difference). A robot the guard keeps stopping at one spot (within
     ``spot_radius`` m) is wedged: from the ``back_off_after``-th stop there it backs off and turns
-    away from the nearest scan point; ``max_stops_at_spot`` stops there end the run ("stuck")."""
+    away from the nearest scan point; at ``max_stops_at_spot`` stops there the obstacle it is
+    wedged against is kept out of the free space (``keep_out`` m round its nearest scan point,
+    grown by the links' safety margin) and the rest re-planned from there, up to ``escapes``
+    times a run; then the run ends ("stuck")."""
 
     lookahead: float = Field(0.04, ge=0)
     patience: float = Field(1.5, ge=0)
@@ -45,6 +48,8 @@ class GuardSettings(_Settings):
     spot_radius: float = Field(0.15, gt=0)
     back_off_after: int = Field(3, ge=1)
     max_stops_at_spot: int = Field(12, ge=1)
+    keep_out: float = Field(0.1, ge=0)
+    escapes: int = Field(3, ge=0)
 
 
 class WallSettings(_Settings):
@@ -77,16 +82,16 @@ class AlignmentSettings(_Settings):
 class RouteSettings(_Settings):
     """The route keeps ``follow_margin`` beyond the robot radius from the mapped walls (points
     nearer are moved off by at most ``follow_shift``); links and re-plans keep ``safety_margin``
-    beyond the radius from obstacles where they can, and never less than ``drive_clearance``.
-    The route is cut where its centre would come nearer than the radius plus ``drive_clearance``
-    to the exact map's walls, and the gaps linked around (see :mod:`covplan.drivable`). The
+    beyond the radius from obstacles where they can, and never less than the robot's margin.
+    The route is cut where its centre would come nearer than the radius plus the robot's
+    ``margin`` (``robot.margin``, which the offline plan keeps too) to the exact map's walls, and
+    the gaps linked around (see :mod:`covplan.drivable`). The
     guard refuses steps within the radius of a scan point: a passage with less clearance than
     the range noise and the pose error together wedges the robot between refusals."""
 
     follow_margin: float = Field(0.03, ge=0)
     follow_shift: float = Field(0.1, ge=0)
     safety_margin: float = Field(0.1, ge=0)
-    drive_clearance: float = Field(0.05, ge=0)
 
 
 class ReplanSettings(_Settings):

@@ -15,7 +15,11 @@ def near_lines(region, lines: np.ndarray, reach: float = 0.0):
     pts = lines.reshape(-1, 2)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     m = reach + 0.05 * float(np.max(hi - lo)) + 1e-6 * max(1.0, float(np.abs(pts).max()))
-    return shapely.clip_by_rect(region, lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
+    rect = (lo[0] - m, lo[1] - m, hi[0] + m, hi[1] + m)
+    try:
+        return shapely.clip_by_rect(region, *rect)
+    except shapely.errors.GEOSException:  # GEOS's fast clip fails on some valid inputs (a ring of 3)
+        return shapely.intersection(region, shapely.box(*rect))
 
 
 def oriented(c: np.ndarray, direction: np.ndarray) -> np.ndarray:

@@ -13,6 +13,8 @@ import pytest
 import shapely
 import shapely.affinity
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
 import covplan
@@ -270,6 +272,27 @@ def test_default_tolerance_drops_a_5cm_bump_and_keeps_a_20cm_one():
     assert any("Douglas-Peucker" in n and "6 -> 5" in n for n in prepared.notes)
 
 
+def test_inside_simplification_drops_a_bump_into_the_wall_and_keeps_a_dent_into_the_area():
+    # (5, -0.05) bulges into the wall below: dropping it loses a sliver of area; (5, 9.95) dents
+    # into the area, and a chord dropping it would add area (a route could run into that wall)
+    ring = [(0, 0), (5, -0.05), (10, 0), (10, 10), (5, 9.95), (0, 10)]
+    prepared = _prepare(polygon=ring, simplify="inside")
+    verts = _vertices(prepared.polygon.exterior)
+    assert verts == {(0, 0), (10, 0), (10, 10), (5, 9.95), (0, 10)}
+    assert any("Douglas-Peucker" in n and "6 -> 5" in n for n in prepared.notes)
+    assert prepared.polygon.difference(Polygon(ring)).area == 0.0
+    # plain Douglas-Peucker drops the dent too
+    assert (5.0, 9.95) not in _vertices(_prepare(polygon=ring).polygon.exterior)
+
+
+def test_a_dent_under_the_inside_allowance_goes():
+    # a dent of 1 cm (under INSIDE_SHARE of the 0.1 m tolerance) may be bridged: a route kept
+    # its clearance plus that depth off the chord keeps its clearance off the dent
+    ring = [(0, 0), (10, 0), (10, 10), (5, 9.99), (0, 10)]
+    prepared = _prepare(polygon=ring, simplify="inside")
+    assert _vertices(prepared.polygon.exterior) == {(0, 0), (10, 0), (10, 10), (0, 10)}
+
+
 def test_simplification_keeps_a_hole_5cm_from_the_boundary_off_it():
     # the bottom wall dents outward to y = -0.08 at x = 5 (under the tolerance) and a hole's tip
     # sits 0.03 below y = 0, about 0.05 m from the dent: dropping the dent would cut the hole
@@ -309,6 +332,40 @@ def test_simplification_keeps_every_input_vertex_within_the_tolerance():
             assert float(shapely.distance(simplified, shapely.points(ring)).max()) <= tol + 1e-12
         # and only input vertices: Douglas-Peucker never moves one
         assert _vertices(poly.exterior) <= {(round(x, 9), round(y, 9)) for x, y in outer}
+
+
+def _staircase_room(rng: np.random.Generator) -> Polygon:
+    """A pixel map's room: a rotated rectangle with a hole, rasterised at 5 cm and traced (walls
+    as staircases, a cell of noise here and there)."""
+    from covplan.grid import mask_to_polygons
+
+    res, n = 0.05, 120
+    yy, xx = np.mgrid[0:n, 0:n] * res
+    c, s_ = math.cos(rng.uniform(0, math.pi / 2)), math.sin(rng.uniform(0, math.pi / 2))
+    u, v = (xx - 3) * c + (yy - 3) * s_, -(xx - 3) * s_ + (yy - 3) * c
+    free = (np.abs(u) < rng.uniform(1.5, 2.5)) & (np.abs(v) < rng.uniform(1.0, 2.0))
+    free &= np.hypot(u - 0.5, v) > rng.uniform(0.2, 0.5)
+    free ^= rng.random(free.shape) < 0.01
+    geom = mask_to_polygons(free, (0.0, 0.0), res)
+    return max(shapely.get_parts(geom), key=lambda g: g.area)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, database=None)
+@given(seed=st.integers(0, 2**31 - 1), tol=st.sampled_from([0.05, 0.1, 0.2]))
+def test_simplify_inside_adds_no_more_than_its_allowance_and_keeps_the_bound(seed, tol):
+    from covplan.area import INSIDE_SHARE, simplified_excess_depth, simplify_inside
+
+    rng = np.random.default_rng(seed)
+    raw = covplan.area.normalise(_staircase_room(rng) if rng.random() < 0.7
+                                 else Polygon(_noisy_circle(rng, 6.0, 300), [_noisy_circle(rng, 2.0, 90)]))
+    out = simplify_inside(raw, tol)
+    assert out.is_valid and not out.is_empty
+    assert simplified_excess_depth(raw, out) <= INSIDE_SHARE * tol + 1e-9
+    assert out.area <= raw.area * (1 + 1e-12)
+    # the one-sided bound: every vertex of the raw area lies within the tolerance of the result
+    dropped = shapely.points(shapely.get_coordinates(raw.boundary))
+    assert float(shapely.distance(out.boundary, dropped).max()) <= tol + 1e-9
+    assert shapely.get_num_coordinates(out) < shapely.get_num_coordinates(raw)
 
 
 def test_zero_tolerance_keeps_every_vertex():

@@ -33,11 +33,12 @@ OUTSIDE_TOL = 1e-6
 EXAMPLES = {"star_holes": 4, "transformed": 4, "sliver": 40, "near_collinear": 40, "tiny": 100}
 
 
-def mission_of(poly, width: float, radius: float) -> dict:
+def mission_of(poly, width: float, radius: float, margin: float | None = None) -> dict:
+    robot = {"coverage_width": width, "radius": radius, **({} if margin is None else {"margin": margin})}
     return {"name": "prop",
             "area": {"polygon": [list(map(float, p)) for p in poly.exterior.coords[:-1]],
                      "holes": [[list(map(float, p)) for p in r.coords[:-1]] for r in poly.interiors]},
-            "robot": {"coverage_width": width, "radius": radius}}
+            "robot": robot}
 
 
 def check_plan(poly, width: float, radius: float, registry) -> None:
@@ -88,7 +89,7 @@ test_tiny_plans_hold = _family_test("tiny")
 
 def test_an_area_smaller_than_the_swath_gets_one_pass(registry):
     s = 0.27
-    plan = covplan.plan(mission_of(shapely.box(0, 0, s, s), 0.5, 0.05), registry)
+    plan = covplan.plan(mission_of(shapely.box(0, 0, s, s), 0.5, 0.05, margin=0.0), registry)
     assert any("one pass" in n for n in plan.notes)
     # flat-capped, the pass's swath leaves the strips at its ends: the plan says it falls short
     assert plan.metrics["coverage_ratio"] >= 0.85
@@ -103,16 +104,30 @@ def test_a_robot_that_fits_nowhere_is_a_clear_error(registry):
 def test_a_robot_wider_than_its_swath_keeps_its_radius_and_covers(registry):
     # a Create 2 (radius 0.17 m) with a 0.3 m swath in a 1.2 x 0.9 m box
     box = shapely.box(0, 0, 1.2, 0.9)
-    m = mission_of(box, 0.3, 0.17)
+    m = mission_of(box, 0.3, 0.17, margin=0.0)
     m["start"] = [0.3, 0.3]
     plan = covplan.plan(m, registry)
-    for seg in plan.segments:
-        pts = np.asarray(seg.points)
-        t = np.linspace(0, 1, 25)[:, None]
-        q = np.vstack([a + (b - a) * t for a, b in zip(pts[:-1], pts[1:], strict=True)])
-        assert float(shapely.distance(box.boundary, shapely.points(q)).min()) >= 0.17 - 1e-6
+    assert _least_clearance(plan, box) >= 0.17 - 1e-6
     # three lines where the lines half a swath in (inside the radius) used to leave one
     assert plan.metrics["coverage_ratio"] >= 0.88
+    # the default margin: the route keeps it beyond the radius, and covers less of so small a box
+    m["robot"].pop("margin")
+    with_margin = covplan.plan(m, registry)
+    assert _least_clearance(with_margin, box) >= 0.17 + 0.05 - 1e-6
+    assert with_margin.metrics["coverage_ratio"] < plan.metrics["coverage_ratio"]
+
+
+def _least_clearance(plan, region) -> float:
+    """The least distance from ``region``'s walls of the route, sampled along every segment."""
+    least = np.inf
+    for seg in plan.segments:
+        pts = np.asarray(seg.points)
+        if len(pts) < 2:
+            continue
+        t = np.linspace(0, 1, 25)[:, None]
+        q = np.vstack([a + (b - a) * t for a, b in zip(pts[:-1], pts[1:], strict=True)])
+        least = min(least, float(shapely.distance(region.boundary, shapely.points(q)).min()))
+    return least
 
 
 def test_cells_geojson_lists_every_cell_with_swept_false_where_no_line(registry):
@@ -136,7 +151,7 @@ def test_plan_short_of_its_target_exits_4(tmp_path):
 
     from covplan.cli import main
 
-    mission = mission_of(shapely.box(0, 0, 0.27, 0.27), 0.5, 0.05)
+    mission = mission_of(shapely.box(0, 0, 0.27, 0.27), 0.5, 0.05, margin=0.0)
     path = tmp_path / "m.yaml"
     path.write_text(yaml.safe_dump(mission))
     with pytest.raises(SystemExit) as exc:
