@@ -121,6 +121,8 @@ def plan_area(
         patterns, kept, unswept, one_pass = _one_pass(area, cells, clearance, width)
     space = _route_space(area, patterns, kept, clearance, width, start if start_fixed else None,
                          one_line=bool(one_pass))
+    if given is not None and not space.separate and not one_pass:
+        space = _given_pieces(space, given, clearance if keep is None else keep, start if start_fixed else None)
     patterns, kept, free = space.patterns, space.kept, space.free
     transit.prepare(free, seed)
     pre, entry = _entry_hop(area, free, start, transit, seed, space.separate)
@@ -140,7 +142,7 @@ def plan_area(
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
     if score:
-        plan.notes += coverage_check(plan, width, clearance, free if space.separate else None)
+        plan.notes += coverage_check(plan, width, clearance, space.within)
     # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
     plan.metrics["planning_time_s"] = planned - t0
     plan.metrics["metrics_time_s"] = time.perf_counter() - planned
@@ -254,6 +256,8 @@ class _RouteSpace:
     kept: list[Polygon]
     beyond: list[Polygon] = dataclasses.field(default_factory=list)
     separate: bool = False
+    #: where the path may run, for the reachable share, where it is not all of the area
+    within: Polygon | None = None
 
 
 def _route_space(area: Polygon, patterns: list[CellPattern], kept: list[Polygon], clearance: float,
@@ -272,11 +276,27 @@ def _route_space(area: Polygon, patterns: list[CellPattern], kept: list[Polygon]
     if notes and clearance > 0:
         piece, reach, left_out = robot_space(area, patterns, clearance, start)
         if piece is not None:
-            space.free, space.notes, space.separate = piece, left_out, True
+            space.free, space.notes, space.separate, space.within = piece, left_out, True, piece
             space.patterns = [dataclasses.replace(patterns[i], index=k) for k, i in enumerate(reach)]
             space.beyond = [kept[i] for i in sorted(set(range(len(kept))) - set(reach))]
             space.kept = [kept[i] for i in reach]
     return space
+
+
+def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.ndarray | None) -> _RouteSpace:
+    """Where the area as given (unsimplified) falls apart at passages narrower than the robot
+    where the simplified outline does not (a door narrowed by a jag of its frame): the patterns
+    of the piece the robot can reach (:func:`robot_space`), the cells beyond left out with a note."""
+    shrunk = given.buffer(-0.95 * keep, quad_segs=8)
+    if sum(1 for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty) <= 1:
+        return space
+    piece, reach, note = robot_space(given, space.patterns, keep, start)
+    if piece is None or len(reach) == len(space.patterns):
+        return space
+    beyond = [space.kept[i] for i in sorted(set(range(len(space.kept))) - set(reach))]
+    return dataclasses.replace(
+        space, patterns=[dataclasses.replace(space.patterns[i], index=k) for k, i in enumerate(reach)],
+        kept=[space.kept[i] for i in reach], beyond=space.beyond + beyond, notes=space.notes + note, within=piece)
 
 
 def _entry_hop(area: Polygon, free: Polygon, start: np.ndarray, transit: TransitPlanner, seed: int,
