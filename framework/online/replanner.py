@@ -113,11 +113,14 @@ class Replanner:
             return hit[1]  # the same unexplained obstacles, the robot in the same piece
         args = (grid, self.settings.safety_margin, here, self.mission.robot.radius)
         area = self.known.planning_area
+        # the map's specks are where it says (the re-plan's clearance keeps the margin from them);
+        # the obstacles the robot was wedged against keep the links' safety margin
         specks = self.known.specks
         if self.keep_out:
-            specks = shapely.union_all([specks, *self.keep_out])
+            grown = [d.buffer(self.settings.safety_margin, quad_segs=4) for d in self.keep_out]
+            specks = shapely.union_all([specks, *grown])
         try:
-            out = union_reach(area, *args, mapped=self.known.free, specks=specks)
+            out = union_reach(area, *args, mapped=self.known.free, specks=specks, speck_margin=0.0)
             if key is not None and isinstance(out, Polygon):
                 self._reach_cache = (key, out)
             return out

@@ -135,10 +135,11 @@ def shapely_line(a: np.ndarray, b: np.ndarray):
 
 
 def union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: float | None = None,
-                 mapped=None, specks=None):
+                 mapped=None, specks=None, speck_margin: float | None = None):
     """The free space the robot can reach: the mission area less the obstacles the map does not
     know (``margin`` kept from them) and less ``specks`` (the map's own small obstacles the area
-    leaves out, kept ``margin`` from too), the piece holding the robot.
+    leaves out, kept ``speck_margin`` from: default ``margin``; a mapped speck is where the map
+    says, an unmapped obstacle seen from one side may be thicker), the piece holding the robot.
 
     Unmapped obstacles (occupied cells not explained by ``mapped``, default the area) are first
     grown by the band that hides the map's own walls as well, so that a closed door (an obstacle
@@ -157,7 +158,9 @@ def union_reach(area: Polygon, grid, margin: float, here: np.ndarray, radius: fl
         return area
     keep_off = near
     if specks is not None and not specks.is_empty:
-        keep_off = specks.buffer(margin, quad_segs=2) if near.is_empty else near.union(specks.buffer(margin, quad_segs=2))
+        sm = margin if speck_margin is None else speck_margin
+        grown = specks.buffer(sm, quad_segs=2) if sm > 0 else specks
+        keep_off = grown if near.is_empty else near.union(grown)
     # the band hides an obstacle's cells next to a mapped wall: grown by it there only, the
     # obstacle closes its gap to the wall; in the open it keeps just ``margin``
     closing = near.buffer(band, quad_segs=2).intersection(area.boundary.buffer(2 * band + margin, quad_segs=2)) \
