@@ -149,13 +149,24 @@ def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
 def nearest_inside(poly: Polygon, p: np.ndarray, inset: float = 1e-6) -> np.ndarray:
     """``p`` if ``poly`` covers it, else its nearest point of ``poly`` shrunk by ``inset`` (a hair
     inside, so that a link from there starts inside), or of ``poly`` where that shrinks to nothing."""
+    import shapely
     from shapely.geometry import Point
     from shapely.ops import nearest_points
 
-    if poly.covers(Point(p)):
+    pt = Point(p)
+    if poly.covers(pt):
         return np.asarray(p, dtype=float)
-    inner = poly.buffer(-inset)
-    _, q = nearest_points(Point(p), inner if not inner.is_empty else poly)
+    # only the polygon round ``p`` is shrunk (a floor's whole outline costs a tenth of a second):
+    # its nearest point lies within d + inset of p, the clip's own edges 2 d + 10 inset away
+    d = float(poly.distance(pt))
+    r = 2.0 * d + 10.0 * inset + 1e-9 * max(1.0, abs(float(p[0])), abs(float(p[1])))
+    rect = (float(p[0]) - r, float(p[1]) - r, float(p[0]) + r, float(p[1]) + r)
+    try:
+        local = shapely.clip_by_rect(poly, *rect)
+    except shapely.errors.GEOSException:
+        local = shapely.intersection(poly, shapely.box(*rect))
+    inner = local.buffer(-inset) if not local.is_empty else local
+    _, q = nearest_points(pt, inner if not inner.is_empty else poly)
     return np.array([q.x, q.y])
 
 

@@ -188,7 +188,11 @@ def fit_to_free_space(segments: list[Segment], start: np.ndarray, given: Polygon
     linker = SpaceLinker(make_transit, given, keep, LINK_SLACK, seed, least=0.0)
     head: list[Segment] = []
     if segments[0].kind == "transit" and not space.covers(Point(segments[0].points[0])):
-        head, segments = segments[:1], segments[1:]  # the way in from a start by a wall: as it is
+        head, segments = segments[:1], segments[1:]  # the way in from a start by a wall: as it is,
+        end = head[0].points[-1]  # on to where the robot keeps its clearance
+        if not space.covers(Point(end)):
+            inside = nearest_inside(space, end, inset=1e-3)
+            head = [Segment("transit", np.vstack([head[0].points, inside]), head[0].cell)]
     fitted = drivable_route(segments, space, linker, origin=head[0].points[-1] if head else np.asarray(start, float))
     fitted.segments[:0] = head
     if not fitted.total_cut_m and not fitted.unlinked:

@@ -116,3 +116,21 @@ def test_the_margin_is_kept_beyond_the_radius(registry, margin):
     plan = covplan.plan({"name": "m", "area": {"polygon": room}, "start": [0.5, 0.5],
                          "robot": {"coverage_width": 0.3, "radius": 0.17, "margin": margin}}, registry)
     assert _least_clearance(plan.path[1:], shapely.Polygon(room)) >= 0.17 + margin - TOL
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(seed=st.integers(0, 2**31 - 1), inset=st.floats(1e-6, 0.1))
+def test_nearest_inside_shrinks_only_round_the_point_and_finds_the_same_point(seed, inset):
+    import math
+
+    from covplan.geometry import nearest_inside
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, 2 * math.pi, 24))
+    poly = shapely.Polygon(np.c_[np.cos(t), np.sin(t)] * rng.uniform(2, 6, 24)[:, None]).buffer(0)
+    p = rng.uniform(-8, 8, 2)
+    if not isinstance(poly, shapely.Polygon) or poly.covers(shapely.Point(p)):
+        return
+    inner = poly.buffer(-inset)
+    _, ref = shapely.ops.nearest_points(shapely.Point(p), inner if not inner.is_empty else poly)
+    np.testing.assert_allclose(nearest_inside(poly, p, inset), [ref.x, ref.y], atol=1e-7)

@@ -1,8 +1,8 @@
 """Every real building map in ../shared/data/maps (ROS map_server YAML + PGM/PNG) plans without
 error with both decompositions, from the default start (the largest free component): noisy
 specks, ray-shaped spikes, grey walls read as unknown and furniture as holes included. The
-planner checks the partition itself; here the route stays in the area and the map's holes
-survive, and transits keep the robot's radius from walls. Every map of ../shared/data/maps and
+planner checks the partition itself; here the map's holes survive, and the route keeps the
+robot's radius and margin from the map's own cells. Every map of ../shared/data/maps and
 its ipa/ folder, with both decompositions: minutes in all, so marked slow (CI runs them after
 ``make test``: ``pytest -m slow``)."""
 
@@ -41,13 +41,17 @@ def test_a_real_map_plans(map_file: Path, decomposition: str) -> None:
     if map_file.parent.name in WITH_HOLES:
         assert len(area.interiors) >= 5
     assert plan.cells and len(plan.visits) == len(plan.patterns)
-    assert area.buffer(1e-6).covers(LineString(plan.path))
-    # transits keep the robot's radius from walls (but the first, from a start on a wall): where
-    # a passage narrower than the robot splits its space, the cells beyond are left out instead
-    radius = 0.17
-    space = area.buffer(-0.9 * radius)  # 5 % the planner's tolerance, 5 % its arcs' chords
+    # the route keeps the robot's radius and margin from the map's own cells (its specks too),
+    # but the first segment, from a start on a wall: where a passage narrower than the robot
+    # splits its space, the cells beyond are left out instead
+    from covplan.mission import load_mission
+    from covplan.planner import given_free_space, prepare
+
+    given = given_free_space(prepare(load_mission(mission)))
+    keep = 0.17 + 0.05
+    space = given.buffer(-(keep - 3e-3))  # the fit's millimetre, the offsets' chords
     for seg in plan.segments[1:]:
-        if seg.kind == "transit":
-            assert space.covers(LineString(seg.points)), f"a transit grazes a wall near {seg.points[0]}"
+        if len(seg.points) > 1:
+            assert space.covers(LineString(seg.points)), f"the {seg.kind} near {seg.points[0]} grazes a wall"
     # narrow gaps between furniture leave some of a noisy map unswept, but not most of it
     assert plan.metrics["coverage_ratio"] > 0.8
