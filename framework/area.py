@@ -654,7 +654,12 @@ def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=Non
                 break
     if not poly.is_valid:
         poly = _largest(make_valid(poly))
-    exact = _largest(exact.intersection(poly.buffer(res, join_style="mitre")))
+    # the component is 8-connected, its cells' polygon 4-connected: cells touching at a corner
+    # come apart; a micrometre's growth joins them (no robot passes such a corner either way)
+    exact = exact.intersection(poly.buffer(res, join_style="mitre"))
+    if not isinstance(exact, Polygon):
+        exact = exact.buffer(1e-6 * res, join_style="mitre")
+    exact = _largest(exact)
     return MapFreeSpace(poly, specks.intersection(poly) if not specks.is_empty else specks, exact)
 
 

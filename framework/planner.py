@@ -182,9 +182,16 @@ def fit_to_free_space(segments: list[Segment], start: np.ndarray, given: Polygon
     path = np.vstack(pts)
     # a millimetre's tolerance: a line the pattern put exactly at the clearance off a straight
     # wall lies on the space's edge, where rounding would cut it
-    space = footprint_space(given, keep - min(1e-3, 0.01 * keep), near=np.asarray(start, float))
-    if space.is_empty or len(path) < 2 or space.covers(shapely.linestrings(path)):
+    route = shapely.linestrings(path) if len(path) > 1 else None
+    space = footprint_space(given, keep - min(1e-3, 0.01 * keep))
+    if route is None or space.is_empty or space.covers(route):
         return segments, []
+    # the robot's piece: the one by the start, unless most of the route runs in another (a
+    # default start in an alcove on a wall)
+    parts = [g for g in shapely.get_parts(space) if isinstance(g, Polygon) and not g.is_empty]
+    held = [float(shapely.length(shapely.intersection(route, g))) for g in parts]
+    near = int(np.argmin(shapely.distance(np.array(parts, dtype=object), Point(np.asarray(start, float)))))
+    space = parts[near] if held[near] >= 0.5 * sum(held) else parts[int(np.argmax(held))]
     linker = SpaceLinker(make_transit, given, keep, LINK_SLACK, seed, least=0.0)
     head: list[Segment] = []
     if segments[0].kind == "transit" and not space.covers(Point(segments[0].points[0])):
@@ -290,17 +297,37 @@ def _route_space(area: Polygon, patterns: list[CellPattern], kept: list[Polygon]
 def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.ndarray | None) -> _RouteSpace:
     """Where the area as given (unsimplified) falls apart at passages narrower than the robot
     where the simplified outline does not (a door narrowed by a jag of its frame): the patterns
-    of the piece the robot can reach (:func:`robot_space`), the cells beyond left out with a note."""
-    shrunk = given.buffer(-0.95 * keep, quad_segs=8)
-    if sum(1 for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty) <= 1:
+    of the piece the robot can reach, the cells beyond left out with a note. A pattern belongs
+    to the piece holding most of its sweep lines (their ends may lie in a dent of the simplified
+    walls, nearer the real ones than the robot may come); one no piece holds stays."""
+    shrunk = given.buffer(-(keep - min(1e-3, 0.01 * keep)), quad_segs=8)  # as fit_to_free_space
+    pieces = [g for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty]
+    if len(pieces) <= 1 or not space.patterns:
         return space
-    piece, reach, note = robot_space(given, space.patterns, keep, start)
-    if piece is None or len(reach) == len(space.patterns):
+    held = np.zeros((len(space.patterns), len(pieces)))
+    for k, pat in enumerate(space.patterns):
+        if pat.lines:
+            lines = shapely.linestrings(np.asarray(pat.lines))
+            held[k] = [float(shapely.length(shapely.intersection(lines, g)).sum()) for g in pieces]
+    owner = np.where(held.max(axis=1) > 0, held.argmax(axis=1), -1)
+    area_of = np.array([p.cell.area for p in space.patterns])
+    if start is not None and given.covers(Point(start)):
+        d = shapely.distance(np.array(pieces, dtype=object), Point(start))
+        chosen = int(np.argmin(d)) if d.min() <= 3.0 * keep else int(np.argmax([area_of[owner == i].sum()
+                                                                               for i in range(len(pieces))]))
+    else:
+        chosen = int(np.argmax([area_of[owner == i].sum() for i in range(len(pieces))]))
+    reach = [k for k in range(len(space.patterns)) if owner[k] in (chosen, -1)]
+    if len(reach) == len(space.patterns) or not reach:
         return space
     beyond = [space.kept[i] for i in sorted(set(range(len(space.kept))) - set(reach))]
+    lost = sum(c.area for c in beyond)
+    note = (f"the robot's space in the area as given (shrunk by its clearance, {keep:g} m) falls apart at "
+            f"passages narrower than the robot: {len(beyond)} cell(s) beyond them ({lost:.3g} m2) are left out")
     return dataclasses.replace(
         space, patterns=[dataclasses.replace(space.patterns[i], index=k) for k, i in enumerate(reach)],
-        kept=[space.kept[i] for i in reach], beyond=space.beyond + beyond, notes=space.notes + note, within=piece)
+        kept=[space.kept[i] for i in reach], beyond=space.beyond + beyond, notes=[*space.notes, note],
+        within=pieces[chosen])
 
 
 def _entry_hop(area: Polygon, free: Polygon, start: np.ndarray, transit: TransitPlanner, seed: int,

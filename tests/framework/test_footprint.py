@@ -134,3 +134,16 @@ def test_nearest_inside_shrinks_only_round_the_point_and_finds_the_same_point(se
     inner = poly.buffer(-inset)
     _, ref = shapely.ops.nearest_points(shapely.Point(p), inner if not inner.is_empty else poly)
     np.testing.assert_allclose(nearest_inside(poly, p, inset), [ref.x, ref.y], atol=1e-7)
+
+
+def test_cells_touching_only_at_a_corner_keep_the_exact_free_space_whole(tmp_path):
+    # two rooms joined by one diagonal touch of free cells: one 8-connected component, whose
+    # cells' polygon comes apart at the corner; the exact space must keep both rooms
+    px = np.zeros((60, 100), np.uint8)
+    px[5:55, 5:49] = 254
+    px[5:55, 51:95] = 254
+    px[30, 49] = 254
+    px[31, 50] = 254  # touches (30, 49) at a corner only
+    prepared = prepare_area(AreaSpec(file=str(_write(tmp_path, px)), clean_radius=0.0), tmp_path)
+    assert prepared.raw_local.area == pytest.approx(prepared.polygon.area, rel=0.02)
+    assert prepared.raw_local.area > 0.9 * (2 * 50 * 44 * RES**2)
