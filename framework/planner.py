@@ -149,9 +149,11 @@ def plan_area(
     return plan
 
 
-#: links round what the route came too near to try this much more clearance first: a follower
-#: cuts the inside of a bend that hugs an obstacle's corner
-LINK_SLACK = 0.05
+#: links round what the route came too near try this much more clearance first (a follower cuts
+#: the inside of a bend that hugs an obstacle's corner). 0: a link's straight stubs, from a route
+#: point to the nearest point of a piece shrunk by more, can cross nearer the walls than the fit
+#: allows (gdc_1n: 1.1 cm)
+LINK_SLACK = 0.0
 
 
 def given_free_space(prepared: PreparedArea, avoid_specks: bool = True) -> Polygon | None:

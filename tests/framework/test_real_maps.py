@@ -49,7 +49,7 @@ def test_a_real_map_plans(map_file: Path, decomposition: str) -> None:
 
     given = given_free_space(prepare(load_mission(mission)))
     keep = 0.17 + 0.05
-    space = given.buffer(-(keep - 3e-3))  # the fit's millimetre, the offsets' chords
+    space = given.buffer(-(keep - 5e-3))  # the fit's millimetre, the offsets' chords, a link's stubs
     for seg in plan.segments[1:]:
         if len(seg.points) > 1:
             assert space.covers(LineString(seg.points)), f"the {seg.kind} near {seg.points[0]} grazes a wall"
