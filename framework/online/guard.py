@@ -275,24 +275,6 @@ class BumpRecovery:
         self._turn_dir = float(np.sign(turn_dir))
         self._turn_until = self._back_until + (s.turn / s.omega if self._turn_dir else 0.0)
 
-    def wedge_point(self) -> np.ndarray | None:
-        """The nearest point of the latest scan, in the frame of the follower's pose: what the
-        robot is wedged against. None without a scan."""
-        pts = self._scan
-        if pts is None or not len(pts):
-            return None
-        since = self._since_scan
-        c, s_ = math.cos(since.theta), math.sin(since.theta)
-        q = (pts - np.array([since.x, since.y])) @ np.array([[c, -s_], [s_, c]])  # the robot frame now
-        near = q[int(np.argmin(np.hypot(q[:, 0], q[:, 1])))]
-        f = self.poses.follow()
-        cf, sf = math.cos(f.theta), math.sin(f.theta)
-        return np.array([f.x + cf * near[0] - sf * near[1], f.y + sf * near[0] + cf * near[1]])
-
-    def escaped(self) -> None:
-        """The wedge was dealt with (a re-plan round it): the stops at the spot count afresh."""
-        self._spot, self.stops_at_spot = None, 0
-
     @property
     def stuck(self) -> bool:
         """Too many bumps without progress: the run gives up."""
