@@ -1,7 +1,8 @@
 """Offline default plans of real maps measured against each map's exact free cells (what the
 simulator's world is): route length within the robot's radius of an obstacle cell, and within its
 radius + margin (what the online loop would cut); coverage of what a swath-wide disc reaches with
-its centre where the robot fits, and with the centre kept the margin further; path; planning time.
+its centre where the robot fits, and with the centre kept the margin further; path; planning time;
+how much of the planned route the fit to the exact cells cut (all of it, and its turns).
 
     .venv/bin/python benchmarks/bench_world_fit.py [--maps yujin_rnd_hokuyo nav2_depot ...]
 
@@ -11,6 +12,7 @@ Map names as in bench_real_floors_online.py (the YAML's stem or folder; substrin
 from __future__ import annotations
 
 import argparse
+import re
 import time
 from pathlib import Path
 
@@ -39,6 +41,9 @@ def measure(path: Path, width: float = 0.5, margin: float = 0.05) -> dict:
     row = {"map": path.stem, "path_m": plan.metrics["path_length_m"], "planning_s": planning,
            "within_radius_m": route.intersection(obstacles.buffer(r - 1e-3, quad_segs=8)).length,
            "within_margin_m": route.intersection(obstacles.buffer(r + margin - 1e-3, quad_segs=8)).length}
+    fit = next((n for n in plan.notes if n.startswith("the route keeps")), "")
+    row["fit_cut_m"] = float(re.search(r": ([0-9.]+) m of it came nearer", fit).group(1)) if fit else 0.0
+    row["fit_turn_cut_m"] = float(m.group(1)) if (m := re.search(r"turn ([0-9.]+) m", fit)) else 0.0
     mid = plan.path[len(plan.path) // 2]
     for key, keep in (("cov_reach", r), ("cov_reach_margin", r + margin)):
         centre = world.buffer(-keep, quad_segs=8)
@@ -59,7 +64,8 @@ def main() -> None:
     args = ap.parse_args()
     maps = all_maps(shared_data())
     names = [n for n in maps if not args.maps or any(m in n for m in args.maps)]
-    cols = ["map", "within_radius_m", "within_margin_m", "cov_reach", "cov_reach_margin", "path_m", "planning_s"]
+    cols = ["map", "within_radius_m", "within_margin_m", "cov_reach", "cov_reach_margin", "path_m", "planning_s",
+            "fit_cut_m", "fit_turn_cut_m"]
     print(" | ".join(cols))
     for name in names:
         row = measure(maps[name])

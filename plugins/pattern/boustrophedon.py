@@ -197,6 +197,12 @@ class PatternRules:
     #: a nearly parallel wall would otherwise drop a whole line for a millimetre
     wall_tolerance = 0.02
 
+    def turn_keep(self, inset: float, clearance: float) -> float:
+        """How far the route's turns and joins keep off the walls: the robot's clearance (never
+        more than the lines' own inset), or a tenth of the inset for a point robot. A turn nearer
+        a wall than the robot's radius is a leg the guard would refuse."""
+        return min(clearance, inset * (1.0 - self.wall_tolerance)) if clearance > 0 else inset / 10.0
+
     #: gap spurs: pieces under this many swaths squared are left; a spur is at most this many
     #: swaths long and runs this share of a half swath off the walls (its swath grazes them)
     gap_spur_min_piece = 0.02
@@ -450,8 +456,9 @@ class Boustrophedon(PatternRules, PatternPlanner):
             return segments
         geo = self._areas(area)
         inset = max(width / 2.0, clearance)
-        # what :func:`safe_turns` keeps a cell's turns in: a join between chains leaving it goes round
-        check = geo.inner(inset / 10.0, True)
+        # safe_turns keeps turns a tenth of the inset in (pulling lines back to keep more costs
+        # coverage); a turn or join nearer a wall than the robot's clearance goes round instead
+        check = geo.inner(self.turn_keep(inset, clearance), True)
         ways = [geo.inner(inset * (1 - self.wall_tolerance), True)]
         if clearance > 0:
             ways.append(geo.inner(clearance, True))

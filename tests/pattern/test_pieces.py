@@ -4,6 +4,8 @@ furniture, swept as one cell)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -92,14 +94,15 @@ def test_reroute_leaves_free_edges_alone():
 @settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000))
 def test_furnished_rooms_as_one_cell(seed):
-    """A furnished room swept as one cell, with the fills: the route keeps the turns' distance
-    from the walls (every join round the furniture too), and pieces or fills sweep what a
+    """A furnished room swept as one cell, with the fills: the route keeps the robot's radius
+    from the walls (every turn and join round the furniture too), and pieces or fills sweep what a
     swath-wide disc can reach (where the joins round the furniture cost more than fills, the
     pattern keeps each line's longest piece and leaves the rest to the fills)."""
     area = furnished_room(np.random.default_rng(seed))
     segs = route_of(Boustrophedon(), area, area)
     route = np.vstack([s.points for s in segs])
-    inside = area.buffer(-(WIDTH / 20 - 1e-6))  # where the pattern keeps its turns
+    # where the robot's centre fits, less the chords of the planner's rounded corners (4 per quarter)
+    inside = area.buffer(-RADIUS * math.cos(math.pi / 16) + 1e-6, quad_segs=64)
     assert shapely.covers(inside, shapely.linestrings(route))
     reach = area.buffer(-WIDTH / 2).buffer(WIDTH / 2).area / area.area
     cov = swath(route, WIDTH).intersection(area).area / area.area
