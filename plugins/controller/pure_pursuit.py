@@ -32,7 +32,11 @@ class PurePursuitParams(Options):
     corner_deg: float = Field(35.0, gt=0, le=180, description="heading change that makes a stop point")
     bend_slowdown: float = Field(1.0, ge=0, description="speed factor lost per radian of gentle bend ahead")
     rotate_deg: float = Field(30.0, gt=0, le=180, description="turn in place above this heading error")
-    turn_gain: float = Field(2.5, gt=0, description="in-place turn: omega per radian of heading error")
+    turn_gain: float = Field(2.5, gt=0, description="in-place turn: omega per radian of heading error "
+                             "(with turn_decel 0)")
+    turn_decel: float = Field(3.0, ge=0, description="in-place turn: angular deceleration toward the "
+                              "heading, rad/s^2 (time-optimal: full rate until it must brake); 0 = the "
+                              "proportional law of turn_gain, whose tail is slow")
     goal_tolerance: float = Field(0.02, gt=0, description="along-track tolerance at stop points, metres")
     search_window: float = Field(1.0, gt=0, description="arc length searched ahead of the progress, metres")
 
@@ -214,6 +218,7 @@ class PurePursuit(Controller):
 
     def _turn_rate(self, alpha: float) -> float:
         p = self.params
-        w = p.turn_gain * alpha
+        # braking at turn_decel from the rate w stops within w^2 / (2 turn_decel) of the heading
+        w = math.copysign(math.sqrt(2.0 * p.turn_decel * abs(alpha)), alpha) if p.turn_decel > 0 else p.turn_gain * alpha
         w = math.copysign(max(abs(w), 0.15), w)
         return float(np.clip(w, -p.max_omega, p.max_omega))

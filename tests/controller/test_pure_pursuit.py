@@ -90,6 +90,27 @@ def test_reversals_turn_in_place():
     assert poses[-1, 0] == pytest.approx(0.5, abs=0.03)
 
 
+def test_in_place_turns_brake_late_and_do_not_overshoot():
+    """The braking profile turns at full rate until it must decelerate: the zigzag's turns take
+    less time than under the proportional law (whose tail decays exponentially), and the rate
+    never reverses within a turn (no overshoot past the heading)."""
+    path = zigzag(n=6, length=2.0)
+
+    def turning_time(**params) -> tuple[float, int]:
+        c, poses, cmds, _ = follow(path, **params)
+        assert c.done and poses[-1, 0] == pytest.approx(path[-1, 0], abs=0.03)
+        in_place = (cmds[:, 0] == 0) & (np.abs(cmds[:, 1]) > 0)
+        # a turn is a run of in-place commands; within one, the rate keeps its sign
+        runs = np.split(np.arange(len(cmds)), np.flatnonzero(np.diff(in_place.astype(int))) + 1)
+        reversals = sum(int((np.diff(np.sign(cmds[r, 1])) != 0).any()) for r in runs if in_place[r[0]])
+        return 0.05 * in_place.sum(), reversals
+
+    braking, braking_reversals = turning_time()
+    proportional, _ = turning_time(turn_decel=0.0)
+    assert braking_reversals == 0
+    assert braking < 0.85 * proportional
+
+
 def test_progress_is_monotone_and_never_jumps_to_a_nearby_parallel_sweep():
     # two 3 m sweeps 0.3 m apart; the robot starts 0.2 m off line 1, i.e. closer to line 2
     path = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 0.3], [0.0, 0.3]])
