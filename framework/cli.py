@@ -85,7 +85,9 @@ def _summary(plan) -> str:
     return (
         f"{int(m['n_cells'])} cells, path {m['path_length_m']:.1f} m "
         f"(sweeps {m['sweep_length_m']:.1f}, transit {m['transit_length_m']:.1f}), "
-        f"{int(m['turns'])} turns, coverage {m['coverage_ratio']:.4f}, outside {m['outside_ratio']:.4f}, "
+        f"{int(m['turns'])} turns ({int(m.get('sharp_turns', 0))} corners over 35 deg, "
+        f"{m.get('turning_rev', 0.0):.0f} revolutions turned), "
+        f"coverage {m['coverage_ratio']:.4f}, outside {m['outside_ratio']:.4f}, "
         f"{m['planning_time_s'] * 1000:.0f} ms"
     )
 

@@ -128,6 +128,22 @@ def heading_changes(p: np.ndarray, threshold_deg: float = 10.0) -> int:
     return int(np.sum(dh > math.radians(threshold_deg)))
 
 
+def turning(p: np.ndarray, sharp_deg: float = 35.0) -> tuple[int, float]:
+    """(vertices turning by more than ``sharp_deg``, total heading change in radians) of a
+    polyline: the corners a differential-drive robot stops and turns in place at, and how far
+    it turns in all (a spur out and back adds two half turns for a few centimetres of path)."""
+    p = np.asarray(p, dtype=float)
+    if len(p) < 3:
+        return 0, 0.0
+    d = np.diff(p, axis=0)
+    d = d[np.linalg.norm(d, axis=1) > 1e-9]
+    if len(d) < 2:
+        return 0, 0.0
+    h = np.arctan2(d[:, 1], d[:, 0])
+    dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+    return int(np.sum(dh > math.radians(sharp_deg))), float(dh.sum())
+
+
 def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
     """The area (m^2) of the symmetric difference between the cells' union and ``area``.
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from covplan.geometry import heading_changes, polyline_length
+from covplan.geometry import heading_changes, polyline_length, turning
 from covplan.types import Plan
 
 #: vertices per piece of :func:`swath`
@@ -66,12 +68,16 @@ def plan_metrics(plan: Plan, spacing: float, width: float) -> dict[str, float]:
     area = plan.area
     lower = area.area / spacing
     total = polyline_length(path)
+    sharp, turned = turning(path)
     m = {
         "path_length_m": total,
         "sweep_length_m": lengths["sweep"],
         "turn_length_m": lengths["turn"],
         "transit_length_m": lengths["transit"],
         "turns": float(reversals + transit_turns),
+        # what the robot drives beyond the length: corners it stops at, and the turning in all
+        "sharp_turns": float(sharp),
+        "turning_rev": turned / (2.0 * math.pi),
         "n_cells": float(len(plan.cells)),
         "n_vertices": float(len(area.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in area.interiors)),
         "n_holes": float(len(area.interiors)),
