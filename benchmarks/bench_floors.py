@@ -9,7 +9,8 @@
 2. Real floors: every map_server map in ``../shared/data/maps/*/`` and ``maps/ipa/`` planned with
    the default mission (robot radius 0.17 m, swath 0.5 m): coverage of the reachable share
    (coverage / reachable), path / (reachable area / swath), transit share of the path, swath
-   outside the free space, planning time; each plan's figures go to ``--out``/<map>/figures.
+   outside the free space, corners over 35 deg and revolutions turned per m^2 reached (what a
+   differential drive spends turning in place), planning time; each plan's figures go to ``--out``/<map>/figures.
 
     .venv/bin/python benchmarks/bench_floors.py [--n 10000] [--families tiny,sliver] [--no-maps]
         [--maps SUBSTR ...] [--decomposition NAME] [--out runs/bench_floors]
@@ -31,7 +32,7 @@ import shapely
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "decomposition"))
 
-from plan_families import FAMILIES  # noqa: E402
+from plan_families import FAMILIES, FLOOR_RESOLUTION, MAP_FAMILIES  # noqa: E402
 
 import covplan  # noqa: E402
 from covplan.errors import CovplanError  # noqa: E402
@@ -63,21 +64,56 @@ def mission_of(poly, width: float, radius: float, decomposition: str | None) -> 
     return m
 
 
+def write_floor_map(folder: Path, pixels: np.ndarray) -> Path:
+    """A generated floor as a map_server map (PGM + YAML) in ``folder``."""
+    import yaml
+    from PIL import Image
+
+    Image.fromarray(pixels).save(folder / "floor.pgm")
+    path = folder / "floor.yaml"
+    path.write_text(yaml.safe_dump({"image": "floor.pgm", "resolution": FLOOR_RESOLUTION, "origin": [0.0, 0.0, 0.0],
+                                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
+    return path
+
+
+def footprint_breach(path: Path, plan, keep: float = 0.22, tol: float = 3e-3) -> bool:
+    """Whether the route (past its first segment, from a start on the wall) comes nearer than
+    ``keep`` (the default robot's radius and margin) to the map's exact obstacle cells."""
+    from covplan.area_update import exact_free_space
+    from covplan.grid import OccupancyGrid
+
+    route = plan.frame.to_output(plan.path)
+    world = exact_free_space(OccupancyGrid.load_ros(path), near=route[min(1, len(route) - 1)])
+    line = shapely.linestrings(route[1:]) if len(route) > 2 else None
+    return line is not None and float(shapely.distance(world.boundary, line)) < keep - tol and \
+        line.intersection(world.boundary.buffer(keep - tol, quad_segs=8)).length > 0
+
+
 def bench_families(args, registry) -> None:
-    names = args.families.split(",") if args.families else list(FAMILIES)
+    import tempfile
+
+    names = args.families.split(",") if args.families else list(FAMILIES) + list(MAP_FAMILIES)
     print(f"{'family':<16} {'n':>6} {'planned':>7} {'refused':>7} {'crash':>5} {'hang':>4} {'outside':>7} "
           f"{'met':>6} {'noted':>5} {'silent':>6} {'fail %':>7} {'met %':>7} {'t_med s':>7} {'t_max s':>7}")
     signal.signal(signal.SIGALRM, _alarm)
+    tmp = Path(tempfile.mkdtemp(prefix="bench_floors_"))
     for name in names:
-        fam = FAMILIES[name]
         c = dict(planned=0, refused=0, crash=0, hang=0, outside=0, met=0, noted=0, silent=0)
         times, examples = [], []
         for i in range(args.n):
-            poly, width, radius = fam(np.random.default_rng(args.seed + i))
+            rng = np.random.default_rng(args.seed + i)
+            if name in MAP_FAMILIES:  # an occupancy-grid floor, planned from its map file
+                floor = write_floor_map(tmp, MAP_FAMILIES[name](rng))
+                mission = {"name": name, "area": {"file": str(floor)}}
+                if args.decomposition:
+                    mission["decomposition"] = args.decomposition
+            else:
+                poly, width, radius = FAMILIES[name](rng)
+                mission = mission_of(poly, width, radius, args.decomposition)
             t = time.perf_counter()
             signal.alarm(args.timeout)
             try:
-                plan = covplan.plan(mission_of(poly, width, radius, args.decomposition), registry)
+                plan = covplan.plan(mission, registry)
                 signal.alarm(0)
             except Timeout:
                 c["hang"] += 1
@@ -98,8 +134,13 @@ def bench_families(args, registry) -> None:
                 continue
             times.append(time.perf_counter() - t)
             c["planned"] += 1
-            scale = max(1.0, *map(abs, poly.bounds))
-            if float(shapely.distance(poly, shapely.points(plan.frame.to_output(plan.path))).max()) > 1e-6 * scale:
+            if name in MAP_FAMILIES:  # outside: the footprint over an obstacle cell of the map
+                outside = footprint_breach(floor, plan)
+            else:
+                scale = max(1.0, *map(abs, poly.bounds))
+                route = shapely.points(plan.frame.to_output(plan.path))
+                outside = float(shapely.distance(poly, route).max()) > 1e-6 * scale
+            if outside:
                 c["outside"] += 1
                 examples.append((i, "outside"))
             if plan.metrics["coverage_met"] >= 1.0:
@@ -131,7 +172,7 @@ def bench_maps(args, registry) -> None:
     from covplan.figures import write_plan_figures
 
     print(f"\n{'map':<28} {'area m2':>8} {'cells':>5} {'reach':>6} {'cov':>6} {'cov/reach':>9} {'path/lb':>7} "
-          f"{'transit':>7} {'outside':>7} {'plan s':>6}  target")
+          f"{'transit':>7} {'outside':>7} {'corners/m2':>10} {'rev/m2':>6} {'plan s':>6}  target")
     rows = []
     for m in floor_maps(args):
         mission = {"name": m.stem, "area": {"file": str(m)}}
@@ -150,22 +191,27 @@ def bench_maps(args, registry) -> None:
         row = {"map": m.stem, "cov_reach": mt["coverage_ratio"] / max(mt["reachable_ratio"], 1e-12),
                "path_lb": mt["path_length_m"] / (reach_area / width) if reach_area > 0 else float("nan"),
                "transit": mt["transit_length_m"] / mt["path_length_m"], "outside": mt["outside_ratio"],
-               "time": mt["planning_time_s"], "area": mt["area_m2"]}
+               "time": mt["planning_time_s"], "area": mt["area_m2"],
+               # stops to turn in place and revolutions turned, per m^2 reached: what the length hides
+               "corners": mt["sharp_turns"] / max(reach_area, 1e-12), "rev": mt["turning_rev"] / max(reach_area, 1e-12)}
         rows.append(row)
         print(f"{m.stem[:28]:<28} {mt['area_m2']:>8.0f} {int(mt['n_cells']):>5} {mt['reachable_ratio']:>6.3f} "
               f"{mt['coverage_ratio']:>6.3f} {row['cov_reach']:>9.3f} {row['path_lb']:>7.2f} {row['transit']:>7.3f} "
-              f"{row['outside']:>7.3f} {row['time']:>6.1f}  {'met' if mt['coverage_met'] else 'short'} "
+              f"{row['outside']:>7.3f} {row['corners']:>10.2f} {row['rev']:>6.2f} {row['time']:>6.1f}  "
+              f"{'met' if mt['coverage_met'] else 'short'} "
               f"(wall {wall:.1f} s)", flush=True)
         if args.out:
             write_plan_figures(Path(args.out) / m.stem, plan, m.stem)
     if rows:
-        med = {k: statistics.median(r[k] for r in rows) for k in ("cov_reach", "path_lb", "transit", "outside", "time")}
+        med = {k: statistics.median(r[k] for r in rows)
+               for k in ("cov_reach", "path_lb", "transit", "outside", "time", "corners", "rev")}
         worst = {"cov_reach": min(r["cov_reach"] for r in rows), "path_lb": max(r["path_lb"] for r in rows),
                  "transit": max(r["transit"] for r in rows), "outside": max(r["outside"] for r in rows),
                  "time": max(r["time"] for r in rows)}
         print(f"\nmedian: coverage/reachable {med['cov_reach']:.3f} (target >= 0.98), path/(reachable/swath) "
               f"{med['path_lb']:.2f} (<= 1.15), transit {med['transit']:.3f} (<= 0.08), outside {med['outside']:.3f} "
-              f"(<= 0.01), time {med['time']:.1f} s")
+              f"(<= 0.01), time {med['time']:.1f} s, {med['corners']:.2f} corners and {med['rev']:.2f} revolutions "
+              "per m^2 reached")
         print(f"worst:  coverage/reachable {worst['cov_reach']:.3f}, path/(reachable/swath) {worst['path_lb']:.2f} "
               f"(<= 1.30), transit {worst['transit']:.3f}, outside {worst['outside']:.3f}, time {worst['time']:.1f} s")
 

@@ -443,8 +443,12 @@ def simplified_excess_depth(raw: Polygon, simplified: Polygon) -> float:
     if not raw.is_valid or raw.is_empty:
         return 0.0
     excess = simplified.difference(raw)
-    if excess.is_empty or excess.area <= 1e-12 * max(raw.area, 1e-300):
+    tiny = 1e-12 * max(raw.area, 1e-300)
+    if excess.is_empty or excess.area <= tiny:
         return 0.0
+    # a zero-area piece (a degenerate hole ring of ``raw``, rounding where two cells touch) is no
+    # wall: deep inside the area, it would push the whole path off the walls
+    excess = shapely.union_all([g for g in shapely.get_parts(excess) if g.area > tiny])
     # a sliver lies between a chord and the wall's vertices: its deepest points are vertices
     pts = shapely.points(shapely.get_coordinates(excess))
     return float(shapely.distance(simplified.boundary, pts).max())

@@ -165,7 +165,11 @@ def given_free_space(prepared: PreparedArea, avoid_specks: bool = True) -> Polyg
     if avoid_specks or prepared.specks.is_empty:
         return without(raw, prepared.specks)
     merged = raw.union(prepared.specks)  # the specks swept over as if free
-    return merged if isinstance(merged, Polygon) else raw
+    if not isinstance(merged, Polygon):
+        return raw
+    # a speck's hole filled can leave a zero-area ring where its edges were rounded apart
+    tiny = 1e-12 * max(merged.area, 1e-300)
+    return Polygon(merged.exterior, [h for h in merged.interiors if Polygon(h).area > tiny])
 
 
 def fit_to_free_space(segments: list[Segment], start: np.ndarray, given: Polygon, keep: float, make_transit,

@@ -102,3 +102,64 @@ FAMILIES = {
     "near_collinear": fam_near_collinear,
     "tiny": fam_tiny,
 }
+
+
+#: metres per cell of the generated occupancy-grid floors
+FLOOR_RESOLUTION = 0.05
+
+
+def office_floor(rng: np.random.Generator) -> np.ndarray:
+    """A map_server-style occupancy grid of an office floor (254 free, 0 occupied, top row
+    first, :data:`FLOOR_RESOLUTION` m per cell): a corridor 1.2-2.2 m wide with two to five rooms
+    above and below it, each behind a 0.8-1.1 m door; walls 0.1-0.2 m thick and jagged by a cell
+    here and there; in the rooms a few desks and cabinets (0.4-1.5 m, obstacles that make cells)
+    and one- to three-cell specks (table legs, noise, under ``min_hole_area``)."""
+    c = FLOOR_RESOLUTION
+    n_up, n_down = int(rng.integers(1, 4)), int(rng.integers(1, 3))
+    widths_up = rng.uniform(2.5, 5.0, n_up)
+    widths_down = rng.uniform(2.5, 5.0, n_down)
+    wall = int(round(rng.uniform(0.1, 0.2) / c))
+    length = max(widths_up.sum(), widths_down.sum()) + wall * c * 6
+    corridor = rng.uniform(1.2, 2.2)
+    depth_up, depth_down = rng.uniform(2.5, 4.5), rng.uniform(2.5, 4.5)
+    h = int(round((depth_up + depth_down + corridor) / c)) + 4 * wall
+    w = int(round(length / c)) + 2 * wall
+    px = np.zeros((h, w), np.uint8)
+    y_cor = wall + int(round(depth_up / c)) + wall  # the corridor's top row
+    y_cor_end = y_cor + int(round(corridor / c))
+    px[y_cor:y_cor_end, wall:w - wall] = 254
+    rooms = []
+    for widths, top in ((widths_up, True), (widths_down, False)):
+        x = wall
+        for rw in widths:
+            x1 = min(x + int(round(rw / c)), w - wall)
+            y0, y1 = (wall, y_cor - wall) if top else (y_cor_end + wall, h - wall)
+            px[y0:y1, x:x1] = 254
+            door = int(round(rng.uniform(0.8, 1.1) / c))
+            dx = int(rng.integers(x + 2, max(x + 3, x1 - door - 2)))
+            if top:
+                px[y1:y_cor, dx:dx + door] = 254
+            else:
+                px[y_cor_end:y0, dx:dx + door] = 254
+            rooms.append((y0, y1, x, x1, top))
+            x = x1 + wall
+    for y0, y1, x0, x1, _ in rooms:
+        for _ in range(int(rng.integers(0, 3))):  # desks and cabinets, off the walls
+            bh, bw = (int(round(rng.uniform(0.4, 1.5) / c)) for _ in range(2))
+            if y1 - y0 - bh > 24 and x1 - x0 - bw > 24:
+                by, bx = int(rng.integers(y0 + 12, y1 - bh - 12)), int(rng.integers(x0 + 12, x1 - bw - 12))
+                px[by:by + bh, bx:bx + bw] = 0
+        for _ in range(int(rng.integers(0, 6))):  # specks
+            s = int(rng.integers(1, 4))
+            by, bx = int(rng.integers(y0 + 8, y1 - 8)), int(rng.integers(x0 + 8, x1 - 8))
+            px[by:by + s, bx:bx + s] = 0
+    free = px == 254
+    edges = np.argwhere(free & ~np.roll(free, 1, axis=0) | free & ~np.roll(free, -1, axis=0)
+                        | free & ~np.roll(free, 1, axis=1) | free & ~np.roll(free, -1, axis=1))
+    for y, x in edges[rng.random(len(edges)) < 0.03]:  # jags: a wall cell here and there
+        px[y, x] = 0
+    return px
+
+
+#: families of generated occupancy-grid floors: ``(rng) -> pixels``, planned from a map file
+MAP_FAMILIES = {"office_floors": office_floor}

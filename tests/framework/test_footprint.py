@@ -147,3 +147,44 @@ def test_cells_touching_only_at_a_corner_keep_the_exact_free_space_whole(tmp_pat
     prepared = prepare_area(AreaSpec(file=str(_write(tmp_path, px)), clean_radius=0.0), tmp_path)
     assert prepared.raw_local.area == pytest.approx(prepared.polygon.area, rel=0.02)
     assert prepared.raw_local.area > 0.9 * (2 * 50 * 44 * RES**2)
+
+
+def test_a_zero_area_ring_is_no_wall():
+    """A degenerate hole (a ring of zero area, as a union of touching cells can leave) adds no
+    depth to the simplification's excess: deep inside the area it would keep the whole route
+    that far off the walls."""
+    from shapely.geometry import Polygon, box
+
+    from covplan.area import simplified_excess_depth
+
+    ring = [(2.35, 2.55), (2.4, 2.55), (2.4, 2.5500000000000003), (2.35, 2.55)]
+    raw = Polygon(box(0, 0, 5, 5).exterior.coords, [ring])
+    assert raw.area == pytest.approx(25.0)
+    assert simplified_excess_depth(raw, box(0, 0, 5, 5)) == 0.0
+    dented = Polygon([(0, 0), (5, 0), (5, 5), (2.5, 4.9), (0, 5)])  # a 0.1 m dent Douglas-Peucker bridges
+    assert simplified_excess_depth(dented, box(0, 0, 5, 5)) == pytest.approx(0.1)
+
+
+@settings(max_examples=8, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_office_floors_read_with_their_specks_filled_and_no_degenerate_rings(tmp_path_factory, seed):
+    """Generated office floors (rooms off a corridor, desks, specks, jagged walls): the area as
+    given with its specks filled has no zero-area hole, and the simplification's excess depth stays
+    within its tolerance (a deeper one would raise the plan's clearance)."""
+    import sys
+
+    from covplan.area import simplified_excess_depth
+    from covplan.mission import load_mission
+    from covplan.planner import given_free_space, prepare
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
+    from plan_families import office_floor
+
+    tmp = tmp_path_factory.mktemp("office")
+    path = _write(tmp, office_floor(np.random.default_rng(seed)))
+    prepared = prepare(load_mission({"name": "office", "area": {"file": str(path)}}))
+    filled = given_free_space(prepared, avoid_specks=False)
+    assert all(shapely.Polygon(h).area > 1e-9 for h in filled.interiors)
+    tolerance = float(prepared.notes[0].split("(")[1].split(" m)")[0]) if "Douglas" in prepared.notes[0] else 0.1
+    assert simplified_excess_depth(filled, prepared.polygon) <= tolerance + 0.05
