@@ -4,7 +4,7 @@
   the unit normal of the surface it lies on (a principal-axis fit over its neighbours along the
   scan, pointing back at the sensor; NaN where the neighbours do not form a surface).
 * :class:`PointMap` holds points and normals of several scans in the world and a k-d tree over
-  them. :func:`icp` aligns a scan to it point-to-line (Censi's PL-ICP objective, Huber-weighted,
+  them (exact nearest points: a nearest-cell lookup biased the heading). :func:`icp` aligns a scan to it point-to-line (Censi's PL-ICP objective, Huber-weighted,
   shrinking correspondence gates); a return is paired only with a map point whose surface faces
   the same way, so the two faces of a thin wall are never confused. It returns the pose, the
   Gauss-Newton Hessian of the final fit (the match's information: large across walls, small along
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from covplan.types import Scan
 
@@ -107,44 +108,31 @@ def rotate(vectors: np.ndarray, theta: float) -> np.ndarray:
 
 
 class PointMap:
-    """World-frame points with normals (rows with a NaN normal are dropped) and a nearest-point
-    grid: per cell of ``cell`` m, the point whose cell is nearest (``cv2.distanceTransformWithLabels``).
-    A lookup is one array read, against a k-d tree's search; the point it returns may be a cell
-    from the true nearest, which point-to-line ICP does not feel (the residual is measured to the
-    point's surface, not to the point)."""
+    """World-frame points with normals (rows with a NaN normal are dropped) and a k-d tree over
+    them: :meth:`nearest` returns the exact nearest point.
 
-    def __init__(self, points: np.ndarray, normals: np.ndarray, cell: float = 0.05, margin: float = 1.0) -> None:
+    Exactness matters for the heading. A nearest-cell lookup (one point kept per 5 cm cell, the
+    last one written) hands ICP a partner up to a cell away along the wall, in an order fixed by
+    the scans (newest scan, last beam); the partner's normal, fitted to a few noisy returns, then
+    turns that along-wall offset into a residual whose lever arm is one-sided, and every match came
+    out rotated the same way: +0.013 deg per match against ten scans at their true poses on the
+    60 x 40 m floor, 0.0005 deg with the exact nearest point (docs/results.md, session 10)."""
+
+    def __init__(self, points: np.ndarray, normals: np.ndarray) -> None:
         ok = np.isfinite(normals[:, 0])
         self.points = np.ascontiguousarray(points[ok])
         self.normals = np.ascontiguousarray(normals[ok])
         self.empty = len(self.points) == 0
-        if self.empty:
-            return
-        self.cell = float(cell)
-        self.lo = self.points.min(axis=0) - margin
-        w, h = (np.ceil((self.points.max(axis=0) + margin - self.lo) / self.cell).astype(int) + 1).tolist()
-        self.w, self.h = w, h
-        c = np.floor((self.points - self.lo) / self.cell).astype(np.int64)
-        flat = c[:, 1] * w + c[:, 0]
-        occ = np.ones(h * w, dtype=np.uint8)
-        occ[flat] = 0
-        owner = np.full(h * w, -1, dtype=np.int64)
-        owner[flat] = np.arange(len(self.points))
-        _, lab = cv2.distanceTransformWithLabels(occ.reshape(h, w), cv2.DIST_L2, 5,
-                                                 labelType=cv2.DIST_LABEL_PIXEL)
-        zeros = np.flatnonzero(occ == 0)  # the labels number these in raster order, from 1
-        self.nn = owner[zeros[lab.reshape(-1) - 1]]
+        if not self.empty:
+            self.tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False)
 
     def nearest(self, pw: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
         """(index of the map point nearest each world point, found within ``gate``)."""
         if self.empty:
             return np.zeros(len(pw), dtype=np.int64), np.zeros(len(pw), dtype=bool)
-        c = np.floor((pw - self.lo) / self.cell).astype(np.int64)
-        inside = (c[:, 0] >= 0) & (c[:, 0] < self.w) & (c[:, 1] >= 0) & (c[:, 1] < self.h)
-        j = self.nn[np.where(inside, c[:, 1] * self.w + c[:, 0], 0)]
-        d = pw - self.points[j]
-        found = inside & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= gate * gate)
-        return j, found
+        d, j = self.tree.query(pw, distance_upper_bound=gate)
+        found = np.isfinite(d)
+        return np.where(found, j, 0), found
 
     @classmethod
     def from_scans(cls, scans: list[tuple[np.ndarray, np.ndarray]], poses: np.ndarray) -> PointMap:

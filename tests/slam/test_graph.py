@@ -134,6 +134,47 @@ def test_matcher_reports_aliasing_in_a_periodic_corridor() -> None:
     assert ratio(ROOM, np.array([2.0, 1.0, 0.0]), np.array([0.3, 0.2, 0.0])) < 0.6
 
 
+def recessed_corridor(length: float = 30.0, seed: int = 0) -> np.ndarray:
+    """A 2 m wide corridor along x with door recesses (0.9-1.2 m wide, 0.3 m deep) every 3-7 m on
+    both walls: the 60 x 40 m floor benchmark's corridors."""
+    rng = np.random.default_rng(seed)
+    segs = [(0, 0, 0, 2), (length, 0, length, 2)]
+    for y, d in ((0.0, -0.3), (2.0, 0.3)):
+        x = 0.0
+        while True:
+            a = x + rng.uniform(3, 7)
+            b = a + rng.uniform(0.9, 1.2)
+            if b > length - 1:
+                segs.append((x, y, length, y))
+                break
+            segs += [(x, y, a, y), (a, y, a, y + d), (a, y + d, b, y + d), (b, y + d, b, y)]
+            x = b
+    return np.array(segs, dtype=float)
+
+
+LIDAR = -math.pi + np.arange(400) * (2 * math.pi / 400)  # the simulated robot's: 400 beams, 6 m
+
+
+def test_icp_heading_is_unbiased_against_a_buffer_of_scans() -> None:
+    """ICP of each scan along a corridor onto the ten scans before it, all at their true poses:
+    the heading errors average out (a bias, however small, is the same every node and adds up
+    along a corridor; a nearest-cell lookup gave +2.8e-4 rad per match here, 7 standard errors)."""
+    segs = recessed_corridor()
+    rng = np.random.default_rng(0)
+    errs, buf = [], []
+    for k in range(120):
+        x = np.array([1.0 + 0.1 * k, 1.0, 0.0])
+        r = ray_cast(x, LIDAR, segs, 6.0) + rng.normal(0, 0.01, len(LIDAR))
+        pts = scan_points(Scan(0.0, LIDAR, r, 6.0), 6.0)
+        nrm = scan_normals(pts)
+        if len(buf) == 10:
+            target = PointMap.from_scans([(b[0], b[1]) for b in buf], np.array([b[2] for b in buf]))
+            errs.append(icp(pts, nrm, target, x + [0.02, -0.02, 0.005]).pose[2] - x[2])
+        buf = [*buf, (pts, nrm, x)][-10:]
+    errs = np.array(errs)
+    assert abs(errs.mean()) < 3 * errs.std() / math.sqrt(len(errs)) + 2e-5, (errs.mean(), errs.std())
+
+
 # ----- the plugin ------------------------------------------------------------------------------
 
 
@@ -162,17 +203,33 @@ def simulate_start() -> np.ndarray:
     return np.array([2.0, 2.0, 0.0])
 
 
+def from_first_scan(est: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``est`` moved rigidly so that its first pose is the true one. The odometry from the start
+    to the first scan sets the estimate's frame (in ``loop_run`` it turns the whole run by 0.3 deg
+    about the start, 5 cm at 10 m): no SLAM can observe that error, and on the true frame it would
+    stand for most of what the graph gets wrong."""
+    d = truth[0, 3] - est[0, 3]
+    c, s = math.cos(d), math.sin(d)
+    rel = est[:, 1:3] - est[0, 1:3]
+    out = est.copy()
+    out[:, 1:3] = np.column_stack((c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1])) + truth[0, 1:3]
+    out[:, 3] = est[:, 3] + d
+    return out
+
+
 def test_loop_closure_found_and_error_drops(loop_run) -> None:
     """The closure is found; the error where the loop closes (the last 20 scans, back on the first
     leg) drops against the front end alone; over the whole run it stays at the front end's (the
-    closure spreads the end's error over the loop) and far below dead reckoning's."""
+    closure spreads the end's error over the loop) and far below dead reckoning's. Errors are of
+    the estimates moved onto the truth at the first scan (:func:`from_first_scan`)."""
     truth = loop_run["truth"]
-    ate = {k: ate_rmse(loop_run[k], truth) for k in ("odometry", "front_end", "graph")}
-    end = {k: ate_rmse(loop_run[k][-20:], truth[-20:]) for k in ("front_end", "graph")}
+    est = {k: from_first_scan(loop_run[k], truth) for k in ("odometry", "front_end", "graph")}
+    ate = {k: ate_rmse(v, truth) for k, v in est.items()}
+    end = {k: ate_rmse(est[k][-20:], truth[-20:]) for k in ("front_end", "graph")}
     s = loop_run["slam"].stats()
     assert s["loop_closures_accepted"] >= 1
     assert end["graph"] < 0.5 * end["front_end"], end
-    assert ate["graph"] < 1.2 * ate["front_end"] and ate["graph"] < 0.05, ate
+    assert ate["graph"] < 1.2 * ate["front_end"] and ate["graph"] < 0.01, ate
     assert ate["front_end"] < 0.1 * ate["odometry"], ate
 
 
@@ -198,7 +255,7 @@ def test_corrected_trajectory_tracks_revisions(loop_run) -> None:
 
 
 def drive(segs: np.ndarray, waypoints: list[tuple[float, float]], seed: int, heading_bias: float,
-          max_range: float = 5.0, dt: float = 0.3):
+          max_range: float = 5.0, dt: float = 0.3, angles: np.ndarray = ANGLES):
     """Drive through ``waypoints`` (turning on the spot at each); odometry with a heading bias per
     metre and a 3 % scale error; returns odometry, scans, truth rows (t, x, y, theta)."""
     rng = np.random.default_rng(seed)
@@ -218,9 +275,9 @@ def drive(segs: np.ndarray, waypoints: list[tuple[float, float]], seed: int, hea
             x = Pose2D(*x).compose(d).as_array()
             od = Pose2D(d.x * 1.03 + rng.normal(0, 0.005), 0.0, d.theta + heading_bias * d.x + rng.normal(0, 0.002))
             t += dt
-            r = ray_cast(x, ANGLES, segs, max_range) + rng.normal(0, 0.01, len(ANGLES))
+            r = ray_cast(x, angles, segs, max_range) + rng.normal(0, 0.01, len(angles))
             odos.append(Odometry(t, od))
-            scans.append(Scan(t, ANGLES, r, max_range))
+            scans.append(Scan(t, angles, r, max_range))
             truth.append((t, *x))
     return odos, scans, np.array(truth)
 
@@ -266,3 +323,16 @@ def test_gtsam_backend_agrees_with_the_scipy_one() -> None:
     optimize(g)
     isam.update(extra_iterations=5)
     assert np.abs(isam.poses(n)[:, :2] - g.poses[:, :2]).max() < 1e-3
+
+
+def test_front_end_holds_its_heading_along_a_corridor() -> None:
+    """28 m down a corridor with odometry that turns 0.02 rad per metre: the front end alone (no
+    loop closing) keeps the heading within 0.5 deg of the truth and the cross-corridor position
+    within 0.1 m (a front end biased 2e-4 rad per node ended 1.3 deg and 0.38 m off)."""
+    segs = recessed_corridor()
+    odos, scans, truth = drive(segs, [(1.0, 1.0), (29.0, 1.0)], seed=2, heading_bias=0.02, max_range=6.0,
+                               angles=LIDAR)
+    est = run(GraphSlam(GraphParams(do_loop_closing=False)), odos, scans, truth[0, 1:4])
+    dth = np.degrees(np.abs((est[:, 3] - truth[:, 3] + math.pi) % (2 * math.pi) - math.pi))
+    assert dth.max() < 0.5, dth.max()
+    assert np.abs(est[:, 2] - truth[:, 2]).max() < 0.1
