@@ -24,7 +24,8 @@ scan becomes a node:
    ``loop_max_residual_translation`` / ``_rotation`` disagrees with the rest of the graph: it is
    removed and the graph re-optimised (false-positive protection beyond the gates).
 4. **Map.** The occupancy grid is rebuilt from the optimised node poses whenever an optimisation
-   moved them (``revision`` counts those), else extended by the new nodes.
+   moved a mapped node by half a cell or more (at its farthest return), else extended by the new
+   nodes (``revision`` counts the optimisations that moved past poses by 1 cm or more).
 
 The trade-off against the particle filter: one trajectory hypothesis, so a wrong closure that
 passes every gate would bend the map (the consistency check is the guard), but memory grows with
@@ -86,7 +87,14 @@ class GraphParams(Options):
     odometry_sigma_rotation_per_m: float = Field(0.05, ge=0, description="odometry heading std per m travelled")
     odometry_weight_ratio: float = Field(
         10.0, ge=0, description="an odometry edge is added beside a scan match whose weakest translational "
-        "information is below this many times the odometry's (0: only where matching failed)")
+        "information is below this many times the odometry's (0: only where matching failed); with "
+        "scan_matcher_odometry_prior, the directions in which the match weighs the odometry")
+    scan_matcher_odometry_prior: bool = Field(
+        True, description="front end: the scan match also weighs the odometry's prediction from the last node, "
+        "with the odometry's information, in the directions where the scan's is below odometry_weight_ratio "
+        "times it (Cartographer's Ceres scan matcher translation/rotation weights, Karto's distance/angle "
+        "variance penalties): where a corridor leaves the scan's cost flat the pose keeps the odometry's "
+        "instead of following the noise; the edge to the node then carries both informations")
     do_loop_closing: bool = Field(True, description="search for loop closures")
     loop_search_maximum_distance: float = Field(
         4.0, gt=0, description="old nodes closer than this to the new node are loop candidates, m")
@@ -168,6 +176,7 @@ class GraphSlam(Slam):
         self._grid: GrowingGrid | None = None
         self._grid_nodes = 0
         self._grid_revision = -1
+        self._mapped_at = np.zeros((0, 3))  # the node poses the grid was built with
         self._buffer = _ScanMap()  # the front end's target: the last scans near the robot
         self._chain = _ScanMap()  # the loop search's target: a chain of old scans
         use_gtsam = p.solver == "gtsam" or (p.solver == "auto" and gtsam_available())
@@ -252,14 +261,28 @@ class GraphSlam(Slam):
     def occupancy_grid(self) -> OccupancyGrid:
         p: GraphParams = self.params  # type: ignore[assignment]
         self._flush()
-        if self._grid is None or self._grid_revision != self.revision:
+        if self._grid is None or (self._grid_revision != self.revision and self._map_moved()):
             self._grid = GrowingGrid(p.resolution)
             self._grid_nodes = 0
-            self._grid_revision = self.revision
+        self._grid_revision = self.revision
         for k in range(self._grid_nodes, len(self.nodes)):  # nodes not yet mapped
             self._grid.integrate(self.nodes[k].scan, self.graph.poses[k], p.max_laser_range)
+        self._mapped_at = np.vstack((self._mapped_at[: self._grid_nodes], self.graph.poses[self._grid_nodes:]))
         self._grid_nodes = len(self.nodes)
         return self._grid.to_grid()
+
+    def _map_moved(self) -> bool:
+        """Whether a mapped node has moved since the grid was built by half a cell or more at its
+        farthest return (a revision that only nudged the poses keeps the grid: rebuilding it costs
+        a scan integration per node, 13 s at 4400 nodes)."""
+        p: GraphParams = self.params  # type: ignore[assignment]
+        n = len(self._mapped_at)
+        if not n:
+            return False
+        d = self.graph.poses[:n] - self._mapped_at
+        reach = min(p.max_laser_range, max(float(self.nodes[0].scan.max_range), 0.0))
+        shift = np.hypot(d[:, 0], d[:, 1]) + np.abs(wrap_angle(d[:, 2])) * reach
+        return bool(shift.max() >= 0.5 * p.resolution)
 
     def stats(self) -> dict[str, float | int | str]:
         """Counters for reports: nodes, edges, loop closures accepted/rejected, optimisations."""
@@ -302,7 +325,12 @@ class GraphSlam(Slam):
         target = self._buffer_map()
         if target.empty or len(pts) < 10:
             return guess, None
-        res = icp(pts, nrm, target, guess)
+        prior = prior_info = None
+        if p.scan_matcher_odometry_prior:  # odometry from the last node, in the fit's units
+            prior = compose(self.graph.poses[len(self.nodes) - 1], self._odo_since_node)
+            prior_info = rotation_info(odometry_info(self._odo_since_node, p), -float(prior[2])) * (
+                p.match_sigma**2 * p.match_points_correlation)
+        res = icp(pts, nrm, target, guess, prior=prior, prior_info=prior_info, prior_weak=p.odometry_weight_ratio)
         if res.inliers < p.link_match_minimum_response_fine:
             self.counts["front_end_recoveries"] += 1
             self.events.append((self._t, f"front_end_recovery {res.inliers:.2f}"))
@@ -472,11 +500,16 @@ def link_edges(prev: int, k: int, x_prev: np.ndarray, matched: np.ndarray, res, 
     """The edges from node ``prev`` (at ``x_prev``) to the new node ``k``: the scan match where
     there is one (``res``), the odometry step ``odo`` where there is none or the scan is weak (a
     corridor's axis): elsewhere odometry's bias, small per step but the same every step, would bend
-    a loop's correction."""
+    a loop's correction. A match that weighed the odometry already (``res.prior``) is one edge whose
+    information is the scan's plus the odometry's (odometry's share is small wherever the scan
+    constrains the pose, so its bias enters only where the scan cannot tell)."""
     odo_info = odometry_info(odo, p)
     if not res:
         return [Edge(prev, k, odo.copy(), odo_info, "odometry")]
     info = rotation_info(res.hessian, float(matched[2])) / (p.match_sigma**2 * p.match_points_correlation)
+    if res.prior_info is not None:  # the match weighed the odometry where the scan is weak: one edge
+        prior = rotation_info(res.prior_info, float(matched[2])) / (p.match_sigma**2 * p.match_points_correlation)
+        return [Edge(prev, k, between(x_prev, matched), info + prior, "scan")]
     edges = [Edge(prev, k, between(x_prev, matched), info, "scan")]
     weak = np.linalg.eigvalsh(info[:2, :2])[0] < p.odometry_weight_ratio * odo_info[0, 0]
     if weak:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import scipy.linalg
 from scipy.spatial import cKDTree
 
 from covplan.types import Scan
@@ -151,13 +152,26 @@ class IcpResult:
     inliers: float  #: share of the scan's returns paired within the final gate
     rms: float  #: point-to-line RMS of the pairs, m
     pairs: int
+    prior_info: np.ndarray | None = None  #: the part of the prior's information the fit weighed
 
 
 def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarray,
         gates: tuple[float, ...] = (0.5, 0.25, 0.1), iterations: int = 24, huber: float = 0.03,
-        damping: float = 1e-3) -> IcpResult:
+        damping: float = 1e-3, prior: np.ndarray | None = None, prior_info: np.ndarray | None = None,
+        prior_weak: float = math.inf) -> IcpResult:
     """Point-to-line ICP of robot-frame ``points`` (with ``normals``, NaN allowed) to ``target``
-    from pose ``x0``; each gate (pair distance, m) is iterated to convergence before the next."""
+    from pose ``x0``; each gate (pair distance, m) is iterated to convergence before the next.
+
+    With ``prior`` (a pose) and ``prior_info`` (3 x 3, world-frame, in the units of the pairs'
+    summed squared residuals: an information matrix times the variance of one pair) the fit also
+    pays ``(x - prior)' P (x - prior) / 2``, as Cartographer's Ceres scan matcher does with its
+    translation and rotation weights: where the scan does not tell (along a featureless corridor
+    the cost is flat, and Gauss-Newton steps there follow the noise) the pose stays at the prior.
+    ``P`` is ``prior_info`` restricted to the directions in which the pairs' information is below
+    ``prior_weak`` times the prior's (generalised eigenvectors of the two, so the split does not
+    depend on units): a biased prior (odometry turning a little every metre) then does not leak
+    into what the scan measures well. The returned Hessian is the scan's alone; ``prior_info`` of
+    the result is the ``P`` of the final fit."""
     x = np.asarray(x0, dtype=float).copy()
     if target.empty or len(points) < 5:
         return IcpResult(x, np.zeros((3, 3)), 0.0, math.inf, 0)
@@ -188,6 +202,12 @@ def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarra
             w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
             H = (J * w[:, None]).T @ J
             g = (J * w[:, None]).T @ res
+            if prior_info is not None:
+                P = weak_part(prior_info, H, prior_weak)
+                e = x - prior
+                e[2] = (e[2] + math.pi) % (2 * math.pi) - math.pi
+                H = H + P
+                g = g + P @ e
             dx = -np.linalg.solve(H + damping * np.diag(np.maximum(np.diag(H), 1e-6)) + 1e-9 * np.eye(3), g)
             x = x + dx
             if abs(dx[0]) + abs(dx[1]) < 1e-5 and abs(dx[2]) < 1e-6:
@@ -205,7 +225,19 @@ def icp(points: np.ndarray, normals: np.ndarray, target: PointMap, x0: np.ndarra
     rx, ry = pw[sel, 0] - x[0], pw[sel, 1] - x[1]
     J = np.column_stack((n_[:, 0], n_[:, 1], n_[:, 0] * -ry + n_[:, 1] * rx))
     H = J.T @ J
-    return IcpResult(x, H, float(sel.mean()), float(np.sqrt(np.mean(res**2))), int(sel.sum()))
+    P = weak_part(prior_info, H, prior_weak) if prior_info is not None else None
+    return IcpResult(x, H, float(sel.mean()), float(np.sqrt(np.mean(res**2))), int(sel.sum()), P)
+
+
+def weak_part(info: np.ndarray, H: np.ndarray, ratio: float) -> np.ndarray:
+    """``info`` restricted to the directions in which ``H`` is below ``ratio`` times it: with the
+    generalised eigenvectors ``H v = l info v`` (``v' info v = 1``), ``info V_w V_w' info`` over
+    those with ``l < ratio`` (all of ``info`` for an infinite ratio)."""
+    if not math.isfinite(ratio):
+        return info
+    lam, v = scipy.linalg.eigh(H, info)
+    w = v[:, lam < ratio]
+    return info @ w @ w.T @ info
 
 
 @dataclass
