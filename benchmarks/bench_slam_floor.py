@@ -5,7 +5,8 @@ own (so that memory is its own).
 The corridor (2 m wide) has door recesses on both walls at seeded, irregular spacing: enough
 structure to match against, not so much that a long corridor stops aliasing. The mission covers the
 corridor with a 2 m swath (one pass) and returns to the start, so the run ends where a loop closure
-can be found. Prints per plugin: ATE RMSE over the run, the loop-closure error at the start, true
+can be found. Prints per plugin: ATE RMSE over the run (as recorded, and with the estimate's frame
+error at the first scan removed: :func:`ate_from_first_scan`), the loop-closure error at the start, true
 coverage, simulated and wall time, the real-time factor, resident memory growth and peak, and the
 graph's closure counts where it has them.
 
@@ -84,17 +85,34 @@ def worker(name: str, options: dict, seed: int, max_time: float, keep: Path | No
         loop = CoverageLoop(mission, plan, out, figures=keep is not None)
         result = loop.run()
         stats = getattr(loop.slam, "stats", None)
+        first_scan = loop.slam.trajectory()[:1, 0]
         counts = {k: v for k, v in (stats() if callable(stats) else {}).items() if k.startswith("loop_closures")}
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     m = result.metrics
+    tr = loop.trajectory()
     return {
         "slam": name, "route_m": plan.metrics.get("path_length_m"), "ate_m": m.get("ate_rmse_m"),
+        "ate_first_scan_m": ate_from_first_scan(tr, float(first_scan[0])) if len(first_scan) else None,
         "loop_m": m.get("loop_closure_error_m"), "cov_true": m.get("coverage_ratio_actual"),
         "sim_s": m.get("duration_s"), "wall_s": wall, "cpu_s": cpu,
         "x_real": (m.get("duration_s") or 0.0) / wall if wall else None,
+        "x_real_cpu": (m.get("duration_s") or 0.0) / cpu if cpu else None,
         "rss_growth_mb": rss_mb() - rss0, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "stop": result.stop_reason, **counts,
     }
+
+
+def ate_from_first_scan(tr: np.ndarray, t1: float) -> float:
+    """ATE RMSE of the recorded trajectory (rows t, true x y theta, estimated x y theta) once the
+    estimate is moved rigidly so that its pose at the first scan (time ``t1``) is the true one:
+    the odometry between the start and the first scan sets the estimate's frame (a heading error
+    there rotates the whole run about the start), and no SLAM can observe it from its data."""
+    k = min(int(np.searchsorted(tr[:, 0], t1 - 1e-9)), len(tr) - 1)
+    d = float(tr[k, 3] - tr[k, 6])
+    c, s = np.cos(d), np.sin(d)
+    rel = tr[:, 4:6] - tr[k, 4:6]
+    est = np.column_stack((c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1])) + tr[k, 1:3]
+    return float(np.sqrt(np.mean(np.sum((est - tr[:, 1:3]) ** 2, axis=1))))
 
 
 def main() -> None:
@@ -130,8 +148,8 @@ def main() -> None:
         key, _, value = s.partition("=")
         plugin, _, k = key.partition(".")
         opts.setdefault(plugin, {})[k] = json.loads(value) if value[:1] in "[{0123456789-tfn" else value
-    cols = ["slam", "route_m", "ate_m", "loop_m", "cov_true", "sim_s", "wall_s", "cpu_s", "x_real",
-            "rss_growth_mb", "peak_mb", "loop_closures_accepted", "loop_closures_rejected"]
+    cols = ["slam", "route_m", "ate_m", "ate_first_scan_m", "loop_m", "cov_true", "sim_s", "wall_s", "cpu_s", "x_real",
+            "x_real_cpu", "rss_growth_mb", "peak_mb", "loop_closures_accepted", "loop_closures_rejected"]
     print(" | ".join(cols) + " | stop")
     for name in args.only or PLUGINS:
         cmd = [sys.executable, __file__, "--worker", name, "--options", json.dumps(opts.get(name, {})),
