@@ -175,6 +175,28 @@ def test_icp_heading_is_unbiased_against_a_buffer_of_scans() -> None:
     assert abs(errs.mean()) < 3 * errs.std() / math.sqrt(len(errs)) + 2e-5, (errs.mean(), errs.std())
 
 
+def test_icp_prior_holds_only_what_the_scan_cannot_tell() -> None:
+    """A scan in a featureless corridor matched from a start 0.1 m behind the truth along it with a
+    prior 0.1 m ahead, both 0.05 m off across it and 0.01 rad in heading: along the corridor (where
+    the scan's cost is flat but for its normals' noise) the pose goes to the prior's, across it and
+    in heading to the scan's."""
+    segs = np.array([(-20, 0, 40, 0), (-20, 2, 40, 2)], dtype=float)
+    rng = np.random.default_rng(4)
+    a, b = np.array([10.0, 1.0, 0.0]), np.array([10.1, 1.1, 0.02])
+
+    def points(x: np.ndarray) -> np.ndarray:
+        return scan_points(Scan(0.0, LIDAR, ray_cast(x, LIDAR, segs, 6.0) + rng.normal(0, 0.01, len(LIDAR)), 6.0), 6.0)
+
+    pa, pb = points(a), points(b)
+    target = PointMap.from_scans([(pa, scan_normals(pa))], a[None])
+    prior = b + [0.1, 0.05, 0.01]
+    info = np.diag([1 / 0.02**2, 1 / 0.02**2, 1 / 0.007**2]) * 0.02**2 * 4  # odometry's, in the fit's units
+    res = icp(pb, scan_normals(pb), target, b + [-0.1, 0.05, 0.01], prior=prior, prior_info=info, prior_weak=10.0)
+    assert abs(res.pose[0] - prior[0]) < 0.03, res.pose - b
+    assert abs(res.pose[1] - b[1]) < 0.005 and abs(res.pose[2] - b[2]) < 0.002, res.pose - b
+    assert res.prior_info is not None and np.linalg.matrix_rank(res.prior_info, tol=1e-6) == 1
+
+
 # ----- the plugin ------------------------------------------------------------------------------
 
 
