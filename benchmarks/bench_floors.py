@@ -32,7 +32,7 @@ import shapely
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "decomposition"))
 
-from plan_families import FAMILIES, FLOOR_RESOLUTION, MAP_FAMILIES  # noqa: E402
+from plan_families import FAMILIES, MAP_FAMILIES, write_floor_map  # noqa: E402
 
 import covplan  # noqa: E402
 from covplan.errors import CovplanError  # noqa: E402
@@ -62,18 +62,6 @@ def mission_of(poly, width: float, radius: float, decomposition: str | None) -> 
     if decomposition:
         m["decomposition"] = decomposition
     return m
-
-
-def write_floor_map(folder: Path, pixels: np.ndarray) -> Path:
-    """A generated floor as a map_server map (PGM + YAML) in ``folder``."""
-    import yaml
-    from PIL import Image
-
-    Image.fromarray(pixels).save(folder / "floor.pgm")
-    path = folder / "floor.yaml"
-    path.write_text(yaml.safe_dump({"image": "floor.pgm", "resolution": FLOOR_RESOLUTION, "origin": [0.0, 0.0, 0.0],
-                                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
-    return path
 
 
 def footprint_breach(path: Path, plan, keep: float = 0.22, tol: float = 3e-3) -> bool:

@@ -161,5 +161,20 @@ def office_floor(rng: np.random.Generator) -> np.ndarray:
     return px
 
 
+def write_floor_map(folder, pixels: np.ndarray, resolution: float = FLOOR_RESOLUTION):
+    """A generated floor as a map_server map in ``folder`` (floor.pgm and floor.yaml, origin at
+    0, 0): the YAML's path."""
+    from pathlib import Path
+
+    import yaml
+    from PIL import Image
+
+    Image.fromarray(pixels).save(Path(folder) / "floor.pgm")
+    path = Path(folder) / "floor.yaml"
+    path.write_text(yaml.safe_dump({"image": "floor.pgm", "resolution": resolution, "origin": [0.0, 0.0, 0.0],
+                                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
+    return path
+
+
 #: families of generated occupancy-grid floors: ``(rng) -> pixels``, planned from a map file
 MAP_FAMILIES = {"office_floors": office_floor}

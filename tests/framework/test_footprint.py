@@ -5,12 +5,12 @@ is. Plus the margin's rule and the map's specks as the planner reads them."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import shapely
-import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,6 +19,9 @@ from covplan.area import prepare_area
 from covplan.area_update import exact_free_space
 from covplan.grid import OccupancyGrid
 from covplan.mission import AreaSpec
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
+from plan_families import office_floor, write_floor_map  # noqa: E402
 
 RES = 0.05
 #: how much nearer than its clearance the route may come: the polygonal offsets' chords round a
@@ -45,16 +48,6 @@ def _floor_pixels(rng: np.random.Generator) -> np.ndarray:
     return px
 
 
-def _write(tmp_path: Path, pixels: np.ndarray) -> Path:
-    from PIL import Image
-
-    Image.fromarray(pixels).save(tmp_path / "floor.png")
-    path = tmp_path / "floor.yaml"
-    path.write_text(yaml.safe_dump({"image": "floor.png", "resolution": RES, "origin": [0.0, 0.0, 0.0],
-                                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
-    return path
-
-
 def _least_clearance(path: np.ndarray, world) -> float:
     """The least distance of the path (sampled every centimetre) from the world's obstacles."""
     d = np.diff(path, axis=0)
@@ -69,7 +62,7 @@ def _least_clearance(path: np.ndarray, world) -> float:
 @given(seed=st.integers(0, 2**31 - 1))
 def test_the_route_keeps_the_footprint_off_the_maps_walls_and_specks(tmp_path_factory, registry, seed):
     tmp = tmp_path_factory.mktemp("floor")
-    path = _write(tmp, _floor_pixels(np.random.default_rng(seed)))
+    path = write_floor_map(tmp, _floor_pixels(np.random.default_rng(seed)))
     start = [1.0, 1.0]
     plan = covplan.plan({"name": "floor", "area": {"file": str(path)}, "start": start}, registry)
     world = exact_free_space(OccupancyGrid.load_ros(path), near=np.array(start))
@@ -85,7 +78,7 @@ def test_ignoring_specks_sweeps_over_them(tmp_path, registry):
     px = np.zeros((60, 80), np.uint8)
     px[5:55, 5:75] = 254
     px[30, 40] = 0  # one cell, 0.0025 m^2
-    path = _write(tmp_path, px)
+    path = write_floor_map(tmp_path, px)
     world = exact_free_space(OccupancyGrid.load_ros(path), near=np.array([1.0, 1.0]))
     speck = shapely.Polygon(world.interiors[0])
     mission = {"name": "speck", "area": {"file": str(path)}, "start": [1.0, 1.0]}
@@ -102,7 +95,7 @@ def test_a_maps_specks_are_read_as_obstacles_apart_from_the_area(tmp_path):
     px[20, 20] = 0
     px[40:42, 60:62] = 0
     px[10:30, 50:60] = 0  # a hole of 0.05 m^2: over min_hole_area, a hole of the area
-    prepared = prepare_area(AreaSpec(file=str(_write(tmp_path, px))), tmp_path)
+    prepared = prepare_area(AreaSpec(file=str(write_floor_map(tmp_path, px))), tmp_path)
     assert len(prepared.polygon.interiors) == 1
     parts = shapely.get_parts(prepared.specks)
     assert len(parts) == 2
@@ -144,7 +137,7 @@ def test_cells_touching_only_at_a_corner_keep_the_exact_free_space_whole(tmp_pat
     px[5:55, 51:95] = 254
     px[30, 49] = 254
     px[31, 50] = 254  # touches (30, 49) at a corner only
-    prepared = prepare_area(AreaSpec(file=str(_write(tmp_path, px)), clean_radius=0.0), tmp_path)
+    prepared = prepare_area(AreaSpec(file=str(write_floor_map(tmp_path, px)), clean_radius=0.0), tmp_path)
     assert prepared.raw_local.area == pytest.approx(prepared.polygon.area, rel=0.02)
     assert prepared.raw_local.area > 0.9 * (2 * 50 * 44 * RES**2)
 
@@ -172,17 +165,12 @@ def test_office_floors_read_with_their_specks_filled_and_no_degenerate_rings(tmp
     """Generated office floors (rooms off a corridor, desks, specks, jagged walls): the area as
     given with its specks filled has no zero-area hole, and the simplification's excess depth stays
     within its tolerance (a deeper one would raise the plan's clearance)."""
-    import sys
-
     from covplan.area import simplified_excess_depth
     from covplan.mission import load_mission
     from covplan.planner import given_free_space, prepare
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
-    from plan_families import office_floor
-
     tmp = tmp_path_factory.mktemp("office")
-    path = _write(tmp, office_floor(np.random.default_rng(seed)))
+    path = write_floor_map(tmp, office_floor(np.random.default_rng(seed)))
     prepared = prepare(load_mission({"name": "office", "area": {"file": str(path)}}))
     filled = given_free_space(prepared, avoid_specks=False)
     assert all(shapely.Polygon(h).area > 1e-9 for h in filled.interiors)
