@@ -72,9 +72,7 @@ def footprint_breach(path: Path, plan, keep: float = 0.22, tol: float = 3e-3) ->
 
     route = plan.frame.to_output(plan.path)
     world = exact_free_space(OccupancyGrid.load_ros(path), near=route[min(1, len(route) - 1)])
-    line = shapely.linestrings(route[1:]) if len(route) > 2 else None
-    return line is not None and float(shapely.distance(world.boundary, line)) < keep - tol and \
-        line.intersection(world.boundary.buffer(keep - tol, quad_segs=8)).length > 0
+    return len(route) > 2 and float(shapely.distance(world.boundary, shapely.linestrings(route[1:]))) < keep - tol
 
 
 def bench_families(args, registry) -> None:

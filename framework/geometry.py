@@ -114,33 +114,30 @@ def segment_inside(area, a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> boo
     return bool(area.covers(LineString([a, b])))
 
 
-def heading_changes(p: np.ndarray, threshold_deg: float = 10.0) -> int:
-    """How many vertices of a polyline turn by more than ``threshold_deg``."""
+def _heading_steps(p: np.ndarray) -> np.ndarray:
+    """The absolute heading change (radians) at each interior vertex of a polyline, zero-length
+    steps dropped."""
     p = np.asarray(p, dtype=float)
     if len(p) < 3:
-        return 0
+        return np.zeros(0)
     d = np.diff(p, axis=0)
     d = d[np.linalg.norm(d, axis=1) > 1e-9]
     if len(d) < 2:
-        return 0
+        return np.zeros(0)
     h = np.arctan2(d[:, 1], d[:, 0])
-    dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
-    return int(np.sum(dh > math.radians(threshold_deg)))
+    return np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def heading_changes(p: np.ndarray, threshold_deg: float = 10.0) -> int:
+    """How many vertices of a polyline turn by more than ``threshold_deg``."""
+    return int(np.sum(_heading_steps(p) > math.radians(threshold_deg)))
 
 
 def turning(p: np.ndarray, sharp_deg: float = 35.0) -> tuple[int, float]:
     """(vertices turning by more than ``sharp_deg``, total heading change in radians) of a
     polyline: the corners a differential-drive robot stops and turns in place at, and how far
     it turns in all (a spur out and back adds two half turns for a few centimetres of path)."""
-    p = np.asarray(p, dtype=float)
-    if len(p) < 3:
-        return 0, 0.0
-    d = np.diff(p, axis=0)
-    d = d[np.linalg.norm(d, axis=1) > 1e-9]
-    if len(d) < 2:
-        return 0, 0.0
-    h = np.arctan2(d[:, 1], d[:, 0])
-    dh = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+    dh = _heading_steps(p)
     return int(np.sum(dh > math.radians(sharp_deg))), float(dh.sum())
 
 

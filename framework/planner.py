@@ -317,12 +317,11 @@ def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.nda
             held[k] = [float(shapely.length(shapely.intersection(lines, g)).sum()) for g in pieces]
     owner = np.where(held.max(axis=1) > 0, held.argmax(axis=1), -1)
     area_of = np.array([p.cell.area for p in space.patterns])
+    most = int(np.argmax([area_of[owner == i].sum() for i in range(len(pieces))]))  # the most to sweep
+    chosen = most
     if start is not None and given.covers(Point(start)):
         d = shapely.distance(np.array(pieces, dtype=object), Point(start))
-        chosen = int(np.argmin(d)) if d.min() <= 3.0 * keep else int(np.argmax([area_of[owner == i].sum()
-                                                                               for i in range(len(pieces))]))
-    else:
-        chosen = int(np.argmax([area_of[owner == i].sum() for i in range(len(pieces))]))
+        chosen = int(np.argmin(d)) if d.min() <= 3.0 * keep else most
     reach = [k for k in range(len(space.patterns)) if owner[k] in (chosen, -1)]
     if len(reach) == len(space.patterns) or not reach:
         return space
