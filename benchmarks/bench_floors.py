@@ -96,6 +96,8 @@ def bench_families(args, registry) -> None:
             else:
                 poly, width, radius = FAMILIES[name](rng)
                 mission = mission_of(poly, width, radius, args.decomposition)
+            if args.walls:
+                mission["pattern"] = {"plugin": "boustrophedon", "walls": args.walls}
             t = time.perf_counter()
             signal.alarm(args.timeout)
             try:
@@ -164,6 +166,8 @@ def bench_maps(args, registry) -> None:
         mission = {"name": m.stem, "area": {"file": str(m)}}
         if args.decomposition:
             mission["decomposition"] = args.decomposition
+        if args.walls:
+            mission["pattern"] = {"plugin": "boustrophedon", "walls": args.walls}
         t = time.perf_counter()
         try:
             plan = covplan.plan(mission, registry)
@@ -303,6 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--breakdown", action="store_true",
                     help="per map: where the path goes (sweeps, turns, fills, transits) and the pattern's time")
     ap.add_argument("--breakdown-no-fills", action="store_true", help="with --breakdown: also without fills")
+    ap.add_argument("--walls", choices=("spurs", "perimeter"), help="the pattern's walls option (default its default)")
     ap.add_argument("--stitching", help="stitching plugin (default the mission's default)")
     ap.add_argument("--out", default="runs/bench_floors", help="figures per map go here ('' : none)")
     args = ap.parse_args(argv)

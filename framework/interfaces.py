@@ -99,6 +99,14 @@ class PatternPlanner(Plugin):
         ``segments`` do and stay ``clearance`` inside ``area``."""
         return segments
 
+    def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
+                    first_index: int = 0) -> list[CellPattern]:
+        """Passes the route makes besides the cells' patterns (default: none), such as one round
+        every wall and obstacle of ``area`` that the cells' lines then end against. ``region``
+        (default the area) is what the route is to cover: a re-plan's passes run only there.
+        Their indices count on from ``first_index`` (the cells' patterns come first)."""
+        return []
+
     def cost(self, cell: Polygon, spacing: float, width: float) -> float:
         """The length of the cell's pattern (sweeps plus turns); used by merge criteria."""
         return float(np.linalg.norm(np.diff(self.pattern(cell, spacing, width).variant(0), axis=0), axis=1).sum())

@@ -9,7 +9,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from covplan.geometry import heading_changes, polyline_length, turning
-from covplan.types import Plan
+from covplan.types import PassPattern, Plan
 
 #: vertices per piece of :func:`swath`
 SWATH_PIECE = 32
@@ -63,7 +63,7 @@ def plan_metrics(plan: Plan, spacing: float, width: float) -> dict[str, float]:
         lengths[seg.kind] += seg.length
         if seg.kind == "transit":
             transit_turns += heading_changes(seg.points)
-    reversals = sum(max(0, len(plan.patterns[v.cell].lines) - 1) for v in plan.visits)
+    reversals = sum(plan.patterns[v.cell].turnarounds for v in plan.visits)
     path = plan.path
     area = plan.area
     lower = area.area / spacing
@@ -78,7 +78,7 @@ def plan_metrics(plan: Plan, spacing: float, width: float) -> dict[str, float]:
         # what the robot drives beyond the length: corners it stops at, and the turning in all
         "sharp_turns": float(sharp),
         "turning_rev": turned / (2.0 * math.pi),
-        "n_cells": float(len(plan.cells)),
+        "n_cells": float(sum(not isinstance(p, PassPattern) for p in plan.patterns)),
         "n_vertices": float(len(area.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in area.interiors)),
         "n_holes": float(len(area.interiors)),
         "area_m2": area.area,

@@ -16,7 +16,7 @@ from typing import Any
 import yaml
 from shapely.geometry import mapping
 
-from covplan.types import Plan
+from covplan.types import PassPattern, Plan
 
 
 def _umask() -> int:
@@ -95,6 +95,8 @@ def cells_feature_collection(plan: Plan) -> dict[str, Any]:
     order = {v.cell: pos for pos, v in enumerate(plan.visits)}
     features = []
     for i, (cell, pat) in enumerate(zip(plan.cells, plan.patterns, strict=True)):
+        if isinstance(pat, PassPattern):  # a pass round the walls: in route.geojson, not a cell
+            continue
         features.append(
             {
                 "type": "Feature",

@@ -22,7 +22,7 @@ from covplan.interfaces import PlanContext, Plugin, TransitPlanner
 from covplan.metrics import plan_metrics, swath
 from covplan.mission import Mission, load_mission
 from covplan.registry import Registry
-from covplan.types import CellPattern, Plan, Segment, Visit
+from covplan.types import CellPattern, PassPattern, Plan, Segment, Visit
 
 
 def instantiate(mission: Mission, stage: str, registry: Registry) -> Plugin:
@@ -115,8 +115,12 @@ def plan_area(
             raise NothingToCover("no cell is left to cover")
     patterns, kept, unswept = _cell_patterns(cells, pattern, spacing, width, area, clearance)
     one_pass: list[str] = []
-    if patterns and area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
+    if area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
         patterns = []  # narrower than a swath everywhere: no sweep keeps its swath inside; one pass
+    else:  # the pattern's passes besides the cells' (round the walls)
+        passes = pattern.wall_passes(area, width, clearance, None if keep_cell is None else shapely.union_all(cells),
+                                     len(patterns))
+        patterns, kept = patterns + passes, kept + [p.cell for p in passes]
     if not patterns:
         patterns, kept, unswept, one_pass = _one_pass(area, cells, clearance, width)
     space = _route_space(area, patterns, kept, clearance, width, start if start_fixed else None,
@@ -136,7 +140,10 @@ def plan_area(
     if given is not None:
         segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
                                                 lambda: type(transit)(transit.params), seed)
-    lineless = [unswept_note(unswept, area)] if unswept and not one_pass else []
+    # cells without lines of their own that the passes round the walls sweep are not left out
+    bands = shapely.union_all([p.cell for p in patterns if isinstance(p, PassPattern)])
+    left = [c for c in unswept if bands.is_empty or c.difference(bands).area > 0.1 * c.area]
+    lineless = [unswept_note(left, area)] if left and not one_pass else []
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
                 notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond)
     planned = time.perf_counter()

@@ -201,9 +201,65 @@ class CellPattern:
         return float(sum(np.linalg.norm(line[1] - line[0]) for line in self.lines))
 
     @property
+    def turnarounds(self) -> int:
+        """How often the pattern reverses its direction of travel: once between two lines."""
+        return max(0, len(self.lines) - 1)
+
+    @property
     def centroid(self) -> np.ndarray:
         c = self.cell.centroid
         return np.array([c.x, c.y])
+
+
+@dataclass
+class PassPattern(CellPattern):
+    """One pass along a path (round a room's walls or an obstacle, at the pattern's inset): a
+    single sweep with no turns. ``cell`` is the band its swath sweeps.
+
+    ``lines`` holds the path's edges (for what sums sweep lengths). The four variants of a closed
+    path start and end at one of its quarter points; an open path's run it forward (even ``k``)
+    or backward (odd ``k``)."""
+
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @classmethod
+    def along(cls, index: int, cell: Polygon, path: np.ndarray) -> PassPattern:
+        path = np.asarray(path, dtype=float).reshape(-1, 2)
+        edges = [path[i:i + 2].copy() for i in range(len(path) - 1)]
+        return cls(index, cell, 0.0, edges, path=path)
+
+    @property
+    def closed(self) -> bool:
+        return len(self.path) > 2 and bool(np.allclose(self.path[0], self.path[-1], atol=1e-9))
+
+    @property
+    def turnarounds(self) -> int:
+        return 0
+
+    def variant_segments(self, k: int) -> list[tuple[SegmentKind, np.ndarray]]:
+        return [("sweep", self._oriented(k))] if len(self.path) >= 2 else []
+
+    def endpoints(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        p = self._oriented(k)
+        return p[0].copy(), p[-1].copy()
+
+    def _oriented(self, k: int) -> np.ndarray:
+        p = self.path
+        if not self.closed:
+            return p[::-1].copy() if k & 1 else p.copy()
+        # closed: start at a quarter point (0, 1/2, 1/4, 3/4 of the length), odd k running backward
+        steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        at = np.concatenate(([0.0], np.cumsum(steps)))
+        t = (0.0, 0.5, 0.25, 0.75)[k & 3] * at[-1]
+        i = int(np.clip(np.searchsorted(at, t, side="right") - 1, 0, len(steps) - 1))
+        u = (t - at[i]) / steps[i] if steps[i] > 0 else 0.0
+        q = p[i] + u * (p[i + 1] - p[i])
+        ring = np.vstack([[q], p[i + 1:-1], p[:i + 1], [q]])
+        keep = np.concatenate(([True], np.linalg.norm(np.diff(ring, axis=0), axis=1) > 1e-12))
+        ring = ring[keep]
+        if not np.allclose(ring[-1], q):
+            ring = np.vstack([ring, [q]])
+        return ring[::-1].copy() if k & 1 else ring
 
 
 @dataclass
@@ -248,6 +304,13 @@ class Plan:
     unswept: list[Polygon] = field(default_factory=list)
     #: the candidate a choosing decomposer (``auto``) kept, by its label; "" otherwise
     chosen: str = ""
+
+    @property
+    def decomposition(self) -> list[Polygon]:
+        """The decomposition's cells, swept or not (``unswept``): not the bands of the pattern's
+        passes round the walls (:class:`PassPattern`), which overlap them."""
+        return [c for c, p in zip(self.cells, self.patterns, strict=True) if not isinstance(p, PassPattern)] + list(
+            self.unswept)
 
     @property
     def path(self) -> np.ndarray:

@@ -20,7 +20,7 @@ from shapely.geometry import Polygon
 from covplan.coverage import coverage_target
 from covplan.geometry import MONOTONE_JAG, msa_direction
 from covplan.interfaces import Options, PatternPlanner
-from covplan.types import CellPattern, Segment
+from covplan.types import CellPattern, PassPattern, Segment
 from covplan_plugins.pattern.clip import clip_lines, clip_to, run_on_along_walls, run_on_past_edges
 from covplan_plugins.pattern.gap_spurs import choose_gap_spurs, insert_spurs
 from covplan_plugins.pattern.grid import grid_angle, grid_lines, grid_offsets
@@ -36,6 +36,7 @@ from covplan_plugins.pattern.lines import (
     sweep_angle,
     sweep_offsets,
 )
+from covplan_plugins.pattern.perimeter import pass_band, perimeter_paths
 from covplan_plugins.pattern.pieces import (
     chains,
     join_detour,
@@ -92,12 +93,20 @@ class BoustrophedonParams(Options):
         "None: off (the paper's plain patterns). A spur sweeps at most half a swath per metre, so this "
         "buys coverage with length",
     )
+    walls: Literal["spurs", "perimeter"] = Field(
+        "spurs",
+        description="how the route reaches walls and obstacles: 'spurs', lines run to half a swath (or the robot's "
+        "clearance) from them, with spurs into the corners they miss; 'perimeter', one pass round every wall and "
+        "obstacle at that inset, the lines ending where their swath meets the pass's. The pass trades the spurs' "
+        "turns for its own length along the walls",
+    )
 
 
 #: the pattern's fixed rules (:class:`PatternRules` attributes), which :meth:`Boustrophedon.tuned`
 #: may change for an experiment or a test
 TUNING = ("piece_min", "spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
-          "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts")
+          "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts",
+          "perimeter_overlap", "perimeter_min")
 
 
 class PatternRules:
@@ -196,6 +205,15 @@ class PatternRules:
     #: a line may come this much (as a fraction of the inset) closer to a wall than the inset:
     #: a nearly parallel wall would otherwise drop a whole line for a millimetre
     wall_tolerance = 0.02
+
+    #: with ``walls: perimeter``, the share of a swath by which the swath along the lines' turns
+    #: overlaps the perimeter pass's (the turns between line ends run that much nearer the walls
+    #: than the pass's inner edge): a margin for walls the lines meet at an angle
+    perimeter_overlap = 0.25
+
+    #: a perimeter pass (or, in a re-plan, a piece of one) shorter than this many swaths is left
+    #: to the gap fills
+    perimeter_min = 1.0
 
     def turn_keep(self, inset: float, clearance: float) -> float:
         """How far the route's turns and joins keep off the walls: the robot's clearance (never
@@ -408,6 +426,12 @@ class Boustrophedon(PatternRules, PatternPlanner):
                               geo.inner(clearance, rounded), self.piece_min * inset if concave and pieces else None)
 
         inset = max(width / 2.0, clearance)
+        if self.params.walls == "perimeter":
+            # the perimeter pass sweeps the band along the walls: lines end where its swath meets theirs
+            deep = inset + (1.0 - self.perimeter_overlap) * width
+            lines, kept = clip_lines(raw, geo.inner(deep, rounded), geo.inner(deep * (1 - self.wall_tolerance), rounded),
+                                     geo.inner(clearance, rounded), self.piece_min * inset if concave and pieces else None)
+            return lines, kept, inset
         lines, kept = clip(inset)
         if not len(lines) and (clearance > 0 or concave):
             inset = max(clearance, 0.1 * width)
@@ -424,15 +448,16 @@ class Boustrophedon(PatternRules, PatternPlanner):
         spurs = None
         inner = geo.inner(inset * (1 - self.wall_tolerance), rounded)
         budget = max(0.0, slack - dropped)
-        if self.spurs and trimmed.any():
+        spurs_on = self.spurs and self.params.walls == "spurs"  # a perimeter pass sweeps what they would
+        if spurs_on and trimmed.any():
             spurs = end_spurs(lines, trimmed, width, inner, budget, self.spur_fraction)
-        if self.spurs and ghosts is not None and trimmed.any():
+        if spurs_on and ghosts is not None and trimmed.any():
             # a straight spur along a ring that bends round a hole's corner cuts the corner's arc
             loose = geo.inner(inset * (1.0 - self.ghost_spur_graze), True) if self.ghost_spur_graze > 0 else inner
             spurs = ghost_spurs(lines, trimmed, spurs, ghosts, angle, geo.rings(inner), loose, spacing, width,
                                 self.ghost_spur_slack * budget, min(self.spur_fraction, self.ghost_spur_fraction),
                                 self.ghost_spur_reach, self.ghost_walk_inside)
-        if self.spurs and len(lines):
+        if spurs_on and len(lines):
             corners = geo.corners(inset, width, 0.0 if ghosts is None else self.grid_corner_turn_deg)
             spurs = corner_spurs(cell, lines, spurs, corners, width, inner)
         if len(lines) >= 2:
@@ -445,6 +470,24 @@ class Boustrophedon(PatternRules, PatternPlanner):
             if (cuts > 0).any():
                 return lines, spurs, cuts
         return lines, spurs, None
+
+    def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
+                    first_index: int = 0) -> list[CellPattern]:
+        """With ``walls: perimeter``, one pass round every wall and obstacle, at the lines' wall
+        inset (max(half a swath, clearance)): :mod:`~covplan_plugins.pattern.perimeter`. None
+        with ``walls: spurs``."""
+        if self.params.walls != "perimeter":
+            return []
+        geo = self._areas(area)
+        inset = max(width / 2.0, clearance)
+        paths = perimeter_paths(geo.inner(inset, True), geo.inner(inset * (1 - self.wall_tolerance), True),
+                                region, self.wall_tolerance * inset, self.perimeter_min * width)
+        passes = []
+        for path in paths:
+            band = pass_band(path, width, area)
+            if not band.is_empty:
+                passes.append(PassPattern.along(first_index + len(passes), band, path))
+        return passes
 
     def touch_up(self, segments: list[Segment], area: Polygon, width: float, clearance: float = 0.0,
                  region: Polygon | None = None) -> list[Segment]:

@@ -41,10 +41,13 @@ def mission_of(poly, width: float, radius: float, margin: float | None = None) -
             "robot": robot}
 
 
-def check_plan(poly, width: float, radius: float, registry) -> None:
-    """The properties of one generated area's plan."""
+def check_plan(poly, width: float, radius: float, registry, pattern: dict | None = None) -> None:
+    """The properties of one generated area's plan (with the ``pattern`` stage given, if any)."""
+    mission = mission_of(poly, width, radius)
+    if pattern is not None:
+        mission["pattern"] = pattern
     try:
-        plan = covplan.plan(mission_of(poly, width, radius), registry)
+        plan = covplan.plan(mission, registry)
     except PlanningError as exc:
         # the one refusal allowed: a robot that fits nowhere in the area, said so
         assert "too small for the robot" in str(exc), str(exc)
@@ -61,7 +64,7 @@ def check_plan(poly, width: float, radius: float, registry) -> None:
         assert any("short of the target" in n for n in plan.notes)
     else:
         assert m["coverage_ratio"] >= m["coverage_target"] - 1e-9
-    cells = list(plan.cells) + list(plan.unswept)
+    cells = plan.decomposition
     if len(cells) > 1 or not cells[0].equals(plan.area):
         assert partition_mismatch(plan.area, cells) <= 1e-6 * plan.area.area + 1e-12
 
