@@ -14,6 +14,7 @@ from functools import partial
 from typing import Annotated, Literal
 
 import numpy as np
+import shapely
 from pydantic import Field
 from shapely.geometry import Polygon
 
@@ -352,11 +353,26 @@ class Boustrophedon(PatternRules, PatternPlanner):
                 raw, ghosts = grid_lines(cell, spacing, width, angle, phase, tol, geo.boundary(), max_tilt, slack)
                 return angle, raw, 0.0, ghosts
         margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
-        angle = self._angle(cell, width)
+        angle = self._angle(self._core(cell, area, width, clearance), width)
         raw, dropped = cell_lines(cell, spacing, width, angle, max_tilt,
                                   None if area is None else self._areas(area).boundary(),
                                   self.follow_shared_sides, self.pack_lines, slack, margin)
         return angle, raw, dropped, None
+
+    def _perimeter_depth(self, width: float, clearance: float) -> float:
+        """With ``walls: perimeter``, how far from the walls the lines end: the pass's inset plus
+        the share of a swath its swath leaves to theirs."""
+        return max(width / 2.0, clearance) + (1.0 - self.perimeter_overlap) * width
+
+    def _core(self, cell: Polygon, area: Polygon | None, width: float, clearance: float) -> Polygon:
+        """Where the cell's lines run: with ``walls: perimeter``, the largest piece of the cell
+        beyond the pass's swath (a corridor's cell, short along it, leaves a strip along it: one
+        line along the strip, not many stubs across it), else the cell."""
+        if self.params.walls != "perimeter" or area is None:
+            return cell
+        core = cell.intersection(self._areas(area).inner(self._perimeter_depth(width, clearance)))
+        parts = [g for g in shapely.get_parts(core) if isinstance(g, Polygon) and g.area > 0]
+        return max(parts, key=lambda g: g.area) if parts else cell
 
     def _build(self, cell: Polygon, raw: np.ndarray, angle: float, ghosts, area: Polygon | None, clearance: float,
                spacing: float, width: float, slack: float, dropped: float, index: int, pieces: bool,
@@ -428,7 +444,7 @@ class Boustrophedon(PatternRules, PatternPlanner):
         inset = max(width / 2.0, clearance)
         if self.params.walls == "perimeter":
             # the perimeter pass sweeps the band along the walls: lines end where its swath meets theirs
-            deep = inset + (1.0 - self.perimeter_overlap) * width
+            deep = self._perimeter_depth(width, clearance)
             lines, kept = clip_lines(raw, geo.inner(deep, rounded), geo.inner(deep * (1 - self.wall_tolerance), rounded),
                                      geo.inner(clearance, rounded), self.piece_min * inset if concave and pieces else None)
             return lines, kept, inset
