@@ -154,7 +154,14 @@ def drivable_route(segments: list[Segment], space, link: Linker, origin: np.ndar
 
 
 def _straight_inside(a: np.ndarray, b: np.ndarray, space) -> bool:
-    return bool(space.covers(shapely.linestrings([a, b])))
+    """Whether the straight gap from ``a`` to ``b`` lies in ``space``, to rounding: a gap along
+    the space's edge (two cut ends on one wall's offset) must not turn on the last bit of a
+    coordinate (a map rotated into its own axes and back)."""
+    if space.covers(shapely.linestrings([a, b])):
+        return True
+    tol = 1e-9 * max(1.0, float(np.abs(np.concatenate([a, b])).max()))
+    probe = shapely.points(np.asarray(a, float) + np.linspace(0.0, 1.0, 9)[:, None] * (np.asarray(b, float) - a))
+    return bool(shapely.distance(space, probe).max() <= tol)
 
 
 def clearance_ladder(radius: float, margin: float, least: float) -> tuple[float, ...]:

@@ -178,6 +178,19 @@ def best_spur(piece: Polygon, inner, loose, a, b, tree, width: float, max_reach:
     return Spur(int(idx[bi[k]]), float(t[bi[k]]), bases[bi[k]].copy(), tips[ti[k]].copy(), float(gain[k]))
 
 
+def robust_difference(a, b):
+    """``a`` less ``b``, where GEOS's overlay fails on a swath of many overlapping pieces (a
+    TopologyException) again on ``b`` made valid, then snapped to a nanometre grid."""
+    try:
+        return a.difference(b)
+    except shapely.errors.GEOSException:
+        pass
+    try:
+        return a.difference(shapely.make_valid(b))
+    except shapely.errors.GEOSException:
+        return shapely.difference(a, b, grid_size=1e-9 * max(1.0, *map(abs, a.bounds)))
+
+
 def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, width: float, target: float,
                      min_piece: float, max_reach: float) -> list[Spur]:
     """Spurs, best unswept area per metre first, until the route's coverage of ``region`` (what
@@ -188,7 +201,7 @@ def choose_gap_spurs(segments: list[Segment], region: Polygon, inner, loose, wid
     if not len(a):
         return []
     # arcs of 4 segments a quarter: the estimate is quicker and never over the metric's swath
-    unswept = Unswept(region.difference(swath(np.vstack([a, b[-1:]]), width, quad_segs=4)))
+    unswept = Unswept(robust_difference(region, swath(np.vstack([a, b[-1:]]), width, quad_segs=4)))
     need = target * region.area - (region.area - unswept.area)
     if need <= 0:
         return []
