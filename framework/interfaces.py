@@ -99,6 +99,11 @@ class PatternPlanner(Plugin):
         ``segments`` do and stay ``clearance`` inside ``area``."""
         return segments
 
+    def replanning(self) -> PatternPlanner:
+        """The pattern an online re-plan sweeps what is left with (default this one): what is left
+        is pieces of cells along walls already swept, where a pattern may choose other means."""
+        return self
+
     def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
                     first_index: int = 0) -> list[CellPattern]:
         """Passes the route makes besides the cells' patterns (default: none), such as one round

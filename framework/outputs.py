@@ -92,7 +92,8 @@ def path_feature_collection(plan: Plan) -> dict[str, Any]:
 def cells_feature_collection(plan: Plan) -> dict[str, Any]:
     """Every cell of the decomposition: the swept ones in visiting order (``cell``), then those
     that got no sweep line (``swept: false``, no order)."""
-    order = {v.cell: pos for pos, v in enumerate(plan.visits)}
+    cell_visits = [v for v in plan.visits if not isinstance(plan.patterns[v.cell], PassPattern)]
+    order = {v.cell: pos for pos, v in enumerate(cell_visits)}
     features = []
     for i, (cell, pat) in enumerate(zip(plan.cells, plan.patterns, strict=True)):
         if isinstance(pat, PassPattern):  # a pass round the walls: in route.geojson, not a cell
@@ -103,7 +104,7 @@ def cells_feature_collection(plan: Plan) -> dict[str, Any]:
                 "properties": {
                     "cell": order.get(i),
                     "decomposition_index": i,
-                    "variant": plan.visits[order[i]].variant if i in order else None,
+                    "variant": cell_visits[order[i]].variant if i in order else None,
                     "sweep_angle_deg": math.degrees(pat.angle),
                     "n_lines": len(pat.lines),
                     "area_m2": cell.area,

@@ -105,7 +105,7 @@ def plan_area(
                       given=given, keep=keep)
         return best_of(alternatives(area, context), area, start, pattern, t0,
                        getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
-                       **kwargs)
+                       turn_cost_m=getattr(decomposer, "turn_cost_m", 0.0), **kwargs)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
@@ -126,7 +126,8 @@ def plan_area(
     space = _route_space(area, patterns, kept, clearance, width, start if start_fixed else None,
                          one_line=bool(one_pass))
     if given is not None and not space.separate and not one_pass:
-        space = _given_pieces(space, given, clearance if keep is None else keep, start if start_fixed else None)
+        space = _given_pieces(space, given, clearance if keep is None else keep, start if start_fixed else None,
+                              width)
     patterns, kept, free = space.patterns, space.kept, space.free
     transit.prepare(free, seed)
     pre, entry = _entry_hop(area, free, start, transit, seed, space.separate)
@@ -307,12 +308,15 @@ def _route_space(area: Polygon, patterns: list[CellPattern], kept: list[Polygon]
     return space
 
 
-def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.ndarray | None) -> _RouteSpace:
+def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.ndarray | None,
+                  min_pass: float = 0.0) -> _RouteSpace:
     """Where the area as given (unsimplified) falls apart at passages narrower than the robot
     where the simplified outline does not (a door narrowed by a jag of its frame): the patterns
     of the piece the robot can reach, the cells beyond left out with a note. A pattern belongs
     to the piece holding most of its sweep lines (their ends may lie in a dent of the simplified
-    walls, nearer the real ones than the robot may come); one no piece holds stays."""
+    walls, nearer the real ones than the robot may come); one no piece holds stays. A pass
+    round the walls keeps its pieces in the chosen piece (:func:`clip_passes`, those at least
+    ``min_pass`` long)."""
     shrunk = given.buffer(-(keep - min(1e-3, 0.01 * keep)), quad_segs=8)  # as fit_to_free_space
     pieces = [g for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty]
     if len(pieces) <= 1 or not space.patterns:
@@ -323,23 +327,51 @@ def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.nda
             lines = shapely.linestrings(np.asarray(pat.lines))
             held[k] = [float(shapely.length(shapely.intersection(lines, g)).sum()) for g in pieces]
     owner = np.where(held.max(axis=1) > 0, held.argmax(axis=1), -1)
-    area_of = np.array([p.cell.area for p in space.patterns])
+    is_pass = np.array([isinstance(p, PassPattern) for p in space.patterns])
+    area_of = np.array([0.0 if isinstance(p, PassPattern) else p.cell.area for p in space.patterns])
     most = int(np.argmax([area_of[owner == i].sum() for i in range(len(pieces))]))  # the most to sweep
     chosen = most
     if start is not None and given.covers(Point(start)):
         d = shapely.distance(np.array(pieces, dtype=object), Point(start))
         chosen = int(np.argmin(d)) if d.min() <= 3.0 * keep else most
-    reach = [k for k in range(len(space.patterns)) if owner[k] in (chosen, -1)]
-    if len(reach) == len(space.patterns) or not reach:
+    reach = [k for k in range(len(space.patterns)) if not is_pass[k] and owner[k] in (chosen, -1)]
+    # a pass round the walls may run through a passage the robot cannot: its pieces in the chosen one
+    given_passes = [p for p in space.patterns if isinstance(p, PassPattern)]
+    passes = clip_passes(given_passes, pieces[chosen], min_pass)
+    unchanged = len(passes) == len(given_passes) and all(a is b for a, b in zip(passes, given_passes, strict=True))
+    if len(reach) == int((~is_pass).sum()) and unchanged or not reach and not passes:
         return space
-    beyond = [space.kept[i] for i in sorted(set(range(len(space.kept))) - set(reach))]
+    beyond = [space.kept[i] for i in sorted(set(np.flatnonzero(~is_pass)) - set(reach))]
     lost = sum(c.area for c in beyond)
-    note = (f"the robot's space in the area as given (shrunk by its clearance, {keep:g} m) falls apart at "
-            f"passages narrower than the robot: {len(beyond)} cell(s) beyond them ({lost:.3g} m2) are left out")
+    notes = list(space.notes)
+    if beyond:
+        notes.append(f"the robot's space in the area as given (shrunk by its clearance, {keep:g} m) falls apart at "
+                     f"passages narrower than the robot: {len(beyond)} cell(s) beyond them ({lost:.3g} m2) are left out")
+    patterns = [space.patterns[i] for i in reach] + passes
     return dataclasses.replace(
-        space, patterns=[dataclasses.replace(space.patterns[i], index=k) for k, i in enumerate(reach)],
-        kept=[space.kept[i] for i in reach], beyond=space.beyond + beyond, notes=[*space.notes, note],
-        within=pieces[chosen])
+        space, patterns=[dataclasses.replace(p, index=k) for k, p in enumerate(patterns)],
+        kept=[p.cell for p in patterns], beyond=space.beyond + beyond, notes=notes, within=pieces[chosen])
+
+
+def clip_passes(passes: list[PassPattern], piece: Polygon, min_length: float) -> list[PassPattern]:
+    """The passes (round the walls) within ``piece`` of the robot's space: one wholly inside as
+    it is, one crossing out of it (through a passage the robot cannot pass) as its pieces inside
+    at least ``min_length`` long, each sweeping its share of the pass's band."""
+    out: list[PassPattern] = []
+    for p in passes:
+        line = shapely.linestrings(p.path)
+        if piece.covers(line):
+            out.append(p)
+            continue
+        inside = shapely.intersection(line, piece)
+        if inside.geom_type == "MultiLineString":
+            inside = shapely.line_merge(inside)
+        for g in shapely.get_parts(inside):
+            if g.geom_type == "LineString" and g.length >= min_length:
+                path = np.asarray(g.coords, dtype=float)
+                band = shapely.buffer(g, 0.5 * min_length, cap_style="flat").intersection(p.cell)
+                out.append(PassPattern.along(p.index, band if not band.is_empty else p.cell, path))
+    return out
 
 
 def _entry_hop(area: Polygon, free: Polygon, start: np.ndarray, transit: TransitPlanner, seed: int,
@@ -388,11 +420,18 @@ def unswept_note(cells: list[Polygon], area: Polygon) -> str:
             f"{lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
 
 
+def drive_cost(plan: Plan, turn_cost_m: float) -> float:
+    """What choosing between plans weighs: the path's length plus ``turn_cost_m`` metres for every
+    revolution it turns (a robot stops and turns in place at a corner: a route of many short
+    turns takes longer to drive than its length says)."""
+    return plan.metrics["path_length_m"] + turn_cost_m * plan.metrics.get("turning_rev", 0.0)
+
+
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
-            always: int = 1, **kwargs) -> Plan:
+            always: int = 1, turn_cost_m: float = 0.0, **kwargs) -> Plan:
     """Plan every candidate (label, decomposer, pattern option overrides[, stitcher]) and keep the
-    shortest plan that meets its coverage target, else the one covering the most; a candidate's
-    own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
+    plan of the least :func:`drive_cost` that meets its coverage target, else the one covering the
+    most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
@@ -415,15 +454,18 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
                             + "; ".join(f"{lab}: {why}" for lab, _, why in tried))
     meeting = [(k, p) for k, p in done if p.metrics.get("coverage_met", 0.0) >= 1.0]
     if meeting:
-        k, best = min(meeting, key=lambda kp: kp[1].metrics["path_length_m"])
+        k, best = min(meeting, key=lambda kp: drive_cost(kp[1], turn_cost_m))
     else:
         k, best = max(done, key=lambda kp: kp[1].metrics["coverage_ratio"])
     figures = "; ".join(
-        f"{lab}: " + (f"path {p.metrics['path_length_m']:.1f} m, coverage {p.metrics['coverage_ratio']:.4f}, "
+        f"{lab}: " + (f"path {p.metrics['path_length_m']:.1f} m, {p.metrics.get('turning_rev', 0.0):.1f} rev, "
+                      f"coverage {p.metrics['coverage_ratio']:.4f}, "
                       f"{int(p.metrics['n_cells'])} cells, {p.metrics['planning_time_s']:.2f} s"
                       if p is not None else why)
         for lab, p, why in tried)
-    best.notes = [f"decomposition auto chose {tried[k][0]} (" + ("the shortest plan meeting the coverage target"
+    shortest = ("the shortest plan meeting the coverage target" if turn_cost_m <= 0 else
+                f"the least length plus {turn_cost_m:g} m a revolution turned, of the plans meeting the coverage target")
+    best.notes = [f"decomposition auto chose {tried[k][0]} (" + (shortest
                   if meeting else "none meets the coverage target: the one covering the most")
                   + f"); candidates: {figures}"] + best.notes
     best.chosen = tried[k][0]

@@ -269,7 +269,7 @@ class Replanner:
                 # outline of a closed door leaves notches that split the room into slivers
                 reach.simplify(self.settings.safety_margin), nearest_inside(reach, here, inset=1e-3),
                 decomposer=decomposer,
-                pattern=instantiate(self.mission, "pattern", reg),
+                pattern=instantiate(self.mission, "pattern", reg).replanning(),
                 stitcher=instantiate(self.mission, "stitching", reg),
                 transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
                 spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,

@@ -10,6 +10,6 @@ area:
 start: [6.99, 9.74]   # the first boundary vertex (the ablation study's default start)
 robot: {plugin: simulated, coverage_width: 0.5}
 decomposition: {plugin: msa_ear_clip}
-pattern: {plugin: boustrophedon, gap_spurs_to: null}   # the paper's plain patterns, no coverage fills
+pattern: {plugin: boustrophedon, gap_spurs_to: null, walls: spurs}   # the paper's plain patterns: no fills, no perimeter pass
 stitching: {plugin: modified_tsp}
 transit: {plugin: visibility}

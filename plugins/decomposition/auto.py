@@ -14,12 +14,11 @@ from covplan.interfaces import Decomposer, Options, PlanContext, Stitcher
 
 class AutoParams(Options):
     candidates: list[str] = Field(
-        default_factory=lambda: ["msa_ear_clip", "rooms", "bcd", "bcd+shared_grid", "bcd+monotone_merged",
-                                 "rooms+shared_grid"],
-        description="decompositions to plan, by registry name; 'bcd+shared_grid' is bcd with the "
-        "pattern's shared line grid, 'bcd+monotone_merged' bcd's merged monotone cells on it, 'rooms+shared_grid' the rooms' "
-        "cells on it; 'rooms' is stitched in its own room order (stitching room_order, where installed); "
-        "names not installed are skipped",
+        default_factory=lambda: [*BASE_CANDIDATES, *(f"{c}+spurs" for c in BASE_CANDIDATES)],
+        description="decompositions to plan, by registry name with modifiers: '+shared_grid' plans the cells "
+        "on the pattern's shared line grid, '+monotone_merged' (bcd) merges its monotone cells on that grid, "
+        "'+spurs' sweeps with the pattern's walls: spurs instead of its perimeter pass; 'rooms' is stitched "
+        "in its own room order (stitching room_order, where installed); names not installed are skipped",
     )
     max_vertices: int = Field(
         1500, ge=0, description="above this many vertices only the first installed candidate and the "
@@ -30,18 +29,41 @@ class AutoParams(Options):
         "have passed (a guard: a plan that depends on the machine's speed is not reproducible, so the "
         "candidates are bounded by max_vertices first)",
     )
+    turn_cost_m: float = Field(
+        1.0, ge=0, description="metres of path one revolution turned counts for when plans are compared: a robot "
+        "stops to turn in place at each corner, so of two plans of about one length the one turning less is "
+        "driven sooner; 0 keeps the shortest",
+    )
     always_planned: int = Field(
         2, ge=1, description="the first this many installed candidates are planned whatever the time budget "
         "(the default's first two: msa_ear_clip, whose plan auto never loses to, and rooms)",
     )
 
 
-#: the variants auto knows beyond plain registry names: (decomposition, its options, the pattern's)
-VARIANTS = {
-    "bcd+shared_grid": ("bcd", {}, {"line_grid": "shared"}),
-    "bcd+monotone_merged": ("bcd", {"cells": "monotone_merged"}, {"line_grid": "shared"}),
-    "rooms+shared_grid": ("rooms", {}, {"line_grid": "shared"}),
+#: the candidates' decompositions, each planned with the pattern's perimeter pass and with spurs
+BASE_CANDIDATES = ("msa_ear_clip", "rooms", "bcd", "bcd+shared_grid", "bcd+monotone_merged", "rooms+shared_grid")
+
+#: the modifiers a candidate's label may add to a registry name: (the decomposition's options, the
+#: pattern's)
+MODIFIERS = {
+    "shared_grid": ({}, {"line_grid": "shared"}),
+    "monotone_merged": ({"cells": "monotone_merged"}, {"line_grid": "shared"}),
+    "spurs": ({}, {"walls": "spurs"}),
 }
+
+
+def parse_candidate(label: str) -> tuple[str, dict, dict]:
+    """(decomposition, its options, the pattern's) of a candidate's label, ``name+modifier+...``;
+    a modifier auto does not know is a ValueError."""
+    base, *mods = label.split("+")
+    opts: dict = {}
+    pattern_opts: dict = {}
+    for m in mods:
+        if m not in MODIFIERS:
+            raise ValueError(f"unknown modifier '+{m}' in candidate '{label}' (known: {', '.join(MODIFIERS)})")
+        opts.update(MODIFIERS[m][0])
+        pattern_opts.update(MODIFIERS[m][1])
+    return base, opts, pattern_opts
 
 
 #: decompositions whose cells come in a visiting order of their own, and the stitcher keeping it
@@ -60,19 +82,21 @@ def own_stitcher(decomposition: str, registry) -> Stitcher | None:
 
 class Auto(Decomposer):
     """Plans each candidate decomposition with the mission's pattern, stitcher and transit, and
-    keeps the shortest plan that meets the coverage target (else the one covering the most). The
+    keeps the plan that meets the coverage target for the least length plus turning
+    (``turn_cost_m``; else the one covering the most). The
     planner does the planning (:meth:`alternatives`); the plan's notes name the choice and every
     candidate's figures. Costs the sum of the candidates' planning times, bounded by
     ``max_vertices`` and ``time_budget_s``."""
 
     name = "auto"
-    description = "plans the candidate decompositions and keeps the shortest plan that meets the coverage target"
+    description = "plans the candidate decompositions and keeps the best plan that meets the coverage target"
     Params = AutoParams
 
     def __init__(self, params: AutoParams | None = None) -> None:
         super().__init__(params)
         self.time_budget_s = self.params.time_budget_s
         self.always_planned = self.params.always_planned
+        self.turn_cost_m = self.params.turn_cost_m
 
     def candidates(self, area: Polygon) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """(label, decomposer, pattern option overrides, its own stitcher or None for the
@@ -84,7 +108,7 @@ class Auto(Decomposer):
         n_vertices = len(area.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in area.interiors)
         out: list[tuple[str, Decomposer, dict, Stitcher | None]] = []
         for label in self.params.candidates:
-            base, opts, pattern_opts = VARIANTS.get(label, (label, {}, {}))
+            base, opts, pattern_opts = parse_candidate(label)
             if base not in names:
                 continue
             if out and n_vertices > self.params.max_vertices and base != "rooms":
@@ -125,8 +149,9 @@ class Auto(Decomposer):
             except Exception:  # noqa: BLE001 - the planner plans it again and reports the failure
                 out.append((label, dec, pattern_opts, own))
                 continue
-            key = (tuple(shapely.normalize(c).wkb for c in cells), tuple(sorted(pattern_opts.items())),
-                   None if own is None else own.name)
+            effective = (tuple(sorted(ctx.pattern.params.model_dump().items())) if ctx.pattern is not None
+                         else tuple(sorted(pattern_opts.items())))
+            key = (tuple(shapely.normalize(c).wkb for c in cells), effective, None if own is None else own.name)
             if key in seen:
                 k = seen[key]
                 out[k] = (f"{out[k][0]}={label}", *out[k][1:])

@@ -95,7 +95,7 @@ class BoustrophedonParams(Options):
         "buys coverage with length",
     )
     walls: Literal["spurs", "perimeter"] = Field(
-        "spurs",
+        "perimeter",
         description="how the route reaches walls and obstacles: 'spurs', lines run to half a swath (or the robot's "
         "clearance) from them, with spurs into the corners they miss; 'perimeter', one pass round every wall and "
         "obstacle at that inset, the lines ending where their swath meets the pass's. The pass trades the spurs' "
@@ -353,8 +353,9 @@ class Boustrophedon(PatternRules, PatternPlanner):
                 raw, ghosts = grid_lines(cell, spacing, width, angle, phase, tol, geo.boundary(), max_tilt, slack)
                 return angle, raw, 0.0, ghosts
         margin = max(0.0, clearance - width / 2.0) if area is not None else 0.0
-        angle = self._angle(self._core(cell, area, width, clearance), width)
-        raw, dropped = cell_lines(cell, spacing, width, angle, max_tilt,
+        core = self._core(cell, area, width, clearance)
+        angle = self._angle(core, width)
+        raw, dropped = cell_lines(core, spacing, width, angle, max_tilt,
                                   None if area is None else self._areas(area).boundary(),
                                   self.follow_shared_sides, self.pack_lines, slack, margin)
         return angle, raw, dropped, None
@@ -365,12 +366,13 @@ class Boustrophedon(PatternRules, PatternPlanner):
         return max(width / 2.0, clearance) + (1.0 - self.perimeter_overlap) * width
 
     def _core(self, cell: Polygon, area: Polygon | None, width: float, clearance: float) -> Polygon:
-        """Where the cell's lines run: with ``walls: perimeter``, the largest piece of the cell
-        beyond the pass's swath (a corridor's cell, short along it, leaves a strip along it: one
-        line along the strip, not many stubs across it), else the cell."""
+        """What the cell's lines are to sweep: with ``walls: perimeter``, the cell beyond the pass's
+        swath (its largest piece), else the cell. Its lines are spread and directed over it: the
+        outermost line beside a wall then sweeps on from the pass's swath, and a corridor's cell,
+        short along the corridor, gets one line along the strip the passes leave, not stubs across it."""
         if self.params.walls != "perimeter" or area is None:
             return cell
-        core = cell.intersection(self._areas(area).inner(self._perimeter_depth(width, clearance)))
+        core = cell.intersection(self._areas(area).inner(max(width / 2.0, clearance) + width / 2.0))
         parts = [g for g in shapely.get_parts(core) if isinstance(g, Polygon) and g.area > 0]
         return max(parts, key=lambda g: g.area) if parts else cell
 
@@ -486,6 +488,15 @@ class Boustrophedon(PatternRules, PatternPlanner):
             if (cuts > 0).any():
                 return lines, spurs, cuts
         return lines, spurs, None
+
+    def replanning(self) -> Boustrophedon:
+        """Spurs, not a perimeter pass, for what a re-plan has left: pieces of cells whose walls
+        were mostly swept already, where the pass would run only in bits (its rules kept)."""
+        if self.params.walls == "spurs":
+            return self
+        other = type(self)(self.params.model_copy(update={"walls": "spurs"}))
+        other.__dict__.update({k: v for k, v in self.__dict__.items() if k in TUNING})
+        return other
 
     def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
                     first_index: int = 0) -> list[CellPattern]:

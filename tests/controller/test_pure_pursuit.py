@@ -37,18 +37,19 @@ def follow(path: np.ndarray, start: Pose2D | None = None, max_t: float = 3000.0,
 
 
 def demo_path() -> np.ndarray:
-    """The demo mission's area planned with core-repo plugins (whole cell, boustrophedon)."""
+    """The demo mission's area planned with core-repo plugins (whole cell, boustrophedon: its pass
+    round the walls and the obstacle, linked round the obstacle)."""
     from shapely.geometry import Polygon
 
     from covplan.planner import plan_area
     from covplan_plugins.decomposition.whole import Whole
     from covplan_plugins.pattern.boustrophedon import Boustrophedon
     from covplan_plugins.stitching.in_order import InOrder
-    from covplan_plugins.transit.straight import Straight
+    from covplan_plugins.transit.visibility import Visibility
 
     area = Polygon([(0, 0), (12, 0), (12, 8), (6, 8), (6, 5), (0, 5)], [[(2, 1), (3, 1), (3, 2), (2, 2)]])
     plan = plan_area(area, np.array([0.0, 0.0]), decomposer=Whole(), pattern=Boustrophedon(),
-                     stitcher=InOrder(), transit=Straight(), spacing=0.5, width=0.5, check=False)
+                     stitcher=InOrder(), transit=Visibility(), spacing=0.5, width=0.5, check=False)
     return plan.path
 
 

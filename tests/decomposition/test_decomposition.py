@@ -21,6 +21,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from covplan.geometry import is_convex
 from covplan.interfaces import PlanContext
 from covplan.planner import check_partition, plan_area
+from covplan.types import PassPattern
 
 DECOMPOSITIONS = [
     ("bcd", {}),
@@ -62,13 +63,15 @@ def context(registry, area: Polygon, width: float, start=None) -> PlanContext:
     return PlanContext(start=s, spacing=width, coverage_width=width, seed=0, pattern=pattern)
 
 
-def plan(registry, area: Polygon, name: str, opts: dict, width: float, start=None, stitching="in_order"):
+def plan(registry, area: Polygon, name: str, opts: dict, width: float, start=None, stitching="in_order",
+         walls: str | None = None):
     s = np.asarray(area.exterior.coords[0] if start is None else start, dtype=float)
+    pattern = registry.get("pattern", "boustrophedon").cls
     return plan_area(
         area,
         s,
         decomposer=decomposer(registry, name, opts),
-        pattern=registry.get("pattern", "boustrophedon").cls(),
+        pattern=pattern() if walls is None else pattern(pattern.Params(walls=walls)),
         stitcher=registry.get("stitching", stitching).cls(),
         transit=registry.get("transit", "visibility").cls(),
         spacing=width,
@@ -220,7 +223,7 @@ def test_msa_holes_are_bridged_not_lost(plugins):
 @pytest.mark.parametrize("name", ["bcd", "msa_ear_clip"])
 def test_rectangle_sweeps_along_the_long_side(plugins, name):
     area = box(0, 0, 20, 10)
-    p = plan(plugins, area, name, {}, width=1.0)
+    p = plan(plugins, area, name, {}, width=1.0, walls="spurs")
     assert len(p.cells) == 1
     lines = [ln for pat in p.patterns for ln in pat.lines]
     assert len(lines) == 10
@@ -228,6 +231,14 @@ def test_rectangle_sweeps_along_the_long_side(plugins, name):
         d = ln[1] - ln[0]
         assert abs(d[1]) < 1e-9 and abs(abs(d[0]) - 19.0) < 1e-4  # along x, inset half a swath
     assert p.metrics["turns"] == 9
+    # with the pass round the walls (the default), the lines between: along x, from 1.5 m in
+    ringed = plan(plugins, area, name, {}, width=1.0)
+    inner = [ln for pat in ringed.patterns if not isinstance(pat, PassPattern) for ln in pat.lines]
+    assert len(ringed.decomposition) == 1 and len(inner) == 8  # 1.5 .. 8.5 m, a swath apart
+    for ln in inner:
+        d = ln[1] - ln[0]
+        assert abs(d[1]) < 1e-9 and min(ln[:, 0].min(), 20 - ln[:, 0].max()) >= 1.25 - 1e-4
+    assert ringed.metrics["coverage_ratio"] >= p.metrics["coverage_ratio"] - 1e-3
 
 
 BAR_AREAS = ["rectangle_20x10", "l_shape", "demo", "u_shape", "room_two_holes", "room_pillars", "rotated_l"]
@@ -315,7 +326,7 @@ def test_real_areas_plan(plugins, name):
         try:
             p = plan(plugins, area, name, {}, width=width, start=start)
             assert_path_inside(p, start)
-            assert p.metrics["coverage_ratio"] > 0 and p.metrics["n_cells"] >= 1
+            assert p.metrics["coverage_ratio"] > 0 and len(p.decomposition) >= 1
         except Exception as exc:
             failures.append(f"{fid}: {type(exc).__name__}: {str(exc)[:200]}")
     assert not failures, "\n".join(failures)

@@ -319,7 +319,8 @@ def test_chain_hops_are_the_transit_costs_pair_by_pair() -> None:
     from covplan_plugins.stitching.room_order import chain_hops, hop_costs
 
     reg = default_registry()
-    pattern = reg.get("pattern", "boustrophedon").cls()
+    cls = reg.get("pattern", "boustrophedon").cls
+    pattern = cls(cls.Params(walls="spurs"))  # every cell, the 1 m strips too, gets lines of its own
     area = box(0, 0, 12, 8).difference(box(5, 1, 7, 7))
     cells = [box(0, 0, 5, 8), box(5, 7, 7, 8), box(7, 0, 12, 8), box(5, 0, 7, 1)]
     pats = [pattern.pattern(c.intersection(area), 0.5, 0.5, i, area) for i, c in enumerate(cells)]

@@ -36,7 +36,7 @@ def plan_room(registry, area: Polygon, steep_cut_deg: float, monkeypatch) -> tup
     monkeypatch.setattr(BCD, "steep_cut_deg", steep_cut_deg)
     pattern = registry.get("pattern", "boustrophedon").cls
     plan = plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
-                     pattern=pattern(pattern.Params(line_grid="shared", gap_spurs_to=None)),
+                     pattern=pattern(pattern.Params(line_grid="shared", gap_spurs_to=None, walls="spurs")),
                      stitcher=registry.get("stitching", "modified_tsp").cls(),
                      transit=registry.get("transit", "visibility").cls(), spacing=WIDTH, width=WIDTH)
     return plan.cells, coverage_figures(plan.path, area, WIDTH)

@@ -121,7 +121,7 @@ def test_utm_offsets_plan_exactly_like_the_origin(shape, offset):
     assert far_plan.metrics["outside_ratio"] == pytest.approx(origin_plan.metrics["outside_ratio"], abs=1e-9)
     assert _outside_length(route, given_far) <= _outside_length(origin_plan.path, Polygon(ring, holes)) + TOL_M
     cells = [shapely.geometry.shape(f["geometry"]) for f in docs["cells.geojson"]["features"]]
-    every = origin_plan.cells + origin_plan.unswept  # cells.geojson holds the unswept cells too
+    every = origin_plan.decomposition  # cells.geojson holds the unswept cells too
     assert len(cells) == len(every)
     assert sum(c.area for c in cells) == pytest.approx(sum(c.area for c in every), rel=1e-9)
 
@@ -326,7 +326,7 @@ def test_real_field_round_trips_through_lonlat(tmp_path, shared_data):
     # the cells: the lon/lat file read back is the metre file to 1 mm, and covers the area given
     cells_ll = json.loads((out / "cells.wgs84.geojson").read_text())["features"]
     cells_m = json.loads((out / "cells.geojson").read_text())["features"]
-    assert len(cells_ll) == len(cells_m) == len(plan.cells) + len(plan.unswept)  # unswept cells listed too
+    assert len(cells_ll) == len(cells_m) == len(plan.decomposition)  # unswept cells listed too
     for a, b in zip(cells_ll, cells_m, strict=True):
         back = plan.frame.to_local(np.asarray(a["geometry"]["coordinates"][0]))
         assert np.abs(back - np.asarray(b["geometry"]["coordinates"][0])).max() < 1e-3

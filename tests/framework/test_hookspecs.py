@@ -37,7 +37,7 @@ class _Recorder:
 
     @hookimpl
     def covplan_after_plan_built(self, mission, plan):
-        self.calls.append(f"after:{len(plan.cells)}")
+        self.calls.append(f"after:{len(plan.decomposition) - len(plan.unswept)}")
         plan.metrics["recorder_seen"] = 1.0
 
     @hookimpl

@@ -140,9 +140,10 @@ def test_cells_geojson_lists_every_cell_with_swept_false_where_no_line(registry)
     poly = shapely.Polygon([(0, 0), (6, 0), (6, 4), (3.1, 4), (3.1, 6), (3.0, 6), (3.0, 4), (0, 4)])
     plan = covplan.plan(mission_of(poly, 0.5, 0.17), registry)
     feats = cells_feature_collection(plan)["features"]
-    assert len(feats) == len(plan.cells) + len(plan.unswept)
+    assert len(feats) == len(plan.decomposition)  # the passes round the walls are no cells
     swept = [f for f in feats if f["properties"]["swept"]]
-    assert len(swept) == len(plan.cells)
+    assert len(swept) == len(plan.decomposition) - len(plan.unswept)
+    assert sorted(f["properties"]["cell"] for f in swept) == list(range(len(swept)))  # the cells' visiting order
     if plan.unswept:
         assert all(f["properties"]["cell"] is None for f in feats if not f["properties"]["swept"])
     total = sum(f["properties"]["area_m2"] for f in feats)

@@ -24,7 +24,7 @@ CELLS = {
 
 
 def _pattern(cell: Polygon, width: float, **params):
-    return Boustrophedon.tuned(**params).pattern(cell, width, width, 0, cell)
+    return Boustrophedon.tuned(walls="spurs", **params).pattern(cell, width, width, 0, cell)
 
 
 @pytest.mark.parametrize("name", list(CELLS))

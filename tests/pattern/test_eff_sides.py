@@ -23,7 +23,7 @@ RIGHT = Polygon([(30, 0), (50, 0), (50, 40), (29.6, 40)])
 
 
 def _cover() -> float:
-    pattern = Boustrophedon(BoustrophedonParams())
+    pattern = Boustrophedon(BoustrophedonParams(walls="spurs"))
     path = np.vstack([pattern.pattern(c, 1.0, 1.0, i, AREA).variant(0) for i, c in enumerate((LEFT, RIGHT))])
     return coverage_figures(path, AREA, 1.0)["coverage_ratio"]
 

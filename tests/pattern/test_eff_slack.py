@@ -23,7 +23,7 @@ from covplan_plugins.pattern.boustrophedon import (
 
 def _figures(cell: Polygon, width: float, **params) -> tuple[float, float, int]:
     """(path length, coverage ratio, lines) of the cell's own pattern, the cell as the area."""
-    pattern = Boustrophedon.tuned(**params).pattern(cell, width, width, 0, cell)
+    pattern = Boustrophedon.tuned(walls="spurs", **params).pattern(cell, width, width, 0, cell)
     path = pattern.variant(0)
     return polyline_length(path), coverage_figures(path, cell, width)["coverage_ratio"], len(pattern.lines)
 
@@ -43,7 +43,7 @@ def test_slack_shortens_the_spurs_within_its_share_of_the_area(cell):
 def test_no_slack_keeps_the_full_spurs():
     """coverage_slack 0 is the pattern as it was: every spur spur_fraction of the way."""
     cell = box(0, 0, 20, 10)
-    pattern = Boustrophedon.tuned(coverage_slack=0.0).pattern(cell, 1.0, 1.0, 0, cell)
+    pattern = Boustrophedon.tuned(walls="spurs", coverage_slack=0.0).pattern(cell, 1.0, 1.0, 0, cell)
     ok = np.isfinite(pattern.spurs[..., 0])
     i, e, side = np.nonzero(ok)
     tips = pattern.spurs[ok]
@@ -108,7 +108,7 @@ def test_cell_cost_keeps_a_room_one_cell():
     width = 0.5
     out = {}
     for cc in (0.0, Boustrophedon.cell_cost):
-        pattern = Boustrophedon.tuned(cell_cost=cc)
+        pattern = Boustrophedon.tuned(walls="spurs", cell_cost=cc)
         ctx = PlanContext(start=np.zeros(2), spacing=width, coverage_width=width, seed=0, pattern=pattern)
         cells = MSAEarClip().decompose(room, ctx)
         path = np.vstack([pattern.pattern(c, width, width, i, room).variant(0) for i, c in enumerate(cells)])
@@ -124,8 +124,8 @@ def test_packed_lines_put_the_leftover_where_the_cell_is_short():
     lines are shorter."""
     width = 1.0
     tri = Polygon([(0, 0), (40, 0), (26, 10.6), (20, 10.6)])
-    packed = Boustrophedon.tuned(coverage_slack=0.0).pattern(tri, width, width, 0, tri)
-    even = Boustrophedon.tuned(coverage_slack=0.0, pack_lines=False).pattern(tri, width, width, 0, tri)
+    packed = Boustrophedon.tuned(walls="spurs", coverage_slack=0.0).pattern(tri, width, width, 0, tri)
+    even = Boustrophedon.tuned(walls="spurs", coverage_slack=0.0, pack_lines=False).pattern(tri, width, width, 0, tri)
     assert len(packed.lines) == len(even.lines) == 11
     ys = np.array([ln[0, 1] for ln in packed.lines])
     assert np.diff(ys).max() <= width + 1e-9

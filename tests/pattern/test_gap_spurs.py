@@ -35,7 +35,7 @@ def plan(registry, area: Polygon, monkeypatch, **pattern):
     monkeypatch.setattr(BCD, "steep_cut_deg", 0.0)
     pattern.setdefault("gap_spurs_to", None)  # the plain patterns, unless a test sets a target
     return plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
-                     pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", **pattern)),
+                     pattern=Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared", **pattern)),
                      stitcher=registry.get("stitching", "modified_tsp").cls(),
                      transit=registry.get("transit", "visibility").cls(), spacing=WIDTH, width=WIDTH)
 
@@ -115,7 +115,7 @@ def test_the_bench_random_areas_reach_the_target_on_merged_monotone_cells(regist
     area = random_area(n, holes, seed=n + holes)
     w = width_for(area)
     p = plan_area(area, np.asarray(area.exterior.coords[0]), decomposer=BCD(BCD.Params(cells="monotone_merged")),
-                  pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", gap_spurs_to=0.996)),
+                  pattern=Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared", gap_spurs_to=0.996)),
                   stitcher=registry.get("stitching", "modified_tsp").cls(),
                   transit=registry.get("transit", "visibility").cls(), spacing=w, width=w)
     f = coverage_figures(p.path, area, w)
@@ -136,7 +136,7 @@ def test_a_replan_spurs_only_into_the_cells_it_kept(registry, monkeypatch):
     def run(**pattern):
         pattern.setdefault("gap_spurs_to", None)
         return plan_area(area, np.zeros(2), decomposer=BCD(BCD.Params(cells="monotone_merged", angle_deg=90.0)),
-                         pattern=Boustrophedon(BoustrophedonParams(line_grid="shared", **pattern)),
+                         pattern=Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared", **pattern)),
                          stitcher=registry.get("stitching", "modified_tsp").cls(),
                          transit=registry.get("transit", "visibility").cls(), spacing=WIDTH, width=WIDTH,
                          keep_cell=left_half)

@@ -105,3 +105,14 @@ def test_a_room_swept_with_a_perimeter_pass_turns_less_for_the_same_coverage(reg
 def test_perimeter_plans_hold_over_generated_areas(registry, family, seed):
     poly, width, radius = FAMILIES[family](np.random.default_rng(seed))
     check_plan(poly, width, radius, registry, pattern={"plugin": "boustrophedon", "walls": "perimeter"})
+
+
+def test_a_replan_sweeps_what_is_left_with_spurs_and_keeps_the_rules():
+    from covplan_plugins.pattern.boustrophedon import Boustrophedon
+
+    pattern = Boustrophedon.tuned(corner_run_on=2.0, line_grid="shared")
+    again = pattern.replanning()
+    assert pattern.params.walls == "perimeter" and again.params.walls == "spurs"
+    assert again.params.line_grid == "shared" and again.corner_run_on == 2.0
+    assert again.wall_passes(ROOM, 0.5, 0.17) == [] and pattern.wall_passes(ROOM, 0.5, 0.17)
+    assert again.replanning() is again

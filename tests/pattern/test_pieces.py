@@ -12,13 +12,18 @@ import shapely
 from shapely.geometry import Polygon, box
 
 from covplan.metrics import swath
+from covplan.planner import plan_area
 from covplan.types import Segment
+from covplan_plugins.decomposition.whole import Whole
 from covplan_plugins.pattern.boustrophedon import Boustrophedon, BoustrophedonParams
 from covplan_plugins.pattern.pieces import chains, free_path, order_chains, reroute_blocked
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+
+#: the pattern these tests are about: lines run to the walls, spurs into the corners they miss
+SPURS = BoustrophedonParams(walls="spurs")
 
 WIDTH, RADIUS = 0.5, 0.17
 
@@ -47,7 +52,7 @@ def test_a_table_in_the_middle_keeps_both_sides():
     """A line split by a table keeps both pieces: the room is swept on both sides of it, where the
     longest piece alone left one side unswept."""
     area = Polygon(box(0, 0, 10, 6).exterior, [box(4, 2, 6, 4).exterior.coords])
-    segs = route_of(Boustrophedon(BoustrophedonParams(gap_spurs_to=None)), area, area)
+    segs = route_of(Boustrophedon(BoustrophedonParams(walls="spurs", gap_spurs_to=None)), area, area)
     route = np.vstack([s.points for s in segs])
     assert float(shapely.distance(area.buffer(-RADIUS + 1e-9), shapely.points(route)).max()) == 0.0
     cov = swath(route, WIDTH).intersection(area).area / area.area
@@ -93,14 +98,16 @@ def test_reroute_leaves_free_edges_alone():
 
 @settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000))
-def test_furnished_rooms_as_one_cell(seed):
-    """A furnished room swept as one cell, with the fills: the route keeps the robot's radius
-    from the walls (every turn and join round the furniture too), and pieces or fills sweep what a
-    swath-wide disc can reach (where the joins round the furniture cost more than fills, the
-    pattern keeps each line's longest piece and leaves the rest to the fills)."""
+def test_furnished_rooms_as_one_cell(registry, seed):
+    """A furnished room planned as one cell with the default pattern (a pass round the walls and
+    every piece of furniture, lines between, the fills): the route keeps the robot's radius from
+    the walls (every turn and join round the furniture too), and sweeps what a swath-wide disc
+    can reach. (With ``walls: spurs`` the pattern alone leaves up to a tenth of such rooms.)"""
     area = furnished_room(np.random.default_rng(seed))
-    segs = route_of(Boustrophedon(), area, area)
-    route = np.vstack([s.points for s in segs])
+    plan = plan_area(area, np.array([0.5, 0.5]), decomposer=Whole(), pattern=Boustrophedon(),
+                     stitcher=registry.get("stitching", "modified_tsp").cls(),
+                     transit=registry.get("transit", "visibility").cls(), spacing=WIDTH, width=WIDTH, clearance=RADIUS)
+    route = plan.path[1:]
     # where the robot's centre fits, less the chords of the planner's rounded corners (4 per quarter)
     inside = area.buffer(-RADIUS * math.cos(math.pi / 16) + 1e-6, quad_segs=64)
     assert shapely.covers(inside, shapely.linestrings(route))

@@ -16,6 +16,9 @@ from covplan.metrics import coverage_figures
 from covplan.planner import check_partition, plan_area
 from covplan_plugins.pattern.boustrophedon import Boustrophedon, BoustrophedonParams, grid_offsets
 
+#: the pattern these tests are about: lines run to the walls, spurs into the corners they miss
+SPURS = BoustrophedonParams(walls="spurs")
+
 ROOM = box(0, 0, 20, 10)
 #: the room cut into bands stacked across the sweeps (cuts that are no whole number of swaths apart)
 BANDS = [box(0, 0, 20, 3.3), box(0, 3.3, 20, 6.1), box(0, 6.1, 20, 10)]
@@ -26,7 +29,7 @@ def lines_of(pattern: Boustrophedon, cells: list[Polygon], area: Polygon, width:
 
 
 def shared(angle_deg: float | None = None) -> Boustrophedon:
-    return Boustrophedon(BoustrophedonParams(line_grid="shared", angle_deg=angle_deg))
+    return Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared", angle_deg=angle_deg))
 
 
 @pytest.mark.parametrize("angle_deg", [0.0, None])
@@ -36,13 +39,13 @@ def test_stacked_cells_get_the_lines_of_the_whole_room(angle_deg):
     assert whole == 10
     assert per_cell == whole
     # each cell spreading its own lines rounds each band's count up
-    own = sum(map(len, lines_of(Boustrophedon(BoustrophedonParams(angle_deg=angle_deg)), BANDS, ROOM, 1.0)))
+    own = sum(map(len, lines_of(Boustrophedon(BoustrophedonParams(walls="spurs", angle_deg=angle_deg)), BANDS, ROOM, 1.0)))
     assert own > whole
 
 
 def test_a_cell_without_neighbours_spreads_its_own_lines():
     area = Polygon([(0, 0), (18, 0), (14, 9), (3, 11)])
-    own = Boustrophedon().pattern(area, 1.0, 1.0, 0, area)
+    own = Boustrophedon(SPURS).pattern(area, 1.0, 1.0, 0, area)
     grid = shared().pattern(area, 1.0, 1.0, 0, area)
     assert grid.angle == own.angle
     assert np.array_equal(np.array(grid.lines), np.array(own.lines))
@@ -130,7 +133,7 @@ def test_random_areas_with_holes_meet_the_bar(registry, name, bcd_opts):
 
 def test_shared_grid_sweeps_less_than_own_lines_on_a_jagged_area(registry):
     area = random_areas()["random_100_h5"]
-    own = plan(area, 1.0, {}, Boustrophedon(), registry)
+    own = plan(area, 1.0, {}, Boustrophedon(SPURS), registry)
     grid = plan(area, 1.0, {}, shared(), registry)
     assert sum(map(len, (p.lines for p in grid.patterns))) < sum(map(len, (p.lines for p in own.patterns)))
     assert grid.metrics["length_ratio"] < own.metrics["length_ratio"]
@@ -143,7 +146,7 @@ def test_the_decomposition_does_not_depend_on_the_grid(registry):
     bcd = registry.get("decomposition", "bcd").cls
     cells = {}
     for grid in ("cell", "shared"):
-        pat = Boustrophedon(BoustrophedonParams(line_grid=grid))
+        pat = Boustrophedon(BoustrophedonParams(walls="spurs", line_grid=grid))
         ctx = PlanContext(start=np.asarray(area.exterior.coords[0]), spacing=1.0, coverage_width=1.0, seed=0, pattern=pat)
         cells[grid] = bcd().decompose(area, ctx)
     check_partition(area, cells["shared"])

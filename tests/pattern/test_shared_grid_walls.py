@@ -65,7 +65,7 @@ def test_stacked_cells_sweep_the_wedge_at_a_shallow_wall():
     area = Polygon([(0, 0), (10, 3), (10, 8), (0, 8)])
     cuts = [*np.round(np.arange(0.0, 7.9, 0.7), 6), 8.0]
     cells = [area.intersection(shapely.box(-1, a, 11, b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
-    pat = Boustrophedon(BoustrophedonParams(line_grid="shared", angle_deg=0.0))
+    pat = Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared", angle_deg=0.0))
     path = np.vstack([p.variant(0) for i, c in enumerate(cells) if (p := pat.pattern(c, 1.0, 1.0, i, area)).lines])
     swath = shapely.buffer(shapely.linestrings(path), 0.5, cap_style="flat")
     band = area.intersection(LineString([(0, 0), (10, 3)]).buffer(1.0, cap_style="flat")).intersection(
@@ -83,7 +83,7 @@ def test_a_jagged_area_with_holes_meets_the_bar_at_the_bench_width(registry, n, 
     w = width_for(area)
     bcd = registry.get("decomposition", "bcd").cls
     p = plan_area(area, np.asarray(area.exterior.coords[0], dtype=float), decomposer=bcd(),
-                  pattern=Boustrophedon(BoustrophedonParams(line_grid="shared")),
+                  pattern=Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared")),
                   stitcher=registry.get("stitching", "modified_tsp").cls(),
                   transit=registry.get("transit", "visibility").cls(), spacing=w, width=w)
     f = coverage_figures(p.path, area, w)
@@ -121,7 +121,7 @@ def test_a_jag_between_two_line_ends_is_walked_round():
     """A bump of the wall between two lines' ends blocks the straight spur from one toward the
     other; on the shared grid a spur walks round it along the inset ring instead."""
     area = Polygon([(0, 0), (10, 0), (10, 1.3), (9.75, 1.5), (10, 1.7), (10, 3), (0, 3)])
-    rules = Boustrophedon(BoustrophedonParams(line_grid="shared"))
+    rules = Boustrophedon(BoustrophedonParams(walls="spurs", line_grid="shared"))
     geo = AreaGeometry(area)
     raw = np.array([[[0.0, 1.0], [10.0, 1.0]], [[0.0, 2.0], [10.0, 2.0]]])
     inner = geo.inner(0.5 * (1 - rules.wall_tolerance), True)

@@ -13,7 +13,10 @@ from shapely.geometry import Polygon, box
 from covplan.metrics import coverage_figures
 from covplan.planner import plan_area
 from covplan.plugins import default_registry
-from covplan_plugins.pattern.boustrophedon import Boustrophedon
+from covplan_plugins.pattern.boustrophedon import Boustrophedon, BoustrophedonParams
+
+#: the pattern these tests are about: lines run to the walls, spurs into the corners they miss
+SPURS = BoustrophedonParams(walls="spurs")
 
 #: an L of two corridors meeting at a junction whose walls are 0.08 m out of line (as
 #: heidelberg_corridors): the decomposition leaves a 0.08 m sliver between the corridors
@@ -23,12 +26,12 @@ SLIVER = box(1.6, 3, 1.68, 4.4)
 
 def test_a_sliver_gets_no_lines_and_a_wide_cell_keeps_them():
     w = 0.5
-    p = Boustrophedon().pattern(SLIVER, w, w, 0, L_AREA)
+    p = Boustrophedon(SPURS).pattern(SLIVER, w, w, 0, L_AREA)
     assert p.lines == []
-    assert len(Boustrophedon.tuned(sliver_width=0).pattern(SLIVER, w, w, 0, L_AREA).lines) >= 1
-    assert len(Boustrophedon().pattern(box(1.68, 3, 20, 4.4), w, w, 0, L_AREA).lines) == 3
+    assert len(Boustrophedon.tuned(walls="spurs", sliver_width=0).pattern(SLIVER, w, w, 0, L_AREA).lines) >= 1
+    assert len(Boustrophedon(SPURS).pattern(box(1.68, 3, 20, 4.4), w, w, 0, L_AREA).lines) == 3
     # only where the area is large enough to hold wider cells
-    assert len(Boustrophedon().pattern(SLIVER, w, w, 0, SLIVER.buffer(0.3)).lines) >= 1
+    assert len(Boustrophedon(SPURS).pattern(SLIVER, w, w, 0, SLIVER.buffer(0.3)).lines) >= 1
 
 
 def _corridors():
@@ -45,7 +48,7 @@ def _plan(area: Polygon, w: float, **params) -> tuple[float, float]:
     reg = default_registry()
     plan = plan_area(area, np.asarray(area.exterior.coords[0], dtype=float),
                      decomposer=reg.get("decomposition", "bcd").cls(),
-                     pattern=Boustrophedon.tuned(**params),
+                     pattern=Boustrophedon.tuned(walls="spurs", **params),
                      stitcher=reg.get("stitching", "modified_tsp").cls(),
                      transit=reg.get("transit", "visibility").cls(), spacing=w, width=w)
     path = plan.path

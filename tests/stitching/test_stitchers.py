@@ -158,7 +158,8 @@ def test_u_shaped_hole_forces_transit_around(stitcher):
         area,
         np.array([0.5, 5.0]),
         decomposer=_TwoCells(),
-        pattern=Boustrophedon(BoustrophedonParams(gap_spurs_to=None)),  # no fills splitting the transit
+        # no fills or passes round the walls splitting the transit
+        pattern=Boustrophedon(BoustrophedonParams(gap_spurs_to=None, walls="spurs")),
         stitcher=stitcher,
         transit=tr,
         spacing=1.0,
