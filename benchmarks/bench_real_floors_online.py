@@ -13,7 +13,8 @@ time, the real-time factor, and how the run ended. Run on demand (long: minutes 
     .venv/bin/python benchmarks/bench_real_floors_online.py --maps yujin_rnd_hokuyo --max-sim-time 3600
     .venv/bin/python benchmarks/bench_real_floors_online.py --furniture 4 --out runs/floors
 
-``--maps`` takes map names (the YAML's stem or its folder; substrings match), ``--list`` shows them.
+``--maps`` takes map names (the YAML's stem or its folder; substrings match), ``--list`` shows them;
+``--room-pillar`` adds a generated 10 x 8 m room with a pillar (``--maps room`` runs it alone).
 """
 
 from __future__ import annotations
@@ -127,6 +128,24 @@ def fmt(v) -> str:
     return str(v)
 
 
+def room_with_pillar(folder: Path) -> Path:
+    """A 10 x 8 m room with a 1 x 1 m pillar off its centre, as a map_server map (0.05 m cells,
+    walls a cell thick) in ``folder``: the YAML's path."""
+    import yaml
+    from PIL import Image
+
+    res = 0.05
+    px = np.zeros((int(8 / res) + 2, int(10 / res) + 2), np.uint8)  # occupied border: the walls
+    px[1:-1, 1:-1] = 254
+    row, col = int(4.5 / res), int(3.5 / res)  # the pillar's top left cell, rows from the top
+    px[row:row + int(1 / res), col:col + int(1 / res)] = 0
+    Image.fromarray(px).save(folder / "room.pgm")
+    path = folder / "room.yaml"
+    path.write_text(yaml.safe_dump({"image": "room.pgm", "resolution": res, "origin": [-res, -res, 0.0],
+                                    "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}))
+    return path
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--maps", nargs="*", help="map names (substrings match); default every map")
@@ -138,8 +157,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, help="keep each run's outputs (figures too) here")
     ap.add_argument("--json", type=Path, help="append the rows here (JSON lines)")
     ap.add_argument("--list", action="store_true", help="list the maps and exit")
+    ap.add_argument("--room-pillar", action="store_true",
+                    help="also the 10 x 8 m room with a 1 x 1 m pillar (a generated map; issue 17's bar: 0.99)")
     args = ap.parse_args()
     maps = all_maps(shared_data())
+    if args.room_pillar:
+        maps["room_10x8_pillar"] = room_with_pillar(Path(tempfile.mkdtemp(prefix="room_pillar_")))
     if args.list:
         for k, v in maps.items():
             print(f"{k:28s} {v}")

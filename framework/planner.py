@@ -141,9 +141,13 @@ def plan_area(
     if given is not None:
         segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
                                                 lambda: type(transit)(transit.params), seed)
-    # cells without lines of their own that the passes round the walls sweep are not left out
-    bands = shapely.union_all([p.cell for p in patterns if isinstance(p, PassPattern)])
-    left = [c for c in unswept if bands.is_empty or c.difference(bands).area > 0.1 * c.area]
+    # cells without lines of their own that the route sweeps anyway (passes round the walls,
+    # their neighbours' lines, fills) are not left out
+    left = list(unswept)
+    if left and any(isinstance(p, PassPattern) for p in patterns):
+        pts = [sg.points for sg in segments if len(sg.points)]
+        swept = swath(np.vstack(pts), width, quad_segs=4) if pts else Polygon()
+        left = [c for c in left if c.difference(swept).area > 0.1 * c.area]
     lineless = [unswept_note(left, area)] if left and not one_pass else []
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
                 notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond)

@@ -27,9 +27,9 @@ def line_spans(ring: np.ndarray, ys: np.ndarray) -> np.ndarray:
     y = ys[:, None]
     lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
     hit = (y >= lo) & (y <= hi) & (hi > lo)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):  # level edges: t is inf or NaN, never hit
         t = (y - y0) / (y1 - y0)
-    x = np.where(hit, x0 + t * (x1 - x0), np.nan)
+        x = np.where(hit, x0 + t * (x1 - x0), np.nan)
     left, right = np.fmin.reduce(x, axis=1), np.fmax.reduce(x, axis=1)
     level = np.abs(y0 - y1) <= 1e-12
     if level.any():
