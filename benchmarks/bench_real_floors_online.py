@@ -83,6 +83,10 @@ def run_one(name: str, path: Path, args: argparse.Namespace, boxes: int) -> dict
         "slam": {"plugin": args.slam},
         "online": {"max_duration": args.max_sim_time},
     }
+    if getattr(args, "walls", None):
+        d["pattern"] = {"plugin": "boustrophedon", "walls": args.walls}
+    if getattr(args, "spacing", None):
+        d["robot"]["sweep_spacing"] = args.spacing
     mission = load_mission(d)
     plan = plan_mission(mission)
     obstacles = furniture(plan.area, np.asarray(plan.start, float), boxes, args.seed) if boxes else []
@@ -156,6 +160,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="keep each run's outputs (figures too) here")
     ap.add_argument("--json", type=Path, help="append the rows here (JSON lines)")
+    ap.add_argument("--walls", choices=("spurs", "perimeter"), help="the pattern's walls option (default its default)")
+    ap.add_argument("--spacing", type=float, help="robot.sweep_spacing (default the swath)")
     ap.add_argument("--list", action="store_true", help="list the maps and exit")
     ap.add_argument("--room-pillar", action="store_true",
                     help="also the 10 x 8 m room with a 1 x 1 m pillar (a generated map; issue 17's bar: 0.99)")

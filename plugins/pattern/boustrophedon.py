@@ -107,7 +107,7 @@ class BoustrophedonParams(Options):
 #: may change for an experiment or a test
 TUNING = ("piece_min", "spurs", "spur_fraction", "cell_cost", "pack_lines", "coverage_slack", "overlap_edges",
           "corner_run_on", "follow_shared_sides", "follow_side_deg", "sliver_width", "corner_cuts",
-          "perimeter_overlap", "perimeter_min")
+          "perimeter_overlap", "perimeter_min", "perimeter_reach")
 
 
 class PatternRules:
@@ -211,6 +211,11 @@ class PatternRules:
     #: overlaps the perimeter pass's (the turns between line ends run that much nearer the walls
     #: than the pass's inner edge): a margin for walls the lines meet at an angle
     perimeter_overlap = 0.25
+
+    #: a robot's perimeter pass runs this many swaths nearer the walls than half a swath (not
+    #: nearer than its clearance): its swath then overlaps the walls, and a pose or following
+    #: error along them leaves no strip unswept, for a little swath spilt beyond them
+    perimeter_reach = 0.06
 
     #: a perimeter pass (or, in a re-plan, a piece of one) shorter than this many swaths is left
     #: to the gap fills
@@ -360,10 +365,19 @@ class Boustrophedon(PatternRules, PatternPlanner):
                                   self.follow_shared_sides, self.pack_lines, slack, margin)
         return angle, raw, dropped, None
 
+    def _pass_inset(self, width: float, clearance: float) -> float:
+        """How far from the walls the perimeter pass runs: half a swath, less ``perimeter_reach``
+        for a robot (``clearance`` > 0, whose pose and following error would otherwise leave a
+        strip along the walls), never nearer than its clearance (and the depth of the chords
+        round a hole's corner: the footprint fit would cut a chord nearer)."""
+        if clearance <= 0:
+            return width / 2.0
+        return max(clearance / math.cos(math.pi / 16), width / 2.0 - self.perimeter_reach * width)
+
     def _perimeter_depth(self, width: float, clearance: float) -> float:
         """With ``walls: perimeter``, how far from the walls the lines end: the pass's inset plus
         the share of a swath its swath leaves to theirs."""
-        return max(width / 2.0, clearance) + (1.0 - self.perimeter_overlap) * width
+        return self._pass_inset(width, clearance) + (1.0 - self.perimeter_overlap) * width
 
     def _core(self, cell: Polygon, area: Polygon | None, width: float, clearance: float) -> Polygon:
         """What the cell's lines are to sweep: with ``walls: perimeter``, the cell beyond the pass's
@@ -372,7 +386,7 @@ class Boustrophedon(PatternRules, PatternPlanner):
         short along the corridor, gets one line along the strip the passes leave, not stubs across it."""
         if self.params.walls != "perimeter" or area is None:
             return cell
-        core = cell.intersection(self._areas(area).inner(max(width / 2.0, clearance) + width / 2.0))
+        core = cell.intersection(self._areas(area).inner(self._pass_inset(width, clearance) + width / 2.0))
         parts = [g for g in shapely.get_parts(core) if isinstance(g, Polygon) and g.area > 0]
         return max(parts, key=lambda g: g.area) if parts else cell
 
@@ -500,13 +514,13 @@ class Boustrophedon(PatternRules, PatternPlanner):
 
     def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
                     first_index: int = 0) -> list[CellPattern]:
-        """With ``walls: perimeter``, one pass round every wall and obstacle, at the lines' wall
-        inset (max(half a swath, clearance)): :mod:`~covplan_plugins.pattern.perimeter`. None
-        with ``walls: spurs``."""
+        """With ``walls: perimeter``, one pass round every wall and obstacle, at about the lines'
+        wall inset (:meth:`_pass_inset`): :mod:`~covplan_plugins.pattern.perimeter`. None with
+        ``walls: spurs``."""
         if self.params.walls != "perimeter":
             return []
         geo = self._areas(area)
-        inset = max(width / 2.0, clearance)
+        inset = self._pass_inset(width, clearance)
         paths = perimeter_paths(geo.inner(inset, True), geo.inner(inset * (1 - self.wall_tolerance), True),
                                 region, self.wall_tolerance * inset, self.perimeter_min * width)
         passes = []

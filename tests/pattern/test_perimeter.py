@@ -79,23 +79,45 @@ def test_a_pass_starts_at_its_quarter_points_or_either_end(closed):
         assert starts == [(0, 0), (0, 2), (0, 0), (0, 2)]
 
 
-def _plan(poly: Polygon, walls: str, registry, width: float = 0.5, radius: float = 0.17):
+#: a room whose top wall is a sawtooth (0.3 m teeth every 0.8 m), with a pillar
+JAGGED = Polygon([(0, 0), (8, 0), *[(8 - 0.4 * i, 5.0 + (0.3 if i % 2 else 0.0)) for i in range(21)]],
+                 [box(3, 2, 4, 3).exterior.coords])
+
+
+def _plan(poly: Polygon, walls: str, registry, decomposition: str = "auto", width: float = 0.5,
+          radius: float = 0.17):
     m = mission_of(poly, width, radius)
     m["pattern"] = {"plugin": "boustrophedon", "walls": walls}
-    m["start"] = list(poly.representative_point().coords[0])
+    m["decomposition"] = decomposition
+    m["start"] = [0.5, 0.5]
     return covplan.plan(m, registry)
 
 
-def test_a_room_swept_with_a_perimeter_pass_turns_less_for_the_same_coverage(registry):
-    spurs, ring = _plan(ROOM, "spurs", registry), _plan(ROOM, "perimeter", registry)
-    assert ring.metrics["coverage_met"] == 1.0
-    assert sum(isinstance(p, PassPattern) for p in ring.patterns) == 2
-    assert ring.metrics["turning_rev"] < spurs.metrics["turning_rev"]
-    # in a plain room the spurs are few: the pass costs about as much length as it saves
-    assert ring.metrics["path_length_m"] <= 1.05 * spurs.metrics["path_length_m"]
+@pytest.mark.parametrize("decomposition", ["msa_ear_clip", "bcd", "rooms"])
+def test_a_jagged_room_swept_with_a_perimeter_pass_turns_less(registry, decomposition):
+    """Spurs run into every tooth of the wall; the pass runs along the teeth once."""
+    spurs, ring = (_plan(JAGGED, w, registry, decomposition) for w in ("spurs", "perimeter"))
+    assert ring.metrics["coverage_met"] == 1.0 and spurs.metrics["coverage_met"] == 1.0
+    assert sum(isinstance(p, PassPattern) for p in ring.patterns) >= 2  # the walls' and the pillar's
+    assert ring.metrics["turning_rev"] < 0.9 * spurs.metrics["turning_rev"]
+    assert ring.metrics["sharp_turns"] < spurs.metrics["sharp_turns"]
+    assert ring.metrics["path_length_m"] <= 1.02 * spurs.metrics["path_length_m"]
     # the passes are not cells: the decomposition still partitions the area
     assert ring.metrics["n_cells"] == len(ring.decomposition) - len(ring.unswept)
     assert shapely.union_all(ring.decomposition).symmetric_difference(ring.area).area < 1e-6
+
+
+def test_auto_plans_both_and_keeps_the_better(registry):
+    """In a plain room the spurs are few and the pass's own length can cost more: the default
+    (auto) plans both and keeps the plan of the least length plus turning."""
+    from covplan.planner import drive_cost
+
+    plan = _plan(ROOM, "perimeter", registry)
+    labels = plan.notes[0].split("candidates: ")[1]
+    assert "msa_ear_clip+spurs" in labels and "rooms:" in labels
+    for walls in ("spurs", "perimeter"):
+        for dec in ("msa_ear_clip", "rooms"):
+            assert drive_cost(plan, 1.0) <= drive_cost(_plan(ROOM, walls, registry, dec), 1.0) + 1e-6
 
 
 @settings(max_examples=6, deadline=timedelta(seconds=120), derandomize=True,
