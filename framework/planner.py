@@ -424,6 +424,11 @@ def unswept_note(cells: list[Polygon], area: Polygon) -> str:
             f"{lost:.3g} m2, {100 * lost / area.area:.2g} % of the area, at {where}{more}")
 
 
+#: where no candidate meets the coverage target, the plans covering this much less than the
+#: most covering one count as covering as much (the difference is a few fills' worth)
+COVERAGE_TIE = 0.002
+
+
 def drive_cost(plan: Plan, turn_cost_m: float) -> float:
     """What choosing between plans weighs: the path's length plus ``turn_cost_m`` metres for every
     revolution it turns (a robot stops and turns in place at a corner: a route of many short
@@ -434,8 +439,8 @@ def drive_cost(plan: Plan, turn_cost_m: float) -> float:
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
             always: int = 1, turn_cost_m: float = 0.0, **kwargs) -> Plan:
     """Plan every candidate (label, decomposer, pattern option overrides[, stitcher]) and keep the
-    plan of the least :func:`drive_cost` that meets its coverage target, else the one covering the
-    most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
+    plan of the least :func:`drive_cost` that meets its coverage target, else the same among
+    those covering within :data:`COVERAGE_TIE` of the most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
@@ -459,8 +464,10 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
     meeting = [(k, p) for k, p in done if p.metrics.get("coverage_met", 0.0) >= 1.0]
     if meeting:
         k, best = min(meeting, key=lambda kp: drive_cost(kp[1], turn_cost_m))
-    else:
-        k, best = max(done, key=lambda kp: kp[1].metrics["coverage_ratio"])
+    else:  # of those within COVERAGE_TIE of the most covering, the one driven soonest
+        most = max(p.metrics["coverage_ratio"] for _, p in done)
+        near = [(k, p) for k, p in done if p.metrics["coverage_ratio"] >= most - COVERAGE_TIE]
+        k, best = min(near, key=lambda kp: drive_cost(kp[1], turn_cost_m))
     figures = "; ".join(
         f"{lab}: " + (f"path {p.metrics['path_length_m']:.1f} m, {p.metrics.get('turning_rev', 0.0):.1f} rev, "
                       f"coverage {p.metrics['coverage_ratio']:.4f}, "
@@ -469,8 +476,10 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
         for lab, p, why in tried)
     shortest = ("the shortest plan meeting the coverage target" if turn_cost_m <= 0 else
                 f"the least length plus {turn_cost_m:g} m a revolution turned, of the plans meeting the coverage target")
+    most_covering = (f"none meets the coverage target: of those covering within {COVERAGE_TIE:g} of the most, "
+                     + ("the shortest" if turn_cost_m <= 0 else f"the least length plus {turn_cost_m:g} m a revolution"))
     best.notes = [f"decomposition auto chose {tried[k][0]} (" + (shortest
-                  if meeting else "none meets the coverage target: the one covering the most")
+                  if meeting else most_covering)
                   + f"); candidates: {figures}"] + best.notes
     best.chosen = tried[k][0]
     best.metrics["auto_choice"] = float(k)

@@ -83,7 +83,7 @@ def own_stitcher(decomposition: str, registry) -> Stitcher | None:
 class Auto(Decomposer):
     """Plans each candidate decomposition with the mission's pattern, stitcher and transit, and
     keeps the plan that meets the coverage target for the least length plus turning
-    (``turn_cost_m``; else the one covering the most). The
+    (``turn_cost_m``; where none does, the same among those covering about the most). The
     planner does the planning (:meth:`alternatives`); the plan's notes name the choice and every
     candidate's figures. Costs the sum of the candidates' planning times, bounded by
     ``max_vertices`` and ``time_budget_s``."""

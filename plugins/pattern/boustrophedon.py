@@ -212,10 +212,11 @@ class PatternRules:
     #: than the pass's inner edge): a margin for walls the lines meet at an angle
     perimeter_overlap = 0.25
 
-    #: a robot's perimeter pass runs this many swaths nearer the walls than half a swath (not
+    #: a robot's perimeter pass may run this many swaths nearer the walls than half a swath (not
     #: nearer than its clearance): its swath then overlaps the walls, and a pose or following
-    #: error along them leaves no strip unswept, for a little swath spilt beyond them
-    perimeter_reach = 0.06
+    #: error along them leaves no strip unswept. Off: on a map's jagged walls the pass then comes
+    #: within the robot's clearance of the walls as given, where the footprint fit cuts it
+    perimeter_reach = 0.0
 
     #: a perimeter pass (or, in a re-plan, a piece of one) shorter than this many swaths is left
     #: to the gap fills

@@ -100,7 +100,7 @@ def test_a_jagged_room_swept_with_a_perimeter_pass_turns_less(registry, decompos
     assert ring.metrics["coverage_met"] == 1.0 and spurs.metrics["coverage_met"] == 1.0
     assert sum(isinstance(p, PassPattern) for p in ring.patterns) >= 2  # the walls' and the pillar's
     assert ring.metrics["turning_rev"] < 0.9 * spurs.metrics["turning_rev"]
-    assert ring.metrics["sharp_turns"] < spurs.metrics["sharp_turns"]
+    assert ring.metrics["sharp_turns"] <= spurs.metrics["sharp_turns"]
     assert ring.metrics["path_length_m"] <= 1.02 * spurs.metrics["path_length_m"]
     # the passes are not cells: the decomposition still partitions the area
     assert ring.metrics["n_cells"] == len(ring.decomposition) - len(ring.unswept)
