@@ -157,11 +157,15 @@ def _straight_inside(a: np.ndarray, b: np.ndarray, space) -> bool:
     """Whether the straight gap from ``a`` to ``b`` lies in ``space``, to rounding: a gap along
     the space's edge (two cut ends on one wall's offset) must not turn on the last bit of a
     coordinate (a map rotated into its own axes and back)."""
-    if space.covers(shapely.linestrings([a, b])):
+    line = shapely.linestrings([a, b])
+    if space.covers(line):
         return True
+    if float(np.hypot(*(np.asarray(b, float) - a))) > 0.05:
+        return False  # a knife edge is a short gap between two cut ends; a longer one is linked
     tol = 1e-9 * max(1.0, float(np.abs(np.concatenate([a, b])).max()))
-    probe = shapely.points(np.asarray(a, float) + np.linspace(0.0, 1.0, 9)[:, None] * (np.asarray(b, float) - a))
-    return bool(shapely.distance(space, probe).max() <= tol)
+    outside = line.difference(space)  # every point of what lies outside within tol of the space
+    probe = shapely.get_coordinates(shapely.segmentize(outside, max(1e-4, 1e3 * tol)))
+    return bool(len(probe) == 0 or shapely.distance(space, shapely.points(probe)).max() <= tol)
 
 
 def clearance_ladder(radius: float, margin: float, least: float) -> tuple[float, ...]:
