@@ -586,7 +586,7 @@ def polygon_from_map(path: Path, spec, start: tuple[float, float] | None, meta=N
 class MapFreeSpace(NamedTuple):
     """A map's free space as :func:`map_free_space` reads it."""
 
-    polygon: Polygon  #: traced, small obstacles filled: the area to plan over
+    polygon: Polygon  #: the free cells' edges, small obstacles filled: the area to plan over
     specks: BaseGeometry  #: the obstacles under ``min_hole_area`` it fills, as exact cells
     exact: Polygon  #: the same free cells exactly (cell edges), the specks as holes
 
@@ -597,7 +597,7 @@ def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=Non
 
     Steps: free mask (unknown as obstacle unless told otherwise) -> morphological opening by
     ``clean_radius`` -> the 8-connected component holding the start (the largest one when the
-    start is not on free space) -> its contours (OpenCV, boundary and holes), holes smaller
+    start is not on free space) -> its cells' edges (boundary and holes), holes smaller
     than ``min_hole_area`` filled (they come back apart as the specks: obstacles that make no
     cell but that a route must not run through) -> optional erosion (of the specks: growth).
     """
@@ -605,7 +605,7 @@ def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=Non
     from scipy import ndimage
 
     from covplan.area_update import cell_runs_polygon
-    from covplan.grid import FREE, UNKNOWN, load_map, mask_to_polygons, read_map_yaml
+    from covplan.grid import FREE, UNKNOWN, load_map, read_map_yaml
 
     grid = load_map(meta if meta is not None else read_map_yaml(path))
     st = grid.states()
@@ -641,7 +641,11 @@ def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=Non
         comp[filled] = 1
         if filled.any():
             specks = cell_runs_polygon(filled, grid.origin, res)
-    geom = mask_to_polygons(comp, grid.origin, res)
+    # the cells' own edges (not contours through their centres, which bevel every corner: plain
+    # Douglas-Peucker then keeps one end of each bevel and tilts a square pillar by degrees)
+    geom = exact if specks.is_empty else shapely.union(exact, specks, grid_size=res / 64)
+    if not isinstance(geom, Polygon):  # cells touching at a corner only: joined, as 8-connected
+        geom = geom.buffer(1e-6 * res, join_style="mitre")
     if spec.erode > 0:
         geom = geom.buffer(-spec.erode)
         exact = exact.buffer(-spec.erode, join_style="mitre")

@@ -224,10 +224,13 @@ def fit_to_free_space(segments: list[Segment], start: np.ndarray, given: Polygon
         return head + segments, []
     if fitted.total_cut_m < 0.005 and not fitted.unlinked:
         return fitted.segments, []  # a graze: not worth a note
-    cut = ", ".join(f"{k} {v:.1f} m" for k, v in sorted(fitted.cut_m.items()))
+    def metres(v: float) -> str:
+        return f"{v:.1f}" if v >= 0.1 else f"{v:.2f}"
+
+    cut = ", ".join(f"{k} {metres(v)} m" for k, v in sorted(fitted.cut_m.items()))
     note = (f"the route keeps {keep:g} m from the walls and obstacles as given (unsimplified): "
-            f"{fitted.total_cut_m:.1f} m of it came nearer ({cut}) and was cut, {fitted.links} gap(s) "
-            f"linked round ({fitted.link_m:.1f} m)"
+            f"{metres(fitted.total_cut_m)} m of it came nearer ({cut}) and was cut, {fitted.links} gap(s) "
+            f"linked round ({metres(fitted.link_m)} m)"
             + (f", {fitted.unlinked} joined straight (no way round)" if fitted.unlinked else ""))
     return fitted.segments, [note]
 
