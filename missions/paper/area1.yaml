@@ -7,6 +7,7 @@ name: paper-area1
 seed: 1
 area:
   polygon: [[6.99, 9.74], [2.47, 10.43], [0.0, 0.0], [4.53, 0.26]]
+  simplify: douglas_peucker   # the paper's Douglas-Peucker
 start: [6.99, 9.74]   # the first boundary vertex (the ablation study's default start)
 robot: {plugin: simulated, coverage_width: 0.5}
 decomposition: {plugin: msa_ear_clip}

@@ -7,6 +7,7 @@ name: paper-area2
 seed: 2
 area:
   polygon: [[7.66, 14.2], [0.0, 10.37], [1.46, 0.0], [9.63, 2.73], [10.49, 4.54]]
+  simplify: douglas_peucker   # the paper's Douglas-Peucker
 start: [7.66, 14.2]   # the first boundary vertex (the ablation study's default start)
 robot: {plugin: simulated, coverage_width: 0.5}
 decomposition: {plugin: msa_ear_clip}

@@ -7,6 +7,7 @@ name: paper-area3
 seed: 3
 area:
   polygon: [[12.63, 10.11], [7.49, 18.22], [0.0, 0.64], [10.74, 1.59], [14.31, 0.0], [11.84, 3.7], [15.42, 5.28]]
+  simplify: douglas_peucker   # the paper's Douglas-Peucker
 start: [12.63, 10.11]   # the first boundary vertex (the ablation study's default start)
 robot: {plugin: simulated, coverage_width: 0.5}
 decomposition: {plugin: msa_ear_clip}
