@@ -6,8 +6,8 @@
 name: paper-area4
 seed: 4
 area:
-  polygon: [[29.2, 22.48], [18.35, 29.37], [12.28, 31.24], [9.95, 22.2], [7.35, 19.44], [0.0, 16.46],
   simplify: douglas_peucker   # the paper's Douglas-Peucker
+  polygon: [[29.2, 22.48], [18.35, 29.37], [12.28, 31.24], [9.95, 22.2], [7.35, 19.44], [0.0, 16.46],
             [10.88, 9.5], [11.79, 10.41], [15.2, 0.0], [28.79, 7.42], [34.2, 14.02]]
 start: [29.2, 22.48]   # the first boundary vertex (the ablation study's default start)
 robot: {plugin: simulated, coverage_width: 0.5}

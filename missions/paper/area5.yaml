@@ -5,8 +5,8 @@
 name: paper-area5
 seed: 5
 area:
-  polygon: [[0, 0], [12, 0], [12, -8], [15, -8], [15, 0], [39, 0], [40, 1], [40, 3], [36, 3],
   simplify: douglas_peucker   # the paper's Douglas-Peucker
+  polygon: [[0, 0], [12, 0], [12, -8], [15, -8], [15, 0], [39, 0], [40, 1], [40, 3], [36, 3],
             [36, 18], [33, 18], [33, 3], [23, 3], [23, 12], [20, 12], [20, 3], [8, 3], [8, 15],
             [10, 15], [10, 22], [2, 22], [2, 15], [5, 15], [5, 3], [0, 3]]
 start: [0, 0]   # the first boundary vertex (the ablation study's default start)
