@@ -263,19 +263,35 @@ class Replanner:
         narrowed = getattr(decomposer, "narrowed", None)  # a choosing decomposer: what the plan chose
         if callable(narrowed) and self.plan.chosen:
             decomposer = narrowed(self.plan.chosen)
-        try:
-            sub = plan_area(
+
+        def plan_over(space: Polygon, keep_cell) -> Plan:
+            return plan_area(
                 # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
                 # outline of a closed door leaves notches that split the room into slivers
-                reach.simplify(self.settings.safety_margin), nearest_inside(reach, here, inset=1e-3),
+                space.simplify(self.settings.safety_margin), nearest_inside(space, here, inset=1e-3),
                 decomposer=decomposer,
                 pattern=instantiate(self.mission, "pattern", reg).replanning(),
                 stitcher=instantiate(self.mission, "stitching", reg),
                 transit=instantiate(self.mission, "transit", reg),  # type: ignore[arg-type]
                 spacing=self.mission.robot.spacing, width=width, seed=self.mission.seed,
                 clearance=self.mission.robot.radius + self.mission.robot.margin, check=False,
-                keep_cell=worth_sweeping,
+                keep_cell=keep_cell,
             )
+
+        try:
+            try:
+                sub = plan_over(reach, worth_sweeping)
+            except (NothingToCover, CovplanError):
+                # no cell of the reachable space has a fair share left, yet a piece of a swath's
+                # square or more is: plan over the nearest such piece, grown by half a swath
+                piece = nearest_piece(left, here, width)
+                if piece is None:
+                    raise
+                around = piece.buffer(width / 2.0, quad_segs=4).intersection(reach)
+                parts = [g for g in getattr(around, "geoms", [around]) if isinstance(g, Polygon) and not g.is_empty]
+                if not parts:
+                    raise
+                sub = plan_over(max(parts, key=lambda g: g.intersection(piece).area), None)
             link = self.link(here, sub.path[0], reach)
             if link is None:
                 raise CovplanError("the re-planned route cannot be reached from the current pose")
@@ -312,6 +328,18 @@ class Replanner:
         if not segments:
             self.controller.reset(np.array([here, here]))
         return True
+
+
+def nearest_piece(left, here: np.ndarray, width: float) -> Polygon | None:
+    """The piece of ``left`` (what is still to cover) nearest ``here`` of those of a swath's
+    square or more; None where there is none."""
+    from shapely.geometry import Point
+
+    pieces = [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
+    if not pieces:
+        return None
+    at = Point(float(here[0]), float(here[1]))
+    return min(pieces, key=lambda g: g.distance(at))
 
 
 class AreaWatch:
