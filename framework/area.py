@@ -396,7 +396,9 @@ def simplify_inside(poly: Polygon, tolerance: float) -> Polygon:
             rings[int(k)] = raw_rings[int(k)]
         out = Polygon(rings[0], rings[1:])
     if not out.is_valid:
-        out = Polygon(rings[0]).difference(shapely.union_all([Polygon(r) for r in rings[1:]]))
+        # a ring touching itself (cells meeting at a corner) is no valid polygon on its own
+        solid = [make_valid(Polygon(r)) for r in rings]
+        out = solid[0].difference(shapely.union_all(solid[1:]))
         out = _largest(make_valid(out)) if not isinstance(out, Polygon) or not out.is_valid else out
     return normalise(out) if isinstance(out, Polygon) and not out.is_empty else normalise(poly)
 
@@ -615,7 +617,11 @@ def map_free_space(path: Path, spec, start: tuple[float, float] | None, meta=Non
     r = int(round(spec.clean_radius / res))
     if r > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        # the free cells the opening took next to what it kept come back: a room's corner cells
+        # (a disc cannot reach into them, and the simplified outline would then cut a strip off
+        # both walls), not the hairlines and noise it is for
+        mask = mask & cv2.dilate(opened, np.ones((3, 3), np.uint8))
     labels, n = ndimage.label(mask, structure=np.ones((3, 3)))
     if n == 0:
         raise GeometryError(f"the map {path.name} has no free space left after cleaning")
