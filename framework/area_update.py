@@ -374,10 +374,13 @@ def cell_runs_polygon(mask: np.ndarray, origin: tuple[float, float], resolution:
     return shapely.simplify(out, 0.0)  # collinear vertices of merged boxes
 
 
-def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None) -> Polygon:
+def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None,
+                     route: np.ndarray | None = None) -> Polygon:
     """The free cells of ``grid`` as an exact polygon (see :func:`cell_runs_polygon`): occupied
     and unknown cells are solid, as the planner treats them by default. With ``near``, only the
-    4-connected piece holding it (or the nearest piece): a world a simulator can be put in."""
+    4-connected piece holding it (or the nearest piece): a world a simulator can be put in. With
+    ``route`` ((n, 2) points, a plan's path), the piece holding most of them: a default start on
+    a wall vertex can lie in a hairline of cells that touch the room at a corner only."""
     free = grid.states() == FREE
     if near is not None:
         labels, n = ndimage.label(free)
@@ -386,6 +389,13 @@ def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None) -> Pol
         ix, iy = grid.world_to_cell(np.asarray(near, float))[0]
         h, w = free.shape
         lab = int(labels[iy, ix]) if 0 <= iy < h and 0 <= ix < w else 0
+        if route is not None and len(route):
+            cells = grid.world_to_cell(np.asarray(route, float).reshape(-1, 2))
+            ok = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
+            held = np.bincount(labels[cells[ok, 1], cells[ok, 0]], minlength=n + 1)
+            held[0] = 0
+            if held.max() > 0:
+                lab = int(np.argmax(held))
         if lab == 0:
             # the piece nearest to ``near``: the free cell nearest to it
             fy, fx = np.nonzero(free)

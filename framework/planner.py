@@ -134,8 +134,11 @@ def plan_area(
     visits = stitcher.stitch(patterns, entry, transit)
     _check_visits(visits, len(patterns))
     segments = pre + _route_segments(patterns, visits, entry, transit)
-    # what the route is to cover: a re-plan's kept cells, else the area
+    # what the route is to cover: a re-plan's kept cells, else the area; less the cells left out
+    # beyond passages the robot cannot pass (fills there would be spurs through a wall's gap)
     region = area if keep_cell is None else shapely.union_all(cells)
+    if space.beyond:
+        region = region.difference(shapely.union_all(space.beyond))
     segments = pattern.touch_up(segments, area, width, clearance, region)
     fit_notes: list[str] = []
     if given is not None:

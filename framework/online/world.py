@@ -48,7 +48,7 @@ def mission_map(mission: Mission, plan: Plan):
         from covplan.grid import OccupancyGrid
 
         free = exact_free_space(OccupancyGrid.load_ros(mission.resolve_path(spec.file)),
-                                near=np.asarray(plan.start, dtype=float))
+                                near=np.asarray(plan.start, dtype=float), route=plan.path)
         if isinstance(free, Polygon) and not free.is_empty:
             return free
     return plan.area
@@ -114,7 +114,8 @@ def mission_world(mission: Mission, plan: Plan):
             return (plan.frame.to_output(xy) - pivot) @ np.array([[c, -s], [s, c]]) + pivot
 
         near = from_plan(np.asarray(plan.start, dtype=float).reshape(1, 2))[0]
-        return shapely.transform(exact_free_space(load_map(meta), near=near), to_plan)
+        route = from_plan(plan.path) if len(plan.path) else None
+        return shapely.transform(exact_free_space(load_map(meta), near=near, route=route), to_plan)
     if mission.robot.world is None:
         return plan.area
     from covplan.area import prepare_area

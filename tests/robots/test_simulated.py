@@ -235,6 +235,24 @@ def test_exact_free_space_keeps_a_one_cell_obstacle(tmp_path):
     assert ahead == pytest.approx(1.5 - 0.8, abs=1e-6)  # the speck's near face, x = 1.5
 
 
+def test_the_world_is_the_piece_the_route_runs_in_not_a_hairline_at_the_start():
+    """A default start on a wall vertex can lie in free cells that touch the room at a corner
+    only (a 4-connected piece of their own): the world is the piece holding the route."""
+    from covplan.area_update import exact_free_space
+    from covplan.grid import OccupancyGrid
+
+    lo = np.full((40, 60), 5.0)  # occupied
+    lo[5:35, 5:55] = -5.0  # the room
+    for k in range(3):  # a diagonal hairline off its corner
+        lo[4 - k, 4 - k] = -5.0
+    grid = OccupancyGrid(lo, 0.05, (0.0, 0.0))
+    hairline = np.array([0.225, 0.225])  # cell (4, 4)
+    route = np.array([[0.5, 0.5], [2.5, 0.5], [2.5, 1.5]])
+    assert exact_free_space(grid, near=hairline).area == pytest.approx(0.0025)
+    world = exact_free_space(grid, near=hairline, route=route)
+    assert world.area == pytest.approx(30 * 50 * 0.0025)
+
+
 def test_extra_obstacles_are_in_the_world_and_stop_the_robot():
     room = box(0, 0, 6, 4)
     r = _robot(room, Pose2D(1.0, 2.0, 0.0), obstacles=[[(2.0, 1.5), (2.5, 1.5), (2.5, 2.5), (2.0, 2.5)]],
