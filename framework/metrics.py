@@ -85,6 +85,6 @@ def plan_metrics(plan: Plan, spacing: float, width: float) -> dict[str, float]:
         "lower_bound_length_m": lower,
         "length_ratio": total / lower if lower > 0 else float("nan"),
     }
-    m.update(coverage_figures(path, area, width))
+    m.update(coverage_figures(path, plan.covered_area, width))
     m["efficiency"] = m["length_ratio"] / m["coverage_ratio"] if m["coverage_ratio"] > 0 else float("inf")
     return m

@@ -47,11 +47,11 @@ class AreaSpec(_Strict):
     repair: bool = Field(False, description="repair an invalid polygon (shapely make_valid) and report what changed")
     simplify_tolerance: float = Field(0.10, ge=0, description="Douglas-Peucker tolerance, metres")
     simplify: Literal["douglas_peucker", "inside"] = Field(
-        "inside", description="'inside': one-sided Douglas-Peucker, the simplified area keeps within the given "
-        "one (a fifth of the tolerance aside), so cells and passes planned on it need no cutting against the "
-        "real walls, at the cost of more vertices on jagged walls; 'douglas_peucker' (the paper's): chords may "
-        "cut across a wall's dents as often as off its bulges. Either way the route keeps the robot's "
-        "footprint inside the area as given")
+        "douglas_peucker", description="'douglas_peucker' (the paper's): chords may cut across a wall's dents as "
+        "often as off its bulges, and the route is cut where it then comes too near the real walls; 'inside': "
+        "one-sided, the simplified area keeps within the given one (a fifth of the tolerance aside): fewer cuts "
+        "and turns, but the pockets its chords cut off the free space go unswept. Either way the route keeps "
+        "the robot's footprint inside the area as given, and coverage is measured on the area as given")
     # occupancy-grid maps
     unknown_as_obstacle: bool = Field(True, description="treat unknown map cells as obstacles")
     min_hole_area: float = Field(

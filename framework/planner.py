@@ -153,7 +153,8 @@ def plan_area(
         left = [c for c in left if c.difference(swept).area > 0.1 * c.area]
     lineless = [unswept_note(left, area)] if left and not one_pass else []
     plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
-                notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond)
+                notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond,
+                given=given if given is not None and keep_cell is None and not given.equals(area) else None)
     planned = time.perf_counter()
     plan.metrics = plan_metrics(plan, spacing, width) if score else {}
     if score:
@@ -499,15 +500,16 @@ def coverage_check(plan: Plan, width: float, clearance: float, within: Polygon |
     the plan's metrics (``coverage_target``, ``reachable_ratio``, ``coverage_met``: 1 or 0); a plan
     short of it gets a note naming the largest pieces left and why (beyond what a swath-wide disc
     reaches where the path may run, or reachable but left by the pattern and its fills)."""
-    reach, target = coverage_target(plan.area, width, clearance, within)
+    area = plan.covered_area
+    reach, target = coverage_target(area, width, clearance, within)
     got = plan.metrics["coverage_ratio"]
     met = got >= target - 1e-9
     plan.metrics.update(reachable_ratio=reach, coverage_target=target, coverage_met=float(met))
     if met:
         return []
-    left = plan.area.difference(swath(plan.path, width, quad_segs=4))  # an estimate, for the note
+    left = area.difference(swath(plan.path, width, quad_segs=4))  # an estimate, for the note
     pieces = sorted((g for g in shapely.get_parts(left) if g.area > 0), key=lambda g: -g.area)
-    reachable = reachable_region(plan.area, width, clearance, within)
+    reachable = reachable_region(area, width, clearance, within)
     beyond = float(shapely.area(shapely.difference(left, reachable))) if not reachable.is_empty else left.area
     where = ", ".join(f"{g.area:.2g} m2 at ({g.centroid.x:.2f}, {g.centroid.y:.2f})" for g in pieces[:3])
     return [f"coverage {got:.4f} is short of the target {target:.4f} (reachable {reach:.4f}): "

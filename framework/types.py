@@ -304,6 +304,14 @@ class Plan:
     unswept: list[Polygon] = field(default_factory=list)
     #: the candidate a choosing decomposer (``auto``) kept, by its label; "" otherwise
     chosen: str = ""
+    #: the area as given (unsimplified, a map's exact free cells less its specks) where it differs
+    #: from ``area``: the coverage figures are measured on it, not on the simplified outline
+    given: Polygon | None = None
+
+    @property
+    def covered_area(self) -> Polygon:
+        """What the coverage figures are measured on: the area as given, else ``area``."""
+        return self.given if self.given is not None else self.area
 
     @property
     def decomposition(self) -> list[Polygon]:

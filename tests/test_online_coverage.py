@@ -303,7 +303,7 @@ def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monke
     real = covplan.planner.plan_area
 
     def failing(*args, **kwargs):
-        if kwargs.get("keep_cell") is not None:  # the online re-plan, not the offline plan
+        if kwargs.get("check") is False:  # the online re-plans (any piece left), not the offline plan
             raise PlanningError("no transit link (test)")
         return real(*args, **kwargs)
 
