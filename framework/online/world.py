@@ -20,16 +20,18 @@ from covplan.types import Plan, Pose2D
 
 def start_pose(plan: Plan, clearance: float = 0.0) -> Pose2D:
     """The plan's start point, heading toward the first path point that differs from it. With
-    ``clearance``, a start nearer than that to the area's walls (a default start is a boundary
-    vertex) is moved to the nearest point that far inside: a robot is not put down touching a wall."""
+    ``clearance``, a start nearer than that to the area's walls as given (a default start is a
+    boundary vertex) is moved to the nearest point that far inside: a robot is not put down
+    touching a wall."""
     path = plan.path
     p0 = np.asarray(plan.start, dtype=float)
     if clearance > 0:
         from shapely.geometry import Point
 
-        if plan.area.exterior.distance(Point(p0)) < clearance or any(
-                h.distance(Point(p0)) < clearance for h in plan.area.interiors):
-            inner = plan.area.buffer(-clearance)
+        area = plan.covered_area  # the walls as given: the simplified ones can lie beyond them
+        if area.exterior.distance(Point(p0)) < clearance or any(
+                h.distance(Point(p0)) < clearance for h in area.interiors):
+            inner = area.buffer(-clearance)
             if not inner.is_empty:
                 p0 = nearest_inside(inner, p0, inset=1e-3)
     for q in path[1:]:

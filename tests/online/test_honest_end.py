@@ -150,6 +150,25 @@ def test_a_default_start_on_a_wall_is_moved_inside(registry):
     assert start_pose(plan).x == 0.0  # without a clearance: where the plan starts
 
 
+def test_a_start_keeps_its_clearance_from_the_walls_as_given(registry):
+    """Douglas-Peucker can put the simplified wall beyond the real one: the start is moved off
+    the wall as given (the plan's ``given``), not only off the simplified outline."""
+    import dataclasses
+
+    from shapely.geometry import Point, box
+
+    from covplan.online import start_pose
+
+    d = _mission("start", {"polygon": ROOM})
+    d["start"] = [0.0, 1.0]
+    plan = plan_mission(load_mission(d, registry), registry)
+    x0, y0, x1, y1 = plan.area.bounds
+    given = box(x0 + 0.08, y0, x1, y1)  # the real wall 8 cm inside the outline's
+    s = start_pose(dataclasses.replace(plan, given=given), clearance=0.2)
+    assert given.exterior.distance(Point(s.x, s.y)) >= 0.2 - 1e-6
+    assert start_pose(plan, clearance=0.2).x < x0 + 0.08 + 0.2 - 1e-3  # the outline alone: too near
+
+
 def test_pure_pursuit_leg_points_start_at_the_progress():
     from covplan.types import Pose2D
     from covplan_plugins.controller.pure_pursuit import PurePursuit
