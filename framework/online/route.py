@@ -6,7 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from shapely.geometry import Polygon
+import shapely
+from shapely.geometry import Point, Polygon
 
 from covplan.drivable import clearance_ladder
 from covplan.errors import CovplanError
@@ -29,7 +30,7 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
     wall) joins it by a short straight stub to its nearest point. Linking in ``free`` itself
     would let the route graze hole corners with the robot's centre.
     """
-    from covplan.planner import instantiate, transit_space
+    from covplan.planner import instantiate
 
     a, b = np.asarray(a, float), np.asarray(b, float)
     radius = mission.robot.radius
@@ -38,9 +39,13 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
     except CovplanError:
         return None
     for clearance in clearance_ladder(radius, safety_margin, least_margin):
-        space, notes = transit_space(free, [], clearance)
-        if notes or not isinstance(space, Polygon) or space.is_empty:
+        # the piece of the space that keeps the clearance by ``a``: a floor whose space falls
+        # apart at doors narrower than that elsewhere still links within a room
+        shrunk = free.buffer(-clearance, quad_segs=8) if clearance > 0 else free
+        pieces = [g for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty]
+        if not pieces:
             continue
+        space = pieces[int(np.argmin(shapely.distance(np.array(pieces, dtype=object), Point(a))))]
         a2, b2 = nearest_inside(space, a, inset=1e-3), nearest_inside(space, b, inset=1e-3)
         if np.linalg.norm(a2 - a) > clearance or np.linalg.norm(b2 - b) > clearance:
             continue  # an end in a pocket of its own: not joined by a short stub
