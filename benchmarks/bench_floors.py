@@ -71,8 +71,10 @@ def footprint_breach(path: Path, plan, keep: float = 0.22, tol: float = 3e-3) ->
     from covplan.grid import OccupancyGrid
 
     route = plan.frame.to_output(plan.path)
-    world = exact_free_space(OccupancyGrid.load_ros(path), near=route[min(1, len(route) - 1)])
-    return len(route) > 2 and float(shapely.distance(world.boundary, shapely.linestrings(route[1:]))) < keep - tol
+    world = exact_free_space(OccupancyGrid.load_ros(path), near=route[min(1, len(route) - 1)], route=route)
+    head = len(plan.segments[0].points) if plan.segments and plan.segments[0].kind == "transit" else 1
+    rest = route[max(1, head - 1):]  # from the end of the way in (a start on a wall lies within keep)
+    return len(rest) > 1 and float(shapely.distance(world.boundary, shapely.linestrings(rest))) < keep - tol
 
 
 def bench_families(args, registry) -> None:
