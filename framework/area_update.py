@@ -390,8 +390,8 @@ def exact_free_space(grid: OccupancyGrid, near: np.ndarray | None = None,
         h, w = free.shape
         lab = int(labels[iy, ix]) if 0 <= iy < h and 0 <= ix < w else 0
         if route is not None and len(route):
-            cells = grid.world_to_cell(np.asarray(route, float).reshape(-1, 2))
-            ok = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
+            cells = grid.world_to_cell(route)
+            ok = grid.in_grid(cells)
             held = np.bincount(labels[cells[ok, 1], cells[ok, 0]], minlength=n + 1)
             held[0] = 0
             if held.max() > 0:

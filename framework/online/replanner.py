@@ -223,7 +223,7 @@ class Replanner:
         reach = self.reach(grid, here)
         left = reach.difference(covered) if not covered.is_empty else reach
         segments, planned, failed = self._plan_left(here, reach, left)
-        pieces = [g for g in getattr(left, "geoms", [left]) if g.area >= width * width]
+        pieces = pieces_left(left, width)
         record: dict[str, Any] = {
             "t": now - self.clock.t0,
             "cause": cause,
@@ -330,16 +330,20 @@ class Replanner:
         return True
 
 
-def nearest_piece(left, here: np.ndarray, width: float) -> Polygon | None:
-    """The piece of ``left`` (what is still to cover) nearest ``here`` of those of a swath's
-    square or more; None where there is none."""
-    from shapely.geometry import Point
+def pieces_left(left, width: float) -> list[Polygon]:
+    """The pieces of ``left`` (what is still to cover) of a swath's square or more."""
+    return [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
 
-    pieces = [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
-    if not pieces:
-        return None
-    at = Point(float(here[0]), float(here[1]))
-    return min(pieces, key=lambda g: g.distance(at))
+
+def nearest_piece(left, here: np.ndarray, width: float) -> Polygon | None:
+    """The piece of ``left`` nearest ``here`` of those of a swath's square or more
+    (:func:`pieces_left`); None where there is none."""
+    from shapely.geometry import MultiPolygon
+
+    from covplan.area_update import reachable_component
+
+    pieces = pieces_left(left, width)
+    return reachable_component(MultiPolygon(pieces), here) if pieces else None
 
 
 class AreaWatch:

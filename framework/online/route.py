@@ -6,9 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import shapely
-from shapely.geometry import Point, Polygon
 
+from covplan.area_update import reachable_component
 from covplan.drivable import clearance_ladder
 from covplan.errors import CovplanError
 from covplan.geometry import dedupe, nearest_inside
@@ -42,10 +41,9 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
         # the piece of the space that keeps the clearance by ``a``: a floor whose space falls
         # apart at doors narrower than that elsewhere still links within a room
         shrunk = free.buffer(-clearance, quad_segs=8) if clearance > 0 else free
-        pieces = [g for g in shapely.get_parts(shrunk) if isinstance(g, Polygon) and not g.is_empty]
-        if not pieces:
+        space = reachable_component(shrunk, a)
+        if space is None:
             continue
-        space = pieces[int(np.argmin(shapely.distance(np.array(pieces, dtype=object), Point(a))))]
         a2, b2 = nearest_inside(space, a, inset=1e-3), nearest_inside(space, b, inset=1e-3)
         if np.linalg.norm(a2 - a) > clearance or np.linalg.norm(b2 - b) > clearance:
             continue  # an end in a pocket of its own: not joined by a short stub
