@@ -79,6 +79,7 @@ def plan_area(
     start_fixed: bool = True,
     given: Polygon | None = None,
     keep: float | None = None,
+    walls: Polygon | None = None,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
@@ -92,7 +93,9 @@ def plan_area(
     holding the most to sweep (a default start, the area's first vertex), and leaves the rest out.
     ``given`` (the area as given, unsimplified, with the obstacles too small to make cells) is
     where the route finally keeps ``keep`` (default ``clearance``) from the walls
-    (:func:`fit_to_free_space`).
+    (:func:`fit_to_free_space`). ``walls`` (a map's exact free space, its specks filled) is what
+    the pattern's passes round the walls follow, ``keep`` off them: the simplified outline's chords
+    leave a wall's jags and corners beyond the pass's swath (default ``area``, at ``clearance``).
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -102,7 +105,7 @@ def plan_area(
         # a decomposer offering candidates (``auto``): plan each, keep the best
         kwargs = dict(stitcher=stitcher, transit=transit, spacing=spacing, width=width, seed=seed,
                       clearance=clearance, check=check, keep_cell=keep_cell, start_fixed=start_fixed,
-                      given=given, keep=keep)
+                      given=given, keep=keep, walls=walls)
         return best_of(alternatives(area, context), area, start, pattern, t0,
                        getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
                        turn_cost_m=getattr(decomposer, "turn_cost_m", 0.0), **kwargs)
@@ -118,8 +121,9 @@ def plan_area(
     if area.buffer(-max(0.5 * width, clearance), quad_segs=4).is_empty:
         patterns = []  # narrower than a swath everywhere: no sweep keeps its swath inside; one pass
     else:  # the pattern's passes besides the cells' (round the walls)
-        passes = pattern.wall_passes(area, width, clearance, None if keep_cell is None else shapely.union_all(cells),
-                                     len(patterns))
+        at = clearance if keep is None or walls is None or walls.is_empty else keep
+        passes = pattern.wall_passes(_pass_walls(area, walls, clearance, at), width, at,
+                                     None if keep_cell is None else shapely.union_all(cells), len(patterns))
         patterns, kept = patterns + passes, kept + [p.cell for p in passes]
     if not patterns:
         patterns, kept, unswept, one_pass = _one_pass(area, cells, clearance, width)
@@ -170,6 +174,20 @@ def plan_area(
 #: point to the nearest point of a piece shrunk by more, can cross nearer the walls than the fit
 #: allows (gdc_1n: 1.1 cm)
 LINK_SLACK = 0.0
+
+
+def _pass_walls(area: Polygon, walls: Polygon | None, clearance: float, keep: float) -> Polygon:
+    """The walls the passes round them follow: the exact ones (``walls``) where the simplified
+    ``area`` lies beyond them, the simplified ones where those lie within. A pass ``keep`` off these
+    keeps ``clearance`` (the transit space's) off the simplified walls too, since shrinking an
+    intersection shrinks each side."""
+    if walls is None or walls.is_empty:
+        return area
+    both = walls.intersection(area.buffer(keep - clearance, quad_segs=8) if keep != clearance else area)
+    parts = [g for g in shapely.get_parts(both) if isinstance(g, Polygon) and not g.is_empty]
+    if not parts:
+        return area
+    return parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
 
 
 def given_free_space(prepared: PreparedArea, avoid_specks: bool = True) -> Polygon | None:
@@ -671,6 +689,7 @@ def plan_mission(mission: Mission | str | Path | dict[str, Any], registry: Regis
         start_fixed=mission.start is not None,
         given=given_free_space(prepared, mission.area.specks == "avoid"),
         keep=mission.robot.radius + mission.robot.margin,
+        walls=as_given,
     )
     plan.metrics["planning_time_s"] = time.perf_counter() - t0 - plan.metrics["metrics_time_s"]
     plan.notes = prepared.notes + plan.notes

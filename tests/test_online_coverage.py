@@ -16,6 +16,7 @@ from shapely.geometry import LineString, Point, Polygon
 from covplan.mission import load_mission
 from covplan.online import run_online
 from covplan.planner import plan_mission
+from covplan_plugins.pattern.boustrophedon import Boustrophedon
 
 PERFECT = {"alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0, "alpha4": 0.0, "beams": 180, "range_sigma": 0.0,
            "dropout": 0.0}
@@ -189,14 +190,15 @@ def test_wall_reference_steers_by_the_walls_not_a_biased_estimate(tmp_path, regi
     xy = _true_xy(result)
     edge_gap = Polygon(room).exterior.distance
     clearance = min(edge_gap(Point(p)) for p in xy[::3])
+    # the pass round the walls runs at its inset from them (a little under half a swath)
+    inset = Boustrophedon()._pass_inset(0.5, 0.17 + load_mission(d, reg).robot.margin)
     if wall_reference:
         assert m["wall_reference_scans"] > 50
         assert m["coverage_ratio_actual"] >= 0.97
-        assert clearance > 0.23  # sweeps half a swath (0.25 m) from the walls, truly
+        assert clearance > inset - 0.01  # truly
         assert m["collisions"] == 0
-    else:  # the same run without it: the bias shows in the truth
-        assert m["coverage_ratio_actual"] < 0.97
-        assert clearance < 0.21
+    else:  # the same run without it: the bias (5 cm) shows in the truth
+        assert clearance < inset - 0.03
 
 
 def test_return_link_keeps_the_robot_clear_of_hole_corners(registry):

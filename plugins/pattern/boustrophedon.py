@@ -213,10 +213,10 @@ class PatternRules:
     perimeter_overlap = 0.25
 
     #: a robot's perimeter pass may run this many swaths nearer the walls than half a swath (not
-    #: nearer than its clearance): its swath then overlaps the walls, and a pose or following
-    #: error along them leaves no strip unswept. Off: on a map's jagged walls the pass then comes
-    #: within the robot's clearance of the walls as given, where the footprint fit cuts it
-    perimeter_reach = 0.0
+    #: nearer than its clearance): its swath then overlaps the walls, so a pose or following error
+    #: along them leaves no strip unswept, and it reaches into a jagged wall's shallow pockets and
+    #: corners. The planner gives the pass a map's exact walls, so it keeps the clearance from them
+    perimeter_reach = 0.05
 
     #: a perimeter pass (or, in a re-plan, a piece of one) shorter than this many swaths is left
     #: to the gap fills
