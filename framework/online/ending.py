@@ -74,10 +74,13 @@ class RunEnd:
         if not rp.budget.left(self.coverage.ratio):
             return self.short("finished short", "given up", rp.budget.why_not())
         rp.replan(f"route driven with {left['left_m2']:.2f} m^2 in {left['pieces_left']} piece(s) left",
-                  force=True)
+                  force=True, driven=True)
         outcome = rp.last_outcome
         if outcome == "planned" and not self.controller.done:
             return None
+        if outcome == "nothing left" and rp.given_up.area >= self.mission.robot.coverage_width ** 2:
+            return self.short("finished short", "given up",
+                              f"{rp.given_up.area:.2f} m^2 of it two routes in a row were to sweep and did not")
         if outcome == "nothing left":
             self.outcome = {"run_outcome": "target met", "target_met": True, **left,
                             "note": "what is left is no cell worth a sweep"}

@@ -19,6 +19,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+import shapely
 from shapely.geometry import Polygon
 
 from covplan.coverage import CoverageGrid
@@ -87,12 +88,20 @@ class Replanner:
         self.clock, self.poses, self.slam_map, self.known = clock, poses, slam_map, known
         self.route, self.coverage, self.start, self.notes = route, coverage, start, notes
         self.replans: list[dict[str, Any]] = []
+        #: what the last route's swath was to sweep of what was left, and the part of an earlier
+        #: route's that it missed: a part missed by two routes in a row is given up (left out of
+        #: later re-plans), so a piece the routes reach for but never sweep (a recess narrower
+        #: than the robot's clearance, a leg the guard refuses) does not take re-plan after re-plan
+        self.aimed: Polygon | None = None
+        self.missed_once: Polygon = Polygon()
+        self.given_up: Polygon = Polygon()
         self.last_outcome = ""  # of the last call: "planned", "nothing left", "failed" or "refused"
         self.reach_planned: Polygon | None = None  # the reachable space the route was planned in
         self.e_area_base = 0.0  # the area error the route was planned on (see AreaWatch)
         self.e_area_last = 0.0  # the area error last measured
         self._last = -math.inf  # robot time of the last re-plan
         self._last_failed = False  # then even an urgent re-plan waits replan_min_interval
+        self._last_rejoin = -math.inf  # robot time of the last re-join (:meth:`rejoin`)
         #: (key of the SLAM map's unexplained occupied cells, the reachable space computed for them)
         self._reach_cache: tuple[tuple, Polygon] | None = None
         self.reach_reused = 0  # reach() answered from that cache
@@ -180,6 +189,36 @@ class Replanner:
         self.route.set([Segment("transit", link, seg.cell), *self.route.segments[k + 1:]], origin=here)
         return True
 
+    def rejoin(self, cause: str) -> bool:
+        """Link the robot to the start of the route's next segment, the rest of the route kept:
+        a robot pushed off its route (a skipped leg, a guard stop) goes on with the plan, and only
+        what it left of the current segment waits for a re-plan. False where there is no next
+        segment or no link to it, re-planning is off, or a re-join came within
+        ``replan_min_interval`` (then a re-plan)."""
+        now = self.clock.now()
+        if not self.online.replan or now - self._last_rejoin < self.online.replan_min_interval:
+            return False
+        self._last_rejoin = now
+        k = self.route.current()
+        if k < 0 or k + 1 >= len(self.route.segments):
+            return False
+        nxt = self.route.segments[k + 1]
+        if not len(nxt.points):
+            return False
+        grid, _ = self.slam_map.read()
+        e = self.poses.follow()
+        here = np.array([e.x, e.y])
+        link = self.link(here, nxt.points[0], self.reach(grid, here))
+        if link is None:
+            return False
+        self.route.set([Segment("transit", link, nxt.cell), *self.route.segments[k + 1:]], origin=here)
+        t = now - self.clock.t0
+        self.replans.append({"t": t, "cause": cause, "pose": [e.x, e.y, e.theta], "action": "re-joined the route",
+                             "segment": k + 1, "covered_ratio": self.coverage.ratio,
+                             "new_route_m": float(np.linalg.norm(np.diff(link, axis=0), axis=1).sum())})
+        self.notes.append(f"t={t:.1f} s: re-joined the route at segment {k + 1} ({cause})")
+        return True
+
     def append_return(self) -> None:
         """A transit from the route's end back to the start, for the loop-closure figures."""
         if not len(self.route.path):
@@ -195,11 +234,12 @@ class Replanner:
         self.route.set([*self.route.segments, Segment("transit", link)], reset=False)
 
     def replan(self, cause: str, extra: dict[str, Any] | None = None, urgent: bool = False,
-               force: bool = False) -> bool:
+               force: bool = False, driven: bool = False) -> bool:
         """Re-plan what is left to cover and can be reached, from the current pose.
 
         ``urgent`` (a blocked path) waits one second after the previous re-plan, not
-        ``replan_min_interval``; ``force`` (the route is driven) does not wait. Sets
+        ``replan_min_interval``; ``force`` does not wait; ``driven``: the route was driven to its
+        end, so what it was to sweep and did not counts as missed (see :attr:`aimed`). Sets
         :attr:`last_outcome`: "planned", "nothing left", "failed" or "refused".
         """
         now = self.clock.now()
@@ -221,8 +261,13 @@ class Replanner:
         # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
         covered = self.coverage.covered_polygon()
         reach = self.reach(grid, here)
+        if driven:
+            self._count_missed(covered, width)
         left = reach.difference(covered) if not covered.is_empty else reach
+        if not self.given_up.is_empty:
+            left = left.difference(self.given_up)
         segments, planned, failed = self._plan_left(here, reach, left)
+        self.aimed = aimed_at(segments, left, width)
         pieces = pieces_left(left, width)
         record: dict[str, Any] = {
             "t": now - self.clock.t0,
@@ -236,6 +281,8 @@ class Replanner:
             "planning_wall_s": time.perf_counter() - t_wall,
             **(extra or {}),
         }
+        if not self.given_up.is_empty:
+            record["given_up_m2"] = self.given_up.area
         if failed:
             record["failures"] = failed[:5]
         self.reach_planned = reach
@@ -244,6 +291,17 @@ class Replanner:
         elif segments:
             self.last_outcome = "planned"
         return self._adopt(record, segments, failed, here, cause, planned)
+
+    def _count_missed(self, covered, width: float) -> None:
+        """The part of :attr:`aimed` still uncovered (pieces a quarter swath wide and a swath's
+        square or more): where the route before missed it too, it is given up."""
+        if self.aimed is None or self.aimed.is_empty:
+            return
+        again, self.missed_once = missed_again(self.aimed, covered, self.missed_once, width)
+        if not again.is_empty:
+            self.given_up = again if self.given_up.is_empty else self.given_up.union(again)
+            self.notes.append(f"t={self.clock.elapsed():.1f} s: {again.area:.2f} m^2 that two routes were to sweep "
+                              "and did not is given up")
 
     def _plan_left(self, here: np.ndarray, reach, left) -> tuple[list[Segment], int, list[str]]:
         """(segments, cells planned, failures) of a plan over ``left`` in ``reach``, linked from
@@ -330,6 +388,31 @@ class Replanner:
         return True
 
 
+def aimed_at(segments: list[Segment], left, width: float) -> Polygon:
+    """What a route's swath is to sweep of ``left``: its pieces a swath's square or more."""
+    from covplan.metrics import swath
+
+    pts = [sg.points for sg in segments if len(sg.points)]
+    if not pts or left.is_empty:
+        return Polygon()
+    xy = np.vstack(pts)
+    if len(xy) < 2:
+        return Polygon()
+    return shapely.union_all(pieces_left(swath(xy, width).intersection(left), width))
+
+
+def missed_again(aimed, covered, missed_before, width: float):
+    """(what of ``aimed`` is still uncovered and was missed before too, what is missed now):
+    the uncovered part in pieces a quarter swath wide and a swath's square or more, the part
+    missed twice in pieces of a quarter of that."""
+    missed = aimed.difference(covered) if not covered.is_empty else aimed
+    missed = shapely.union_all(pieces_left(missed.buffer(-width / 4).buffer(width / 4), width))
+    if missed.is_empty or missed_before.is_empty:
+        return Polygon(), missed
+    again = missed.intersection(missed_before)
+    return shapely.union_all([g for g in shapely.get_parts(again) if g.area >= width * width / 4]), missed
+
+
 def pieces_left(left, width: float) -> list[Polygon]:
     """The pieces of ``left`` (what is still to cover) of a swath's square or more."""
     return [g for g in getattr(left, "geoms", [left]) if isinstance(g, Polygon) and g.area >= width * width]
@@ -374,7 +457,9 @@ class AreaWatch:
                 self.replanner.replan("blocked path: the SLAM map shows an obstacle on the route ahead", urgent=True)
         cte = abs(float(self.controller.cross_track_error))
         if cte > self.online.deviation_tolerance:
-            self.replanner.replan(f"deviation: {cte:.2f} m from the path")
+            cause = f"deviation: {cte:.2f} m from the path"
+            if not self.replanner.rejoin(cause):
+                self.replanner.replan(cause)
 
     def area_update(self) -> None:
         """Register the SLAM map to the mission map (E_area); re-plan when it grew by more than

@@ -1,0 +1,67 @@
+"""A robot pushed off its route (a leg the guard skipped) links back to the route's next segment
+and drives the rest of the plan, instead of re-planning everything that is left from there."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from covplan.mission import load_mission
+from covplan.online import run_online
+from covplan.planner import plan_mission
+
+PERFECT = {"alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0, "alpha4": 0.0, "beams": 180, "range_sigma": 0.0,
+           "dropout": 0.0}
+ROOM = [[0, 0], [3, 0], [3, 2], [0, 2]]
+BOX = [[1.3, 0.6], [1.7, 0.6], [1.7, 1.4], [1.3, 1.4]]  # in the world, not in the map
+
+
+def _run(tmp_path, registry, replan: bool):
+    d = {"name": "rejoin", "seed": 5, "area": {"polygon": ROOM}, "start": [0.4, 0.4],
+         "robot": {"plugin": "simulated", "coverage_width": 0.5, **PERFECT, "world": {"polygon": ROOM, "holes": [BOX]}},
+         "decomposition": "msa_ear_clip", "stitching": "modified_tsp", "transit": "visibility", "slam": "odometry",
+         "online": {"max_duration": 400, "area_update_interval": 5.0, "replan": replan}}
+    mission = load_mission(d, registry)
+    plan = plan_mission(mission, registry)
+    result = run_online(mission, plan, tmp_path, figures=False, registry=registry)
+    return plan, result, json.loads((tmp_path / "replans.json").read_text())
+
+
+def _loop(registry, replan: bool = True):
+    from covplan.online import CoverageLoop
+
+    d = {"name": "rejoin", "seed": 5, "area": {"polygon": ROOM, "holes": [BOX]}, "start": [0.4, 0.4],
+         "robot": {"plugin": "simulated", "coverage_width": 0.5, **PERFECT}, "decomposition": "msa_ear_clip",
+         "stitching": "modified_tsp", "transit": "visibility", "slam": "odometry", "online": {"replan": replan}}
+    mission = load_mission(d, registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    loop.build()
+    loop.begin()
+    return loop
+
+
+def test_rejoin_links_to_the_next_segment_and_keeps_the_rest_of_the_route(registry):
+    loop = _loop(registry)
+    p = loop.parts
+    before = list(p.route.segments)
+    k = p.route.current()
+    assert k >= 0 and len(before) > k + 2
+    assert p.replanner.rejoin("test")
+    after = p.route.segments
+    assert after[0].kind == "transit"
+    e = p.poses.follow()
+    assert np.allclose(after[0].points[0], [e.x, e.y]) and np.allclose(after[0].points[-1], before[k + 1].points[0])
+    # the rest of the route is the old one from its next segment on (moved off walls as before)
+    assert len(after) >= len(before) - k - 1
+    assert np.allclose(after[-1].points[-1], before[-1].points[-1])
+    record = p.replanner.replans[-1]
+    assert record["action"] == "re-joined the route" and record["segment"] == k + 1
+    # a second re-join within replan_min_interval is refused (a re-plan decides then)
+    assert not p.replanner.rejoin("again")
+
+
+def test_no_rejoin_with_replanning_off(tmp_path, registry):
+    assert not _loop(registry, replan=False).parts.replanner.rejoin("test")
+    _, _, replans = _run(tmp_path, registry, replan=False)  # the guard's skips push it off: no link back
+    assert not any(r["action"] == "re-joined the route" for r in replans)
