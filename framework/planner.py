@@ -469,6 +469,7 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
+    nothing = 0  # candidates that found no cell left to cover (a re-plan's keep_cell)
     for label, dec, overrides, *own in candidates:
         if len(tried) >= always and budget is not None and time.perf_counter() - t0 > budget:
             tried.append((label, None, "skipped: over the time budget"))
@@ -481,8 +482,11 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
         try:
             tried.append((label, plan_area(area, start, decomposer=dec, pattern=pat, score=True, **args), ""))
         except (PlanningError, GeometryError) as exc:
+            nothing += isinstance(exc, NothingToCover)
             tried.append((label, None, f"failed: {exc}"))
     done = [(k, p) for k, (_, p, _) in enumerate(tried) if p is not None]
+    if not done and nothing and nothing == sum(why.startswith("failed") for _, _, why in tried):
+        raise NothingToCover("no cell is left to cover")  # for every candidate: not a failure
     if not done:
         raise PlanningError("no candidate decomposition gave a plan: "
                             + "; ".join(f"{lab}: {why}" for lab, _, why in tried))

@@ -42,3 +42,24 @@ def test_what_a_route_is_aimed_at_is_its_swath_over_what_is_left():
     assert aimed.within(left.buffer(1e-9))
     assert aimed.area < 5.5 * 0.5 + 2.75 * 0.5 + 0.2
     assert aimed_at([], left, W).is_empty
+
+
+def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
+    from covplan.mission import load_mission
+    from covplan.online import CoverageLoop
+    from covplan.planner import plan_mission
+
+    room = [[0, 0], [4, 0], [4, 3], [0, 3]]
+    d = {"name": "given-up", "seed": 5, "area": {"polygon": room}, "start": [0.4, 0.4],
+         "robot": {"plugin": "simulated", "coverage_width": W}, "slam": "odometry"}
+    mission = load_mission(d, registry)
+    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
+    loop.build()
+    loop.begin()
+    piece = box(3.0, 2.0, 4.0, 3.0)
+    loop.coverage.covered_polygon = lambda: Polygon(room).difference(piece)  # all but a corner
+    loop.parts.replanner.given_up = piece  # which two routes were to sweep and did not
+    reason = loop.parts.ending.route_done()
+    assert reason is not None and reason.startswith("finished short: ")
+    assert "given up" in reason and "two routes in a row" in reason
+    assert loop.parts.ending.outcome["target_met"] is False
