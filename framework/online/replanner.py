@@ -269,6 +269,14 @@ class Replanner:
         segments, planned, failed = self._plan_left(here, reach, left)
         self.aimed = aimed_at(segments, left, width)
         pieces = pieces_left(left, width)
+        if segments and not failed and pieces and self.aimed.area < width * width:
+            # the route sweeps none of what is left (recesses its clearance keeps it out of):
+            # driving it gains nothing, so what is left is given up now, not after the budget
+            self.given_up = shapely.union_all([self.given_up, *pieces])
+            self.notes.append(f"t={self.clock.elapsed():.1f} s: the re-planned route "
+                              f"({sum(sg.length for sg in segments):.1f} m) sweeps none of the "
+                              f"{sum(p.area for p in pieces):.2f} m^2 left: given up")
+            segments, self.last_outcome = [], "nothing left"
         record: dict[str, Any] = {
             "t": now - self.clock.t0,
             "cause": cause,
