@@ -366,7 +366,7 @@ def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.nda
     reach = [k for k in range(len(space.patterns)) if not is_pass[k] and owner[k] in (chosen, -1)]
     # a pass round the walls may run through a passage the robot cannot: its pieces in the chosen one
     given_passes = [p for p in space.patterns if isinstance(p, PassPattern)]
-    passes = clip_passes(given_passes, pieces[chosen], min_pass)
+    passes = clip_passes(given_passes, pieces[chosen], min_pass, space.free)
     unchanged = len(passes) == len(given_passes) and all(a is b for a, b in zip(passes, given_passes, strict=True))
     if len(reach) == int((~is_pass).sum()) and unchanged or not reach and not passes:
         return space
@@ -382,17 +382,25 @@ def _given_pieces(space: _RouteSpace, given: Polygon, keep: float, start: np.nda
         kept=[p.cell for p in patterns], beyond=space.beyond + beyond, notes=notes, within=pieces[chosen])
 
 
-def clip_passes(passes: list[PassPattern], piece: Polygon, min_length: float) -> list[PassPattern]:
+def clip_passes(passes: list[PassPattern], piece: Polygon, min_length: float,
+                free: Polygon | None = None) -> list[PassPattern]:
     """The passes (round the walls) within ``piece`` of the robot's space: one wholly inside as
     it is, one crossing out of it (through a passage the robot cannot pass) as its pieces inside
-    at least ``min_length`` long, each sweeping its share of the pass's band."""
+    at least ``min_length`` long, each sweeping its share of the pass's band. ``free`` (the
+    transit space): a cut pass's pieces within it too, so that their new ends are where
+    transits can start (the piece and the transit space are shrunk from different walls)."""
     out: list[PassPattern] = []
+    within = None  # the transit space a hair inside its edges: a cut's ends land on them
     for p in passes:
         line = shapely.linestrings(p.path)
         if piece.covers(line):
             out.append(p)
             continue
         inside = shapely.intersection(line, piece)
+        if free is not None and not inside.is_empty:
+            if within is None:
+                within = free.buffer(-1e-6 * max(1.0, *map(abs, free.bounds)))
+            inside = shapely.intersection(inside, within)
         if inside.geom_type == "MultiLineString":
             inside = shapely.line_merge(inside)
         for g in shapely.get_parts(inside):

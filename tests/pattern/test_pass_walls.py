@@ -82,3 +82,23 @@ def test_pass_walls_are_the_exact_walls_within_the_simplified_ones():
     # further inside the simplified walls, so that it lies in the transit space
     deeper = _pass_walls(simplified, exact, 0.30, 0.22)
     assert deeper.buffer(-0.22).within(simplified.buffer(-0.30 + 1e-6))
+
+
+def test_a_cut_pass_ends_inside_the_transit_space():
+    """A pass cut where the robot's space in the exact walls ends (``piece``) gets ends on that
+    piece's edge; the transit space, shrunk from other walls, may lie a millimetre inside it
+    there. The cut pieces are kept within both, so every end is where a transit can start."""
+    from covplan.planner import clip_passes
+
+    ring = np.array([[0.25, 0.25], [5.75, 0.25], [5.75, 3.75], [0.25, 3.75], [0.25, 0.25]])
+    cell = box(0, 0, 6, 4)
+    pas = PassPattern.along(0, cell.difference(box(0.5, 0.5, 5.5, 3.5)), ring)
+    piece = box(0.0, 0.0, 3.0, 4.0)  # the robot's piece: the pass crosses out of it at x = 3
+    free = box(0.1, 0.1, 2.999, 3.9)  # the transit space ends a millimetre short of it
+    out = clip_passes([pas], piece, 0.5, free)
+    assert out
+    ends = np.array([e for p in out for k in range(4) for e in p.endpoints(k)])
+    assert bool(shapely.covers(free, shapely.points(ends)).all())
+    without = clip_passes([pas], piece, 0.5)
+    ends = np.array([e for p in without for k in range(4) for e in p.endpoints(k)])
+    assert not bool(shapely.covers(free, shapely.points(ends)).all())  # what the transits refused
