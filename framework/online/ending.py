@@ -80,7 +80,8 @@ class RunEnd:
             return None
         if outcome == "nothing left" and rp.given_up.area >= self.mission.robot.coverage_width ** 2:
             return self.short("finished short", "given up",
-                              f"{rp.given_up.area:.2f} m^2 of it two routes in a row were to sweep and did not")
+                              f"{rp.given_up.area:.2f} m^2 of it the routes could not sweep: missed by two "
+                              "in a row, or out of a re-planned route's reach")
         if outcome == "nothing left":
             self.outcome = {"run_outcome": "target met", "target_met": True, **left,
                             "note": "what is left is no cell worth a sweep"}

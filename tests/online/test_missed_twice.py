@@ -61,7 +61,7 @@ def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
     loop.parts.replanner.given_up = piece  # which two routes were to sweep and did not
     reason = loop.parts.ending.route_done()
     assert reason is not None and reason.startswith("finished short: ")
-    assert "given up" in reason and "two routes in a row" in reason
+    assert "given up" in reason and "could not sweep" in reason
     assert loop.parts.ending.outcome["target_met"] is False
 
 
