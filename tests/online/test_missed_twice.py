@@ -44,21 +44,29 @@ def test_what_a_route_is_aimed_at_is_its_swath_over_what_is_left():
     assert aimed_at([], left, W).is_empty
 
 
-def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
+ROOM = [[0, 0], [4, 0], [4, 3], [0, 3]]
+CORNER = box(3.0, 2.0, 4.0, 3.0)
+
+
+def _loop_with_a_corner_left(registry):
+    """A built closed loop in a 4 x 3 m room whose coverage is all of it but a 1 m^2 corner."""
     from covplan.mission import load_mission
     from covplan.online import CoverageLoop
     from covplan.planner import plan_mission
 
-    room = [[0, 0], [4, 0], [4, 3], [0, 3]]
-    d = {"name": "given-up", "seed": 5, "area": {"polygon": room}, "start": [0.4, 0.4],
+    d = {"name": "corner-left", "seed": 5, "area": {"polygon": ROOM}, "start": [0.4, 0.4],
          "robot": {"plugin": "simulated", "coverage_width": W}, "slam": "odometry"}
     mission = load_mission(d, registry)
     loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
     loop.build()
     loop.begin()
-    piece = box(3.0, 2.0, 4.0, 3.0)
-    loop.coverage.covered_polygon = lambda: Polygon(room).difference(piece)  # all but a corner
-    loop.parts.replanner.given_up = piece  # which two routes were to sweep and did not
+    loop.coverage.covered_polygon = lambda: Polygon(ROOM).difference(CORNER)
+    return loop
+
+
+def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
+    loop = _loop_with_a_corner_left(registry)
+    loop.parts.replanner.given_up = CORNER  # which two routes were to sweep and did not
     reason = loop.parts.ending.route_done()
     assert reason is not None and reason.startswith("finished short: ")
     assert "given up" in reason and "could not sweep" in reason
@@ -68,21 +76,10 @@ def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
 def test_a_replanned_route_that_sweeps_none_of_what_is_left_is_not_driven(registry, monkeypatch):
     """A re-plan whose route would not sweep any of the pieces left (they lie in recesses the
     clearance keeps it out of) gives them up at once: the run ends short, not after a budget."""
-    from covplan.mission import load_mission
-    from covplan.online import CoverageLoop
     from covplan.online.replanner import Replanner
-    from covplan.planner import plan_mission
 
-    room = [[0, 0], [4, 0], [4, 3], [0, 3]]
-    d = {"name": "sweeps-none", "seed": 5, "area": {"polygon": room}, "start": [0.4, 0.4],
-         "robot": {"plugin": "simulated", "coverage_width": W}, "slam": "odometry"}
-    mission = load_mission(d, registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    loop.build()
-    loop.begin()
-    piece = box(3.0, 2.0, 4.0, 3.0)
-    loop.coverage.covered_polygon = lambda: Polygon(room).difference(piece)
-    far = [Segment("sweep", np.array([[0.4, 0.4], [2.0, 0.4]]), 0)]  # nowhere near the piece
+    loop = _loop_with_a_corner_left(registry)
+    far = [Segment("sweep", np.array([[0.4, 0.4], [2.0, 0.4]]), 0)]  # nowhere near the corner
 
     def plan_left(self, here, reach, left):  # as the planner would: nothing left, no route
         if left.area < W * W:
@@ -93,7 +90,7 @@ def test_a_replanned_route_that_sweeps_none_of_what_is_left_is_not_driven(regist
     monkeypatch.setattr(Replanner, "_plan_left", plan_left)
     rp = loop.parts.replanner
     assert rp.replan("test", force=True, driven=True)
-    assert rp.last_outcome == "nothing left" and rp.given_up.buffer(1e-6).covers(piece.buffer(-0.05))
+    assert rp.last_outcome == "nothing left" and rp.given_up.buffer(1e-6).covers(CORNER.buffer(-0.05))
     assert not len(loop.parts.route.segments) or all(not len(sg.points) for sg in loop.parts.route.segments)
     reason = loop.parts.ending.route_done()
     assert reason is not None and reason.startswith("finished short: ") and "given up" in reason
