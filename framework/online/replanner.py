@@ -178,16 +178,19 @@ class Replanner:
 
     def detour(self, k: int) -> bool:
         """Re-link transit ``k`` from the robot to its end around what the SLAM map shows."""
+        seg = self.route.segments[k]
+        return self._relink(seg.points[-1], seg.cell, k + 1) is not None
+
+    def _relink(self, to: np.ndarray, cell: int, rest: int) -> np.ndarray | None:
+        """Make the route a link from the robot to ``to`` (round what the SLAM map shows), then
+        the route's segments from ``rest`` on; the link, or None (the route unchanged)."""
         grid, _ = self.slam_map.read()
         e = self.poses.follow()
         here = np.array([e.x, e.y])
-        reach = self.reach(grid, here)
-        seg = self.route.segments[k]
-        link = self.link(here, seg.points[-1], reach)
-        if link is None:
-            return False
-        self.route.set([Segment("transit", link, seg.cell), *self.route.segments[k + 1:]], origin=here)
-        return True
+        link = self.link(here, to, self.reach(grid, here))
+        if link is not None:
+            self.route.set([Segment("transit", link, cell), *self.route.segments[rest:]], origin=here)
+        return link
 
     def rejoin(self, cause: str) -> bool:
         """Link the robot to the start of the route's next segment, the rest of the route kept:
@@ -205,13 +208,10 @@ class Replanner:
         nxt = self.route.segments[k + 1]
         if not len(nxt.points):
             return False
-        grid, _ = self.slam_map.read()
         e = self.poses.follow()
-        here = np.array([e.x, e.y])
-        link = self.link(here, nxt.points[0], self.reach(grid, here))
+        link = self._relink(nxt.points[0], nxt.cell, k + 1)
         if link is None:
             return False
-        self.route.set([Segment("transit", link, nxt.cell), *self.route.segments[k + 1:]], origin=here)
         t = now - self.clock.t0
         self.replans.append({"t": t, "cause": cause, "pose": [e.x, e.y, e.theta], "action": "re-joined the route",
                              "segment": k + 1, "covered_ratio": self.coverage.ratio,
@@ -272,10 +272,8 @@ class Replanner:
         if segments and not failed and pieces and self.aimed.area < width * width:
             # the route sweeps none of what is left (recesses its clearance keeps it out of):
             # driving it gains nothing, so what is left is given up now, not after the budget
-            self.given_up = shapely.union_all([self.given_up, *pieces])
-            self.notes.append(f"t={self.clock.elapsed():.1f} s: the re-planned route "
-                              f"({sum(sg.length for sg in segments):.1f} m) sweeps none of the "
-                              f"{sum(p.area for p in pieces):.2f} m^2 left: given up")
+            self._give_up(shapely.union_all(pieces), f"the re-planned route ({sum(sg.length for sg in segments):.1f} m) "
+                          f"sweeps none of the {sum(p.area for p in pieces):.2f} m^2 left")
             segments, self.last_outcome = [], "nothing left"
         record: dict[str, Any] = {
             "t": now - self.clock.t0,
@@ -307,9 +305,12 @@ class Replanner:
             return
         again, self.missed_once = missed_again(self.aimed, covered, self.missed_once, width)
         if not again.is_empty:
-            self.given_up = again if self.given_up.is_empty else self.given_up.union(again)
-            self.notes.append(f"t={self.clock.elapsed():.1f} s: {again.area:.2f} m^2 that two routes were to sweep "
-                              "and did not is given up")
+            self._give_up(again, f"{again.area:.2f} m^2 that two routes were to sweep and did not")
+
+    def _give_up(self, region, what: str) -> None:
+        """Leave ``region`` out of later re-plans (:attr:`given_up`), with a note saying ``what``."""
+        self.given_up = region if self.given_up.is_empty else self.given_up.union(region)
+        self.notes.append(f"t={self.clock.elapsed():.1f} s: {what}: given up")
 
     def _plan_left(self, here: np.ndarray, reach, left) -> tuple[list[Segment], int, list[str]]:
         """(segments, cells planned, failures) of a plan over ``left`` in ``reach``, linked from
