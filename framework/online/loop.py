@@ -234,6 +234,7 @@ class CoverageLoop:
         e = self.follow_pose()
         cur = np.array([e.x, e.y])
         self.parts.coverage.sweep(self._prev_est, cur, t=self.parts.clock.elapsed())
+        self.parts.trail.add(cur)
         self._prev_est = cur
         self.parts.corrector.maybe_correct()
 

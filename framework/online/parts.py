@@ -19,6 +19,7 @@ from covplan.online.revisions import TrajectoryRevisions
 from covplan.online.route import Route
 from covplan.online.settings import LoopSettings
 from covplan.online.slam_map import SlamMap
+from covplan.online.trail import Trail
 from covplan.online.wall_reference import WallReference
 from covplan.online.world import KnownMap
 from covplan.registry import Registry
@@ -43,6 +44,7 @@ class Parts:
     area_watch: AreaWatch
     ending: RunEnd
     revisions: TrajectoryRevisions
+    trail: Trail
 
     @classmethod
     def build(cls, mission: Mission, plan: Plan, settings: LoopSettings, *, robot: Robot, slam: Slam,
@@ -67,10 +69,11 @@ class Parts:
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)
         route = Route(controller, robot, clock, poses, known, radius, s.route, drive_space, drive_linker)
+        trail = Trail()
         budget = ReplanBudget(s.replan, replan=online.replan, max_replans=online.max_replans)
         rp = Replanner(mission, plan, s.route, budget=budget, registry=registry, controller=controller,
                        clock=clock, poses=poses, slam_map=slam_map, known=known, route=route, coverage=coverage,
-                       start=start, notes=notes)
+                       start=start, notes=notes, trail=trail)
         guard = Guard(s.guard, dt=online.dt, radius=radius, controller=controller, robot=robot, clock=clock,
                       poses=poses, slam_map=slam_map, all_walls=known.all_walls, route=route, detour=rp.detour,
                       notes=notes)
@@ -85,7 +88,7 @@ class Parts:
                         coverage=coverage, slam_map=slam_map, route=route, recovery=recovery, guard=guard, replanner=rp,
                         driven_length=driven_length)
         return cls(clock, coverage, known, wall, poses, slam_map, route, rp, guard, recovery, corrector,
-                   area_watch, ending, TrajectoryRevisions(slam, plan, clock))
+                   area_watch, ending, TrajectoryRevisions(slam, plan, clock), trail)
 
     def follow_revisions(self) -> np.ndarray | None:
         """After the SLAM moved past poses: the coverage swept again along them and the wall
@@ -98,6 +101,7 @@ class Parts:
             return None
         self.set_coverage(followed[0])
         self.wall.restart()
+        self.trail.clear()  # recorded in the poses the SLAM has since moved
         return followed[1]
 
     def set_coverage(self, coverage: CoverageGrid) -> None:

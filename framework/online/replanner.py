@@ -31,6 +31,7 @@ from covplan.online.context import Clock, Poses
 from covplan.online.route import Route, transit_link
 from covplan.online.settings import CorrectionSettings, GuardSettings, ReplanSettings, RouteSettings
 from covplan.online.slam_map import SlamMap
+from covplan.online.trail import Trail, way_back
 from covplan.online.wall_reference import WallReference
 from covplan.online.world import KnownMap, shapely_line, union_reach
 from covplan.registry import Registry
@@ -82,11 +83,12 @@ class Replanner:
     def __init__(self, mission: Mission, plan: Plan, settings: RouteSettings, *, budget: ReplanBudget,
                  registry: Callable[[], Registry], controller: Controller, clock: Clock, poses: Poses,
                  slam_map: SlamMap, known: KnownMap, route: Route, coverage: CoverageGrid, start: Pose2D,
-                 notes: list[str]) -> None:
+                 notes: list[str], trail: Trail | None = None) -> None:
         self.mission, self.plan, self.online, self.settings = mission, plan, mission.online, settings
         self.budget, self.registry, self.controller = budget, registry, controller
         self.clock, self.poses, self.slam_map, self.known = clock, poses, slam_map, known
         self.route, self.coverage, self.start, self.notes = route, coverage, start, notes
+        self.trail = trail  # the way the robot came: where no link starts from here, it backs out
         self.replans: list[dict[str, Any]] = []
         #: what the last route's swath was to sweep of what was left, and the part of an earlier
         #: route's that it missed: a part missed by two routes in a row is given up (left out of
@@ -176,6 +178,19 @@ class Replanner:
         return transit_link(self.mission, self.registry(), a, b, free, self.settings.safety_margin,
                             self.mission.robot.margin)
 
+    def link_from(self, here: np.ndarray, to: np.ndarray, free) -> np.ndarray | None:
+        """A link from the robot at ``here`` to ``to`` in ``free``; where none starts there (a
+        recess, the keep-out round a wedge), the way the robot came back to where one does
+        (:func:`~covplan.online.trail.way_back`), then that link. None where neither is found."""
+        link = self.link(here, to, free)
+        if link is not None or self.trail is None:
+            return link
+        back = way_back(self.trail.back_from(here), lambda p: self.link(p, to, free))
+        if back is not None:
+            self.notes.append(f"t={self.clock.elapsed():.1f} s: no link starts at ({here[0]:.2f}, {here[1]:.2f}): "
+                              "backs out along the way it came")
+        return back
+
     def detour(self, k: int) -> bool:
         """Re-link transit ``k`` from the robot to its end around what the SLAM map shows."""
         seg = self.route.segments[k]
@@ -187,7 +202,7 @@ class Replanner:
         grid, _ = self.slam_map.read()
         e = self.poses.follow()
         here = np.array([e.x, e.y])
-        link = self.link(here, to, self.reach(grid, here))
+        link = self.link_from(here, to, self.reach(grid, here))
         if link is not None:
             self.route.set([Segment("transit", link, cell), *self.route.segments[rest:]], origin=here)
         return link
@@ -359,7 +374,7 @@ class Replanner:
                 if not parts:
                     raise
                 sub = plan_over(max(parts, key=lambda g: g.intersection(piece).area), None)
-            link = self.link(here, sub.path[0], reach)
+            link = self.link_from(here, sub.path[0], reach)
             if link is None:
                 raise CovplanError("the re-planned route cannot be reached from the current pose")
             segments.append(Segment("transit", link))
