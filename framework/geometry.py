@@ -159,6 +159,35 @@ def partition_mismatch(area: Polygon, cells, rel_tol: float = 1e-9) -> float:
     return min(diff, float(snapped.symmetric_difference(area).area))
 
 
+_OVERLAYS = {"intersection": shapely.intersection, "difference": shapely.difference,
+             "union": shapely.union, "symmetric_difference": shapely.symmetric_difference}
+
+
+def overlay(a, b, how: str):
+    """``a`` ``how`` ``b`` ("intersection", "difference", "union", "symmetric_difference"); where
+    GEOS's floating-point overlay fails on near-coincident edges (a TopologyException), once more
+    on the inputs made valid, with snap-rounding on a grid a billionth of their extent (OverlayNG's
+    robust mode), which moves no vertex by more than that."""
+    op = _OVERLAYS[how]
+    try:
+        return op(a, b)
+    except shapely.errors.GEOSException:
+        # an input a buffer left invalid (a zero-length edge, a ring touching itself) is repaired
+        a, b = (g if g.is_valid else _repaired(g) for g in (a, b))
+        bounds = np.array([a.bounds, b.bounds], float)
+        span = float(np.nanmax(np.abs(bounds))) if np.isfinite(bounds).any() else 1.0
+        return op(a, b, grid_size=max(span, 1.0) * 1e-9)
+
+
+def _repaired(g):
+    """``g`` made valid, keeping its dimension: a polygon's collapsed slivers are dropped, not
+    kept as lines (an overlay refuses mixed dimensions)."""
+    fixed = shapely.make_valid(g)
+    if g.geom_type not in ("Polygon", "MultiPolygon"):
+        return fixed
+    return shapely.union_all([p for p in shapely.get_parts(fixed) if p.geom_type in ("Polygon", "MultiPolygon")])
+
+
 def nearest_inside(poly: Polygon, p: np.ndarray, inset: float = 1e-6) -> np.ndarray:
     """``p`` if ``poly`` covers it, else its nearest point of ``poly`` shrunk by ``inset`` (a hair
     inside, so that a link from there starts inside), or of ``poly`` where that shrinks to nothing."""

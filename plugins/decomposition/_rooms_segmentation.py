@@ -23,6 +23,8 @@ import shapely
 import shapely.ops
 from shapely.geometry import Point, Polygon
 
+from covplan.geometry import overlay
+
 __all__ = [
     "RoomSegmentation",
     "dominant_direction",
@@ -380,7 +382,7 @@ def regularise(poly: Polygon, tol: float) -> Polygon:
     opts = {"join_style": "mitre", "mitre_limit": 2.0}
     closed = poly.buffer(tol, **opts).buffer(-tol, **opts)
     opened = closed.buffer(-tol, **opts).buffer(tol, **opts)
-    parts = polygon_parts(opened.intersection(closed)) or polygon_parts(closed) or [poly]
+    parts = polygon_parts(overlay(opened, closed, "intersection")) or polygon_parts(closed) or [poly]
     big = max(parts, key=lambda p: p.area)
     out = shapely.simplify(big, tol, preserve_topology=True)
     parts = polygon_parts(shapely.make_valid(out)) if not out.is_valid else polygon_parts(out)

@@ -35,3 +35,47 @@ def test_turning_counts_sharp_corners_and_the_heading_change():
     gentle = np.array([[0, 0], [1, 0], [2, 0.2], [3, 0.5]], dtype=float)
     assert turning(gentle)[0] == 0 and 0 < turning(gentle)[1] < math.radians(35)
     assert turning(np.array([[0.0, 0.0], [1.0, 0.0]])) == (0, 0.0)
+
+
+def _star(radii: list[float], x0: float, y0: float):
+    from shapely.geometry import Polygon
+
+    a = np.linspace(0.0, 2.0 * math.pi, len(radii), endpoint=False)
+    return Polygon(np.c_[x0 + np.array(radii) * np.cos(a), y0 + np.array(radii) * np.sin(a)])
+
+
+@pytest.mark.parametrize("how", ["intersection", "difference", "union", "symmetric_difference"])
+def test_overlay_is_the_plain_overlay_on_valid_inputs(how):
+    import shapely
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from covplan.geometry import overlay
+
+    @settings(max_examples=30, deadline=None, derandomize=True, database=None)
+    @given(r1=st.lists(st.floats(1.0, 5.0), min_size=3, max_size=24), r2=st.lists(st.floats(1.0, 5.0), min_size=3, max_size=24),
+           dx=st.floats(-3, 3), far=st.sampled_from([0.0, 5e5]))
+    def check(r1, r2, dx, far):
+        a, b = _star(r1, far, far), _star(r2, far + dx, far)
+        got, want = overlay(a, b, how), getattr(shapely, how)(a, b)
+        assert got.symmetric_difference(want).area <= 1e-9 * max(want.area, 1.0)
+
+    check()
+
+
+def test_overlay_repairs_what_a_floating_overlay_refuses():
+    """A bow-tie (a ring crossing itself, as a mitred buffer of a map's outline can leave) makes
+    GEOS raise a TopologyException; overlay() repairs it and snaps, and the result is the
+    overlay of the repaired polygon (its two triangles), not lines."""
+    import shapely
+    from shapely.geometry import Polygon, box
+
+    from covplan.geometry import overlay
+
+    bow = Polygon([(0, 0), (2, 2), (2, 0), (0, 2)])
+    with pytest.raises(shapely.errors.GEOSException):
+        shapely.intersection(bow, box(0, 0, 1, 2))
+    got = overlay(bow, box(0, 0, 1, 2), "intersection")
+    assert got.geom_type in ("Polygon", "MultiPolygon") and got.is_valid
+    assert got.area == pytest.approx(1.0)  # the left triangle (0,0), (1,1), (0,2)
+    assert overlay(box(0, 0, 2, 2), bow, "difference").area == pytest.approx(2.0)  # the two side wedges
