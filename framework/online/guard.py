@@ -23,14 +23,18 @@ from covplan.online.slam_map import SlamMap
 from covplan.types import Health, Odometry, Pose2D, Scan
 
 
-def scan_blocks(points: np.ndarray | None, since: Pose2D, step: float, radius: float, approach: float) -> bool:
+def scan_blocks(points: np.ndarray | None, since: Pose2D, step: float, radius: float, approach: float,
+                backward: bool = False) -> bool:
     """True when the scan ``points`` (robot frame of the scan; ``since``: the motion since then)
-    say that ``step`` m forward brings the footprint's centre within ``radius`` of one of them and
-    ``approach`` m nearer than it is now: what the robot sees, whatever the SLAM pose's error."""
+    say that ``step`` m forward (``backward``: in reverse) brings the footprint's centre within
+    ``radius`` of one of them and ``approach`` m nearer than it is now: what the robot sees,
+    whatever the SLAM pose's error."""
     if points is None or not len(points):
         return False
     c, s_ = math.cos(since.theta), math.sin(since.theta)
     q = (points - np.array([since.x, since.y])) @ np.array([[c, -s_], [s_, c]])
+    if backward:
+        q = -q  # the frame of a robot facing the way it reverses
     near = q[(np.abs(q[:, 1]) < radius + 0.05) & (q[:, 0] > -radius) & (q[:, 0] < step + radius + 0.05)]
     if not len(near):
         return False
@@ -75,19 +79,22 @@ class Guard:
         """True when driving on at ``v`` would bring the centre within the robot radius of a point
         of the latest scan, a wall of the mission map or an unmapped occupied cell of the SLAM map
         (both by the follower's pose: the SLAM map is read in its frame), and closer to it than it
-        is now."""
-        step = v * self.dt + self.settings.lookahead
+        is now. A negative ``v`` (a back-off) is checked behind the robot: the LiDAR sees all
+        round, the bumpers only ahead."""
+        backward = v < 0
+        step = abs(v) * self.dt + self.settings.lookahead
         # never past the stop point the controller is heading for (a sweep end facing a wall)
-        remaining = self.controller.leg_remaining
+        remaining = self.controller.leg_remaining if not backward else None
         if remaining is not None:
             step = min(step, float(remaining) + 0.01)
         radius = self.radius
+        way = math.pi if backward else 0.0
 
         def ahead(pose: Pose2D) -> np.ndarray:
-            return np.array([[pose.x, pose.y],
-                             [pose.x + step * math.cos(pose.theta), pose.y + step * math.sin(pose.theta)]])
+            return np.array([[pose.x, pose.y], [pose.x + step * math.cos(pose.theta + way),
+                                                pose.y + step * math.sin(pose.theta + way)]])
 
-        if scan_blocks(self._scan, self._since_scan, step, radius, self.settings.scan_approach):
+        if scan_blocks(self._scan, self._since_scan, step, radius, self.settings.scan_approach, backward):
             self._why = "an obstacle in the latest scan"
             return True
         walls = self.walls_near(self.poses.follow())
@@ -220,6 +227,7 @@ class BumpRecovery:
         self._back_until = -math.inf
         self._turn_until = -math.inf
         self._turn_dir = 0.0
+        self.rear_stops = 0  # back-offs the guard cut short (something behind the robot)
 
     def command(self, now: float) -> tuple[float, float] | None:
         """The back-off or the turn while recovering, else None (the controller drives)."""
@@ -266,6 +274,14 @@ class BumpRecovery:
         self._turn_dir = 0.0 if left == right else (-1.0 if left else 1.0)
         turn = s.turn / s.omega if self._turn_dir else 0.0
         self._turn_until = self._back_until + turn
+
+    def rear_blocked(self) -> None:
+        """The guard refuses the back-off (something behind): it ends here and the turn follows."""
+        now = self.robot.now()
+        if now < self._back_until:
+            turn = self._turn_until - self._back_until
+            self._back_until, self._turn_until = now, now + turn
+            self.rear_stops += 1
 
     def back_off(self, turn_dir: float) -> None:
         """Back off and turn by ``turn_dir`` (+1 left, -1 right, 0 none) as after a bump, without

@@ -186,6 +186,9 @@ class CoverageLoop:
         now = self.robot.now()
         recovering = self.parts.recovery.command(now)
         if recovering is not None:
+            if recovering[0] < 0 and self.online.guard and self.parts.guard.blocks(recovering[0]):
+                self.parts.recovery.rear_blocked()  # no reversing into what is behind: turn now
+                return 0.0, 0.0
             return recovering
         v, w = self.controller.command(pose)
         self.recorder.cte.append(float(self.controller.cross_track_error))
@@ -281,6 +284,7 @@ class CoverageLoop:
             "replans": len(p.replanner.replans),
             "sweep_corrections": sum(1 for r in p.corrector.records if r.get("applied")),
             "guard_stops": len(p.guard.log),
+            "back_offs_cut_short": p.recovery.rear_stops,
             "route_cut_m": round(sum(sum(c["cut_m"].values()) for c in p.route.cuts), 3),
             **p.wall.metrics(),
         })

@@ -40,7 +40,7 @@ def test_a_trail_refuses_a_step_longer_than_itself():
 def test_the_way_back_follows_the_trail_to_the_nearest_point_a_link_starts_from(turns, legs, need):
     # a random driven polyline; a link starts only ``need`` m or more back along it
     heading, pts = 0.0, [np.zeros(2)]
-    for turn, leg in zip(turns, legs):
+    for turn, leg in zip(turns, legs[: len(turns)], strict=True):
         heading += turn
         pts.append(pts[-1] + leg * np.array([np.cos(heading), np.sin(heading)]))
     back = np.array(pts[::-1])
