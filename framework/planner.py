@@ -583,8 +583,9 @@ def too_small(area: Polygon, clearance: float) -> str:
     """The error for an area the robot's centre fits nowhere in."""
     r = float(polylabel(area, tolerance=1e-4 * max(1.0, area.length)).distance(area.boundary))
     return (f"the area is too small for the robot: its widest inscribed circle has radius {r:.3g} m, "
-            f"the robot's radius (robot.radius) is {clearance:g} m, so it fits nowhere in the area "
-            f"({area.area:.3g} m2)")
+            f"less than the {clearance:g} m the path keeps from the walls (robot.radius + robot.margin, "
+            f"or more where the simplified outline cuts deeper into the area), so the robot fits nowhere "
+            f"in the area ({area.area:.3g} m2 as simplified)")
 
 
 def transit_space(area: Polygon, patterns: list[CellPattern], clearance: float) -> tuple[Polygon, list[str]]:

@@ -100,8 +100,11 @@ def test_an_area_smaller_than_the_swath_gets_one_pass(registry):
 
 
 def test_a_robot_that_fits_nowhere_is_a_clear_error(registry):
-    with pytest.raises(PlanningError, match="too small for the robot"):
+    with pytest.raises(PlanningError, match="too small for the robot") as err:
         covplan.plan(mission_of(shapely.box(0, 0, 0.27, 0.27), 0.5, 0.17), registry)
+    # it names the clearance that binds and the options that set it (a robot of radius 0 still
+    # keeps robot.margin from the walls)
+    assert "robot.radius + robot.margin" in str(err.value) and "0.22 m" in str(err.value)
 
 
 def test_a_robot_wider_than_its_swath_keeps_its_radius_and_covers(registry):
