@@ -99,6 +99,12 @@ class PatternPlanner(Plugin):
         ``segments`` do and stay ``clearance`` inside ``area``."""
         return segments
 
+    def aiming_higher(self, extra: float) -> PatternPlanner | None:
+        """This pattern with its fills (:meth:`touch_up`) aiming ``extra`` (a share of the area)
+        higher, or None (default: no fills to aim). The planner asks for it when the route, fitted
+        to the free space as given, fell short of its coverage target, and touches it up again."""
+        return None
+
     def replanning(self) -> PatternPlanner:
         """The pattern an online re-plan sweeps what is left with (default this one): what is left
         is pieces of cells along walls already swept, where a pattern may choose other means."""

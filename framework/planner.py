@@ -143,30 +143,57 @@ def plan_area(
     region = area if keep_cell is None else shapely.union_all(cells)
     if space.beyond:
         region = region.difference(shapely.union_all(space.beyond))
-    segments = pattern.touch_up(segments, area, width, clearance, region)
-    fit_notes: list[str] = []
-    if given is not None:
-        segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
-                                                lambda: type(transit)(transit.params), seed)
-    # cells without lines of their own that the route sweeps anyway (passes round the walls,
-    # their neighbours' lines, fills) are not left out
-    left = list(unswept)
-    if left and any(isinstance(p, PassPattern) for p in patterns):
-        pts = [sg.points for sg in segments if len(sg.points)]
-        swept = swath(np.vstack(pts), width, quad_segs=4) if pts else Polygon()
-        left = [c for c in left if c.difference(swept).area > 0.1 * c.area]
-    lineless = [unswept_note(left, area)] if left and not one_pass else []
-    plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
-                notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond,
-                given=given if given is not None and keep_cell is None and not given.equals(area) else None)
-    planned = time.perf_counter()
-    plan.metrics = plan_metrics(plan, spacing, width) if score else {}
-    if score:
-        plan.notes += coverage_check(plan, width, clearance, space.within)
-    # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
-    plan.metrics["planning_time_s"] = planned - t0
-    plan.metrics["metrics_time_s"] = time.perf_counter() - planned
+    stitched = segments
+
+    def finish(pattern) -> Plan:
+        """The stitched route touched up by ``pattern`` (its fills), fitted to the free space as
+        given, scored and checked against the coverage target."""
+        segments = pattern.touch_up(stitched, area, width, clearance, region)
+        fit_notes: list[str] = []
+        if given is not None:
+            segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
+                                                    lambda: type(transit)(transit.params), seed)
+        # cells without lines of their own that the route sweeps anyway (passes round the walls,
+        # their neighbours' lines, fills) are not left out
+        left = list(unswept)
+        if left and any(isinstance(p, PassPattern) for p in patterns):
+            pts = [sg.points for sg in segments if len(sg.points)]
+            swept = swath(np.vstack(pts), width, quad_segs=4) if pts else Polygon()
+            left = [c for c in left if c.difference(swept).area > 0.1 * c.area]
+        lineless = [unswept_note(left, area)] if left and not one_pass else []
+        plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
+                    notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond,
+                    given=given if given is not None and keep_cell is None and not given.equals(area) else None)
+        planned = time.perf_counter()
+        plan.metrics = plan_metrics(plan, spacing, width) if score else {}
+        if score:
+            plan.notes += coverage_check(plan, width, clearance, space.within)
+        # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
+        plan.metrics["planning_time_s"] = planned - t0
+        plan.metrics["metrics_time_s"] = time.perf_counter() - planned
+        return plan
+
+    plan = finish(pattern)
+    # the fills are chosen on the route before the fit, which takes a little of their coverage
+    # away: a plan that fell short is touched up again, the fills aiming that much higher
+    for _ in range(AIM_ROUNDS):
+        if not score or plan.metrics.get("coverage_met", 1.0) >= 1.0:
+            break
+        short = plan.metrics["coverage_target"] - plan.metrics["coverage_ratio"]
+        aim = getattr(pattern, "aiming_higher", lambda _: None)(short + AIM_SLACK)
+        if aim is None:
+            break
+        again = finish(aim)  # its planning time counts from t0: both tries
+        if again.metrics["coverage_ratio"] <= plan.metrics["coverage_ratio"]:
+            break
+        pattern, plan = aim, again
     return plan
+
+
+#: a plan short of its coverage target is touched up again up to this many times, its fills
+#: aiming the shortfall plus ``AIM_SLACK`` (of the area) higher each time
+AIM_ROUNDS = 2
+AIM_SLACK = 0.001
 
 
 #: links round what the route came too near try this much more clearance first (a follower cuts

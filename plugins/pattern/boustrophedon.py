@@ -233,6 +233,10 @@ class PatternRules:
     gap_spur_min_piece = 0.02
     gap_spur_reach = 4.0
     gap_spur_graze = 0.1
+    #: the gap spurs aim this share of the area above ``gap_spurs_to`` (with ``auto`` never above
+    #: what is reachable): 0, but :meth:`Boustrophedon.aiming_higher` raises it for a plan whose
+    #: fit to the exact free space took the spurs' route below its coverage target
+    gap_spur_headroom = 0.0
 
 
 class Boustrophedon(PatternRules, PatternPlanner):
@@ -513,6 +517,16 @@ class Boustrophedon(PatternRules, PatternPlanner):
         other.__dict__.update({k: v for k, v in self.__dict__.items() if k in TUNING})
         return other
 
+    def aiming_higher(self, extra: float) -> Boustrophedon | None:
+        """This pattern with its gap spurs aiming ``extra`` (a share of the area) higher; None
+        without gap spurs. The planner asks for it when the route fell short of its target."""
+        if self.params.gap_spurs_to is None or extra <= 0:
+            return None
+        other = type(self)(self.params)
+        other.__dict__.update({k: v for k, v in self.__dict__.items() if k in TUNING})
+        other.gap_spur_headroom = self.gap_spur_headroom + extra
+        return other
+
     def wall_passes(self, area: Polygon, width: float, clearance: float = 0.0, region: Polygon | None = None,
                     first_index: int = 0) -> list[CellPattern]:
         """With ``walls: perimeter``, one pass round every wall and obstacle, at about the lines'
@@ -552,7 +566,10 @@ class Boustrophedon(PatternRules, PatternPlanner):
         if target is None:
             return segments
         if target == "auto":
-            target = coverage_target(area if region is None else region, width, clearance)[1]
+            reach, target = coverage_target(area if region is None else region, width, clearance)
+            target = max(target, min(target + self.gap_spur_headroom, reach - 1e-3))
+        else:
+            target = min(float(target) + self.gap_spur_headroom, 1.0)
         inner = geo.inner(inset, True)
         loose = geo.inner(max(clearance, inset * (1.0 - self.gap_spur_graze)), True)
         spurs = choose_gap_spurs(segments, area if region is None else region, inner, loose, width, target,
