@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 from covplan.online.guard import scan_blocks
 from covplan.types import Pose2D
 
+from ._loops import begun_loop
+
 RADIUS = 0.17
 
 
@@ -32,20 +34,7 @@ def test_the_scan_blocks_a_reverse_into_a_point_behind_and_not_a_drive_away(gap,
 
 
 def _loop(registry):
-    from covplan.mission import load_mission
-    from covplan.online import CoverageLoop
-    from covplan.planner import plan_mission
-
-    room = [[0, 0], [4, 0], [4, 3], [0, 3]]
-    d = {"name": "back-off", "seed": 5, "area": {"polygon": room}, "start": [1.5, 1.5],
-         "robot": {"plugin": "simulated", "coverage_width": 0.5, "alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0,
-                   "alpha4": 0.0, "range_sigma": 0.0, "dropout": 0.0},
-         "decomposition": "msa_ear_clip", "stitching": "modified_tsp", "transit": "visibility", "slam": "odometry"}
-    mission = load_mission(d, registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    loop.build()
-    loop.begin()
-    return loop
+    return begun_loop(registry, "back-off", {"polygon": [[0, 0], [4, 0], [4, 3], [0, 3]]}, [1.5, 1.5])
 
 
 def test_a_back_off_into_what_is_behind_ends_and_the_turn_follows(registry):

@@ -11,8 +11,8 @@ from covplan.mission import load_mission
 from covplan.online import run_online
 from covplan.planner import plan_mission
 
-PERFECT = {"alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0, "alpha4": 0.0, "beams": 180, "range_sigma": 0.0,
-           "dropout": 0.0}
+from ._loops import PERFECT, begun_loop
+
 ROOM = [[0, 0], [3, 0], [3, 2], [0, 2]]
 BOX = [[1.3, 0.6], [1.7, 0.6], [1.7, 1.4], [1.3, 1.4]]  # in the world, not in the map
 
@@ -29,16 +29,7 @@ def _run(tmp_path, registry, replan: bool):
 
 
 def _loop(registry, replan: bool = True):
-    from covplan.online import CoverageLoop
-
-    d = {"name": "rejoin", "seed": 5, "area": {"polygon": ROOM, "holes": [BOX]}, "start": [0.4, 0.4],
-         "robot": {"plugin": "simulated", "coverage_width": 0.5, **PERFECT}, "decomposition": "msa_ear_clip",
-         "stitching": "modified_tsp", "transit": "visibility", "slam": "odometry", "online": {"replan": replan}}
-    mission = load_mission(d, registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    loop.build()
-    loop.begin()
-    return loop
+    return begun_loop(registry, "rejoin", {"polygon": ROOM, "holes": [BOX]}, [0.4, 0.4], {"replan": replan})
 
 
 def test_rejoin_links_to_the_next_segment_and_keeps_the_rest_of_the_route(registry):

@@ -14,6 +14,8 @@ from covplan.online.settings import GuardSettings
 from covplan.online.trail import Trail, way_back
 from covplan.types import Pose2D
 
+from ._loops import begun_loop
+
 
 def test_the_trail_keeps_one_point_a_step_and_the_last_length_of_them():
     trail = Trail(step=0.1, length=2.0)
@@ -73,20 +75,8 @@ def test_no_way_back_without_a_trail():
 
 
 def _loop(registry):
-    from covplan.mission import load_mission
-    from covplan.online import CoverageLoop
-    from covplan.planner import plan_mission
-
     room = [[0, 0], [4, 0], [4, 1.35], [5.2, 1.35], [5.2, 1.65], [4, 1.65], [4, 3], [0, 3]]  # a slot on the right
-    d = {"name": "way-back", "seed": 5, "area": {"polygon": room}, "start": [0.5, 0.5],
-         "robot": {"plugin": "simulated", "coverage_width": 0.5, "alpha1": 0.0, "alpha2": 0.0, "alpha3": 0.0,
-                   "alpha4": 0.0, "range_sigma": 0.0, "dropout": 0.0},
-         "decomposition": "msa_ear_clip", "stitching": "modified_tsp", "transit": "visibility", "slam": "odometry"}
-    mission = load_mission(d, registry)
-    loop = CoverageLoop(mission, plan_mission(mission, registry), None, figures=False, registry=registry)
-    loop.build()
-    loop.begin()
-    return loop
+    return begun_loop(registry, "way-back", {"polygon": room}, [0.5, 0.5])
 
 
 @pytest.mark.parametrize("with_trail", [True, False])
