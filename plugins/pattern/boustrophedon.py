@@ -513,7 +513,11 @@ class Boustrophedon(PatternRules, PatternPlanner):
         were mostly swept already, where the pass would run only in bits (its rules kept)."""
         if self.params.walls == "spurs":
             return self
-        other = type(self)(self.params.model_copy(update={"walls": "spurs"}))
+        return self._variant(self.params.model_copy(update={"walls": "spurs"}))
+
+    def _variant(self, params: BoustrophedonParams) -> Boustrophedon:
+        """This pattern with ``params``, its tuned rules (:data:`TUNING`) kept."""
+        other = type(self)(params)
         other.__dict__.update({k: v for k, v in self.__dict__.items() if k in TUNING})
         return other
 
@@ -522,8 +526,7 @@ class Boustrophedon(PatternRules, PatternPlanner):
         without gap spurs. The planner asks for it when the route fell short of its target."""
         if self.params.gap_spurs_to is None or extra <= 0:
             return None
-        other = type(self)(self.params)
-        other.__dict__.update({k: v for k, v in self.__dict__.items() if k in TUNING})
+        other = self._variant(self.params)
         other.gap_spur_headroom = self.gap_spur_headroom + extra
         return other
 
