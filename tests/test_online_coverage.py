@@ -467,7 +467,7 @@ def test_reach_is_reused_while_the_unexplained_obstacles_stay_the_same(registry)
         reused = parts.replanner.reach_reused
         again = parts.replanner.reach(grid, here)
         assert parts.replanner.reach_reused == reused + 1 and again is first
-        fresh = union_reach(parts.known.planning_area, grid, parts.replanner.settings.safety_margin, here,
+        fresh = union_reach(parts.known.planning_area, grid, parts.replanner.obstacle_margin, here,
                             mission.robot.radius, mapped=parts.known.free, specks=parts.known.specks)
         assert fresh.symmetric_difference(first).area < 1e-9
         assert first.area < Polygon(ROOM).area - 0.3  # the box is kept out

@@ -24,7 +24,7 @@ from shapely.geometry import Polygon
 
 from covplan.coverage import CoverageGrid
 from covplan.errors import CovplanError, NothingToCover
-from covplan.geometry import nearest_inside
+from covplan.geometry import nearest_inside, overlay
 from covplan.interfaces import Controller
 from covplan.mission import Mission, OnlineSpec
 from covplan.online.context import Clock, Poses
@@ -122,7 +122,7 @@ class Replanner:
         if key is not None and hit is not None and hit[0] == key and hit[1].covers(Point(here)):
             self.reach_reused += 1
             return hit[1]  # the same unexplained obstacles, the robot in the same piece
-        args = (grid, self.settings.safety_margin, here, self.mission.robot.radius)
+        args = (grid, self.obstacle_margin, here, self.mission.robot.radius)
         area = self.known.planning_area
         # the map's specks are where it says (the re-plan's clearance keeps the margin from them);
         # the obstacles the robot was wedged against keep the links' safety margin
@@ -143,6 +143,17 @@ class Replanner:
                                                          mapped=self.known.free, specks=None), 1e-3)
             except shapely.errors.GEOSException:
                 return self.plan.area
+
+    @property
+    def obstacle_margin(self) -> float:
+        """What the reachable space keeps from obstacles the map does not know: the part of the
+        robot radius plus ``safety_margin`` that a re-plan's own inset from the space's edges
+        (half a swath, or the radius plus ``robot.margin``) does not keep already. Both together
+        would keep the sweeps a band from the obstacle that no swath covers and the run's account
+        calls unreachable."""
+        r = self.mission.robot
+        inset = max(r.coverage_width / 2.0, r.radius + r.margin)
+        return max(0.0, r.radius + self.settings.safety_margin - inset)
 
     def _reach_key(self, grid) -> tuple | None:
         """What :func:`union_reach` reads of the SLAM map ``grid``: its unexplained occupied cells
@@ -273,7 +284,7 @@ class Replanner:
         grid, _ = self.slam_map.read()
         self.e_area_base = self.e_area_last
         width = self.mission.robot.coverage_width
-        # unmapped obstacles grow by a margin: seen from one side only, they are thicker than they look
+        # unmapped obstacles keep obstacle_margin (with the re-plan's inset: radius + safety_margin)
         covered = self.coverage.covered_polygon()
         reach = self.reach(grid, here)
         if driven:
@@ -348,9 +359,7 @@ class Replanner:
 
         def plan_over(space: Polygon, keep_cell) -> Plan:
             return plan_area(
-                # Douglas-Peucker within the margin kept from obstacles: the buffered, band-grown
-                # outline of a closed door leaves notches that split the room into slivers
-                space.simplify(self.settings.safety_margin), nearest_inside(space, here, inset=1e-3),
+                simplified_space(space, self.settings.safety_margin), nearest_inside(space, here, inset=1e-3),
                 decomposer=decomposer,
                 pattern=instantiate(self.mission, "pattern", reg).replanning(),
                 stitcher=instantiate(self.mission, "stitching", reg),
@@ -636,3 +645,17 @@ class SweepCorrector:
     def free(self):
         """Where a shifted sweep may run (see :func:`correction_space`)."""
         return correction_space(self.plan.area, self.radius, self.settings.clearance)
+
+
+def simplified_space(space: Polygon, tolerance: float) -> Polygon:
+    """``space`` after Douglas-Peucker within ``tolerance`` (the buffered, band-grown outline of
+    a closed door leaves notches that split a room into slivers), with its holes (the obstacles
+    and the margin kept from them) whole again: a chord across a hole's rounded corner would
+    bring the sweeps nearer the obstacle than the margin."""
+    simple = space.simplify(tolerance)
+    if not space.interiors or not isinstance(simple, Polygon) or simple.is_empty:
+        return simple
+    holes = shapely.union_all([Polygon(r) for r in space.interiors])
+    out = overlay(simple, holes, "difference")
+    parts = [g for g in shapely.get_parts(out) if isinstance(g, Polygon) and not g.is_empty]
+    return max(parts, key=lambda g: g.area) if parts else simple
