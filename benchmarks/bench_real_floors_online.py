@@ -51,27 +51,31 @@ def all_maps(root: Path) -> dict[str, Path]:
 
 def furniture(area, start: np.ndarray, n: int, seed: int) -> list[list[tuple[float, float]]]:
     """``n`` boxes (0.4-0.8 m a side) in open floor: each at least 0.9 m from the map's walls and
-    from the others, 1.5 m from the start; fewer where the floor has no room for them."""
+    from the others, 1.5 m from the start; where the floor has no room for them all, the rest
+    centred 0.7 m from the walls with 0.5 m between a box and a wall, 0.7 m between boxes (the
+    robot still passes); fewer where there is no room for that either."""
     from shapely.geometry import Point, box
 
     rng = np.random.default_rng(seed)
-    open_floor = area.buffer(-0.9)
-    if open_floor.is_empty:
-        return []
-    minx, miny, maxx, maxy = open_floor.bounds
+    room = area.buffer(-0.5)  # the second round: every box 0.5 m from the walls
     out, placed = [], []
-    for _ in range(2000):
-        if len(out) >= n:
-            break
-        c = rng.uniform((minx, miny), (maxx, maxy))
-        if not open_floor.contains(Point(c)) or np.hypot(*(c - start)) < 1.5:
+    for gap in (0.9, 0.7):
+        open_floor = area.buffer(-gap)
+        if open_floor.is_empty:
             continue
-        w, h = rng.uniform(0.4, 0.8, 2)
-        b = box(c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2)
-        if any(b.distance(o) < 0.9 for o in placed):
-            continue
-        placed.append(b)
-        out.append([tuple(map(float, xy)) for xy in np.asarray(b.exterior.coords)[:-1].round(3)])
+        minx, miny, maxx, maxy = open_floor.bounds
+        for _ in range(2000):
+            if len(out) >= n:
+                break
+            c = rng.uniform((minx, miny), (maxx, maxy))
+            if not open_floor.contains(Point(c)) or np.hypot(*(c - start)) < 1.5:
+                continue
+            w, h = rng.uniform(0.4, 0.8, 2)
+            b = box(c[0] - w / 2, c[1] - h / 2, c[0] + w / 2, c[1] + h / 2)
+            if (gap < 0.9 and not room.contains(b)) or any(b.distance(o) < gap for o in placed):
+                continue
+            placed.append(b)
+            out.append([tuple(map(float, xy)) for xy in np.asarray(b.exterior.coords)[:-1].round(3)])
     return out
 
 
@@ -108,7 +112,7 @@ def run_one(name: str, path: Path, args: argparse.Namespace, boxes: int) -> dict
         "cov_est": m.get("coverage_ratio_estimated"),
         "collisions": m.get("collisions"), "in_obstacle": m.get("true_pose_in_obstacle"),
         "min_clear_m": m.get("min_wall_clearance_m"), "guard": m.get("guard_stops"),
-        "skipped": m.get("skipped_legs"), "replans": m.get("replans"), "ate_m": m.get("ate_rmse_m"),
+        "skipped": m.get("skipped_legs"), "replans": m.get("replans"), "fills": m.get("fill_routes"), "ate_m": m.get("ate_rmse_m"),
         "sim_s": m.get("duration_s"), "wall_s": wall,
         "x_real": (m.get("duration_s") or 0.0) / wall if wall > 0 else math.nan,
         "target_met": m.get("target_met"), "stop": result.stop_reason,
@@ -177,7 +181,7 @@ def main() -> None:
     if not chosen:
         raise SystemExit(f"no map matches {args.maps}; --list shows them")
     cols = ["map", "area_m2", "coverable_m2", "cov_reach", "cov_true", "collisions", "in_obstacle", "min_clear_m",
-            "box_clear_m", "guard", "skipped", "replans", "ate_m", "sim_s", "wall_s", "x_real", "target_met"]
+            "box_clear_m", "guard", "skipped", "replans", "fills", "ate_m", "sim_s", "wall_s", "x_real", "target_met"]
     print(" | ".join(cols) + " | stop")
     for name, path in chosen.items():
         variants = ([] if args.only_moved and args.furniture else [0]) + ([args.furniture] if args.furniture else [])

@@ -67,6 +67,8 @@ class RunEnd:
             return f"coverage target ({online.coverage_target:g})"
         left = self.left_to_cover()
         if not left["left_m2"]:
+            if rp.fill() and not self.controller.done:
+                return None  # the slivers the swaths left, once each
             self.outcome = {"run_outcome": "target met", "target_met": True, **left}
             return "finished"
         if not online.replan:
@@ -78,6 +80,8 @@ class RunEnd:
         outcome = rp.last_outcome
         if outcome == "planned" and not self.controller.done:
             return None
+        if outcome == "nothing left" and rp.fill() and not self.controller.done:
+            return None  # the slivers the swaths left, once each
         if outcome == "nothing left" and rp.given_up.area >= self.mission.robot.coverage_width ** 2:
             return self.short("finished short", "given up",
                               f"{rp.given_up.area:.2f} m^2 of it the routes could not sweep: missed by two "

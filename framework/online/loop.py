@@ -281,7 +281,8 @@ class CoverageLoop:
         m.update({
             "coverage_ratio_estimated": p.coverage.ratio,
             "covered_area_estimated_m2": p.coverage.a_cov,
-            "replans": len(p.replanner.replans),
+            "replans": sum(1 for r in p.replanner.replans if not r.get("fill")),
+            "fill_routes": p.replanner.fills_adopted,
             "sweep_corrections": sum(1 for r in p.corrector.records if r.get("applied")),
             "guard_stops": len(p.guard.log),
             "back_offs_cut_short": p.recovery.rear_stops,

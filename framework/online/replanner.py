@@ -97,6 +97,9 @@ class Replanner:
         self.aimed: Polygon | None = None
         self.missed_once: Polygon = Polygon()
         self.given_up: Polygon = Polygon()
+        self.fills = 0  # fill rounds tried (see :meth:`fill`)
+        self.fills_adopted = 0
+        self.filled: Polygon = Polygon()  # the slivers they were for
         self.last_outcome = ""  # of the last call: "planned", "nothing left", "failed" or "refused"
         self.reach_planned: Polygon | None = None  # the reachable space the route was planned in
         self.e_area_base = 0.0  # the area error the route was planned on (see AreaWatch)
@@ -323,6 +326,58 @@ class Replanner:
         elif segments:
             self.last_outcome = "planned"
         return self._adopt(record, segments, failed, here, cause, planned)
+
+    def fill(self) -> bool:
+        """Once a route leaves nothing in pieces worth a re-plan: a route of single passes over
+        the slivers of what is left (:func:`~covplan.online.fills.fill_passes`), at most
+        ``fill_rounds`` times a run. Each sliver a fill route is for leaves later ones (it is
+        passed once, covered or not). True where such a route was adopted."""
+        from covplan.drivable import SpaceLinker
+        from covplan.online.fills import fill_passes, ordered
+        from covplan.planner import instantiate
+
+        s = self.budget.settings
+        if not self.online.replan or self.fills >= s.fill_rounds:
+            return False
+        self.fills += 1
+        t_wall = time.perf_counter()
+        e = self.poses.follow()
+        here = np.array([e.x, e.y])
+        self.slam_map.refresh()
+        grid, _ = self.slam_map.read()
+        robot = self.mission.robot
+        covered = self.coverage.covered_polygon()
+        reach = self.reach(grid, here)
+        left = reach.difference(covered) if not covered.is_empty else reach
+        done = shapely.union_all([self.given_up, self.filled])
+        if not done.is_empty:
+            left = left.difference(done)
+        centres = reach.buffer(-(robot.radius + robot.margin), quad_segs=4)
+        passes = ordered(fill_passes(left, centres, robot.coverage_width, s.fill_min_area), here)
+        linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self.registry()), reach, robot.radius,
+                             self.settings.safety_margin, self.mission.seed, least=robot.margin)
+        segments: list[Segment] = []
+        at, aimed = here, []
+        for p in passes:
+            link = self.link_from(here, p.points[0], reach) if not segments else linker(at, p.points[0])
+            if link is None:
+                continue
+            segments += [Segment("transit", link), Segment("sweep", p.points)]
+            aimed.append(p.sliver)
+            at = p.points[-1]
+        if not segments:
+            return False
+        slivers = shapely.union_all(aimed)
+        self.filled = slivers if self.filled.is_empty else self.filled.union(slivers)
+        self.aimed = None  # a fill's misses are not counted against the re-plans
+        self.last_outcome = "planned"
+        cause = f"fill round {self.fills}: {len(aimed)} sliver(s), {slivers.area:.2f} m^2"
+        record = {"t": self.clock.now() - self.clock.t0, "cause": cause, "pose": [e.x, e.y, e.theta],
+                  "covered_ratio": self.coverage.ratio, "pieces_left": len(aimed), "cells_planned": 0,
+                  "remaining_m2": float(slivers.area), "new_route_m": float(sum(sg.length for sg in segments)),
+                  "planning_wall_s": time.perf_counter() - t_wall, "fill": True}
+        self.fills_adopted += 1
+        return self._adopt(record, segments, [], here, cause, 0)
 
     def _count_missed(self, covered, width: float) -> None:
         """The part of :attr:`aimed` still uncovered (pieces a quarter swath wide and a swath's

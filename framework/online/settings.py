@@ -96,10 +96,15 @@ class RouteSettings(_Settings):
 
 class ReplanSettings(_Settings):
     """Re-plans bounded by progress: one followed by less than ``min_gain`` of coverage (ratio of
-    the area) is fruitless; ``without_gain`` fruitless ones in a row end the run short."""
+    the area) is fruitless; ``without_gain`` fruitless ones in a row end the run short. Once
+    nothing is left in pieces worth a re-plan, at most ``fill_rounds`` routes of single passes
+    sweep the slivers of ``fill_min_area`` m^2 or more that the swaths left (strips along walls
+    and obstacles, gaps the following error opened between lines); each sliver is passed once."""
 
     min_gain: float = Field(0.003, ge=0)
     without_gain: int = Field(3, ge=1)
+    fill_rounds: int = Field(2, ge=0)
+    fill_min_area: float = Field(0.02, gt=0)
 
 
 class CorrectionSettings(_Settings):

@@ -1,0 +1,112 @@
+"""Fill passes over the slivers the swaths left: strips along walls and round obstacles, gaps
+between lines; and the fill route the re-planner adopts once nothing is left in pieces worth a
+re-plan."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.affinity import rotate
+from shapely.geometry import LineString, Point, Polygon, box
+
+from covplan.metrics import swath
+from covplan.online.fills import SLACK, FillPass, centre_line, fill_passes, ordered, slivers
+
+from ._loops import begun_loop
+
+WIDTH = 0.5
+CLEARANCE = 0.22  # radius + robot.margin
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(kind=st.sampled_from(["wall", "between", "box"]), w=st.floats(0.06, 0.22), angle=st.floats(0.0, 180.0),
+       length=st.floats(0.8, 3.0))
+def test_a_pass_sweeps_the_sliver_it_is_for_and_keeps_the_robot_in_its_space(kind, w, angle, length):
+    room = rotate(box(0, 0, 6, 5), angle, origin=(3, 2.5))
+    if kind == "box":
+        hole = rotate(box(2.6, 2.1, 3.4, 2.9), angle, origin=(3, 2.5))
+        room = room.difference(hole)
+        strip = hole.buffer(w, join_style="mitre").difference(hole).intersection(
+            rotate(box(2.6 - w, 2.1 - w, 2.6 - w + length, 2.1), angle, origin=(3, 2.5)))
+    elif kind == "wall":
+        strip = rotate(box(1.0, 0.0, 1.0 + length, w), angle, origin=(3, 2.5))
+    else:
+        strip = rotate(box(1.0, 2.0, 1.0 + length, 2.0 + w), angle, origin=(3, 2.5))
+    left = strip.intersection(room)
+    centres = room.buffer(-CLEARANCE, quad_segs=4)
+    passes = fill_passes(left, centres, WIDTH, 0.02)
+    assert len(passes) == 1
+    p = passes[0]
+    assert centres.buffer(SLACK + 1e-9).covers(LineString(p.points))
+    assert swath(p.points, WIDTH).intersection(left).area >= 0.8 * left.area
+
+
+def test_dust_and_small_slivers_get_no_pass():
+    room = box(0, 0, 6, 5)
+    dust = box(2.0, 2.0, 4.0, 2.02)  # 2 cm: within the opening by a twentieth of a swath
+    small = box(1.0, 1.0, 1.1, 1.1)  # 0.01 m^2
+    assert slivers(shapely.union_all([dust, small]), WIDTH, 0.02) == []
+    assert fill_passes(shapely.union_all([dust, small]), room.buffer(-CLEARANCE), WIDTH, 0.02) == []
+
+
+def test_a_bent_strip_is_followed_along_its_middle():
+    bent = LineString([(0, 0), (2, 0), (2, 1.5)]).buffer(0.05, cap_style="flat", join_style="mitre")
+    line = centre_line(bent, 0.1)
+    assert len(line) >= 10
+    assert all(bent.buffer(1e-6).covers(Point(*q)) for q in line)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+@given(ends=st.lists(st.tuples(st.floats(0, 10), st.floats(0, 10), st.floats(0, 10), st.floats(0, 10)),
+                     min_size=1, max_size=8), here=st.tuples(st.floats(0, 10), st.floats(0, 10)))
+def test_passes_are_ordered_nearest_first_and_turned_to_start_near(ends, here):
+    passes = [FillPass(np.array([[a, b], [c, d]]), Point(a, b).buffer(0.1)) for a, b, c, d in ends]
+    out = ordered(passes, np.array(here))
+    assert sorted(map(id, (p.sliver for p in out))) == sorted(map(id, (p.sliver for p in passes)))
+    at = np.array(here)
+    for k, p in enumerate(out):
+        d0 = np.linalg.norm(p.points[0] - at)
+        assert d0 <= np.linalg.norm(p.points[-1] - at) + 1e-9
+        for q in out[k + 1:]:  # no later pass had an end nearer
+            assert d0 <= min(np.linalg.norm(q.points[0] - at), np.linalg.norm(q.points[-1] - at)) + 1e-9
+        at = p.points[-1]
+
+
+ROOM = [[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]]
+
+
+def test_the_replanner_fills_the_gaps_between_lines_once(registry):
+    loop = begun_loop(registry, "fills", {"polygon": ROOM}, [0.3, 0.3])
+    parts = loop.parts
+    cov, rp = parts.coverage, parts.replanner
+    # lines 0.6 m apart with a 0.5 m swath: 0.1 m gaps between them, and strips along two walls
+    for y in np.arange(0.25, 3.0, 0.6):
+        cov.sweep(np.array([0.25, y]), np.array([3.75, y]))
+    before = cov.ratio
+    gaps = Polygon(ROOM).difference(cov.covered_polygon())
+    assert rp.fill()
+    fills = [sg for sg in parts.route.segments if sg.kind == "sweep"]
+    assert len(fills) >= 4
+    for sg in fills:
+        for a, b in zip(sg.points[:-1], sg.points[1:], strict=True):
+            cov.sweep(a, b)
+    assert cov.ratio - before >= 0.7 * sliver_area(gaps)
+    assert rp.replans[-1]["fill"] and "fill round 1" in rp.replans[-1]["cause"]
+    assert not rp.fill()  # every sliver was passed once: nothing for a second round
+    assert rp.fills == 2
+
+
+def sliver_area(region) -> float:
+    return sum(g.area for g in slivers(region, WIDTH, 0.02)) / Polygon(ROOM).area
+
+
+@pytest.mark.parametrize("rounds", [0])
+def test_no_fill_round_when_they_are_off(registry, rounds):
+    loop = begun_loop(registry, "no-fills", {"polygon": ROOM}, [0.3, 0.3])
+    rp = loop.parts.replanner
+    rp.budget.settings = rp.budget.settings.model_copy(update={"fill_rounds": rounds})
+    loop.parts.coverage.sweep(np.array([0.25, 0.25]), np.array([3.75, 0.25]))
+    assert not rp.fill()
