@@ -61,6 +61,11 @@ class RunResult:
         if m.get("coverage_ratio_reachable") is not None:
             cov.append(f"true of the reachable {m['coverage_ratio_reachable']:.3f}")
         parts.append(", ".join(cov))
+        beyond = m.get("unreachable_m2")
+        if isinstance(beyond, float) and beyond >= 0.01:
+            # what the run's own account leaves out of the coverage it owes: said, not hidden
+            parts.append(f"{beyond:.2f} m^2 of the area counted unreachable (behind obstacles, or passages the "
+                         "robot cannot pass)")
         parts.append(f"stop: {self.stop_reason}")
         return "ran " + ", ".join(parts)
 

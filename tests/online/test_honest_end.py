@@ -202,3 +202,15 @@ def test_fruitless_replans_add_up_to_max_replans():
     assert budget.left(0.6)
     budget.count(0.6, previous=True)  # no gain since 0.6: the third fruitless one
     assert budget.fruitless == 3 and not budget.left(0.9)  # max_replans is over the whole run
+
+
+def test_the_summary_says_what_the_run_counted_unreachable():
+    """A run that finished with part of the area counted unreachable (behind an obstacle the map
+    does not show) says how much in its summary; one that counted none says nothing of it."""
+    from covplan.online.recorder import RunResult
+
+    base = {"coverage_ratio_estimated": 0.9, "target_met": True}
+    told = RunResult({**base, "unreachable_m2": 1.5}, None, np.zeros((0, 9)), stop_reason="finished").summary()
+    assert "1.50 m^2 of the area counted unreachable" in told and told.endswith("stop: finished")
+    quiet = RunResult({**base, "unreachable_m2": 0.0}, None, np.zeros((0, 9)), stop_reason="finished").summary()
+    assert "unreachable" not in quiet
