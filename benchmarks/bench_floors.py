@@ -13,7 +13,7 @@
    differential drive spends turning in place), planning time; each plan's figures go to ``--out``/<map>/figures.
 
     .venv/bin/python benchmarks/bench_floors.py [--n 10000] [--families tiny,sliver] [--no-maps]
-        [--maps SUBSTR ...] [--decomposition NAME] [--out runs/bench_floors]
+        [--maps SUBSTR ...] [--decomposition NAME] [--finished N] [--out runs/bench_floors]
 """
 
 from __future__ import annotations
@@ -312,7 +312,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--walls", choices=("spurs", "perimeter"), help="the pattern's walls option (default its default)")
     ap.add_argument("--stitching", help="stitching plugin (default the mission's default)")
     ap.add_argument("--out", default="runs/bench_floors", help="figures per map go here ('' : none)")
+    ap.add_argument("--finished", type=int, metavar="N",
+                    help="auto's finished_candidates (default its default; 0 finishes every candidate)")
     args = ap.parse_args(argv)
+    if args.finished is not None:
+        args.decomposition = {"plugin": args.decomposition or "auto", "finished_candidates": args.finished}
     registry = default_registry()
     if args.breakdown:
         bench_breakdown(args, registry)

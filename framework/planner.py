@@ -80,6 +80,7 @@ def plan_area(
     given: Polygon | None = None,
     keep: float | None = None,
     walls: Polygon | None = None,
+    draft: bool = False,
 ) -> Plan:
     """Plan over an already prepared polygon; the pure core of :func:`plan_mission`.
 
@@ -96,6 +97,7 @@ def plan_area(
     (:func:`fit_to_free_space`). ``walls`` (a map's exact free space, its specks filled) is what
     the pattern's passes round the walls follow, ``keep`` off them: the simplified outline's chords
     leave a wall's jags and corners beyond the pass's swath (default ``area``, at ``clearance``).
+    ``draft``: a :class:`Draft` instead (see :func:`draft_area`).
     """
     t0 = time.perf_counter()
     context = PlanContext(start=start, spacing=spacing, coverage_width=width, seed=seed, pattern=pattern,
@@ -108,7 +110,8 @@ def plan_area(
                       given=given, keep=keep, walls=walls)
         return best_of(alternatives(area, context), area, start, pattern, t0,
                        getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
-                       turn_cost_m=getattr(decomposer, "turn_cost_m", 0.0), **kwargs)
+                       turn_cost_m=getattr(decomposer, "turn_cost_m", 0.0),
+                       finished=getattr(decomposer, "finished_candidates", 0), **kwargs)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
@@ -173,21 +176,47 @@ def plan_area(
         plan.metrics["metrics_time_s"] = time.perf_counter() - planned
         return plan
 
-    plan = finish(pattern)
-    # the fills are chosen on the route before the fit, which takes a little of their coverage
-    # away: a plan that fell short is touched up again, the fills aiming that much higher
-    for _ in range(AIM_ROUNDS):
-        if not score or plan.metrics.get("coverage_met", 1.0) >= 1.0:
-            break
-        short = plan.metrics["coverage_target"] - plan.metrics["coverage_ratio"]
-        aim = getattr(pattern, "aiming_higher", lambda _: None)(short + AIM_SLACK)
-        if aim is None:
-            break
-        again = finish(aim)  # its planning time counts from t0: both tries
-        if again.metrics["coverage_ratio"] <= plan.metrics["coverage_ratio"]:
-            break
-        pattern, plan = aim, again
-    return plan
+    def finished() -> Plan:
+        nonlocal pattern
+        plan = finish(pattern)
+        # the fills are chosen on the route before the fit, which takes a little of their coverage
+        # away: a plan that fell short is touched up again, the fills aiming that much higher
+        for _ in range(AIM_ROUNDS):
+            if not score or plan.metrics.get("coverage_met", 1.0) >= 1.0:
+                break
+            short = plan.metrics["coverage_target"] - plan.metrics["coverage_ratio"]
+            aim = getattr(pattern, "aiming_higher", lambda _: None)(short + AIM_SLACK)
+            if aim is None:
+                break
+            again = finish(aim)  # its planning time counts from t0: both tries
+            if again.metrics["coverage_ratio"] <= plan.metrics["coverage_ratio"]:
+                break
+            pattern, plan = aim, again
+        return plan
+
+    if draft:
+        rough = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, stitched)
+        rough.metrics = plan_metrics(rough, spacing, width)
+        return Draft(rough, finished)  # type: ignore[return-value]
+    return finished()
+
+
+@dataclasses.dataclass
+class Draft:
+    """A plan's stitched route before the pattern's touch-up and the fit to the free space
+    (``rough``, scored), and how to finish it: :func:`best_of` ranks candidates on their drafts
+    and finishes only the most promising (the touch-up and the fit cost most of a plan's time)."""
+
+    rough: Plan
+    finish: Any  # () -> Plan
+
+
+def draft_area(area: Polygon, start: np.ndarray, **kwargs: Any) -> Draft:
+    """:func:`plan_area` up to the stitched route (a decomposer with alternatives: finished)."""
+    out = plan_area(area, start, draft=True, **kwargs)
+    if isinstance(out, Plan):
+        return Draft(out, lambda: out)
+    return out
 
 
 #: a plan short of its coverage target is touched up again up to this many times, its fills
@@ -496,14 +525,55 @@ def drive_cost(plan: Plan, turn_cost_m: float) -> float:
     return plan.metrics["path_length_m"] + turn_cost_m * plan.metrics.get("turning_rev", 0.0)
 
 
+#: a metre of the fills a stitched route still needs per square metre it covers less than the
+#: most covering draft, in swath widths: a fill goes into a gap and back
+FILL_FACTOR = 2.0
+
+
+def finishing_order(drafts: dict[int, tuple[Draft, float]], finished: int, area_m2: float, width: float,
+                    turn_cost_m: float) -> tuple[list[int], list[int]]:
+    """(the candidates to finish first, the others in the order to finish them while none of
+    those finished meets its target). First: the first candidate (the baseline a choice never
+    loses to) and the ``finished`` (every one where 0) whose drafts promise the least drive cost
+    once touched up: :func:`drive_cost` of the stitched route plus the fills it needs for the
+    coverage it lacks against the most covering draft (:data:`FILL_FACTOR`)."""
+    if not drafts:
+        return [], []
+    most = max(d.rough.metrics["coverage_ratio"] for d, _ in drafts.values())
+
+    def estimate(k: int) -> float:
+        rough = drafts[k][0].rough
+        lack = max(0.0, most - rough.metrics["coverage_ratio"]) * area_m2
+        return drive_cost(rough, turn_cost_m) + FILL_FACTOR * lack / width
+
+    ranked = sorted(drafts, key=estimate)
+    if finished <= 0:
+        return sorted(ranked), []
+    first = sorted({min(drafts), *ranked[:finished]})
+    return first, [k for k in ranked if k not in first]
+
+
+def _finished(label: str, draft: Draft, took: float) -> tuple[str, Plan | None, str]:
+    """A candidate's entry in :func:`best_of` once its draft is finished (``took``: the draft's seconds)."""
+    t_finish = time.perf_counter()
+    try:
+        plan = draft.finish()
+    except (PlanningError, GeometryError) as exc:
+        return label, None, f"failed: {exc}"
+    plan.metrics["planning_time_s"] = took + time.perf_counter() - t_finish
+    return label, plan, ""
+
+
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
-            always: int = 1, turn_cost_m: float = 0.0, **kwargs) -> Plan:
-    """Plan every candidate (label, decomposer, pattern option overrides[, stitcher]) and keep the
-    plan of the least :func:`drive_cost` that meets its coverage target, else the same among
+            always: int = 1, turn_cost_m: float = 0.0, finished: int = 0, **kwargs) -> Plan:
+    """Stitch every candidate (label, decomposer, pattern option overrides[, stitcher]), finish
+    those :func:`finishing_order` puts first (``finished``; more while none of them meets its
+    target), and keep the plan of the least :func:`drive_cost` that meets its coverage target, else the same among
     those covering within :data:`COVERAGE_TIE` of the most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
     tried: list[tuple[str, Plan | None, str]] = []
+    drafts: dict[int, tuple[Draft, float]] = {}  # candidate -> its draft, the seconds it took
     nothing = 0  # candidates that found no cell left to cover (a re-plan's keep_cell)
     for label, dec, overrides, *own in candidates:
         if len(tried) >= always and budget is not None and time.perf_counter() - t0 > budget:
@@ -514,11 +584,30 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
             fields = type(pattern.params).model_fields
             pat = type(pattern)(pattern.params.model_copy(update={k: v for k, v in overrides.items() if k in fields}))
         args = dict(kwargs, stitcher=own[0]) if own and own[0] is not None else kwargs
+        t_draft = time.perf_counter()
         try:
-            tried.append((label, plan_area(area, start, decomposer=dec, pattern=pat, score=True, **args), ""))
+            drafts[len(tried)] = (draft_area(area, start, decomposer=dec, pattern=pat, score=True, **args),
+                                  time.perf_counter() - t_draft)
+            tried.append((label, None, ""))
         except (PlanningError, GeometryError) as exc:
             nothing += isinstance(exc, NothingToCover)
             tried.append((label, None, f"failed: {exc}"))
+    first, rest = finishing_order(drafts, finished, area.area, kwargs.get("width", 1.0), turn_cost_m)
+
+    def meets(k: int) -> bool:
+        plan = tried[k][1]
+        return plan is not None and plan.metrics.get("coverage_met", 0.0) >= 1.0
+
+    for k in first:
+        tried[k] = _finished(tried[k][0], *drafts[k])
+    while rest and not any(meets(k) for k in drafts):  # the promise misled: finish the next
+        k = rest.pop(0)
+        tried[k] = _finished(tried[k][0], *drafts[k])
+    for k, (draft, _) in drafts.items():
+        if tried[k][1] is None and not tried[k][2]:
+            m = draft.rough.metrics
+            tried[k] = (tried[k][0], None, f"not finished: its stitched route {m['path_length_m']:.1f} m, "
+                        f"coverage {m['coverage_ratio']:.4f} ranked below those finished")
     done = [(k, p) for k, (_, p, _) in enumerate(tried) if p is not None]
     if not done and nothing and nothing == sum(why.startswith("failed") for _, _, why in tried):
         raise NothingToCover("no cell is left to cover")  # for every candidate: not a failure

@@ -34,6 +34,11 @@ class AutoParams(Options):
         "stops to turn in place at each corner, so of two plans of about one length the one turning less is "
         "driven sooner; 0 keeps the shortest",
     )
+    finished_candidates: int = Field(
+        3, ge=0, description="of the candidates' stitched routes, only the this many that promise the least "
+        "drive cost once their gaps are filled are touched up and fitted to the free space (most of a plan's "
+        "time); 0 finishes every candidate, slower, where the promise misleads",
+    )
     always_planned: int = Field(
         2, ge=1, description="the first this many installed candidates are planned whatever the time budget "
         "(the default's first two: msa_ear_clip, whose plan auto never loses to, and rooms)",
@@ -85,8 +90,8 @@ class Auto(Decomposer):
     keeps the plan that meets the coverage target for the least length plus turning
     (``turn_cost_m``; where none does, the same among those covering about the most). The
     planner does the planning (:meth:`alternatives`); the plan's notes name the choice and every
-    candidate's figures. Costs the sum of the candidates' planning times, bounded by
-    ``max_vertices`` and ``time_budget_s``."""
+    candidate's figures. Costs the sum of the candidates' stitched routes and the finishing of
+    ``finished_candidates`` of them, bounded by ``max_vertices`` and ``time_budget_s``."""
 
     name = "auto"
     description = "plans the candidate decompositions and keeps the best plan that meets the coverage target"
@@ -97,6 +102,7 @@ class Auto(Decomposer):
         self.time_budget_s = self.params.time_budget_s
         self.always_planned = self.params.always_planned
         self.turn_cost_m = self.params.turn_cost_m
+        self.finished_candidates = self.params.finished_candidates
 
     def candidates(self, area: Polygon) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """(label, decomposer, pattern option overrides, its own stitcher or None for the

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import re
+from types import SimpleNamespace
 
 import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import covplan
 
@@ -21,10 +24,10 @@ def test_auto_keeps_the_shortest_candidate_that_meets_the_target(registry):
     note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
     # candidates giving the same cells are planned once, labelled "a=b"
     paths = {lab: float(p) for labs, p in re.findall(r"([a-z_+=]+): path ([0-9.]+) m", note) for lab in labs.split("=")}
-    assert {"bcd", "msa_ear_clip"} <= set(paths)
+    assert "msa_ear_clip" in paths  # the first candidate is always finished
     assert plan.metrics["coverage_met"] == 1.0
-    # the chosen plan is no longer than any candidate planned alone that meets the target
-    for name in ("bcd", "msa_ear_clip"):
+    # the chosen plan is no longer than any candidate finished that, planned alone, meets the target
+    for name in {"bcd", "msa_ear_clip"} & set(paths):
         alone = covplan.plan(_mission(name), registry)
         if alone.metrics["coverage_met"] == 1.0:
             assert plan.metrics["path_length_m"] <= alone.metrics["path_length_m"] + 1e-6
@@ -80,3 +83,52 @@ def test_the_plan_names_its_choice_and_a_narrowed_auto_plans_only_it(registry):
     assert again.metrics["path_length_m"] == plan.metrics["path_length_m"]
     assert Auto().narrowed("not_a_candidate").params.candidates == Auto().params.candidates
     assert covplan.plan(_mission("bcd"), registry).chosen == ""  # no choice made
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(figures=st.lists(st.tuples(st.floats(10, 500), st.floats(0, 50), st.floats(0.8, 1.0)), min_size=1, max_size=12),
+       finished=st.integers(0, 5))
+def test_the_first_finished_are_the_baseline_and_the_most_promising(figures, finished):
+    """Drafts ranked by drive cost plus the fills their coverage lacks: the first candidate and
+    the ``finished`` best are finished first (every one where ``finished`` is 0), then the rest
+    in that order."""
+    from covplan.planner import FILL_FACTOR, Draft, drive_cost, finishing_order
+
+    drafts = {k: (Draft(SimpleNamespace(metrics={"path_length_m": p, "turning_rev": r, "coverage_ratio": c}),
+                        None), 0.0)
+              for k, (p, r, c) in enumerate(figures)}
+    first, rest = finishing_order(drafts, finished, 100.0, 0.5, 1.0)
+    assert sorted(first + rest) == list(drafts) and first == sorted(first)
+    if finished == 0:
+        assert rest == []
+        return
+    assert 0 in first and len(first) <= finished + 1
+    most = max(c for _, _, c in figures)
+
+    def estimate(k):
+        return drive_cost(drafts[k][0].rough, 1.0) + FILL_FACTOR * (most - figures[k][2]) * 100.0 / 0.5
+
+    worst_first = max(estimate(k) for k in first if k != 0 or len(first) <= finished)
+    assert all(estimate(k) >= worst_first - 1e-9 for k in rest)
+    assert [estimate(k) for k in rest] == sorted(estimate(k) for k in rest)
+
+
+def test_auto_finishes_more_candidates_while_none_meets_the_target(registry, monkeypatch):
+    """When the candidates finished first all fall short of the target, the next in the ranking
+    are finished until one meets it (here: every one, since none can)."""
+    import covplan.planner as planner
+
+    mission = _mission("auto")
+    mission["decomposition"] = {"plugin": "auto", "finished_candidates": 1}
+    plan = covplan.plan(mission, registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert "ranked below those finished" in note and plan.metrics["coverage_met"] == 1.0
+
+    def never_met(plan, *args, **kwargs):
+        plan.metrics.update(coverage_target=1.0, coverage_met=0.0, reachable_ratio=1.0)
+        return []
+
+    monkeypatch.setattr(planner, "coverage_check", never_met)
+    plan = covplan.plan(mission, registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert "not finished" not in note and "none meets the coverage target" in note

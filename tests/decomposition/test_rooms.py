@@ -304,7 +304,8 @@ def test_auto_plans_rooms_in_its_own_room_order() -> None:
     mission = {"name": "floor", "start": [start.x, start.y],
                "area": {"polygon": [list(p) for p in floor.area.exterior.coords[:-1]],
                         "holes": [[list(p) for p in r.coords[:-1]] for r in floor.area.interiors]}}
-    auto = covplan.plan({**mission, "decomposition": "auto"})
+    # every candidate finished, so that rooms' figures are in the note
+    auto = covplan.plan({**mission, "decomposition": {"plugin": "auto", "finished_candidates": 0}})
     rooms = covplan.plan({**mission, "decomposition": "rooms", "stitching": "room_order"})
     note = next(n for n in auto.notes if n.startswith("decomposition auto chose"))
     assert f"rooms: path {rooms.metrics['path_length_m']:.1f} m" in note
