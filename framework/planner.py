@@ -534,9 +534,10 @@ def finishing_order(drafts: dict[int, tuple[Draft, float]], finished: int, area_
                     turn_cost_m: float) -> tuple[list[int], list[int]]:
     """(the candidates to finish first, the others in the order to finish them while none of
     those finished meets its target). First: the first candidate (the baseline a choice never
-    loses to) and the ``finished`` (every one where 0) whose drafts promise the least drive cost
-    once touched up: :func:`drive_cost` of the stitched route plus the fills it needs for the
-    coverage it lacks against the most covering draft (:data:`FILL_FACTOR`)."""
+    loses to), then the ``finished`` (every one, in candidate order, where 0) whose drafts promise
+    the least drive cost once touched up, most promising first: :func:`drive_cost` of the
+    stitched route plus the fills it needs for the coverage it lacks against the most covering
+    draft (:data:`FILL_FACTOR`)."""
     if not drafts:
         return [], []
     most = max(d.rough.metrics["coverage_ratio"] for d, _ in drafts.values())
@@ -549,7 +550,8 @@ def finishing_order(drafts: dict[int, tuple[Draft, float]], finished: int, area_
     ranked = sorted(drafts, key=estimate)
     if finished <= 0:
         return sorted(ranked), []
-    first = sorted({min(drafts), *ranked[:finished]})
+    base = min(drafts)
+    first = [base, *(k for k in ranked[:finished] if k != base)]
     return first, [k for k in ranked if k not in first]
 
 
@@ -568,7 +570,8 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
             always: int = 1, turn_cost_m: float = 0.0, finished: int = 0, **kwargs) -> Plan:
     """Stitch every candidate (label, decomposer, pattern option overrides[, stitcher]), finish
     those :func:`finishing_order` puts first (``finished``; more while none of them meets its
-    target), and keep the plan of the least :func:`drive_cost` that meets its coverage target, else the same among
+    target; past ``budget`` seconds only the baseline and the most promising), and keep the plan
+    of the least :func:`drive_cost` that meets its coverage target, else the same among
     those covering within :data:`COVERAGE_TIE` of the most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
     every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
@@ -598,16 +601,21 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
         plan = tried[k][1]
         return plan is not None and plan.metrics.get("coverage_met", 0.0) >= 1.0
 
-    for k in first:
-        tried[k] = _finished(tried[k][0], *drafts[k])
-    while rest and not any(meets(k) for k in drafts):  # the promise misled: finish the next
+    def over_budget() -> bool:
+        return budget is not None and time.perf_counter() - t0 > budget
+
+    for n, k in enumerate(first):  # the baseline and the most promising whatever the time
+        if n < 2 or not over_budget():
+            tried[k] = _finished(tried[k][0], *drafts[k])
+    while rest and not any(meets(k) for k in drafts) and not over_budget():  # the promise misled
         k = rest.pop(0)
         tried[k] = _finished(tried[k][0], *drafts[k])
     for k, (draft, _) in drafts.items():
         if tried[k][1] is None and not tried[k][2]:
             m = draft.rough.metrics
+            why = "over the time budget" if over_budget() else "ranked below those finished"
             tried[k] = (tried[k][0], None, f"not finished: its stitched route {m['path_length_m']:.1f} m, "
-                        f"coverage {m['coverage_ratio']:.4f} ranked below those finished")
+                        f"coverage {m['coverage_ratio']:.4f}, {why}")
     done = [(k, p) for k, (_, p, _) in enumerate(tried) if p is not None]
     if not done and nothing and nothing == sum(why.startswith("failed") for _, _, why in tried):
         raise NothingToCover("no cell is left to cover")  # for every candidate: not a failure

@@ -98,18 +98,20 @@ def test_the_first_finished_are_the_baseline_and_the_most_promising(figures, fin
                         None), 0.0)
               for k, (p, r, c) in enumerate(figures)}
     first, rest = finishing_order(drafts, finished, 100.0, 0.5, 1.0)
-    assert sorted(first + rest) == list(drafts) and first == sorted(first)
+    assert sorted(first + rest) == list(drafts)
     if finished == 0:
-        assert rest == []
+        assert rest == [] and first == sorted(first)
         return
-    assert 0 in first and len(first) <= finished + 1
+    assert first[0] == 0 and len(first) <= finished + 1
     most = max(c for _, _, c in figures)
 
     def estimate(k):
         return drive_cost(drafts[k][0].rough, 1.0) + FILL_FACTOR * (most - figures[k][2]) * 100.0 / 0.5
 
-    worst_first = max(estimate(k) for k in first if k != 0 or len(first) <= finished)
+    promised = [k for k in first if k != 0 or len(first) <= finished]
+    worst_first = max(estimate(k) for k in promised)
     assert all(estimate(k) >= worst_first - 1e-9 for k in rest)
+    assert [estimate(k) for k in first[1:]] == sorted(estimate(k) for k in first[1:])
     assert [estimate(k) for k in rest] == sorted(estimate(k) for k in rest)
 
 
@@ -132,3 +134,13 @@ def test_auto_finishes_more_candidates_while_none_meets_the_target(registry, mon
     plan = covplan.plan(mission, registry)
     note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
     assert "not finished" not in note and "none meets the coverage target" in note
+
+
+def test_past_the_time_budget_only_the_baseline_and_the_most_promising_are_finished(registry):
+    mission = _mission("auto")
+    mission["decomposition"] = {"plugin": "auto", "time_budget_s": 1e-9, "always_planned": 4}
+    plan = covplan.plan(mission, registry)
+    note = next(n for n in plan.notes if n.startswith("decomposition auto chose"))
+    assert len(re.findall(r": path [0-9.]+ m", note)) == 2
+    assert "msa_ear_clip" in re.findall(r"([a-z_+=]+): path", note)[0]
+    assert note.count("over the time budget") >= 2
