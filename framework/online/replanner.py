@@ -346,25 +346,29 @@ class Replanner:
         self.slam_map.refresh()
         grid, _ = self.slam_map.read()
         robot = self.mission.robot
-        covered = self.coverage.covered_polygon()
         reach = self.reach(grid, here)
-        left = reach.difference(covered) if not covered.is_empty else reach
-        done = shapely.union_all([self.given_up, self.filled])
-        if not done.is_empty:
-            left = left.difference(done)
-        centres = reach.buffer(-(robot.radius + robot.margin), quad_segs=4)
-        passes = ordered(fill_passes(left, centres, robot.coverage_width, s.fill_min_area), here)
-        linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self.registry()), reach, robot.radius,
-                             self.settings.safety_margin, self.mission.seed, least=robot.margin)
-        segments: list[Segment] = []
-        at, aimed = here, []
-        for p in passes:
-            link = self.link_from(here, p.points[0], reach) if not segments else linker(at, p.points[0])
-            if link is None:
-                continue
-            segments += [Segment("transit", link), Segment("sweep", p.points)]
-            aimed.append(p.sliver)
-            at = p.points[-1]
+        try:
+            covered = self.coverage.covered_polygon()
+            left = reach.difference(covered) if not covered.is_empty else reach
+            done = shapely.union_all([self.given_up, self.filled])
+            if not done.is_empty:
+                left = left.difference(done)
+            centres = reach.buffer(-(robot.radius + robot.margin), quad_segs=4)
+            passes = ordered(fill_passes(left, centres, robot.coverage_width, s.fill_min_area), here)
+            linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self.registry()), reach, robot.radius,
+                                 self.settings.safety_margin, self.mission.seed, least=robot.margin)
+            segments: list[Segment] = []
+            at, aimed = here, []
+            for p in passes:
+                link = self.link_from(here, p.points[0], reach) if not segments else linker(at, p.points[0])
+                if link is None:
+                    continue
+                segments += [Segment("transit", link), Segment("sweep", p.points)]
+                aimed.append(p.sliver)
+                at = p.points[-1]
+        except shapely.errors.GEOSException as exc:  # a robustness failure must not lose the run's end
+            self.notes.append(f"t={self.clock.elapsed():.1f} s: fill round {self.fills} failed ({exc}): none driven")
+            return False
         if not segments:
             return False
         slivers = shapely.union_all(aimed)

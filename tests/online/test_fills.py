@@ -110,3 +110,19 @@ def test_no_fill_round_when_they_are_off(registry, rounds):
     rp.budget.settings = rp.budget.settings.model_copy(update={"fill_rounds": rounds})
     loop.parts.coverage.sweep(np.array([0.25, 0.25]), np.array([3.75, 0.25]))
     assert not rp.fill()
+
+
+def test_a_geometry_failure_in_a_fill_round_ends_it_with_a_note(registry, monkeypatch):
+    """A GEOS robustness failure while the slivers are found drives no fill (the run ends as it
+    would without fills) and says so, rather than losing the run's end."""
+    import covplan.online.fills as fills
+
+    def broken(*args, **kwargs):
+        raise shapely.errors.GEOSException("TopologyException: side location conflict")
+
+    loop = begun_loop(registry, "fill-fails", {"polygon": ROOM}, [0.3, 0.3])
+    rp = loop.parts.replanner
+    loop.parts.coverage.sweep(np.array([0.25, 0.25]), np.array([3.75, 0.25]))
+    monkeypatch.setattr(fills, "fill_passes", broken)
+    assert not rp.fill()
+    assert any("fill round 1 failed" in n for n in rp.notes)
