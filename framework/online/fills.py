@@ -8,10 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-import shapely.ops
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import LineString, Polygon
 
-from covplan.geometry import dedupe
+from covplan.geometry import dedupe, nearest_inside
 
 
 @dataclass(frozen=True)
@@ -71,20 +70,26 @@ SLACK = 1e-3
 
 def fill_pass(piece: Polygon, centres: Polygon, width: float, step: float = 0.1,
               least_share: float = 0.3) -> FillPass | None:
-    """The pass that sweeps ``piece``: its centre line moved to the nearest points the robot's
-    centre may take (``centres``), the longest run of them joined by straight moves inside
-    ``centres``. None where its swath would sweep less than ``least_share`` of the piece."""
+    """The pass that sweeps ``piece``: along the centre space's edge (:func:`edge_pass`) where
+    the piece lies mostly outside ``centres``, else its centre line moved into them. None where
+    its swath would sweep less than ``least_share`` of the piece."""
     from covplan.metrics import swath
 
     if piece.intersection(centres).area < 0.5 * piece.area:
         best = edge_pass(piece, centres, width)  # a strip the clearance keeps the centre out of
-        if best is None or swath(best, width).intersection(piece).area < least_share * piece.area:
-            return None
-        return FillPass(best, piece)
+    else:
+        best = _centre_pass(piece, centres, step)
+    if best is None or swath(best, width).intersection(piece).area < least_share * piece.area:
+        return None
+    return FillPass(best, piece)
+
+
+def _centre_pass(piece: Polygon, centres: Polygon, step: float) -> np.ndarray | None:
+    """The piece's centre line moved into ``centres``: the longest run of it joined inside."""
     line = centre_line(piece, step)
     if len(line) < 2:
         return None
-    pts = np.array([nearest(centres, p) for p in line])
+    pts = np.array([nearest_inside(centres, p, inset=0.0) for p in line])
     grown = centres.buffer(SLACK)
     shapely.prepare(grown)
 
@@ -98,7 +103,7 @@ def fill_pass(piece: Polygon, centres: Polygon, width: float, step: float = 0.1,
             return [b]
         if depth == 0:
             return None
-        m = nearest(centres, (a + b) / 2)
+        m = nearest_inside(centres, (a + b) / 2, inset=0.0)
         first, then = between(a, m, depth - 1), between(m, b, depth - 1)
         return None if first is None or then is None else first + then
 
@@ -112,11 +117,7 @@ def fill_pass(piece: Polygon, centres: Polygon, width: float, step: float = 0.1,
             run = [b]
     runs.append(run)
     best = dedupe(np.array(max(runs, key=len)), 1e-6)
-    if len(best) < 2:
-        return None
-    if swath(best, width).intersection(piece).area < least_share * piece.area:
-        return None
-    return FillPass(best, piece)
+    return best if len(best) >= 2 else None
 
 
 def edge_pass(piece: Polygon, centres: Polygon, width: float) -> np.ndarray | None:
@@ -129,14 +130,6 @@ def edge_pass(piece: Polygon, centres: Polygon, width: float) -> np.ndarray | No
         return None
     best = dedupe(np.asarray(max(lines, key=lambda g: g.length).coords), 1e-6)
     return best if len(best) >= 2 else None
-
-
-def nearest(region: Polygon, p: np.ndarray) -> np.ndarray:
-    """``p`` where ``region`` covers it, else the nearest point of ``region``."""
-    q = Point(float(p[0]), float(p[1]))
-    if region.covers(q):
-        return np.asarray(p, float)
-    return np.asarray(shapely.ops.nearest_points(region, q)[0].coords)[0]
 
 
 def fill_passes(left, centres, width: float, min_area: float) -> list[FillPass]:
