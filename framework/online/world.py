@@ -43,7 +43,8 @@ def start_pose(plan: Plan, clearance: float = 0.0) -> Pose2D:
 
 def mission_map(mission: Mission, plan: Plan):
     """The free space of the mission's map as the robot would know it: a map_server area's free
-    cells exactly (see :func:`mission_world`), else the plan's area."""
+    cells exactly (see :func:`mission_world`), else the area as given (Douglas-Peucker's chords
+    across its dents add area the plan's outline has and the walls have not)."""
     spec = mission.area
     if spec.file is not None and Path(spec.file).suffix.lower() in (".yaml", ".yml"):
         from covplan.area_update import exact_free_space
@@ -53,7 +54,7 @@ def mission_map(mission: Mission, plan: Plan):
                                 near=np.asarray(plan.start, dtype=float), route=plan.path)
         if isinstance(free, Polygon) and not free.is_empty:
             return free
-    return plan.area
+    return plan.given if plan.given is not None else plan.area
 
 
 def map_specks(area: Polygon, free) -> Polygon:
@@ -95,7 +96,7 @@ def mission_world(mission: Mission, plan: Plan):
     A map_server map (either of them a ``.yaml`` file) gives its free cells exactly
     (:func:`covplan.area_update.exact_free_space`: occupied and unknown cells solid, every speck
     kept, the piece holding the start), not the simplified polygon the planner extracts from it,
-    which drops small obstacles a real robot would hit. Other specs are prepared like an area.
+    which drops small obstacles a real robot would hit. Other specs are taken as given, not simplified.
     """
     spec = mission.robot.world if mission.robot.world is not None else mission.area
     if spec.file is not None and Path(spec.file).suffix.lower() in (".yaml", ".yml"):
@@ -119,10 +120,10 @@ def mission_world(mission: Mission, plan: Plan):
         route = from_plan(plan.path) if len(plan.path) else None
         return shapely.transform(exact_free_space(load_map(meta), near=near, route=route), to_plan)
     if mission.robot.world is None:
-        return plan.area
+        return plan.given if plan.given is not None else plan.area
     from covplan.area import prepare_area
 
-    return prepare_area(mission.robot.world, mission.base_dir, frame=plan.frame).polygon
+    return prepare_area(mission.robot.world, mission.base_dir, frame=plan.frame).raw_local
 
 
 def shapely_point(p: np.ndarray):
