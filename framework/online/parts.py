@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -61,14 +62,23 @@ class Parts:
         sweeps = [float(np.linalg.norm(ln[1] - ln[0])) for p in plan.patterns for ln in p.lines]
         epsilon = online.epsilon_th or default_epsilon(sweeps, width)
         known = KnownMap(mission, plan, start)
-        drive_space = footprint_space(known.free, radius + mission.robot.margin, near=np.array([start.x, start.y]))
-        drive_linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
-                                   s.route.safety_margin, mission.seed,
-                                   least=mission.robot.margin)
+        drives: dict[float, tuple[Any, Any]] = {}
+
+        def drive_at(margin: float) -> tuple[Any, Any]:
+            """Where the centre fits at the radius plus ``margin`` (the piece the start is in) and
+            the linker of the gaps cut there: the robot's margin for routes, less for close-in fills."""
+            if margin not in drives:
+                space = footprint_space(known.free, radius + margin, near=np.array([start.x, start.y]))
+                linker = SpaceLinker(lambda: instantiate(mission, "transit", registry()), known.free, radius,
+                                     s.route.safety_margin, mission.seed, least=margin)
+                drives[margin] = (space, linker)
+            return drives[margin]
+
+        drive_space, drive_linker = drive_at(mission.robot.margin)
         wall = WallReference(known.walls, s.wall, enabled=online.wall_reference, alignment=s.alignment)
         poses = Poses(slam, wall)
         slam_map = SlamMap(slam, clock, wall, known)
-        route = Route(controller, robot, clock, poses, known, radius, s.route, drive_space, drive_linker)
+        route = Route(controller, robot, clock, poses, known, radius, s.route, drive_space, drive_linker, drive_at)
         trail = Trail()
         budget = ReplanBudget(s.replan, replan=online.replan, max_replans=online.max_replans)
         rp = Replanner(mission, plan, s.route, budget=budget, registry=registry, controller=controller,

@@ -100,6 +100,7 @@ class Replanner:
         self.fills = 0  # fill rounds tried (see :meth:`fill`)
         self.fills_adopted = 0
         self.filled: Polygon = Polygon()  # the slivers they were for
+        self.on_fill_route = False  # the route driven is a fill round's
         self.last_outcome = ""  # of the last call: "planned", "nothing left", "failed" or "refused"
         self.reach_planned: Polygon | None = None  # the reachable space the route was planned in
         self.e_area_base = 0.0  # the area error the route was planned on (see AreaWatch)
@@ -176,16 +177,37 @@ class Replanner:
     def escape(self, wedge: np.ndarray | None, guard: GuardSettings) -> bool:
         """The robot is wedged against ``wedge`` (the guard's :meth:`~covplan.online.guard.Guard.
         wedge_point`): keep a disc of ``guard.keep_out`` round it out of the free space and re-plan
-        from here, at most ``guard.escapes`` times a run. True where that gave a new route."""
+        from here, at most ``guard.escapes`` times a run. True where that gave a new route, or
+        nothing left to cover (a fill route wedged in a recess): the run then ends as a route
+        driven to its end does, short by what it names, not "stuck"."""
         from shapely.geometry import Point
 
         if wedge is None or len(self.keep_out) >= guard.escapes:
             return False
-        self.keep_out.append(Point(float(wedge[0]), float(wedge[1])).buffer(max(guard.keep_out, 1e-3), quad_segs=4))
+        disc = Point(float(wedge[0]), float(wedge[1])).buffer(max(guard.keep_out, 1e-3), quad_segs=4)
+        self.keep_out.append(disc)
+        if self.on_fill_route and self._skip_fills_near(disc):
+            return True
         self.notes.append(f"t={self.clock.elapsed():.1f} s: wedged against ({wedge[0]:.2f}, {wedge[1]:.2f}): "
                           "kept out of the free space, re-planned round it")
         self.replan(f"wedged against an obstacle at ({wedge[0]:.2f}, {wedge[1]:.2f})", force=True)
-        return self.last_outcome == "planned"
+        return self.last_outcome in ("planned", "nothing left")
+
+    def _skip_fills_near(self, disc: Polygon) -> bool:
+        """On a fill route: go on with its first pass after the current segment that keeps the
+        robot radius from ``disc`` (the wedge), linked from here round it; the passes between are
+        left. False where no later pass is linked (then a re-plan decides)."""
+        segs = self.route.segments
+        clear = disc.buffer(self.mission.robot.radius, quad_segs=4)
+        for j in range(max(self.route.current(), 0) + 1, len(segs)):
+            sg = segs[j]
+            if sg.kind != "sweep" or len(sg.points) < 2 or clear.intersects(shapely.LineString(sg.points)):
+                continue
+            if self._relink(sg.points[0], sg.cell, j) is not None:
+                self.notes.append(f"t={self.clock.elapsed():.1f} s: wedged on a fill route: "
+                                  f"on with its pass {j} ({len(segs) - j} segment(s) left)")
+                return True
+        return False
 
     def link(self, a: np.ndarray, b: np.ndarray, free) -> np.ndarray | None:
         """A transit link from ``a`` to ``b`` in ``free`` (see :func:`~covplan.online.route.transit_link`)."""
@@ -325,21 +347,42 @@ class Replanner:
             self.last_outcome = "failed"
         elif segments:
             self.last_outcome = "planned"
+        if not segments and not failed and not force and self.on_fill_route and not self.controller.done:
+            # a fill route passes slivers no re-plan is for: a re-plan with nothing left in
+            # pieces worth a cell (an area update, a deviation) leaves it to be driven on
+            record["action"] = "kept the fill route"
+            self.replans.append(record)
+            return False
         return self._adopt(record, segments, failed, here, cause, planned)
 
     def fill(self) -> bool:
         """Once a route leaves nothing in pieces worth a re-plan: a route of single passes over
-        the slivers of what is left (:func:`~covplan.online.fills.fill_passes`), at most
-        ``fill_rounds`` times a run. Each sliver a fill route is for leaves later ones (it is
-        passed once, covered or not). True where such a route was adopted."""
+        the slivers of what is left (:func:`~covplan.online.fills.fill_passes`), the pieces given
+        up on included, at most ``fill_rounds`` times a run; then one close-in round at
+        ``close_in_margin`` (see :class:`~covplan.online.settings.ReplanSettings`). Each sliver
+        a fill route is for leaves the later ordinary rounds (it is passed once, covered or not).
+        True where such a route was adopted."""
+        s = self.budget.settings
+        if not self.online.replan:
+            return False
+        margin = self.mission.robot.margin
+        close_in = s.close_in_margin is not None and s.close_in_margin < margin
+        while self.fills < s.fill_rounds + int(close_in):
+            self.fills += 1
+            last = self.fills > s.fill_rounds
+            if self._fill_round(s.close_in_margin if last else margin, close_in=last):
+                return True
+        return False
+
+    def _fill_round(self, margin: float, close_in: bool) -> bool:
+        """One fill round (see :meth:`fill`) whose passes keep ``margin`` beyond the radius from
+        the edges of the reachable space; ``close_in``: over all that is left, the slivers earlier
+        rounds were for included."""
         from covplan.drivable import SpaceLinker
         from covplan.online.fills import fill_passes, ordered
         from covplan.planner import instantiate
 
         s = self.budget.settings
-        if not self.online.replan or self.fills >= s.fill_rounds:
-            return False
-        self.fills += 1
         t_wall = time.perf_counter()
         e = self.poses.follow()
         here = np.array([e.x, e.y])
@@ -350,13 +393,12 @@ class Replanner:
         try:
             covered = self.coverage.covered_polygon()
             left = reach.difference(covered) if not covered.is_empty else reach
-            done = shapely.union_all([self.given_up, self.filled])
-            if not done.is_empty:
-                left = left.difference(done)
-            centres = reach.buffer(-(robot.radius + robot.margin), quad_segs=4)
+            if not close_in and not self.filled.is_empty:
+                left = left.difference(self.filled)
+            centres = reach.buffer(-(robot.radius + margin), quad_segs=4)
             passes = ordered(fill_passes(left, centres, robot.coverage_width, s.fill_min_area), here)
             linker = SpaceLinker(lambda: instantiate(self.mission, "transit", self.registry()), reach, robot.radius,
-                                 self.settings.safety_margin, self.mission.seed, least=robot.margin)
+                                 self.settings.safety_margin, self.mission.seed, least=margin)
             segments: list[Segment] = []
             at, aimed = here, []
             for p in passes:
@@ -375,13 +417,16 @@ class Replanner:
         self.filled = slivers if self.filled.is_empty else self.filled.union(slivers)
         self.aimed = None  # a fill's misses are not counted against the re-plans
         self.last_outcome = "planned"
-        cause = f"fill round {self.fills}: {len(aimed)} sliver(s), {slivers.area:.2f} m^2"
+        kind = f"close-in round at {margin:g} m" if close_in else f"fill round {self.fills}"
+        cause = f"{kind}: {len(aimed)} sliver(s), {slivers.area:.2f} m^2"
         record = {"t": self.clock.now() - self.clock.t0, "cause": cause, "pose": [e.x, e.y, e.theta],
                   "covered_ratio": self.coverage.ratio, "pieces_left": len(aimed), "cells_planned": 0,
                   "remaining_m2": float(slivers.area), "new_route_m": float(sum(sg.length for sg in segments)),
-                  "planning_wall_s": time.perf_counter() - t_wall, "fill": True}
+                  "planning_wall_s": time.perf_counter() - t_wall, "fill": True, "margin_m": margin}
         self.fills_adopted += 1
-        return self._adopt(record, segments, [], here, cause, 0)
+        adopted = self._adopt(record, segments, [], here, cause, 0, margin=margin)
+        self.on_fill_route = adopted
+        return adopted
 
     def _count_missed(self, covered, width: float) -> None:
         """The part of :attr:`aimed` still uncovered (pieces a quarter swath wide and a swath's
@@ -455,9 +500,10 @@ class Replanner:
         return segments, planned, failed
 
     def _adopt(self, record: dict[str, Any], segments: list[Segment], failed: list[str], here: np.ndarray,
-               cause: str, planned: int) -> bool:
-        """Log the re-plan and make its route the one driven; a failed one keeps the current route
-        while there is one (rather than stop with area left to cover)."""
+               cause: str, planned: int, margin: float | None = None) -> bool:
+        """Log the re-plan and make its route the one driven, cut where its centre comes nearer
+        the walls than the radius plus ``margin`` (default ``robot.margin``); a failed one keeps
+        the current route while there is one (rather than stop with area left to cover)."""
         if failed and len(self.route.path) and not self.controller.done:
             record["action"] = "kept the current route"
             self._last_failed = True
@@ -465,16 +511,18 @@ class Replanner:
             self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}) failed ({failed[0]}): kept the current route")
             return False
         self._last_failed = bool(failed)
+        self.on_fill_route = False
         record["action"] = {"planned": "new route", "nothing left": "nothing left to cover",
                             "failed": "no route"}.get(self.last_outcome, "")
         self.replans.append(record)
         self.notes.append(f"t={record['t']:.1f} s: re-plan ({cause}): {planned} cell(s), {record['new_route_m']:.1f} m")
+        margin = self.mission.robot.margin if margin is None else margin
         if self.online.return_to_start:
-            self.route.set(segments, reset=False, origin=here)
+            self.route.set(segments, reset=False, origin=here, margin=margin)
             self.append_return()
             self.controller.reset(self.route.path)
         else:
-            self.route.set(segments, origin=here)
+            self.route.set(segments, origin=here, margin=margin)
         if not segments:
             self.controller.reset(np.array([here, here]))
         return True

@@ -3,6 +3,7 @@ robot is on, the legs it gave up, and the transit links that join a route to the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -63,13 +64,19 @@ def transit_link(mission: Mission, registry: Registry, a: np.ndarray, b: np.ndar
 class Route:
     """The segments the controller follows, as one path (``path``) with the arc length at which
     each segment ends (``ends``). ``index`` is the segment the sweep corrections last looked at.
-    Setting a route moves its points off the mapped walls (see :meth:`off_walls`)."""
+    Setting a route moves its points off the mapped walls (see :meth:`off_walls`) and cuts it to
+    where the footprint fits (:meth:`drivable`): in ``drive_space`` with gaps linked by
+    ``drive_linker``, or, for a route set with another ``margin``, in the space and by the linker
+    ``drive_at(margin)`` gives."""
 
     def __init__(self, controller: Controller, robot: Robot, clock: Clock, poses: Poses, known: KnownMap,
-                 radius: float, settings: RouteSettings, drive_space=None, drive_linker=None) -> None:
+                 radius: float, settings: RouteSettings, drive_space=None, drive_linker=None,
+                 drive_at: Callable[[float], tuple[Any, Any]] | None = None) -> None:
         self.controller, self.robot, self.clock, self.poses = controller, robot, clock, poses
         self.known, self.radius, self.settings = known, radius, settings
         self.drive_space, self.drive_linker = drive_space, drive_linker  # see drivable()
+        self.drive_at = drive_at
+        self.margin: float | None = None  # the margin the route was set with (None: drive_space's)
         self.cuts: list[dict[str, Any]] = []  # where a route was cut to where the footprint fits
         self.segments: list[Segment] = []
         self.ends = np.zeros(0)
@@ -78,10 +85,14 @@ class Route:
         self.skips: list[dict[str, Any]] = []  # the legs given up: what, where and why
 
     def set(self, segments: list[Segment], reset: bool = True, origin: np.ndarray | None = None,
-            prepared_from: int | None = None) -> None:
+            prepared_from: int | None = None, margin: float | None = None) -> None:
         """Make ``segments`` the route; the controller follows it from ``origin`` (default its start).
         ``prepared_from``: the segments from this index on were set before (moved off the walls,
-        kept drivable) and are taken as they are, after the one that joins them to the new ones."""
+        kept drivable) and are taken as they are, after the one that joins them to the new ones.
+        ``margin``: what the route keeps beyond the radius from the walls (see :meth:`drivable`);
+        None keeps the margin the route had (a re-link or an added way back)."""
+        if margin is not None:
+            self.margin = margin
         if prepared_from is not None and prepared_from + 1 < len(segments):
             head = self.drivable(self.off_walls(segments[:prepared_from + 1]), origin)
             segments = head + list(segments[prepared_from + 1:])
@@ -123,7 +134,8 @@ class Route:
         if not sum(lengths):
             return segments
         pts = np.vstack([sg.points for sg in segments if len(sg.points)])
-        moved = keep_off_walls(pts, walls, self.radius + self.settings.follow_margin, self.settings.follow_shift, tree)
+        keep = self.settings.follow_margin if self.margin is None else min(self.settings.follow_margin, self.margin)
+        moved = keep_off_walls(pts, walls, self.radius + keep, self.settings.follow_shift, tree)
         out, k = [], 0
         for sg, n in zip(segments, lengths, strict=True):
             out.append(sg if not n or np.array_equal(moved[k:k + n], sg.points)
@@ -137,10 +149,12 @@ class Route:
         linked inside; each cut is logged in :attr:`cuts`."""
         from covplan.drivable import drivable_route
 
-        space = self.drive_space
+        space, linker = self.drive_space, self.drive_linker
+        if self.margin is not None and self.drive_at is not None:
+            space, linker = self.drive_at(self.margin)
         if space is None or space.is_empty:
             return segments
-        r = drivable_route(segments, space, self.drive_linker, origin=origin)
+        r = drivable_route(segments, space, linker, origin=origin)
         if r.total_cut_m > 0 or r.unlinked:
             self.cuts.append({"t": self.clock.elapsed(), "cut_m": {k: round(v, 3) for k, v in r.cut_m.items()},
                               "links": r.links, "link_m": round(r.link_m, 3), "unlinked": r.unlinked})

@@ -99,12 +99,16 @@ class ReplanSettings(_Settings):
     the area) is fruitless; ``without_gain`` fruitless ones in a row end the run short. Once
     nothing is left in pieces worth a re-plan, at most ``fill_rounds`` routes of single passes
     sweep the slivers of ``fill_min_area`` m^2 or more that the swaths left (strips along walls
-    and obstacles, gaps the following error opened between lines); each sliver is passed once."""
+    and obstacles, gaps the following error opened between lines); each sliver is passed once,
+    the pieces re-plans gave up on too. Then one more round keeps only ``close_in_margin`` beyond
+    the radius (less than ``robot.margin``) for what is still left: recesses and strips behind
+    passages only the radius fits through. It trades guard stops for coverage; None: no such round."""
 
     min_gain: float = Field(0.003, ge=0)
     without_gain: int = Field(3, ge=1)
     fill_rounds: int = Field(2, ge=0)
     fill_min_area: float = Field(0.02, gt=0)
+    close_in_margin: float | None = Field(0.03, ge=0)
 
 
 class CorrectionSettings(_Settings):

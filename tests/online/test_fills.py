@@ -82,6 +82,7 @@ def test_the_replanner_fills_the_gaps_between_lines_once(registry):
     loop = begun_loop(registry, "fills", {"polygon": ROOM}, [0.3, 0.3])
     parts = loop.parts
     cov, rp = parts.coverage, parts.replanner
+    rp.budget.settings = rp.budget.settings.model_copy(update={"close_in_margin": None})
     # lines 0.6 m apart with a 0.5 m swath: 0.1 m gaps between them, and strips along two walls
     for y in np.arange(0.25, 3.0, 0.6):
         cov.sweep(np.array([0.25, y]), np.array([3.75, y]))
@@ -97,6 +98,101 @@ def test_the_replanner_fills_the_gaps_between_lines_once(registry):
     assert rp.replans[-1]["fill"] and "fill round 1" in rp.replans[-1]["cause"]
     assert not rp.fill()  # every sliver was passed once: nothing for a second round
     assert rp.fills == 2
+
+
+@settings(max_examples=6, deadline=None, derandomize=True, database=None)
+@given(share=st.floats(0.0, 1.0), depth=st.floats(0.1, 0.4), pocket=st.tuples(st.floats(0.8, 1.6), st.floats(0.6, 1.0)),
+       angle=st.floats(0.0, 90.0))
+def test_the_close_in_round_passes_a_recess_behind_a_gap_only_the_radius_fits(registry, share, depth, pocket, angle):
+    """A pocket behind a gap narrower than twice the radius plus the robot's margin, wider than
+    twice the radius plus the close-in margin: the ordinary fill rounds sweep none of it, the
+    close-in round sweeps most of it, and keeps the close-in margin from every wall."""
+    from covplan.mission import RobotSpec
+    from covplan.online.settings import ReplanSettings
+
+    robot, close_in = RobotSpec(), ReplanSettings().close_in_margin
+    assert close_in is not None
+    narrow, wide = 2 * (robot.radius + close_in) + 0.005, 2 * (robot.radius + robot.margin) - 0.005
+    gap = narrow + share * (wide - narrow)
+    w, h = pocket
+    area = shapely.union_all([box(0, 0, 4, 3), box(2 - gap / 2, 2.9, 2 + gap / 2, 3.0 + depth),
+                              box(2 - w / 2, 3.0 + depth, 2 + w / 2, 3.0 + depth + h)])
+    area, recess = rotate(area, angle, origin=(0, 0)), rotate(box(2 - w / 2, 3.0 + depth, 2 + w / 2, 3.0 + depth + h),
+                                                             angle, origin=(0, 0))
+    start = np.asarray(rotate(Point(0.4, 0.4), angle, origin=(0, 0)).coords[0])
+    loop = begun_loop(registry, "close-in", {"polygon": np.asarray(area.exterior.coords[:-1]).tolist()}, start.tolist())
+    parts = loop.parts
+    cov, rp = parts.coverage, parts.replanner
+    for y in np.arange(0.25, 2.9, 0.25):  # the room swept; the gap and the pocket left
+        a, b = rotate(LineString([(0.25, y), (3.75, y)]), angle, origin=(0, 0)).coords
+        cov.sweep(np.array(a), np.array(b))
+    radius, margin = loop.mission.robot.radius, rp.budget.settings.close_in_margin
+    assert margin is not None and margin < loop.mission.robot.margin
+    swept: dict[bool, float] = {False: 0.0, True: 0.0}
+    while rp.fill():
+        close_in = "close-in" in rp.replans[-1]["cause"]
+        passes = [sg.points for sg in parts.route.segments if sg.kind == "sweep"]
+        swept[close_in] = max(swept[close_in], shapely.union_all([swath(p, WIDTH) for p in passes]).intersection(
+            recess).area / recess.area)
+        route = np.vstack([sg.points for sg in parts.route.segments])
+        # the centre spaces round a corner by chords (8 a quarter circle): up to 4 mm inside the arc
+        assert shapely.distance(area.boundary, shapely.points(route)).min() >= radius + margin - 0.004
+        for sg in parts.route.segments:
+            for a, b in zip(sg.points[:-1], sg.points[1:], strict=True):
+                cov.sweep(a, b)
+    assert swept[False] < 0.05
+    assert swept[True] >= 0.6
+
+
+def test_a_robot_wedged_on_a_fill_route_goes_on_with_the_passes_clear_of_the_wedge(registry):
+    """A fill route wedged at one pass: the passes clear of the wedge are driven on (linked from
+    the robot round it), not thrown away by a re-plan that has nothing left in pieces."""
+    from covplan.online.settings import GuardSettings
+
+    loop = begun_loop(registry, "fill-wedge", {"polygon": ROOM}, [0.3, 0.3])
+    parts = loop.parts
+    cov, rp = parts.coverage, parts.replanner
+    for y in np.arange(0.25, 3.0, 0.6):
+        cov.sweep(np.array([0.25, y]), np.array([3.75, y]))
+    assert rp.fill() and rp.on_fill_route
+    passes = [sg.points for sg in parts.route.segments if sg.kind == "sweep"]
+    assert len(passes) >= 3
+    wedge = passes[0][len(passes[0]) // 2]
+    n_replans = len(rp.replans)
+    assert rp.escape(wedge, GuardSettings())
+    assert len(rp.replans) == n_replans  # no re-plan: the fill route goes on
+    radius = loop.mission.robot.radius
+    after = [sg.points for sg in parts.route.segments if sg.kind == "sweep"]
+    assert 1 <= len(after) < len(passes)
+    disc = Point(*wedge).buffer(GuardSettings().keep_out + radius)
+    assert not any(disc.intersects(LineString(p)) for p in after)
+    assert parts.route.segments[0].kind == "transit"
+
+
+def test_a_replan_with_nothing_left_keeps_the_fill_route_and_a_forced_one_does_not(registry, monkeypatch):
+    """An area update or a deviation on a fill route re-plans and finds nothing in pieces worth a
+    cell: the fill route is driven on (its slivers are no re-plan's); a forced re-plan (a wedge,
+    the route's end) replaces it."""
+    from covplan.online.replanner import Replanner
+
+    def nothing_left(self, here, reach, left):
+        self.last_outcome = "nothing left"
+        return [], 0, []
+
+    loop = begun_loop(registry, "fill-kept", {"polygon": ROOM}, [0.3, 0.3])
+    parts = loop.parts
+    cov, rp = parts.coverage, parts.replanner
+    for y in np.arange(0.25, 3.0, 0.6):
+        cov.sweep(np.array([0.25, y]), np.array([3.75, y]))
+    assert rp.fill()
+    fill_route = list(parts.route.segments)
+    monkeypatch.setattr(Replanner, "_plan_left", nothing_left)
+    assert not rp.replan("area error")
+    assert rp.replans[-1]["action"] == "kept the fill route"
+    assert parts.route.segments == fill_route and rp.on_fill_route
+    rp.replan("wedged", force=True)
+    assert rp.replans[-1]["action"] == "nothing left to cover" and not rp.on_fill_route
+    assert not any(len(sg.points) for sg in parts.route.segments)
 
 
 def sliver_area(region) -> float:

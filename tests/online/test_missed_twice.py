@@ -64,10 +64,22 @@ def _loop_with_a_corner_left(registry):
     return loop
 
 
+def _route_done(loop) -> str | None:
+    """The stop reason once the route is driven, after the fill rounds (each passes the pieces
+    given up on once; here the coverage stays as it is, so they end with the pieces left)."""
+    rp = loop.parts.replanner
+    for _ in range(rp.budget.settings.fill_rounds + 2):
+        reason = loop.parts.ending.route_done()
+        if reason is not None:
+            return reason
+    return None
+
+
 def test_a_run_with_only_given_up_pieces_left_ends_short_and_says_so(registry):
     loop = _loop_with_a_corner_left(registry)
     loop.parts.replanner.given_up = CORNER  # which two routes were to sweep and did not
-    reason = loop.parts.ending.route_done()
+    reason = _route_done(loop)
+    assert loop.parts.replanner.fills_adopted >= 1  # the fill rounds passed it first
     assert reason is not None and reason.startswith("finished short: ")
     assert "given up" in reason and "could not sweep" in reason
     assert loop.parts.ending.outcome["target_met"] is False
@@ -92,5 +104,5 @@ def test_a_replanned_route_that_sweeps_none_of_what_is_left_is_not_driven(regist
     assert rp.replan("test", force=True, driven=True)
     assert rp.last_outcome == "nothing left" and rp.given_up.buffer(1e-6).covers(CORNER.buffer(-0.05))
     assert not len(loop.parts.route.segments) or all(not len(sg.points) for sg in loop.parts.route.segments)
-    reason = loop.parts.ending.route_done()
+    reason = _route_done(loop)
     assert reason is not None and reason.startswith("finished short: ") and "given up" in reason

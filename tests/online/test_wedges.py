@@ -58,7 +58,7 @@ def test_no_scan_no_wedge_point():
 
 def _replanner(outcome: str) -> Replanner:
     rp = Replanner.__new__(Replanner)  # only what escape() reads
-    rp.keep_out, rp.notes = [], []
+    rp.keep_out, rp.notes, rp.on_fill_route = [], [], False
     rp.clock = SimpleNamespace(elapsed=lambda: 12.0)
     calls = []
 
@@ -83,8 +83,12 @@ def test_an_escape_keeps_the_obstacle_out_and_replans_until_its_budget_is_spent(
     assert not rp.escape(None, GuardSettings())
 
 
-def test_an_escape_whose_replan_fails_is_no_escape():
-    assert not _replanner("failed").escape(np.array([1.0, 2.0]), GuardSettings())
+@pytest.mark.parametrize(("outcome", "escaped"), [("planned", True), ("nothing left", True), ("failed", False),
+                                                  ("refused", False)])
+def test_an_escape_is_a_new_route_or_nothing_left_and_a_failed_replan_is_none(outcome, escaped):
+    """A robot wedged where the re-plan leaves nothing to cover (a fill route into a recess) ends
+    as a driven route does, short by what is left, not "stuck"; one whose re-plan fails is stuck."""
+    assert _replanner(outcome).escape(np.array([1.0, 2.0]), GuardSettings()) is escaped
 
 
 class _SlamMap:
