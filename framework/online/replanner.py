@@ -347,9 +347,10 @@ class Replanner:
             self.last_outcome = "failed"
         elif segments:
             self.last_outcome = "planned"
-        if not segments and not failed and not force and self.on_fill_route and not self.controller.done:
+        if not segments and not failed and not (force or urgent) and self.on_fill_route and not self.controller.done:
             # a fill route passes slivers no re-plan is for: a re-plan with nothing left in
-            # pieces worth a cell (an area update, a deviation) leaves it to be driven on
+            # pieces worth a cell (an area update, a deviation) leaves it to be driven on; a
+            # blocked one (an obstacle on the route ahead) does not
             record["action"] = "kept the fill route"
             self.replans.append(record)
             return False

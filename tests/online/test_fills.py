@@ -172,7 +172,7 @@ def test_a_robot_wedged_on_a_fill_route_goes_on_with_the_passes_clear_of_the_wed
 def test_a_replan_with_nothing_left_keeps_the_fill_route_and_a_forced_one_does_not(registry, monkeypatch):
     """An area update or a deviation on a fill route re-plans and finds nothing in pieces worth a
     cell: the fill route is driven on (its slivers are no re-plan's); a forced re-plan (a wedge,
-    the route's end) replaces it."""
+    the route's end) or an urgent one (an obstacle on the route ahead) replaces it."""
     from covplan.online.replanner import Replanner
 
     def nothing_left(self, here, reach, left):
@@ -190,9 +190,12 @@ def test_a_replan_with_nothing_left_keeps_the_fill_route_and_a_forced_one_does_n
     assert not rp.replan("area error")
     assert rp.replans[-1]["action"] == "kept the fill route"
     assert parts.route.segments == fill_route and rp.on_fill_route
-    rp.replan("wedged", force=True)
-    assert rp.replans[-1]["action"] == "nothing left to cover" and not rp.on_fill_route
-    assert not any(len(sg.points) for sg in parts.route.segments)
+    for how in ({"force": True}, {"urgent": True}):
+        rp.on_fill_route, rp._last = True, -np.inf  # the fill route, again
+        parts.route.set(fill_route)
+        rp.replan("wedged or blocked", **how)
+        assert rp.replans[-1]["action"] == "nothing left to cover" and not rp.on_fill_route
+        assert not any(len(sg.points) for sg in parts.route.segments)
 
 
 def sliver_area(region) -> float:
