@@ -54,7 +54,7 @@ def mission_map(mission: Mission, plan: Plan):
                                 near=np.asarray(plan.start, dtype=float), route=plan.path)
         if isinstance(free, Polygon) and not free.is_empty:
             return free
-    return plan.given if plan.given is not None else plan.area
+    return plan.covered_area
 
 
 def map_specks(area: Polygon, free) -> Polygon:
@@ -120,7 +120,7 @@ def mission_world(mission: Mission, plan: Plan):
         route = from_plan(plan.path) if len(plan.path) else None
         return shapely.transform(exact_free_space(load_map(meta), near=near, route=route), to_plan)
     if mission.robot.world is None:
-        return plan.given if plan.given is not None else plan.area
+        return plan.covered_area
     from covplan.area import prepare_area
 
     return prepare_area(mission.robot.world, mission.base_dir, frame=plan.frame).raw_local
