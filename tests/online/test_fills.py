@@ -130,9 +130,9 @@ def test_the_close_in_round_passes_a_recess_behind_a_gap_only_the_radius_fits(re
     assert margin is not None and margin < loop.mission.robot.margin
     swept: dict[bool, float] = {False: 0.0, True: 0.0}
     while rp.fill():
-        close_in = "close-in" in rp.replans[-1]["cause"]
+        closing_in = "close-in" in rp.replans[-1]["cause"]
         passes = [sg.points for sg in parts.route.segments if sg.kind == "sweep"]
-        swept[close_in] = max(swept[close_in], shapely.union_all([swath(p, WIDTH) for p in passes]).intersection(
+        swept[closing_in] = max(swept[closing_in], shapely.union_all([swath(p, WIDTH) for p in passes]).intersection(
             recess).area / recess.area)
         route = np.vstack([sg.points for sg in parts.route.segments])
         # the centre spaces round a corner by chords (8 a quarter circle): up to 4 mm inside the arc
