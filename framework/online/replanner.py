@@ -108,6 +108,7 @@ class Replanner:
         self._last = -math.inf  # robot time of the last re-plan
         self._last_failed = False  # then even an urgent re-plan waits replan_min_interval
         self._last_rejoin = -math.inf  # robot time of the last re-join (:meth:`rejoin`)
+        self._rejoined_to: np.ndarray | None = None  # the points of the segment it linked to
         #: (key of the SLAM map's unexplained occupied cells, the reachable space computed for them)
         self._reach_cache: tuple[tuple, Polygon] | None = None
         self.reach_reused = 0  # reach() answered from that cache
@@ -246,28 +247,42 @@ class Replanner:
     def rejoin(self, cause: str) -> bool:
         """Link the robot to the start of the route's next segment, the rest of the route kept:
         a robot pushed off its route (a skipped leg, a guard stop) goes on with the plan, and only
-        what it left of the current segment waits for a re-plan. False where there is no next
-        segment or no link to it, re-planning is off, or a re-join came within
-        ``replan_min_interval`` (then a re-plan)."""
+        what it left of the current segment waits for a re-plan. A segment the last re-join linked
+        to and the robot did not reach is passed over: the link to it was refused or left, and
+        linking to it again would repeat that (its area waits for a re-plan, as a skipped leg's).
+        False where there is no next segment or no link to it, re-planning is off, or a re-join
+        came within ``replan_min_interval`` (then a re-plan)."""
         now = self.clock.now()
         if not self.online.replan or now - self._last_rejoin < self.online.replan_min_interval:
             return False
         self._last_rejoin = now
         k = self.route.current()
-        if k < 0 or k + 1 >= len(self.route.segments):
+        segs = self.route.segments
+        if k < 0 or k + 1 >= len(segs):
             return False
-        nxt = self.route.segments[k + 1]
-        if not len(nxt.points):
+        nxt, passed = k + 1, None
+        if self._rejoined_to is not None and same_points(segs[nxt].points, self._rejoined_to):
+            passed, nxt = nxt, nxt + 1
+            if nxt >= len(segs):
+                return False
+        if not len(segs[nxt].points):
             return False
         e = self.poses.follow()
-        link = self._relink(nxt.points[0], nxt.cell, k + 1)
+        target = np.array(segs[nxt].points, float)
+        link = self._relink(target[0], segs[nxt].cell, nxt)
         if link is None:
             return False
+        self._rejoined_to = target
         t = now - self.clock.t0
-        self.replans.append({"t": t, "cause": cause, "pose": [e.x, e.y, e.theta], "action": "re-joined the route",
-                             "segment": k + 1, "covered_ratio": self.coverage.ratio,
-                             "new_route_m": float(np.linalg.norm(np.diff(link, axis=0), axis=1).sum())})
-        self.notes.append(f"t={t:.1f} s: re-joined the route at segment {k + 1} ({cause})")
+        record = {"t": t, "cause": cause, "pose": [e.x, e.y, e.theta], "action": "re-joined the route",
+                  "segment": nxt, "covered_ratio": self.coverage.ratio,
+                  "new_route_m": float(np.linalg.norm(np.diff(link, axis=0), axis=1).sum())}
+        what = f"re-joined the route at segment {nxt} ({cause})"
+        if passed is not None:
+            record["passed_over"] = passed
+            what += f", past segment {passed}, which the last re-join did not reach"
+        self.replans.append(record)
+        self.notes.append(f"t={t:.1f} s: {what}")
         return True
 
     def append_return(self) -> None:
@@ -513,6 +528,7 @@ class Replanner:
             return False
         self._last_failed = bool(failed)
         self.on_fill_route = False
+        self._rejoined_to = None
         record["action"] = {"planned": "new route", "nothing left": "nothing left to cover",
                             "failed": "no route"}.get(self.last_outcome, "")
         self.replans.append(record)
@@ -527,6 +543,11 @@ class Replanner:
         if not segments:
             self.controller.reset(np.array([here, here]))
         return True
+
+
+def same_points(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two segments' polylines are the same (same vertices, to a micrometre)."""
+    return len(a) > 0 and a.shape == b.shape and bool(np.allclose(a, b, rtol=0.0, atol=1e-6))
 
 
 def aimed_at(segments: list[Segment], left, width: float) -> Polygon:

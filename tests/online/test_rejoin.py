@@ -56,3 +56,38 @@ def test_no_rejoin_with_replanning_off(tmp_path, registry):
     assert not _loop(registry, replan=False).parts.replanner.rejoin("test")
     _, _, replans = _run(tmp_path, registry, replan=False)  # the guard's skips push it off: no link back
     assert not any(r["action"] == "re-joined the route" for r in replans)
+
+
+def test_a_second_rejoin_to_a_segment_it_did_not_reach_goes_past_it(registry):
+    """The link of a re-join refused or left (the robot never reached the segment's start): the
+    next re-join links to the segment after it, not to the same start again (a loop of re-joins
+    and refusals that ends the run stuck)."""
+    loop = _loop(registry, replan=True)
+    p = loop.parts
+    p.replanner.online.replan_min_interval = 0.0  # this test drives both re-joins at once
+    k = p.route.current()
+    target = p.route.segments[k + 1].points.copy()
+    after_target = p.route.segments[k + 2].points.copy()
+    assert p.replanner.rejoin("first")
+    # the robot has not moved: it is still on the link, short of the segment it linked to
+    assert p.route.current() == 0 and np.array_equal(p.route.segments[1].points, target)
+    assert p.replanner.rejoin("refused again")
+    record = p.replanner.replans[-1]
+    assert record["passed_over"] == 1 and record["segment"] == 2
+    # linked to the segment after it, which follows the link; the one passed over is gone
+    assert np.allclose(p.route.segments[0].points[-1], after_target[0])
+    assert np.array_equal(p.route.segments[1].points, after_target)
+    assert "which the last re-join did not reach" in p.replanner.notes[-1]
+
+
+def test_a_rejoin_from_the_segment_it_linked_to_passes_nothing(registry):
+    loop = _loop(registry, replan=True)
+    p = loop.parts
+    p.replanner.online.replan_min_interval = 0.0
+    assert p.replanner.rejoin("first")
+    nxt = p.route.segments[2].points[0].copy()
+    # the robot drove the link and is pushed off the segment it linked to
+    p.route.current = lambda: 1
+    assert p.replanner.rejoin("pushed off the segment")
+    assert "passed_over" not in p.replanner.replans[-1]
+    assert np.allclose(p.route.segments[0].points[-1], nxt)
