@@ -111,7 +111,8 @@ def plan_area(
         return best_of(alternatives(area, context), area, start, pattern, t0,
                        getattr(decomposer, "time_budget_s", None), getattr(decomposer, "always_planned", 1),
                        turn_cost_m=getattr(decomposer, "turn_cost_m", 0.0),
-                       finished=getattr(decomposer, "finished_candidates", 0), **kwargs)
+                       finished=getattr(decomposer, "finished_candidates", 0),
+                       workers=getattr(decomposer, "workers", 1), **kwargs)
     cells = [c for c in decomposer.decompose(area, context) if c.area > 0]
     if check:
         check_partition(area, cells)
@@ -146,59 +147,93 @@ def plan_area(
     region = area if keep_cell is None else shapely.union_all(cells)
     if space.beyond:
         region = region.difference(shapely.union_all(space.beyond))
-    stitched = segments
+    finishing = Finishing(pattern, segments, area, np.asarray(start, dtype=float), width, spacing, clearance, region,
+                          given, keep, keep_cell is None, type(transit), transit.params, seed, kept, patterns, visits,
+                          unswept, one_pass, space, score, t0)
+    if draft:
+        rough = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments)
+        rough.metrics = plan_metrics(rough, spacing, width)
+        return Draft(rough, finishing)  # type: ignore[return-value]
+    return finishing()
 
-    def finish(pattern) -> Plan:
-        """The stitched route touched up by ``pattern`` (its fills), fitted to the free space as
-        given, scored and checked against the coverage target."""
-        segments = pattern.touch_up(stitched, area, width, clearance, region)
+
+@dataclasses.dataclass
+class Finishing:
+    """How :func:`plan_area` finishes its stitched route (``stitched``): touched up by the
+    pattern (its fills), fitted to the free space as given, scored, checked against the coverage
+    target, touched up again aiming higher where it fell short. A value, not a closure, so a
+    :class:`Draft` pickles: a forked worker finishes a draft another made."""
+
+    pattern: Any
+    stitched: list[Segment]
+    area: Polygon
+    start: np.ndarray
+    width: float
+    spacing: float
+    clearance: float
+    region: Any  # what the route is to cover
+    given: Polygon | None
+    keep: float | None
+    whole: bool  # not a re-plan of kept cells
+    transit_type: type
+    transit_params: Any
+    seed: int
+    kept: list[Polygon]
+    patterns: list[CellPattern]
+    visits: list[Visit]
+    unswept: list[Polygon]
+    one_pass: list[str]
+    space: _RouteSpace
+    score: bool
+    t0: float  # when the planning began (its time counts from there)
+
+    def finish(self, pattern) -> Plan:
+        """The stitched route touched up by ``pattern``, fitted, scored and checked."""
+        segments = pattern.touch_up(self.stitched, self.area, self.width, self.clearance, self.region)
         fit_notes: list[str] = []
-        if given is not None:
-            segments, fit_notes = fit_to_free_space(segments, start, given, clearance if keep is None else keep,
-                                                    lambda: type(transit)(transit.params), seed)
+        if self.given is not None:
+            segments, fit_notes = fit_to_free_space(
+                segments, self.start, self.given, self.clearance if self.keep is None else self.keep,
+                lambda: self.transit_type(self.transit_params), self.seed)
         # cells without lines of their own that the route sweeps anyway (passes round the walls,
         # their neighbours' lines, fills) are not left out
-        left = list(unswept)
-        if left and any(isinstance(p, PassPattern) for p in patterns):
+        left = list(self.unswept)
+        if left and any(isinstance(p, PassPattern) for p in self.patterns):
             pts = [sg.points for sg in segments if len(sg.points)]
-            swept = swath(np.vstack(pts), width, quad_segs=4) if pts else Polygon()
+            swept = swath(np.vstack(pts), self.width, quad_segs=4) if pts else Polygon()
             left = [c for c in left if c.difference(swept).area > 0.1 * c.area]
-        lineless = [unswept_note(left, area)] if left and not one_pass else []
-        plan = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, segments,
-                    notes=one_pass + lineless + space.notes + fit_notes, unswept=unswept + space.beyond,
-                    given=given if given is not None and keep_cell is None and not given.equals(area) else None)
+        lineless = [unswept_note(left, self.area)] if left and not self.one_pass else []
+        given = self.given
+        plan = Plan(self.area, self.start.copy(), self.kept, self.patterns, self.visits, segments,
+                    notes=self.one_pass + lineless + self.space.notes + fit_notes,
+                    unswept=self.unswept + self.space.beyond,
+                    given=given if given is not None and self.whole and not given.equals(self.area) else None)
         planned = time.perf_counter()
-        plan.metrics = plan_metrics(plan, spacing, width) if score else {}
-        if score:
-            plan.notes += coverage_check(plan, width, clearance, space.within)
+        plan.metrics = plan_metrics(plan, self.spacing, self.width) if self.score else {}
+        if self.score:
+            plan.notes += coverage_check(plan, self.width, self.clearance, self.space.within)
         # planning is the route; scoring it (the swath buffers of the metrics) is timed apart
-        plan.metrics["planning_time_s"] = planned - t0
+        plan.metrics["planning_time_s"] = planned - self.t0
         plan.metrics["metrics_time_s"] = time.perf_counter() - planned
         return plan
 
-    def finished() -> Plan:
-        nonlocal pattern
-        plan = finish(pattern)
+    def __call__(self) -> Plan:
+        pattern = self.pattern
+        plan = self.finish(pattern)
         # the fills are chosen on the route before the fit, which takes a little of their coverage
         # away: a plan that fell short is touched up again, the fills aiming that much higher
         for _ in range(AIM_ROUNDS):
-            if not score or plan.metrics.get("coverage_met", 1.0) >= 1.0:
+            if not self.score or plan.metrics.get("coverage_met", 1.0) >= 1.0:
                 break
             short = plan.metrics["coverage_target"] - plan.metrics["coverage_ratio"]
             aim = getattr(pattern, "aiming_higher", lambda _: None)(short + AIM_SLACK)
             if aim is None:
                 break
-            again = finish(aim)  # its planning time counts from t0: both tries
+            again = self.finish(aim)  # its planning time counts from t0: both tries
             if again.metrics["coverage_ratio"] <= plan.metrics["coverage_ratio"]:
                 break
             pattern, plan = aim, again
         return plan
-
-    if draft:
-        rough = Plan(area, np.asarray(start, dtype=float), kept, patterns, visits, stitched)
-        rough.metrics = plan_metrics(rough, spacing, width)
-        return Draft(rough, finished)  # type: ignore[return-value]
-    return finished()
 
 
 @dataclasses.dataclass
@@ -208,14 +243,24 @@ class Draft:
     and finishes only the most promising (the touch-up and the fit cost most of a plan's time)."""
 
     rough: Plan
-    finish: Any  # () -> Plan
+    finish: Any  # () -> Plan: a Finishing, or _Finished
+
+
+@dataclasses.dataclass
+class _Finished:
+    """The ``finish`` of a draft that is a plan already."""
+
+    plan: Plan
+
+    def __call__(self) -> Plan:
+        return self.plan
 
 
 def draft_area(area: Polygon, start: np.ndarray, **kwargs: Any) -> Draft:
     """:func:`plan_area` up to the stitched route (a decomposer with alternatives: finished)."""
     out = plan_area(area, start, draft=True, **kwargs)
     if isinstance(out, Plan):
-        return Draft(out, lambda: out)
+        return Draft(out, _Finished(out))
     return out
 
 
@@ -566,35 +611,66 @@ def _finished(label: str, draft: Draft, took: float) -> tuple[str, Plan | None, 
     return label, plan, ""
 
 
+@dataclasses.dataclass
+class _Candidates:
+    """What every candidate of :func:`best_of` is planned with (the state a forked worker of
+    :func:`~covplan.parallel.fork_map` inherits)."""
+
+    candidates: list
+    area: Polygon
+    start: np.ndarray
+    pattern: Any
+    kwargs: dict[str, Any]
+    t0: float
+    budget: float | None
+    always: int
+
+
+def _draft(job: _Candidates, k: int) -> tuple[str, Draft | None, float, str, bool]:
+    """(label, draft or None, its seconds, why none, whether it found nothing to cover) of
+    candidate ``k``: skipped past the time budget (after the first ``always``)."""
+    label, dec, overrides, *own = job.candidates[k]
+    if k >= job.always and job.budget is not None and time.perf_counter() - job.t0 > job.budget:
+        return label, None, 0.0, "skipped: over the time budget", False
+    pat = job.pattern
+    if overrides:
+        fields = type(pat.params).model_fields
+        pat = type(pat)(pat.params.model_copy(update={k_: v for k_, v in overrides.items() if k_ in fields}))
+    args = dict(job.kwargs, stitcher=own[0]) if own and own[0] is not None else job.kwargs
+    t_draft = time.perf_counter()
+    try:
+        draft = draft_area(job.area, job.start, decomposer=dec, pattern=pat, score=True, **args)
+    except (PlanningError, GeometryError) as exc:
+        return label, None, 0.0, f"failed: {exc}", isinstance(exc, NothingToCover)
+    return label, draft, time.perf_counter() - t_draft, "", False
+
+
+def _finish_job(state: tuple[list, dict], k: int) -> tuple[str, Plan | None, str]:
+    """:func:`_finished` of candidate ``k`` (in a forked worker, from the drafts it inherited)."""
+    tried, drafts = state
+    return _finished(tried[k][0], *drafts[k])
+
+
 def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, budget: float | None,
-            always: int = 1, turn_cost_m: float = 0.0, finished: int = 0, **kwargs) -> Plan:
+            always: int = 1, turn_cost_m: float = 0.0, finished: int = 0, workers: int = 1, **kwargs) -> Plan:
     """Stitch every candidate (label, decomposer, pattern option overrides[, stitcher]), finish
     those :func:`finishing_order` puts first (``finished``; more while none of them meets its
     target; past ``budget`` seconds only the baseline and the most promising), and keep the plan
     of the least :func:`drive_cost` that meets its coverage target, else the same among
     those covering within :data:`COVERAGE_TIE` of the most; a candidate's own stitcher (one that keeps the order its decomposition emits) replaces the mission's.
     Candidates after the first ``always`` are skipped once ``budget`` seconds have passed. The choice and
-    every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``."""
-    tried: list[tuple[str, Plan | None, str]] = []
-    drafts: dict[int, tuple[Draft, float]] = {}  # candidate -> its draft, the seconds it took
-    nothing = 0  # candidates that found no cell left to cover (a re-plan's keep_cell)
-    for label, dec, overrides, *own in candidates:
-        if len(tried) >= always and budget is not None and time.perf_counter() - t0 > budget:
-            tried.append((label, None, "skipped: over the time budget"))
-            continue
-        pat = pattern
-        if overrides:
-            fields = type(pattern.params).model_fields
-            pat = type(pattern)(pattern.params.model_copy(update={k: v for k, v in overrides.items() if k in fields}))
-        args = dict(kwargs, stitcher=own[0]) if own and own[0] is not None else kwargs
-        t_draft = time.perf_counter()
-        try:
-            drafts[len(tried)] = (draft_area(area, start, decomposer=dec, pattern=pat, score=True, **args),
-                                  time.perf_counter() - t_draft)
-            tried.append((label, None, ""))
-        except (PlanningError, GeometryError) as exc:
-            nothing += isinstance(exc, NothingToCover)
-            tried.append((label, None, f"failed: {exc}"))
+    every candidate's figures go in the notes, the choice's index in ``metrics["auto_choice"]``.
+    ``workers`` processes plan the candidates side by side (:func:`~covplan.parallel.fork_map`;
+    0: one per core): the same choice as one, sooner."""
+    from covplan.parallel import fork_map, workers_for
+
+    job = _Candidates(list(candidates), area, start, pattern, kwargs, t0, budget, always)
+    n = len(job.candidates)
+    workers = workers_for(workers, n)
+    drafted = fork_map(_draft, range(n), job, workers)
+    tried: list[tuple[str, Plan | None, str]] = [(label, None, why) for label, _, _, why, _ in drafted]
+    drafts = {k: (d, took) for k, (_, d, took, _, _) in enumerate(drafted) if d is not None}
+    nothing = sum(nt for *_, nt in drafted)  # candidates that found no cell left to cover
     first, rest = finishing_order(drafts, finished, area.area, kwargs.get("width", 1.0), turn_cost_m)
 
     def meets(k: int) -> bool:
@@ -604,12 +680,23 @@ def best_of(candidates, area: Polygon, start: np.ndarray, pattern, t0: float, bu
     def over_budget() -> bool:
         return budget is not None and time.perf_counter() - t0 > budget
 
-    for n, k in enumerate(first):  # the baseline and the most promising whatever the time
-        if n < 2 or not over_budget():
-            tried[k] = _finished(tried[k][0], *drafts[k])
+    def finish(ks: list[int]) -> list[tuple[str, Plan | None, str]]:
+        return fork_map(_finish_job, ks, (tried, drafts), workers)
+
+    if workers > 1:  # the baseline and the most promising whatever the time, the others if within it
+        ks = [k for n_, k in enumerate(first) if n_ < 2 or not over_budget()]
+        for k, out in zip(ks, finish(ks), strict=True):
+            tried[k] = out
+    else:
+        for n_, k in enumerate(first):
+            if n_ < 2 or not over_budget():
+                tried[k] = _finished(tried[k][0], *drafts[k])
     while rest and not any(meets(k) for k in drafts) and not over_budget():  # the promise misled
-        k = rest.pop(0)
-        tried[k] = _finished(tried[k][0], *drafts[k])
+        batch, rest = rest[:workers], rest[workers:]
+        for k, out in zip(batch, finish(batch), strict=True):
+            tried[k] = out
+            if meets(k):  # the later ones of the batch stay unfinished: the choice one worker makes
+                break
     for k, (draft, _) in drafts.items():
         if tried[k][1] is None and not tried[k][2]:
             m = draft.rough.metrics

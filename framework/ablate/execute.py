@@ -35,9 +35,13 @@ _REGISTRY: Registry | None = None
 
 
 def _init_worker(factory: RegistryFactory | None) -> None:
-    """Process-pool initializer: remember how this worker builds its plugin registry."""
+    """Process-pool initializer: remember how this worker builds its plugin registry; its plans
+    run in it (the pool has the cores)."""
+    from covplan.parallel import one_process
+
     global _FACTORY, _REGISTRY
     _FACTORY, _REGISTRY = factory, None
+    one_process()
 
 
 def _worker_registry() -> Registry:

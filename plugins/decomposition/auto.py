@@ -39,6 +39,10 @@ class AutoParams(Options):
         "drive cost once their gaps are filled are touched up and fitted to the free space (most of a plan's "
         "time); 0 finishes every candidate, slower, where the promise misleads",
     )
+    workers: int = Field(
+        0, ge=0, description="processes planning the candidates side by side: the same choice, sooner; 0 one per "
+        "core the process may use, 1 in the planner's own process (forked only from a single-threaded process)",
+    )
     always_planned: int = Field(
         2, ge=1, description="the first this many installed candidates are planned whatever the time budget "
         "(the default's first two: msa_ear_clip, whose plan auto never loses to, and rooms)",
@@ -103,6 +107,7 @@ class Auto(Decomposer):
         self.always_planned = self.params.always_planned
         self.turn_cost_m = self.params.turn_cost_m
         self.finished_candidates = self.params.finished_candidates
+        self.workers = self.params.workers
 
     def candidates(self, area: Polygon) -> list[tuple[str, Decomposer, dict, Stitcher | None]]:
         """(label, decomposer, pattern option overrides, its own stitcher or None for the
@@ -141,18 +146,14 @@ class Auto(Decomposer):
         raw = self.candidates(area)
         if context is None:
             return raw
+        from covplan.parallel import fork_map
+
+        contexts = [_with_pattern_options(context, opts) for _, _, opts, _ in raw]
+        decomposed = fork_map(_decompose, range(len(raw)), (raw, area, contexts), self.workers)
         out: list[tuple[str, Decomposer, dict, Stitcher | None]] = []
         seen: dict[tuple, int] = {}
-        for label, dec, pattern_opts, own in raw:
-            ctx = context
-            if pattern_opts and context.pattern is not None:
-                pat = context.pattern
-                fields = type(pat.params).model_fields
-                update = {k: v for k, v in pattern_opts.items() if k in fields}
-                ctx = dataclasses.replace(context, pattern=type(pat)(pat.params.model_copy(update=update)))
-            try:
-                cells = [c for c in dec.decompose(area, ctx) if c.area > 0]
-            except Exception:  # noqa: BLE001 - the planner plans it again and reports the failure
+        for (label, dec, pattern_opts, own), ctx, cells in zip(raw, contexts, decomposed, strict=True):
+            if cells is None:  # its decomposition failed: the planner plans it again and reports it
                 out.append((label, dec, pattern_opts, own))
                 continue
             effective = (tuple(sorted(ctx.pattern.params.model_dump().items())) if ctx.pattern is not None
@@ -172,6 +173,26 @@ class Auto(Decomposer):
         if not alts:
             return [area]
         return alts[0][1].decompose(area, context)
+
+
+def _with_pattern_options(context: PlanContext, pattern_opts: dict) -> PlanContext:
+    """``context`` with its pattern given a candidate's pattern options."""
+    if not pattern_opts or context.pattern is None:
+        return context
+    pat = context.pattern
+    fields = type(pat.params).model_fields
+    update = {k: v for k, v in pattern_opts.items() if k in fields}
+    return dataclasses.replace(context, pattern=type(pat)(pat.params.model_copy(update=update)))
+
+
+def _decompose(state: tuple[list, Polygon, list[PlanContext]], k: int) -> list[Polygon] | None:
+    """Candidate ``k``'s cells (of positive area); None where its decomposition fails (a job of
+    :func:`~covplan.parallel.fork_map`: the candidates are decomposed side by side)."""
+    raw, area, contexts = state
+    try:
+        return [c for c in raw[k][1].decompose(area, contexts[k]) if c.area > 0]
+    except Exception:  # noqa: BLE001 - the planner plans it again and reports the failure
+        return None
 
 
 class Fixed(Decomposer):
