@@ -107,6 +107,22 @@ def polyline_length(p: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
+def polyline_from(p: np.ndarray, s: float) -> np.ndarray:
+    """The part of polyline ``p`` from arc length ``s`` on (its point there first); the last
+    point alone where ``s`` is past its end, all of it where ``s`` <= 0."""
+    p = np.asarray(p, dtype=float).reshape(-1, 2)
+    if len(p) < 2 or s <= 0:
+        return p.copy()
+    cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))))
+    if s >= cum[-1]:
+        return p[-1:].copy()
+    i = int(np.searchsorted(cum, s, side="right"))  # s lies on the edge p[i-1] -> p[i]
+    t = (s - cum[i - 1]) / max(cum[i] - cum[i - 1], 1e-300)
+    head = p[i - 1] + t * (p[i] - p[i - 1])
+    rest = p[i:]
+    return np.vstack([head, rest[1:]]) if np.allclose(head, rest[0], rtol=0, atol=1e-12) else np.vstack([head, rest])
+
+
 def segment_inside(area, a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> bool:
     """True when the segment a-b lies in ``area`` (a prepared geometry helps)."""
     if np.allclose(a, b):

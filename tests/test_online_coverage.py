@@ -315,8 +315,10 @@ def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monke
     _, result = _run(tmp_path, registry, d)
     m = result.metrics
     replans = json.loads((tmp_path / "replans.json").read_text())
-    # (a re-join links the robot back to its route without planning: not a re-plan that failed)
-    during = [r for r in replans if not r["cause"].startswith("route driven") and r["action"] != "re-joined the route"]
+    # (a re-join links the robot back to its route without planning, as a pass round a blocked
+    # stretch does: not re-plans that failed)
+    local = ("re-joined the route", "went past the blocked stretch")
+    during = [r for r in replans if not r["cause"].startswith("route driven") and r["action"] not in local]
     assert during and all(r.get("action") == "kept the current route" for r in during)
     times = [r["t"] for r in during]
     assert all(b - a >= 5.0 - 1e-6 for a, b in zip(times, times[1:], strict=False))  # backed off

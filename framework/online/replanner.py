@@ -24,7 +24,7 @@ from shapely.geometry import Polygon
 
 from covplan.coverage import CoverageGrid
 from covplan.errors import CovplanError, NothingToCover
-from covplan.geometry import nearest_inside, overlay
+from covplan.geometry import dedupe, nearest_inside, overlay, polyline_from
 from covplan.interfaces import Controller
 from covplan.mission import Mission, OnlineSpec
 from covplan.online.context import Clock, Poses
@@ -109,6 +109,7 @@ class Replanner:
         self._last_failed = False  # then even an urgent re-plan waits replan_min_interval
         self._last_rejoin = -math.inf  # robot time of the last re-join (:meth:`rejoin`)
         self._rejoined_to: np.ndarray | None = None  # the points of the segment it linked to
+        self._last_pass = -math.inf  # robot time the route last went past a blocked stretch
         #: (key of the SLAM map's unexplained occupied cells, the reachable space computed for them)
         self._reach_cache: tuple[tuple, Polygon] | None = None
         self.reach_reused = 0  # reach() answered from that cache
@@ -243,6 +244,44 @@ class Replanner:
         if link is not None:
             self.route.set([Segment("transit", link, cell), *self.route.segments[rest:]], origin=here)
         return link
+
+    def pass_block(self, to_s: float, cause: str) -> bool:
+        """Go past a blocked stretch of the route: link the robot, round what the SLAM map shows,
+        to the route's point ``to_s`` m along it, the route from there on kept; what the stretch
+        was to sweep waits for a re-plan, as a skipped leg's area does. A blocked route is a local
+        matter: a re-plan of all that is left would re-order the whole floor from here (and leave
+        the cells it breaks off half swept). False where re-planning is off, a pass came within the
+        last second (the way round is blocked too), or no link reaches the point (then a re-plan)."""
+        now = self.clock.now()
+        if not self.online.replan or now - self._last_pass < 1.0:
+            return False
+        segs, ends = self.route.segments, self.route.ends
+        k = int(np.searchsorted(ends, to_s, side="left"))
+        if not len(segs) or k >= len(segs) or not len(segs[k].points):
+            return False
+        self._last_pass = now
+        path = self.route.path
+        cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+        start = float(ends[k - 1]) if k > 0 else 0.0
+        before = np.array([np.interp(start, cum, path[:, 0]), np.interp(start, cum, path[:, 1])])
+        seg = segs[k]
+        local = to_s - start - float(np.linalg.norm(seg.points[0] - before))  # past the jump onto it
+        rest = Segment(seg.kind, polyline_from(seg.points, local), seg.cell)
+        grid, _ = self.slam_map.read()
+        e = self.poses.follow()
+        here = np.array([e.x, e.y])
+        link = self.link_from(here, rest.points[0], self.reach(grid, here))
+        if link is None:
+            return False
+        progress = self.controller.progress or 0.0
+        self.route.set([Segment("transit", link, seg.cell), *([rest] if len(rest.points) > 1 else []),
+                        *segs[k + 1:]], origin=here)
+        t = now - self.clock.t0
+        self.replans.append({"t": t, "cause": cause, "pose": [e.x, e.y, e.theta], "action": "went past the blocked stretch",
+                             "segment": k, "passed_m": float(to_s - progress), "covered_ratio": self.coverage.ratio,
+                             "new_route_m": float(np.linalg.norm(np.diff(link, axis=0), axis=1).sum())})
+        self.notes.append(f"t={t:.1f} s: went past {to_s - progress:.1f} m of the route the SLAM map blocks ({cause})")
+        return True
 
     def rejoin(self, cause: str) -> bool:
         """Link the robot to the start of the route's next segment, the rest of the route kept:
@@ -616,7 +655,10 @@ class AreaWatch:
         if now - self._last_block_check >= 0.5:
             self._last_block_check = now
             if self.path_blocked():
-                self.replanner.replan("blocked path: the SLAM map shows an obstacle on the route ahead", urgent=True)
+                cause = "blocked path: the SLAM map shows an obstacle on the route ahead"
+                clear = self.clear_after()
+                if clear is None or not self.replanner.pass_block(clear, cause):
+                    self.replanner.replan(cause, urgent=True)
         cte = abs(float(self.controller.cross_track_error))
         if cte > self.online.deviation_tolerance:
             cause = f"deviation: {cte:.2f} m from the path"
@@ -651,10 +693,19 @@ class AreaWatch:
         reach = rp.reach(grid, np.array([e.x, e.y]))
         if rp.reach_planned is None:
             rp.reach_planned = rp.reach(None, np.array([self.start.x, self.start.y]))
-        lost = float(rp.reach_planned.difference(reach).area)
+        lost_space = rp.reach_planned.difference(reach)
+        lost = float(lost_space.area)
         rec["reach_lost_m2"] = lost
         if lost <= self.epsilon:
             rec["action"] = "no re-plan: the reachable free space is unchanged"
+            return
+        # only what the route ahead would drive through: free space lost elsewhere (a room behind
+        # a door the route does not take, an obstacle where it does not go) leaves the route as
+        # good as it was, and a re-plan of all that is left would re-order the floor for nothing
+        on_route = self.lost_on_route(lost_space)
+        rec["reach_lost_on_route_m2"] = on_route
+        if on_route <= self.epsilon:
+            rec["action"] = "no re-plan: the free space lost lies off the route ahead"
             return
         if rp.replan(
             f"area error {upd.e_area:.2f} m^2 (+{upd.e_area - base:.2f} since the last plan) > epsilon {self.epsilon:.2f} m^2, "
@@ -662,6 +713,16 @@ class AreaWatch:
             extra={**upd.as_dict(), "reach_lost_m2": lost},
         ):
             rp.e_area_base = upd.e_area
+
+    def lost_on_route(self, lost_space) -> float:
+        """The area (m^2) of ``lost_space`` within the robot's radius of the route ahead."""
+        progress = self.controller.progress
+        if progress is None or len(self.route.path) < 2:
+            return float(lost_space.area)
+        ahead = dedupe(polyline_from(self.route.path, progress))
+        if len(ahead) < 2:
+            return 0.0
+        return float(lost_space.intersection(shapely.LineString(ahead).buffer(self.radius, quad_segs=4)).area)
 
     def path_blocked(self) -> bool:
         """True when the next stretch of the route crosses an occupied cell of the SLAM map."""
@@ -672,14 +733,10 @@ class AreaWatch:
         if um is None:
             return False
         grid, occ, _ = um
-        path = self.route.path
-        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-        s = np.concatenate(([0.0], np.cumsum(seg)))
-        lo, hi = progress + self.radius, progress + self.online.block_check_distance
-        if hi <= lo or lo >= s[-1]:
+        samples = self._samples(progress + self.radius, progress + self.online.block_check_distance, grid.resolution)
+        if samples is None:
             return False
-        samples = np.arange(lo, min(hi, s[-1]), grid.resolution)
-        pts = np.column_stack([np.interp(samples, s, path[:, 0]), np.interp(samples, s, path[:, 1])])
+        pts = samples[1]
         # the footprint, in cells: the most occupied samples under any one offset of it
         r = int(math.ceil(self.radius / grid.resolution))
         dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
@@ -690,6 +747,48 @@ class AreaWatch:
         hit = np.zeros(ok.shape, dtype=bool)
         hit[ok] = occ[c[..., 1][ok], c[..., 0][ok]]
         return int(hit.sum(axis=0).max()) >= 2
+
+    def _samples(self, lo: float, hi: float, step: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(arc lengths, points) of the route every ``step`` m from ``lo`` to ``hi`` (its end at
+        most); None where that is empty."""
+        path = self.route.path
+        s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+        if hi <= lo or lo >= s[-1]:
+            return None
+        at = np.arange(lo, min(hi, s[-1]), step)
+        return at, np.column_stack([np.interp(at, s, path[:, 0]), np.interp(at, s, path[:, 1])])
+
+    def clear_after(self) -> float | None:
+        """The arc length (m along the route) of its first point past the blocked stretch ahead
+        from which a robot's diameter of the route lies clear of the SLAM map's unmapped
+        obstacles by the radius plus the links' safety margin: where :meth:`Replanner.pass_block`
+        rejoins it. None where the route has no such point within :data:`PASS_SEARCH` m past the
+        checked stretch, or no obstacle lies that near it."""
+        progress = self.controller.progress
+        um = self.slam_map.unmapped()
+        if progress is None or um is None or um[2] is None or not len(self.route.path):
+            return None
+        grid, _, tree = um
+        lo = progress + self.radius
+        samples = self._samples(lo, lo + self.online.block_check_distance + PASS_SEARCH, grid.resolution)
+        if samples is None:
+            return None
+        at, pts = samples
+        near, _ = tree.query(grid.world_to_cell(pts).astype(float))
+        blocked = near * grid.resolution <= self.radius + self.replanner.settings.safety_margin
+        first = np.flatnonzero(blocked)
+        if not len(first):
+            return None
+        run = int(math.ceil(2 * self.radius / grid.resolution))
+        clear = ~blocked
+        for j in np.flatnonzero(clear[first[0]:]) + first[0]:
+            if j + run <= len(clear) and clear[j:j + run].all():
+                return float(at[j])
+        return None
+
+
+#: how far (m) past the checked stretch a blocked route is searched for a point to rejoin it at
+PASS_SEARCH = 5.0
 
 
 def correction_space(area: Polygon, radius: float, clearance: float):

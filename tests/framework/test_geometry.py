@@ -79,3 +79,22 @@ def test_overlay_repairs_what_a_floating_overlay_refuses():
     assert got.geom_type in ("Polygon", "MultiPolygon") and got.is_valid
     assert got.area == pytest.approx(1.0)  # the left triangle (0,0), (1,1), (0,2)
     assert overlay(box(0, 0, 2, 2), bow, "difference").area == pytest.approx(2.0)  # the two side wedges
+
+
+def test_polyline_from_keeps_the_rest_of_the_line_from_an_arc_length():
+    """Over generated polylines and arc lengths: what is kept is as long as the line less ``s``,
+    starts at the point ``s`` along it and ends where the line ends."""
+    from shapely.geometry import LineString
+
+    from covplan.geometry import polyline_from, polyline_length
+
+    rng = np.random.default_rng(17)
+    for _ in range(200):
+        p = np.cumsum(rng.normal(size=(int(rng.integers(2, 9)), 2)), axis=0)
+        total = polyline_length(p)
+        s = float(rng.uniform(-0.5, total + 0.5))
+        rest = polyline_from(p, s)
+        assert np.allclose(rest[-1], p[-1])
+        assert math.isclose(polyline_length(rest), max(0.0, total - max(s, 0.0)), abs_tol=1e-9)
+        at = LineString(p).interpolate(min(max(s, 0.0), total))
+        assert np.allclose(rest[0], [at.x, at.y], atol=1e-9)
