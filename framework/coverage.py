@@ -166,14 +166,18 @@ def reachable_region(area: Polygon, width: float, clearance: float = 0.0, within
     if within is not None and not core.is_empty:
         core = core.intersection(within)
     if core.is_empty:
-        # an area narrower than that everywhere: the disc at its pole of inaccessibility, if the
-        # robot fits there
+        # an area narrower than that everywhere: the disc at each part's pole of inaccessibility,
+        # where the robot fits there
         from shapely.ops import polylabel
 
-        pole = polylabel(area, tolerance=max(1e-4 * width, 1e-9))
-        if pole.distance(area.exterior) < clearance or any(pole.distance(r) < clearance for r in area.interiors):
-            return core
-        return pole.buffer(0.5 * width, quad_segs=8).intersection(area)
+        discs = []
+        for part in shapely.get_parts(area):
+            if not isinstance(part, Polygon) or part.is_empty:
+                continue
+            pole = polylabel(part, tolerance=max(1e-4 * width, 1e-9))
+            if pole.distance(part.exterior) >= clearance and all(pole.distance(r) >= clearance for r in part.interiors):
+                discs.append(pole.buffer(0.5 * width, quad_segs=8).intersection(part))
+        return shapely.union_all(discs) if discs else core
     return core.buffer(0.5 * width, quad_segs=8).intersection(area)
 
 

@@ -122,3 +122,19 @@ def test_covered_area_counted_as_swept_equals_a_recount(points):
     recount = float((grid.covered & grid.target).sum()) * grid.resolution**2
     assert grid.a_cov == pytest.approx(recount, abs=1e-9)
     assert total == pytest.approx(recount, abs=1e-9)
+
+
+def test_reachable_region_of_parts_all_narrower_than_the_swath():
+    """A re-plan's cells can be several parts, each narrower than a swath (no inset core): the
+    disc at each part's pole where the robot fits there, not an error."""
+    from shapely.geometry import MultiPolygon, box
+
+    from covplan.coverage import coverage_target, reachable_region
+
+    strips = MultiPolygon([box(0, 0, 3, 0.4), box(0, 2, 3, 2.4), box(5, 0, 5.2, 3)])  # the last: no room for r
+    got = reachable_region(strips, 0.5, clearance=0.17)
+    parts = [g for g in getattr(got, "geoms", [got])]
+    assert len(parts) == 2 and all(strips.geoms[i].covers(parts[i]) for i in range(2))
+    assert got.area > 0 and got.difference(strips).area < 1e-9
+    reach, target = coverage_target(strips, 0.5, clearance=0.17)
+    assert 0 < reach < 1 and target == max(0.0, min(0.995, reach - 0.005))
