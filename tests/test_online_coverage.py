@@ -296,17 +296,21 @@ def test_delta_a_shift_never_brings_a_sweep_within_the_guard_of_a_wall(registry)
     assert Polygon(ROOM).exterior.distance(free.exterior) >= r + GuardSettings().lookahead
 
 
-def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monkeypatch):
+@pytest.mark.parametrize("fault", ["PlanningError", "AttributeError"])
+def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monkeypatch, fault):
     """A re-plan that cannot plan (here: every online re-plan raises) must not leave the robot
-    without a route: it drives the one it has, and the next try waits replan_min_interval."""
+    without a route: it drives the one it has, and the next try waits replan_min_interval. A
+    fault in the planner itself (not a refusal it explains) is no different: the drive goes on,
+    and the re-plan's record says what failed."""
     import covplan.planner
     from covplan.errors import PlanningError
 
     real = covplan.planner.plan_area
+    error = {"PlanningError": PlanningError, "AttributeError": AttributeError}[fault]
 
     def failing(*args, **kwargs):
         if kwargs.get("check") is False:  # the online re-plans (any piece left), not the offline plan
-            raise PlanningError("no transit link (test)")
+            raise error("no transit link (test)")
         return real(*args, **kwargs)
 
     monkeypatch.setattr(covplan.planner, "plan_area", failing)
@@ -320,6 +324,8 @@ def test_a_failed_replan_keeps_the_route_and_backs_off(tmp_path, registry, monke
     local = ("re-joined the route", "went past the blocked stretch")
     during = [r for r in replans if not r["cause"].startswith("route driven") and r["action"] not in local]
     assert during and all(r.get("action") == "kept the current route" for r in during)
+    notes = json.loads((tmp_path / "events.json").read_text())["notes"]
+    assert any("no transit link (test)" in n and "kept the current route" in n for n in notes)
     times = [r["t"] for r in during]
     assert all(b - a >= 5.0 - 1e-6 for a, b in zip(times, times[1:], strict=False))  # backed off
     # the route driven, what is left cannot be re-planned either: the run says it ended short

@@ -552,6 +552,8 @@ class Replanner:
             self.last_outcome = "nothing left"  # an empty route finishes the run
         except CovplanError as exc:
             failed.append(str(exc))
+        except Exception as exc:  # noqa: BLE001 - a planner's fault must not end the drive: it is reported
+            failed.append(f"{type(exc).__name__} in the planner: {exc}")
         return segments, planned, failed
 
     def _adopt(self, record: dict[str, Any], segments: list[Segment], failed: list[str], here: np.ndarray,
@@ -759,11 +761,12 @@ class AreaWatch:
         return at, np.column_stack([np.interp(at, s, path[:, 0]), np.interp(at, s, path[:, 1])])
 
     def clear_after(self) -> float | None:
-        """The arc length (m along the route) of its first point past the blocked stretch ahead
-        from which a robot's diameter of the route lies clear of the SLAM map's unmapped
-        obstacles by the radius plus the links' safety margin: where :meth:`Replanner.pass_block`
-        rejoins it. None where the route has no such point within :data:`PASS_SEARCH` m past the
-        checked stretch, or no obstacle lies that near it."""
+        """The arc length (m along the route) where :meth:`Replanner.pass_block` rejoins the
+        route: its first point past the first one whose footprint meets an unmapped obstacle of
+        the SLAM map that lies clear of them by the radius plus the links' safety margin (a link
+        can end there) and from which a robot's diameter of the route clears them by the radius
+        (the guard lets it drive on). None where the route has no such point within
+        :data:`PASS_SEARCH` m past the checked stretch, or no obstacle meets the footprint."""
         progress = self.controller.progress
         um = self.slam_map.unmapped()
         if progress is None or um is None or um[2] is None or not len(self.route.path):
@@ -775,14 +778,15 @@ class AreaWatch:
             return None
         at, pts = samples
         near, _ = tree.query(grid.world_to_cell(pts).astype(float))
-        blocked = near * grid.resolution <= self.radius + self.replanner.settings.safety_margin
-        first = np.flatnonzero(blocked)
-        if not len(first):
+        near = near * grid.resolution
+        touched = np.flatnonzero(near <= self.radius)
+        if not len(touched):
             return None
+        drivable = near > self.radius
+        linkable = near > self.radius + self.replanner.settings.safety_margin
         run = int(math.ceil(2 * self.radius / grid.resolution))
-        clear = ~blocked
-        for j in np.flatnonzero(clear[first[0]:]) + first[0]:
-            if j + run <= len(clear) and clear[j:j + run].all():
+        for j in np.flatnonzero(linkable[touched[0]:]) + touched[0]:
+            if j + run <= len(drivable) and drivable[j:j + run].all():
                 return float(at[j])
         return None
 
