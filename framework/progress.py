@@ -129,6 +129,7 @@ class ProgressDisplay:
         from tqdm import tqdm
 
         if self._bar is None:
+            tqdm.monitor_interval = 0  # no monitor thread: a process running one forks no planners
             self._bar = tqdm(total=1000, file=self.stream, unit="", dynamic_ncols=True, leave=True,
                              bar_format="{desc} {percentage:3.0f}%|{bar}| {postfix}")
         ratio = p.path_ratio

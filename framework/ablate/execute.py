@@ -167,6 +167,7 @@ class _Progress:
         if style == "bar":
             from tqdm import tqdm
 
+            tqdm.monitor_interval = 0  # no monitor thread: a process running one forks no planners
             self.bar = tqdm(total=total, desc=desc, unit="run", file=self.stream, dynamic_ncols=True)
 
     def log(self, text: str) -> None:

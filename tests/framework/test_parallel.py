@@ -19,7 +19,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "decomposition"))
 from plan_families import FAMILIES  # noqa: E402
 from test_plan_properties import mission_of  # noqa: E402
 
-forks = pytest.mark.skipif(not parallel.can_fork(), reason="this platform or process does not fork")
+
+@pytest.fixture
+def forks():
+    """Skip where this platform does not fork, or another thread runs in the test process (a
+    fork is then refused, and the jobs run here)."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("this platform does not fork")
+    if not parallel.can_fork():
+        pytest.skip(f"other threads run in this process: {[t.name for t in threading.enumerate()]}")
 
 
 def _square_and_pid(state: int, item: int) -> tuple[int, int]:
@@ -32,15 +42,13 @@ def _raises(state: int, item: int) -> int:
     return item
 
 
-@forks
-def test_fork_map_keeps_the_order_and_runs_in_other_processes():
+def test_fork_map_keeps_the_order_and_runs_in_other_processes(forks):
     out = parallel.fork_map(_square_and_pid, range(7), 3, workers=2)
     assert [v for v, _ in out] == [3 * i * i for i in range(7)]
     assert os.getpid() not in {pid for _, pid in out}
 
 
-@forks
-def test_a_job_that_raises_raises_here():
+def test_a_job_that_raises_raises_here(forks):
     with pytest.raises(ValueError, match="item 2 refused"):
         parallel.fork_map(_raises, range(4), None, workers=2)
 
@@ -62,8 +70,7 @@ def _workers_there(state: None, item: int) -> int:
     return parallel.workers_for(4, 10)
 
 
-@forks
-def test_a_worker_forks_no_workers_of_its_own():
+def test_a_worker_forks_no_workers_of_its_own(forks):
     assert parallel.workers_for(2, 10) == 2
     assert parallel.fork_map(_workers_there, range(2), None, workers=2) == [1, 1]
     assert parallel.workers_for(2, 10) == 2  # the flag is the workers', not this process's
@@ -78,9 +85,8 @@ def _route(plan) -> np.ndarray:
     return np.vstack([sg.points for sg in plan.segments if len(sg.points)])
 
 
-@forks
 @pytest.mark.parametrize("family, seed", [("star_holes", 11), ("transformed", 5), ("near_collinear", 3)])
-def test_side_by_side_the_choice_and_the_route_are_those_of_one_process(registry, family, seed):
+def test_side_by_side_the_choice_and_the_route_are_those_of_one_process(registry, family, seed, forks):
     poly, width, radius = FAMILIES[family](np.random.default_rng(seed))
     plans = {}
     for workers in (1, 2):
