@@ -25,6 +25,7 @@ import math
 import os
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +190,7 @@ def main() -> None:
             try:
                 row = run_one(name, path, args, boxes)
             except Exception as exc:  # noqa: BLE001 - one map's failure must not end the table
+                traceback.print_exc()
                 row = {"map": name, "stop": f"error: {type(exc).__name__}: {exc}"}
             print(" | ".join(fmt(row.get(c)) for c in cols) + f" | {row.get('stop', '')}", flush=True)
             if args.json is not None:
