@@ -117,18 +117,20 @@ class Replanner:
         #: of the free space as the map's specks are
         self.keep_out: list[Polygon] = []
 
-    def reach(self, grid, here: np.ndarray):
+    def reach(self, grid, here: np.ndarray, extra_margin: float = 0.0):
         """The free space the robot can reach from ``here`` as the SLAM map ``grid`` shows it
-        (see :func:`~covplan.online.world.union_reach`): what re-plans and detours plan in."""
+        (see :func:`~covplan.online.world.union_reach`): what re-plans and detours plan in.
+        ``extra_margin`` (m) more is kept from the obstacles the mission map does not know."""
         import shapely
         from shapely.geometry import Point
 
         key = self._reach_key(grid)
+        key = None if key is None else (*key, round(extra_margin, 6))
         hit = self._reach_cache
         if key is not None and hit is not None and hit[0] == key and hit[1].covers(Point(here)):
             self.reach_reused += 1
             return hit[1]  # the same unexplained obstacles, the robot in the same piece
-        args = (grid, self.obstacle_margin, here, self.mission.robot.radius)
+        args = (grid, self.obstacle_margin + extra_margin, here, self.mission.robot.radius)
         area = self.known.planning_area
         # the map's specks are where it says (the re-plan's clearance keeps the margin from them);
         # the obstacles the robot was wedged against keep the links' safety margin
@@ -444,7 +446,9 @@ class Replanner:
         self.slam_map.refresh()
         grid, _ = self.slam_map.read()
         robot = self.mission.robot
-        reach = self.reach(grid, here)
+        # the close-in margin is for the mapped walls: an obstacle only the SLAM map shows keeps
+        # robot.margin, as in the other rounds (its edge is known no better than the pose)
+        reach = self.reach(grid, here, extra_margin=max(0.0, robot.margin - margin) if close_in else 0.0)
         try:
             covered = self.coverage.covered_polygon()
             left = reach.difference(covered) if not covered.is_empty else reach

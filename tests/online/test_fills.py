@@ -225,3 +225,30 @@ def test_a_geometry_failure_in_a_fill_round_ends_it_with_a_note(registry, monkey
     monkeypatch.setattr(fills, "fill_passes", broken)
     assert not rp.fill()
     assert any("fill round 1 failed" in n for n in rp.notes)
+
+
+def test_the_close_in_round_keeps_robot_margin_from_obstacles_only_the_slam_map_shows(registry, monkeypatch):
+    """The close-in margin is for the mapped walls: the free space of the close-in round keeps
+    robot.margin less the close-in margin more from unmapped obstacles than the other rounds."""
+    from covplan.online.replanner import Replanner
+
+    loop = begun_loop(registry, "close-in-unmapped", {"polygon": [[0, 0], [4, 0], [4, 3], [0, 3]]}, [0.4, 0.4])
+    rp = loop.parts.replanner
+    extra: list[tuple[int, float]] = []
+    real = Replanner.reach
+
+    def reach(self, grid, here, extra_margin=0.0):
+        extra.append((self.fills, extra_margin))
+        return real(self, grid, here, extra_margin)
+
+    monkeypatch.setattr(Replanner, "reach", reach)
+    for y in (0.25, 1.5, 2.75):  # lines far apart: slivers for every round
+        loop.parts.coverage.sweep(np.array([0.25, y]), np.array([3.75, y]))
+    while rp.fill():
+        pass
+    rounds = rp.budget.settings.fill_rounds
+    robot = loop.mission.robot
+    assert rp.fills == rounds + 1
+    assert {m for f, m in extra if f <= rounds} == {0.0}
+    close = [m for f, m in extra if f > rounds]
+    assert close and close == pytest.approx([robot.margin - rp.budget.settings.close_in_margin] * len(close))
