@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 from collections.abc import Callable, Iterable
 from typing import Any, TypeVar
@@ -53,16 +54,25 @@ def workers_for(requested: int, items: int) -> int:
     return n if n > 1 and can_fork() else 1
 
 
+def _worker_start() -> None:
+    """A worker's signals: SIGTERM ends it (a handler it inherited, say one that asks a run to
+    stop, would keep it waiting on its queue while the pool is ended, and the pool waiting for
+    it), SIGINT is its parent's to handle; and it forks no workers of its own."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    one_process()
+
+
 def _call(args: tuple[Callable[[Any, Any], Any], Any]) -> Any:
     job, item = args
-    one_process()  # a worker forks no workers of its own
     return job(_STATE, item)
 
 
 def fork_map(job: Callable[[Any, Any], T], items: Iterable[Any], state: Any, workers: int) -> list[T]:
     """``[job(state, item) for item in items]``, in order, in ``workers`` forked processes (see
     :func:`workers_for`; 1: here). ``job`` is a module-level function (it is sent by name) and its
-    results must pickle; an exception in a job is raised here."""
+    results must pickle; an exception in a job is raised here. Where no process can be forked
+    the jobs run here."""
     items = list(items)
     workers = workers_for(workers, len(items))
     if workers <= 1:
@@ -70,7 +80,14 @@ def fork_map(job: Callable[[Any, Any], T], items: Iterable[Any], state: Any, wor
     global _STATE
     _STATE = state
     try:
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
-            return pool.map(_call, [(job, item) for item in items], chunksize=1)
+        try:
+            pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_start)
+        except OSError:  # no process to be had (a container's or a user's limit): here, one by one
+            return [job(state, item) for item in items]
+        with pool:  # on an exception: the workers are terminated
+            out = pool.map(_call, [(job, item) for item in items], chunksize=1)
+            pool.close()  # done: the workers end on their own
+            pool.join()
+            return out
     finally:
         _STATE = None

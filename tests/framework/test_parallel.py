@@ -76,6 +76,49 @@ def test_a_worker_forks_no_workers_of_its_own(forks):
     assert parallel.workers_for(2, 10) == 2  # the flag is the workers', not this process's
 
 
+def test_where_no_process_can_be_forked_the_jobs_run_here(forks, monkeypatch):
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+
+    def refused(*args, **kwargs):
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(type(ctx), "Pool", refused)
+    out = parallel.fork_map(_square_and_pid, range(4), 2, workers=2)
+    assert out == [(2 * i * i, os.getpid()) for i in range(4)]
+
+
+def _worker_signals(state: None, item: int) -> tuple[bool, bool]:
+    import signal
+
+    return signal.getsignal(signal.SIGTERM) is signal.SIG_DFL, signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+def test_the_pool_ends_though_this_process_catches_sigterm(forks):
+    """A SIGTERM handler that does not exit (a run's stop request, a library's) is inherited by
+    the workers; ending the pool must not wait on them for ever."""
+    import signal
+
+    def timed_out(*_):
+        raise TimeoutError("the pool did not end")
+
+    previous = signal.signal(signal.SIGTERM, lambda *_: None)
+    alarm = signal.signal(signal.SIGALRM, timed_out)
+    signal.alarm(60)
+    try:
+        # the workers do not inherit the handler: the pool's terminate ends them
+        assert parallel.fork_map(_worker_signals, range(2), None, workers=2) == [(True, True)] * 2
+        for _ in range(3):
+            assert [v for v, _ in parallel.fork_map(_square_and_pid, range(5), 1, workers=2)] == [i * i for i in range(5)]
+        with pytest.raises(ValueError):
+            parallel.fork_map(_raises, range(4), None, workers=2)  # terminated, not closed
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, alarm)
+        signal.signal(signal.SIGTERM, previous)
+
+
 def test_workers_are_at_most_one_a_job():
     assert parallel.workers_for(8, 1) == 1
     assert parallel.workers_for(0, 3) <= 3
